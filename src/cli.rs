@@ -1,0 +1,485 @@
+//! The command line: a thin layer over [`crate::pipeline`].
+
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+
+use clap::{Parser, Subcommand, ValueEnum};
+use serde_json::{json, Value as Json};
+
+use crate::pipeline::catalogue::Catalogue;
+use crate::pipeline::engine::{Engine, RunOptions, RunReport, Status};
+use crate::pipeline::spec::{self, Plan};
+use crate::pipeline::store::Store;
+
+/// The embedded default pipeline (`bpmcal run` without a file).
+pub const DEFAULT_PIPELINE: (&str, &str) = (
+    "pipelines/default.yaml",
+    include_str!("../pipelines/default.yaml"),
+);
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "bpmcal",
+    version,
+    about = "Calibrate bonded-particle models of brittle material (Li, Feng & Duan) as a cached pipeline"
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum DagFormat {
+    Dot,
+    Mermaid,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Run a pipeline (the embedded default when PIPELINE is omitted).
+    Run {
+        pipeline: Option<PathBuf>,
+        /// Override a parameter: STAGE.PARAM=VALUE or SHARED=VALUE (repeatable).
+        #[arg(long = "set", value_name = "K=V")]
+        set: Vec<String>,
+        /// Run only what these stages need (repeatable).
+        #[arg(long = "target")]
+        target: Vec<String>,
+        /// Store directory (default: $BPMCAL_STORE, else .bpmcal).
+        #[arg(long)]
+        store: Option<PathBuf>,
+        /// Independent instances run at once (default: the core count).
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Print the plan (what would run, what is cached, and why) and run nothing.
+        #[arg(long)]
+        dry_run: bool,
+        /// One JSON document on stdout, no progress bars.
+        #[arg(long)]
+        json: bool,
+        /// Refuse instead of waiting when another run holds the store.
+        #[arg(long)]
+        no_wait: bool,
+    },
+    /// List the stage types with their parameters and units.
+    Stages {
+        #[arg(long)]
+        json: bool,
+    },
+    /// Show the summary of a stage's instances (from the store).
+    Show {
+        pipeline: PathBuf,
+        stage: String,
+        #[arg(long)]
+        store: Option<PathBuf>,
+        #[arg(long = "set", value_name = "K=V")]
+        set: Vec<String>,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Fresh / stale / missing state of every instance, with reasons.
+    Status {
+        pipeline: Option<PathBuf>,
+        #[arg(long)]
+        store: Option<PathBuf>,
+        #[arg(long = "set", value_name = "K=V")]
+        set: Vec<String>,
+        #[arg(long)]
+        json: bool,
+    },
+    /// The provenance tree of an artifact back to its sources.
+    Lineage {
+        file: PathBuf,
+        #[arg(long)]
+        store: Option<PathBuf>,
+        #[arg(long)]
+        json: bool,
+    },
+    /// The pipeline's DAG as Graphviz dot or Mermaid.
+    Dag {
+        pipeline: Option<PathBuf>,
+        #[arg(long, value_enum, default_value = "dot")]
+        format: DagFormat,
+    },
+    /// Re-hash every stored artifact and name any that are corrupt.
+    Verify {
+        #[arg(long)]
+        store: Option<PathBuf>,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Remove scratch directories and artifacts no instance refers to.
+    Gc {
+        #[arg(long)]
+        store: Option<PathBuf>,
+    },
+}
+
+/// An error with its exit code.
+pub struct Exit {
+    pub code: i32,
+    pub message: String,
+}
+
+fn bad(message: impl Into<String>) -> Exit {
+    Exit {
+        code: 2,
+        message: message.into(),
+    }
+}
+
+fn failed(message: impl Into<String>) -> Exit {
+    Exit {
+        code: 1,
+        message: message.into(),
+    }
+}
+
+/// Load a pipeline (or the embedded default) with overrides.
+pub fn load_plan(path: Option<&Path>, set: &[String], catalogue: &Catalogue) -> Result<Plan, Exit> {
+    let (file, text) = match path {
+        Some(p) => {
+            let text =
+                std::fs::read_to_string(p).map_err(|e| bad(format!("{}: {e}", p.display())))?;
+            (p.display().to_string(), text)
+        }
+        None => (
+            DEFAULT_PIPELINE.0.to_string(),
+            DEFAULT_PIPELINE.1.to_string(),
+        ),
+    };
+    let mut overrides = Vec::new();
+    for s in set {
+        let (k, v) = s
+            .split_once('=')
+            .ok_or_else(|| bad(format!("--set {s}: expected STAGE.PARAM=VALUE")))?;
+        overrides.push((k.trim().to_string(), spec::parse_override(v.trim())));
+    }
+    spec::parse(&file, &text, catalogue, &overrides).map_err(|e| bad(e.to_string()))
+}
+
+fn open_store(flag: Option<&Path>) -> Result<Store, Exit> {
+    let root = Store::default_root(flag);
+    Store::open(&root).map_err(|e| bad(format!("store {}: {e}", root.display())))
+}
+
+pub fn report_json(r: &RunReport) -> Json {
+    json!({ "pipeline": r.pipeline, "wall_s": r.wall_s, "stages": r.stages })
+}
+
+fn print_run(r: &RunReport, dry: bool) {
+    for s in &r.stages {
+        let status = match s.status {
+            Status::Ran => "ran",
+            Status::Cached => "cached",
+            Status::Skipped => "skipped",
+            Status::WouldRun => "would run",
+            Status::Failed => "FAILED",
+        };
+        let key = s.key.as_deref().map(|k| &k[..12]).unwrap_or("-");
+        let why = s
+            .reason
+            .as_deref()
+            .map(|r| format!("  ({r})"))
+            .unwrap_or_default();
+        let wall = if s.status == Status::Ran {
+            format!(" {:>8.2}s", s.wall_s)
+        } else {
+            String::new()
+        };
+        println!("{:<10} {:<28} {key}{wall}{why}", status, s.instance);
+    }
+    let verb = if dry { "plan" } else { "done" };
+    println!(
+        "{verb}: {} ran, {} cached, {} skipped, {} would run, {} failed in {:.3} s",
+        r.count(Status::Ran),
+        r.count(Status::Cached),
+        r.count(Status::Skipped),
+        r.count(Status::WouldRun),
+        r.count(Status::Failed),
+        r.wall_s
+    );
+}
+
+pub fn main_with(cli: Cli) -> Result<(), Exit> {
+    let catalogue = Catalogue::embedded();
+    match cli.command {
+        Command::Run {
+            pipeline,
+            set,
+            target,
+            store,
+            jobs,
+            dry_run,
+            json,
+            no_wait,
+        } => {
+            let plan = load_plan(pipeline.as_deref(), &set, &catalogue)?;
+            let store = open_store(store.as_deref())?;
+            let show_progress = !json && std::io::stdout().is_terminal();
+            let engine = Engine::new(&catalogue, &store, &plan.name, show_progress);
+            let opts = RunOptions {
+                jobs: jobs.unwrap_or_else(crate::pipeline::engine::default_jobs),
+                targets: target,
+                dry_run,
+                show_progress,
+                wait_lock: !no_wait,
+            };
+            let report = engine.run(&plan, &opts).map_err(|e| match e {
+                crate::pipeline::engine::EngineError::BadInput(m) => bad(m),
+                other => failed(other.to_string()),
+            })?;
+            if json {
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&report_json(&report)).unwrap()
+                );
+            } else {
+                print_run(&report, dry_run);
+            }
+            if let Some(f) = report.first_failure() {
+                let reason = f.reason.clone().unwrap_or_default();
+                let code = if reason.starts_with("bad input") {
+                    2
+                } else {
+                    1
+                };
+                return Err(Exit {
+                    code,
+                    message: format!("stage `{}` ({}) failed: {reason}", f.instance, f.uses),
+                });
+            }
+            Ok(())
+        }
+        Command::Stages { json } => {
+            if json {
+                let v: Vec<Json> = catalogue
+                    .stages
+                    .iter()
+                    .map(|s| {
+                        json!({
+                            "name": s.name, "version": s.version, "doc": s.doc,
+                            "params": s.params.iter().map(|(n, p)| json!({"name": n, "type": format!("{:?}", p.ty).to_lowercase(), "unit": p.unit, "default": p.default.as_ref().map(crate::pipeline::catalogue::yaml_to_json), "doc": p.doc})).collect::<Vec<_>>(),
+                            "inputs": s.inputs.iter().map(|(n, i)| json!({"name": n, "stage": i.stage, "many": i.many})).collect::<Vec<_>>(),
+                            "outputs": s.outputs.iter().map(|(n, o)| json!({"name": n, "format": o.format, "doc": o.doc})).collect::<Vec<_>>(),
+                        })
+                    })
+                    .collect();
+                println!("{}", serde_json::to_string_pretty(&v).unwrap());
+            } else {
+                for s in &catalogue.stages {
+                    println!("{} (version {}): {}", s.name, s.version, s.doc);
+                    for (n, p) in &s.params {
+                        let unit = p
+                            .unit
+                            .as_deref()
+                            .map(|u| format!(" [{u}]"))
+                            .unwrap_or_default();
+                        let def = match &p.default {
+                            Some(d) => {
+                                format!(" = {}", crate::pipeline::catalogue::yaml_to_json(d))
+                            }
+                            None if p.optional => " (optional)".into(),
+                            None => " (required)".into(),
+                        };
+                        let vals = if p.values.is_empty() {
+                            String::new()
+                        } else {
+                            format!(" {{{}}}", p.values.join("|"))
+                        };
+                        println!("  {n}: {:?}{vals}{unit}{def} — {}", p.ty, p.doc);
+                    }
+                    for (n, i) in &s.inputs {
+                        println!(
+                            "  input {n} <- {}{}",
+                            i.stage.join("|"),
+                            if i.many { " (all instances)" } else { "" }
+                        );
+                    }
+                    for (n, o) in &s.outputs {
+                        println!("  output {n}.{}: {}", o.format, o.doc);
+                    }
+                    println!();
+                }
+            }
+            Ok(())
+        }
+        Command::Show {
+            pipeline,
+            stage,
+            store,
+            set,
+            json,
+        } => {
+            let plan = load_plan(Some(&pipeline), &set, &catalogue)?;
+            let store = open_store(store.as_deref())?;
+            let engine = Engine::new(&catalogue, &store, &plan.name, false);
+            let opts = RunOptions {
+                dry_run: true,
+                targets: vec![stage.clone()],
+                ..RunOptions::default()
+            };
+            let r = engine.run(&plan, &opts).map_err(|e| bad(e.to_string()))?;
+            let rows: Vec<_> = r
+                .stages
+                .iter()
+                .filter(|s| s.name == stage || s.instance == stage)
+                .collect();
+            if rows.iter().any(|s| s.status != Status::Cached) {
+                let missing: Vec<&str> = rows
+                    .iter()
+                    .filter(|s| s.status != Status::Cached)
+                    .map(|s| s.instance.as_str())
+                    .collect();
+                return Err(failed(format!(
+                    "no stored result for {} (run `bpmcal run {}` first)",
+                    missing.join(", "),
+                    pipeline.display()
+                )));
+            }
+            if json {
+                println!("{}", serde_json::to_string_pretty(&json!(rows)).unwrap());
+            } else {
+                for s in rows {
+                    println!(
+                        "{} ({}) key {}",
+                        s.instance,
+                        s.uses,
+                        s.key.as_deref().unwrap_or("-")
+                    );
+                    for (k, v) in &s.summary {
+                        println!("  {k}: {v}");
+                    }
+                    for (k, v) in &s.outputs {
+                        println!("  output {k}: {v}");
+                    }
+                }
+            }
+            Ok(())
+        }
+        Command::Status {
+            pipeline,
+            store,
+            set,
+            json,
+        } => {
+            let plan = load_plan(pipeline.as_deref(), &set, &catalogue)?;
+            let store = open_store(store.as_deref())?;
+            let engine = Engine::new(&catalogue, &store, &plan.name, false);
+            let opts = RunOptions {
+                dry_run: true,
+                ..RunOptions::default()
+            };
+            let r = engine.run(&plan, &opts).map_err(|e| bad(e.to_string()))?;
+            let rows: Vec<Json> = r
+                .stages
+                .iter()
+                .map(|s| {
+                    let state = match (s.status, store.last_key(&plan.name, &s.instance)) {
+                        (Status::Cached, _) => "fresh",
+                        (_, Some(_)) => "stale",
+                        _ => "missing",
+                    };
+                    json!({"instance": s.instance, "uses": s.uses, "state": state, "key": s.key, "reason": s.reason})
+                })
+                .collect();
+            if json {
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&json!({"pipeline": plan.name, "stages": rows}))
+                        .unwrap()
+                );
+            } else {
+                for row in rows {
+                    println!(
+                        "{:<8} {:<28} {}",
+                        row["state"].as_str().unwrap(),
+                        row["instance"].as_str().unwrap(),
+                        row["reason"].as_str().unwrap_or("")
+                    );
+                }
+            }
+            Ok(())
+        }
+        Command::Lineage { file, store, json } => {
+            let store = open_store(store.as_deref())?;
+            let tree = crate::pipeline::lineage::lineage(&store, &file).map_err(bad)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&tree).unwrap());
+            } else {
+                crate::pipeline::lineage::print_tree(&tree, 0);
+            }
+            Ok(())
+        }
+        Command::Dag { pipeline, format } => {
+            let plan = load_plan(pipeline.as_deref(), &[], &catalogue)?;
+            print!(
+                "{}",
+                crate::pipeline::lineage::dag_text(&plan, matches!(format, DagFormat::Mermaid))
+            );
+            Ok(())
+        }
+        Command::Verify { store, json } => {
+            let store = open_store(store.as_deref())?;
+            let ms = store.manifests().map_err(|e| failed(e.to_string()))?;
+            let mut bad_rows = Vec::new();
+            let mut n = 0;
+            for m in &ms {
+                for (name, why) in store.outputs_intact(m) {
+                    bad_rows.push(json!({"instance": m.instance, "stage": m.stage, "key": m.key, "output": name, "problem": why}));
+                }
+                n += m.outputs.len();
+            }
+            if json {
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&json!({"artifacts": n, "corrupt": bad_rows}))
+                        .unwrap()
+                );
+            } else {
+                for b in &bad_rows {
+                    println!(
+                        "CORRUPT {} ({}) output `{}`: {}",
+                        b["instance"].as_str().unwrap(),
+                        b["stage"].as_str().unwrap(),
+                        b["output"].as_str().unwrap(),
+                        b["problem"].as_str().unwrap()
+                    );
+                }
+                println!(
+                    "verified {n} artifacts of {} instances: {} corrupt",
+                    ms.len(),
+                    bad_rows.len()
+                );
+            }
+            if bad_rows.is_empty() {
+                Ok(())
+            } else {
+                Err(failed(format!(
+                    "{} corrupt artifact(s); `bpmcal run` recomputes them",
+                    bad_rows.len()
+                )))
+            }
+        }
+        Command::Gc { store } => {
+            let store = open_store(store.as_deref())?;
+            let _lock = store.lock(false).map_err(|e| failed(e.to_string()))?;
+            let (n, bytes, tmp) = store.gc().map_err(|e| failed(e.to_string()))?;
+            println!(
+                "removed {n} unreferenced artifacts ({bytes} bytes) and {tmp} scratch directories"
+            );
+            Ok(())
+        }
+    }
+}
+
+pub fn main() -> i32 {
+    let cli = Cli::parse();
+    match main_with(cli) {
+        Ok(()) => 0,
+        Err(e) => {
+            eprintln!("bpmcal: error: {}", e.message);
+            e.code
+        }
+    }
+}

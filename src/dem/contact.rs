@@ -1,0 +1,158 @@
+//! Post-breakage contacts: compression-only normal spring with Coulomb
+//! friction (incremental shear spring capped at μ|Fn|, NOTES section 4), and
+//! the cell-grid Verlet list that finds them.
+
+/// A candidate contact pair (i < j) from the Verlet list or a broken bond.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Contact {
+    pub i: u32,
+    pub j: u32,
+    /// Reference distance (m): the bond length d0 for a broken bond, ri + rj otherwise.
+    /// The contact is active (compressed) while |xj − xi| < d_ref.
+    pub d_ref: f64,
+    /// Normal stiffness (N/m).
+    pub kn: f64,
+    /// Shear stiffness (N/m).
+    pub ks: f64,
+    /// Shear spring force (N), sign convention of the bond shear force ks·us.
+    pub fs: f64,
+}
+
+/// Candidate pairs (i < j, sorted) whose surface gap `d − (ri + rj)` is below
+/// `reach`, found on a uniform cell grid of cell size `2 r_max + reach`.
+pub fn grid_pairs(x: &[f64], y: &[f64], r: &[f64], reach: f64) -> Vec<(u32, u32)> {
+    let n = x.len();
+    if n == 0 {
+        return Vec::new();
+    }
+    let rmax = r.iter().cloned().fold(0.0, f64::max);
+    let cell = 2.0 * rmax + reach;
+    let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
+    for k in 0..n {
+        x0 = x0.min(x[k]);
+        y0 = y0.min(y[k]);
+        x1 = x1.max(x[k]);
+        y1 = y1.max(y[k]);
+    }
+    let nx = (((x1 - x0) / cell) as usize + 1).min(1 << 15);
+    let ny = (((y1 - y0) / cell) as usize + 1).min(1 << 15);
+    let cell_of = |k: usize| -> (usize, usize) {
+        let cx = (((x[k] - x0) / cell) as usize).min(nx - 1);
+        let cy = (((y[k] - y0) / cell) as usize).min(ny - 1);
+        (cx, cy)
+    };
+    // counting sort of particles into cells
+    let mut start = vec![0u32; nx * ny + 1];
+    for k in 0..n {
+        let (cx, cy) = cell_of(k);
+        start[cy * nx + cx + 1] += 1;
+    }
+    for c in 0..nx * ny {
+        start[c + 1] += start[c];
+    }
+    let mut fill = start.clone();
+    let mut items = vec![0u32; n];
+    for k in 0..n {
+        let (cx, cy) = cell_of(k);
+        let c = cy * nx + cx;
+        items[fill[c] as usize] = k as u32;
+        fill[c] += 1;
+    }
+    let mut pairs = Vec::new();
+    let mut row: Vec<u32> = Vec::new();
+    for i in 0..n {
+        let (cx, cy) = cell_of(i);
+        row.clear();
+        for gy in cy.saturating_sub(1)..=(cy + 1).min(ny - 1) {
+            for gx in cx.saturating_sub(1)..=(cx + 1).min(nx - 1) {
+                let c = gy * nx + gx;
+                for &j in &items[start[c] as usize..start[c + 1] as usize] {
+                    let ju = j as usize;
+                    if ju <= i {
+                        continue;
+                    }
+                    let (dx, dy) = (x[ju] - x[i], y[ju] - y[i]);
+                    let d = (dx * dx + dy * dy).sqrt();
+                    if d - r[i] - r[ju] < reach {
+                        row.push(j);
+                    }
+                }
+            }
+        }
+        row.sort_unstable();
+        pairs.extend(row.iter().map(|&j| (i as u32, j)));
+    }
+    pairs
+}
+
+/// Per-step contact force result (sums over all contacts).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct ContactSums {
+    /// Stored elastic energy ½ kn un² + fs²/(2 ks) (J), at the current step.
+    pub energy: f64,
+    /// Friction dissipation of this step (J).
+    pub friction: f64,
+    /// Number of compressed contacts.
+    pub active: usize,
+}
+
+/// Contact forces, scattered sequentially (fixed order → deterministic) into
+/// `ext[p] = [fx, fy, mz]` (zeroed by the caller). `pos[p] = x0 + u`, `v` the
+/// half-step velocities (their product with dt is the last displacement increment).
+pub fn contact_forces(
+    contacts: &mut [Contact],
+    pos: impl Fn(usize) -> [f64; 2],
+    r: &[f64],
+    v: &[[f64; 3]],
+    dt: f64,
+    mu: f64,
+    ext: &mut [[f64; 3]],
+) -> ContactSums {
+    let mut sums = ContactSums::default();
+    for c in contacts.iter_mut() {
+        let (i, j) = (c.i as usize, c.j as usize);
+        let (pi, pj) = (pos(i), pos(j));
+        let (dx, dy) = (pj[0] - pi[0], pj[1] - pi[1]);
+        let d = (dx * dx + dy * dy).sqrt();
+        if d >= c.d_ref || d <= 0.0 {
+            c.fs = 0.0;
+            continue;
+        }
+        sums.active += 1;
+        let (nx, ny) = (dx / d, dy / d);
+        let (tx, ty) = (-ny, nx);
+        let un = d - c.d_ref; // < 0
+        let f_n = c.kn * un;
+        // incremental shear displacement at the contact point
+        let vt = tx * (v[j][0] - v[i][0]) + ty * (v[j][1] - v[i][1]) - r[i] * v[i][2] - r[j] * v[j][2];
+        let trial = c.fs + c.ks * vt * dt;
+        let cap = mu * f_n.abs();
+        let fs = if trial.abs() > cap {
+            if c.ks > 0.0 {
+                sums.friction += (trial * trial - cap * cap) / (2.0 * c.ks);
+            }
+            cap * trial.signum()
+        } else {
+            trial
+        };
+        c.fs = fs;
+        sums.energy += 0.5 * c.kn * un * un + if c.ks > 0.0 { fs * fs / (2.0 * c.ks) } else { 0.0 };
+        let (fx, fy) = (f_n * nx + fs * tx, f_n * ny + fs * ty);
+        ext[i][0] += fx;
+        ext[i][1] += fy;
+        ext[i][2] += fs * r[i];
+        ext[j][0] -= fx;
+        ext[j][1] -= fy;
+        ext[j][2] += fs * r[j];
+    }
+    sums
+}
+
+/// Energy of a contact at a configuration without changing its state (J).
+pub fn contact_energy(c: &Contact, d: f64) -> f64 {
+    if d >= c.d_ref {
+        return 0.0;
+    }
+    let un = d - c.d_ref;
+    0.5 * c.kn * un * un + if c.ks > 0.0 { c.fs * c.fs / (2.0 * c.ks) } else { 0.0 }
+}

@@ -1,0 +1,836 @@
+//! The explicit integrator: bond pass (parallel, per-bond forces into a bond
+//! array, break detection), break handling (sequential, bond order), contact
+//! pass (sequential), particle pass (parallel gather over a CSR adjacency in
+//! fixed order, damping, leapfrog kick + drift), fracture-energy correction
+//! and energy ledger. Results are bit-identical for any thread count: every
+//! sum is a fixed-chunk partial reduced in chunk order.
+
+use super::contact::{contact_energy, contact_forces, grid_pairs, Contact};
+use super::correction::rescale_group;
+use super::{ContactSearch, DemError, EngineParams};
+use crate::model::{shear_modulus, Specimen};
+use rayon::prelude::*;
+use std::f64::consts::PI;
+
+/// DOF flags of [`Engine::fixed`]: x, y, θ prescribed.
+pub const FIX_X: u8 = 1;
+pub const FIX_Y: u8 = 2;
+pub const FIX_T: u8 = 4;
+
+const BOND_CHUNK: usize = 4096;
+const PART_CHUNK: usize = 2048;
+
+/// Hot per-bond data (reference geometry, stiffness, strength as forces).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BondRt {
+    pub i: u32,
+    pub j: u32,
+    /// Reference unit normal i→j.
+    pub nx: f64,
+    pub ny: f64,
+    /// Normal and shear stiffness (N/m); 0 once broken.
+    pub kn: f64,
+    pub ks: f64,
+    pub ri: f64,
+    pub rj: f64,
+    /// Tensile limit σ_t a_c (N); ∞ once broken.
+    pub fn_max: f64,
+    /// Cohesion c a_c (N); ∞ once broken.
+    pub coh: f64,
+}
+
+/// Failure mode of a bond.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BreakMode {
+    /// Fn / a_c > σ_t.
+    Tension,
+    /// |τ| > c + σ_n tan φ (Mohr–Coulomb, σ_n compressive positive).
+    Shear,
+}
+
+/// One bond break.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BreakEvent {
+    pub bond: u32,
+    pub i: u32,
+    pub j: u32,
+    pub step: u64,
+    /// Time (s).
+    pub time: f64,
+    /// Axial strain tag set by the driver ([`Engine::strain_tag`]).
+    pub axial_strain: f64,
+    pub mode: BreakMode,
+    /// Contact point x_c = x_i + (r_i + (d − r_i − r_j)/2) n (m, current configuration).
+    pub point: [f64; 2],
+    /// Unit normal i→j (current configuration).
+    pub normal: [f64; 2],
+    /// Contact area a_c (m²).
+    pub contact_area: f64,
+    /// Normal stress Fn / a_c at break (Pa, tension positive).
+    pub sigma: f64,
+    /// Shear stress |Fs| / a_c at break (Pa).
+    pub tau: f64,
+    /// Spring energy ½ kn un² + ½ ks us² (J/m, eq 10 with the shear term).
+    pub e_spring: f64,
+    /// Energy actually deleted (J/m): e_spring minus what the new compressive
+    /// contact keeps (equal to e_spring for a tensile break).
+    pub e_released: f64,
+    /// Residual L_r = a_c G_f − e_released (J/m) when the correction is on.
+    pub residual: Option<f64>,
+}
+
+/// Energy ledger (J per metre of thickness, cumulative from step 0).
+/// Balance: initial + external_work = elastic + kinetic + damping + fracture + friction.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Ledger {
+    /// U + K at the first step.
+    pub initial: f64,
+    /// Work of the reactions on prescribed DOFs.
+    pub external_work: f64,
+    pub elastic_bonds: f64,
+    pub elastic_contacts: f64,
+    /// Kinetic energy of the free DOFs (full step).
+    pub kinetic: f64,
+    pub damping: f64,
+    /// Σ e_released of broken bonds.
+    pub fracture_released: f64,
+    /// Net kinetic energy removed by the correction (incl. paid debt).
+    pub fracture_correction: f64,
+    pub friction: f64,
+    /// Correction energy still owed (not part of the balance).
+    pub unpaid_debt: f64,
+    /// (initial + W − Σ terms) / max(|initial + W|, ε).
+    pub closure: f64,
+}
+
+impl Ledger {
+    pub fn fracture(&self) -> f64 {
+        self.fracture_released + self.fracture_correction
+    }
+    pub fn elastic(&self) -> f64 {
+        self.elastic_bonds + self.elastic_contacts
+    }
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+struct Sums {
+    damp: f64,
+    wext: f64,
+    ke: f64,
+    fy: [f64; 3],
+    vmax2: f64,
+    bad: bool,
+}
+
+#[derive(Debug, Clone)]
+struct Debt {
+    group: Vec<u32>,
+    remaining: f64,
+}
+
+/// The engine: static model, state arrays (indexed by particle / bond handle)
+/// and scratch buffers.
+#[derive(Debug, Clone)]
+pub struct Engine {
+    // ---- static model ----
+    pub n: usize,
+    /// Reference positions (m).
+    pub x0: Vec<f64>,
+    pub y0: Vec<f64>,
+    pub r: Vec<f64>,
+    /// Mass (kg, including mass scaling) and moment of inertia (kg m²).
+    pub mass: Vec<f64>,
+    pub inertia: Vec<f64>,
+    inv_m: Vec<f64>,
+    inv_i: Vec<f64>,
+    /// Prescribed DOF flags (FIX_X | FIX_Y | FIX_T).
+    pub fixed: Vec<u8>,
+    /// Prescribed velocities [vx, vy, ω] for the flagged DOFs.
+    pub prescribed: Vec<[f64; 3]>,
+    /// Force-sum group 0..3 (the driver uses 1 = bottom, 2 = top).
+    pub group: Vec<u8>,
+    pub bonds: Vec<BondRt>,
+    pub bond_area: Vec<f64>,
+    pub bond_d0: Vec<f64>,
+    bond_k0: Vec<[f64; 2]>,
+    pub bond_broken: Vec<bool>,
+    csr_off: Vec<u32>,
+    csr_ent: Vec<u32>,
+    /// Section thickness t (m).
+    pub thickness: f64,
+    pub tan_phi: f64,
+    pub params: EngineParams,
+    pub dt_crit: f64,
+    pub dt: f64,
+    // ---- state ----
+    /// Displacements [ux, uy, θ] (m, m, rad).
+    pub u: Vec<[f64; 3]>,
+    /// Half-step velocities [vx, vy, ω] (v_{n+1/2} after a step).
+    pub v: Vec<[f64; 3]>,
+    pub step: u64,
+    pub time: f64,
+    pub contacts: Vec<Contact>,
+    pub breaks: Vec<BreakEvent>,
+    /// Written into break events (axial strain of the driver).
+    pub strain_tag: f64,
+    pub contact_search: bool,
+    pub rebuilds: usize,
+    /// Σ over steps of intact bonds (for bond-steps/s).
+    pub bond_steps: u64,
+    pub intact: usize,
+    /// Last step's force sums Σ Fy over particles of group g (N).
+    pub group_fy: [f64; 3],
+    // ---- scratch ----
+    bf: Vec<[f64; 3]>,
+    acc: Vec<[f64; 3]>,
+    ext: Vec<[f64; 3]>,
+    disp_bound: f64,
+    skin: f64,
+    debts: Vec<Debt>,
+    // ledger accumulators (J, whole thickness)
+    initial: Option<f64>,
+    wext: f64,
+    damp: f64,
+    friction: f64,
+    frac_rel: f64,
+    frac_corr: f64,
+    ledger: Ledger,
+}
+
+impl Engine {
+    /// Build the engine; all DOFs free, velocities zero.
+    pub fn new(spec: &Specimen, params: &EngineParams) -> Result<Engine, DemError> {
+        params.validate()?;
+        let n = spec.len();
+        if n == 0 {
+            return Err(DemError::InvalidSpecimen("no particles".into()));
+        }
+        if spec.x.len() != n || spec.y.len() != n {
+            return Err(DemError::InvalidSpecimen("x, y, r lengths differ".into()));
+        }
+        let mat = &params.material;
+        let rbar = spec.mean_radius();
+        let t = mat.section.thickness(rbar);
+        let g = shear_modulus(mat.youngs_modulus, mat.poisson_ratio);
+        let ms = params.time_step.mass_scaling;
+        let mut mass = Vec::with_capacity(n);
+        let mut inertia = Vec::with_capacity(n);
+        for (k, &r) in spec.r.iter().enumerate() {
+            if !(r > 0.0 && r.is_finite()) || !spec.x[k].is_finite() || !spec.y[k].is_finite() {
+                return Err(DemError::InvalidSpecimen(format!("particle {k} has a bad radius or position")));
+            }
+            let m = ms * mat.density * PI * r * r * t;
+            mass.push(m);
+            inertia.push(0.5 * m * r * r);
+        }
+        let tan_phi = mat.friction_angle_deg.to_radians().tan();
+        let mut bonds = Vec::with_capacity(spec.bonds.len());
+        let mut bond_area = Vec::with_capacity(spec.bonds.len());
+        let mut bond_d0 = Vec::with_capacity(spec.bonds.len());
+        let mut bond_k0 = Vec::with_capacity(spec.bonds.len());
+        for (b, &[i, j]) in spec.bonds.iter().enumerate() {
+            let (iu, ju) = (i as usize, j as usize);
+            if iu >= n || ju >= n || iu == ju {
+                return Err(DemError::InvalidSpecimen(format!("bond {b} has bad endpoints")));
+            }
+            let (dx, dy) = (spec.x[ju] - spec.x[iu], spec.y[ju] - spec.y[iu]);
+            let d = (dx * dx + dy * dy).sqrt();
+            if d <= 0.0 {
+                return Err(DemError::InvalidSpecimen(format!("bond {b} joins coincident particles")));
+            }
+            let (ri, rj) = (spec.r[iu], spec.r[ju]);
+            let (kn, ks) = mat.stiffness.bond(mat.section, mat.youngs_modulus, g, mat.alpha, ri, rj);
+            let ac = mat.section.contact_area(ri.min(rj));
+            bonds.push(BondRt {
+                i,
+                j,
+                nx: dx / d,
+                ny: dy / d,
+                kn,
+                ks,
+                ri,
+                rj,
+                fn_max: mat.tensile_strength * ac,
+                coh: mat.cohesion * ac,
+            });
+            bond_area.push(ac);
+            bond_d0.push(d);
+            bond_k0.push([kn, ks]);
+        }
+        // CSR adjacency: particle → (bond << 1 | side), side 0 = bond's i.
+        let mut deg = vec![0u32; n + 1];
+        for b in &bonds {
+            deg[b.i as usize + 1] += 1;
+            deg[b.j as usize + 1] += 1;
+        }
+        for k in 0..n {
+            deg[k + 1] += deg[k];
+        }
+        let mut fill = deg.clone();
+        let mut ent = vec![0u32; 2 * bonds.len()];
+        for (bi, b) in bonds.iter().enumerate() {
+            for (side, p) in [(0u32, b.i), (1u32, b.j)] {
+                let s = &mut fill[p as usize];
+                ent[*s as usize] = ((bi as u32) << 1) | side;
+                *s += 1;
+            }
+        }
+        // critical step: Gershgorin bound of M^{-1/2} K M^{-1/2}
+        let mut rows = vec![[0.0f64; 3]; n];
+        for b in &bonds {
+            let (i, j) = (b.i as usize, b.j as usize);
+            let bn = [-b.nx, -b.ny, 0.0, b.nx, b.ny, 0.0];
+            let bs = [b.ny, -b.nx, -b.ri, -b.ny, b.nx, -b.rj];
+            let dm = [mass[i], mass[i], inertia[i], mass[j], mass[j], inertia[j]];
+            for a in 0..6 {
+                let mut s = 0.0;
+                for c in 0..6 {
+                    let kac = b.kn * bn[a] * bn[c] + b.ks * bs[a] * bs[c];
+                    s += kac.abs() / (dm[a] * dm[c]).sqrt();
+                }
+                if a < 3 {
+                    rows[i][a] += s;
+                } else {
+                    rows[j][a - 3] += s;
+                }
+            }
+        }
+        let lmax = rows.iter().flat_map(|r| r.iter()).cloned().fold(0.0, f64::max);
+        let dt_crit = if lmax > 0.0 { 2.0 / lmax.sqrt() } else { f64::INFINITY };
+        let ts = &params.time_step;
+        let dt = match ts.dt {
+            Some(dt) => dt,
+            None => ts.safety * dt_crit,
+        };
+        if !dt.is_finite() {
+            return Err(DemError::InvalidSpecimen(
+                "no bonds: the critical time step is undefined; give an explicit dt".into(),
+            ));
+        }
+        if dt > dt_crit && !ts.allow_unstable {
+            return Err(DemError::UnstableTimeStep { dt, dt_crit });
+        }
+        let contact_search = match params.contact.search {
+            ContactSearch::Always => true,
+            ContactSearch::Never => false,
+            ContactSearch::Auto => mat.breakable(),
+        };
+        let nb = bonds.len();
+        let inv_m = mass.iter().map(|m| 1.0 / m).collect();
+        let inv_i = inertia.iter().map(|m| 1.0 / m).collect();
+        Ok(Engine {
+            n,
+            x0: spec.x.clone(),
+            y0: spec.y.clone(),
+            r: spec.r.clone(),
+            mass,
+            inertia,
+            inv_m,
+            inv_i,
+            fixed: vec![0; n],
+            prescribed: vec![[0.0; 3]; n],
+            group: vec![0; n],
+            bonds,
+            bond_area,
+            bond_d0,
+            bond_k0,
+            bond_broken: vec![false; nb],
+            csr_off: deg,
+            csr_ent: ent,
+            thickness: t,
+            tan_phi,
+            params: *params,
+            dt_crit,
+            dt,
+            u: vec![[0.0; 3]; n],
+            v: vec![[0.0; 3]; n],
+            step: 0,
+            time: 0.0,
+            contacts: Vec::new(),
+            breaks: Vec::new(),
+            strain_tag: 0.0,
+            contact_search,
+            rebuilds: 0,
+            bond_steps: 0,
+            intact: nb,
+            group_fy: [0.0; 3],
+            bf: vec![[0.0; 3]; nb],
+            acc: vec![[0.0; 3]; n],
+            ext: vec![[0.0; 3]; n],
+            disp_bound: f64::INFINITY,
+            skin: params.contact.skin_factor * rbar,
+            debts: Vec::new(),
+            initial: None,
+            wext: 0.0,
+            damp: 0.0,
+            friction: 0.0,
+            frac_rel: 0.0,
+            frac_corr: 0.0,
+            ledger: Ledger::default(),
+        })
+    }
+
+    /// Prescribe DOFs `mask` of particle p with velocities `vel` ([vx, vy, ω]).
+    pub fn prescribe(&mut self, p: usize, mask: u8, vel: [f64; 3]) {
+        self.fixed[p] |= mask;
+        self.prescribed[p] = vel;
+    }
+
+    /// Current position of particle p.
+    pub fn position(&self, p: usize) -> [f64; 2] {
+        [self.x0[p] + self.u[p][0], self.y0[p] + self.u[p][1]]
+    }
+
+    /// Ledger at the last measured step.
+    pub fn ledger(&self) -> Ledger {
+        self.ledger
+    }
+
+    /// Intact-bond strain energy at the current displacement (J, whole thickness).
+    pub fn bond_energy(&self) -> f64 {
+        let u = &self.u;
+        self.bonds
+            .iter()
+            .map(|b| {
+                let (un, us) = bond_strain(b, u);
+                0.5 * b.kn * un * un + 0.5 * b.ks * us * us
+            })
+            .sum()
+    }
+
+    fn rebuild_contacts(&mut self) {
+        let n = self.n;
+        let mut xs = Vec::with_capacity(n);
+        let mut ys = Vec::with_capacity(n);
+        for p in 0..n {
+            let q = self.position(p);
+            xs.push(q[0]);
+            ys.push(q[1]);
+        }
+        // reach: generous enough for broken bonds whose d0 > ri + rj
+        let pairs = grid_pairs(&xs, &ys, &self.r, self.skin);
+        let mut old = std::mem::take(&mut self.contacts);
+        old.sort_by_key(|c| (c.i, c.j));
+        let mut oi = 0;
+        let mat = self.params.material;
+        let g = shear_modulus(mat.youngs_modulus, mat.poisson_ratio);
+        let mut new = Vec::with_capacity(pairs.len() / 2);
+        for (i, j) in pairs {
+            let (iu, ju) = (i as usize, j as usize);
+            // bonded?
+            let mut bonded = None;
+            for &e in &self.csr_ent[self.csr_off[iu] as usize..self.csr_off[iu + 1] as usize] {
+                let b = (e >> 1) as usize;
+                let other = if e & 1 == 0 { self.bonds[b].j } else { self.bonds[b].i };
+                if other == j {
+                    bonded = Some(b);
+                    break;
+                }
+            }
+            let (d_ref, kn, ks) = match bonded {
+                Some(b) if !self.bond_broken[b] => continue,
+                Some(b) => (self.bond_d0[b], self.bond_k0[b][0], self.bond_k0[b][1]),
+                None => {
+                    let (ri, rj) = (self.r[iu], self.r[ju]);
+                    let (kn, ks) = mat.stiffness.bond(mat.section, mat.youngs_modulus, g, mat.alpha, ri, rj);
+                    (ri + rj, kn, ks)
+                }
+            };
+            let (dx, dy) = (xs[ju] - xs[iu], ys[ju] - ys[iu]);
+            if (dx * dx + dy * dy).sqrt() - d_ref >= self.skin {
+                continue;
+            }
+            while oi < old.len() && (old[oi].i, old[oi].j) < (i, j) {
+                oi += 1;
+            }
+            let fs = if oi < old.len() && (old[oi].i, old[oi].j) == (i, j) { old[oi].fs } else { 0.0 };
+            new.push(Contact {
+                i,
+                j,
+                d_ref,
+                kn,
+                ks,
+                fs,
+            });
+        }
+        self.contacts = new;
+        self.rebuilds += 1;
+        self.disp_bound = 0.0;
+    }
+
+    /// Particles of the correction group of a broken pair: i, j and their
+    /// (original) bonded neighbours, without particles with prescribed DOFs.
+    pub fn correction_group(&self, i: usize, j: usize) -> Vec<u32> {
+        let mut g: Vec<u32> = Vec::with_capacity(16);
+        let mut push = |p: u32, g: &mut Vec<u32>| {
+            if self.fixed[p as usize] == 0 && !g.contains(&p) {
+                g.push(p);
+            }
+        };
+        push(i as u32, &mut g);
+        push(j as u32, &mut g);
+        for p in [i, j] {
+            for &e in &self.csr_ent[self.csr_off[p] as usize..self.csr_off[p + 1] as usize] {
+                let b = &self.bonds[(e >> 1) as usize];
+                let other = if e & 1 == 0 { b.j } else { b.i };
+                push(other, &mut g);
+            }
+        }
+        g
+    }
+
+    /// Apply a rescaling to the full-step velocities of `group`; returns (removed, debt).
+    fn apply_correction(&mut self, group: &[u32], l_r: f64, pair: Option<(u32, u32)>) -> (f64, f64) {
+        let half = 0.5 * self.dt;
+        let mut m = Vec::with_capacity(group.len());
+        let mut inn = Vec::with_capacity(group.len());
+        let mut vf = Vec::with_capacity(group.len());
+        for &p in group {
+            let p = p as usize;
+            m.push(self.mass[p]);
+            inn.push(self.inertia[p]);
+            let (v, a) = (self.v[p], self.acc[p]);
+            vf.push([v[0] - half * a[0], v[1] - half * a[1], v[2] - half * a[2]]);
+        }
+        let old = vf.clone();
+        let pl = pair.and_then(|(i, j)| {
+            let a = group.iter().position(|&p| p == i)?;
+            let b = group.iter().position(|&p| p == j)?;
+            let (pi, pj) = (self.position(i as usize), self.position(j as usize));
+            let (dx, dy) = (pj[0] - pi[0], pj[1] - pi[1]);
+            let d = (dx * dx + dy * dy).sqrt();
+            Some((a, b, [dx / d, dy / d]))
+        });
+        let out = rescale_group(&m, &inn, &mut vf, l_r, pl);
+        for (k, &p) in group.iter().enumerate() {
+            let p = p as usize;
+            for c in 0..3 {
+                let dv = vf[k][c] - old[k][c];
+                self.v[p][c] += dv;
+                self.u[p][c] += self.dt * dv;
+            }
+        }
+        (out.removed, out.debt)
+    }
+
+    /// One time step. With `measure`, the ledger is evaluated at this step.
+    pub fn step(&mut self, measure: bool) -> Result<(), DemError> {
+        let measure = measure || self.initial.is_none();
+        if self.contact_search && self.disp_bound > 0.5 * self.skin {
+            self.rebuild_contacts();
+        }
+        let dt = self.dt;
+        let tan_phi = self.tan_phi;
+        // ---- bond pass (parallel, fixed chunks) ----
+        let u = &self.u;
+        let parts: Vec<(f64, Vec<u32>)> = self
+            .bf
+            .par_chunks_mut(BOND_CHUNK)
+            .zip(self.bonds.par_chunks(BOND_CHUNK))
+            .enumerate()
+            .map(|(c, (out, bonds))| {
+                if measure {
+                    bond_chunk::<true>(bonds, out, u, tan_phi, c * BOND_CHUNK)
+                } else {
+                    bond_chunk::<false>(bonds, out, u, tan_phi, c * BOND_CHUNK)
+                }
+            })
+            .collect();
+        let mut e_bonds = 0.0;
+        let mut broken = Vec::new();
+        for (e, b) in parts {
+            e_bonds += e;
+            broken.extend(b);
+        }
+        self.bond_steps += self.intact as u64;
+        // ---- breaks (sequential, bond order) ----
+        let mut pending: Vec<(u32, f64)> = Vec::new();
+        for &b in &broken {
+            if let Some(l_r) = self.break_bond(b as usize) {
+                pending.push((b, l_r));
+            }
+        }
+        // ---- contacts (sequential) ----
+        let has_ext = !self.contacts.is_empty();
+        let mut e_contacts = 0.0;
+        if has_ext {
+            self.ext.iter_mut().for_each(|e| *e = [0.0; 3]);
+            let (x0, y0, uu) = (&self.x0, &self.y0, &self.u);
+            let mu = tan_phi;
+            let s = contact_forces(
+                &mut self.contacts,
+                |p| [x0[p] + uu[p][0], y0[p] + uu[p][1]],
+                &self.r,
+                &self.v,
+                dt,
+                mu,
+                &mut self.ext,
+            );
+            self.friction += s.friction;
+            e_contacts = s.energy;
+        }
+        // ---- particle pass (parallel gather, kick, drift) ----
+        let alpha = self.params.damping.local;
+        let beta = self.params.damping.viscous;
+        let (bf, off, ent) = (&self.bf, &self.csr_off, &self.csr_ent);
+        let (r, mass, inertia, inv_m, inv_i) = (&self.r, &self.mass, &self.inertia, &self.inv_m, &self.inv_i);
+        let (fixed, pres, group, ext) = (&self.fixed, &self.prescribed, &self.group, &self.ext);
+        let sums: Vec<Sums> = self
+            .u
+            .par_chunks_mut(PART_CHUNK)
+            .zip(self.v.par_chunks_mut(PART_CHUNK))
+            .zip(self.acc.par_chunks_mut(PART_CHUNK))
+            .enumerate()
+            .map(|(c, ((uc, vc), ac))| {
+                let base = c * PART_CHUNK;
+                let mut s = Sums::default();
+                for l in 0..uc.len() {
+                    let p = base + l;
+                    let mut f = [0.0f64; 3];
+                    for &e in &ent[off[p] as usize..off[p + 1] as usize] {
+                        let q = bf[(e >> 1) as usize];
+                        if e & 1 == 0 {
+                            f[0] += q[0];
+                            f[1] += q[1];
+                        } else {
+                            f[0] -= q[0];
+                            f[1] -= q[1];
+                        }
+                        f[2] += q[2];
+                    }
+                    f[2] *= r[p];
+                    if has_ext {
+                        f[0] += ext[p][0];
+                        f[1] += ext[p][1];
+                        f[2] += ext[p][2];
+                    }
+                    let fl = fixed[p];
+                    let im = [inv_m[p], inv_m[p], inv_i[p]];
+                    let ms = [mass[p], mass[p], inertia[p]];
+                    let mut ok = true;
+                    for k in 0..3 {
+                        let vo = vc[l][k];
+                        let vn;
+                        if fl & (1 << k) != 0 {
+                            vn = pres[p][k];
+                            // reaction −f does work on the prescribed motion
+                            s.wext -= f[k] * 0.5 * (vo + vn) * dt;
+                            ac[l][k] = 0.0;
+                        } else {
+                            let sg = (vo > 0.0) as i32 as f64 - (vo < 0.0) as i32 as f64;
+                            let fd = -alpha * f[k].abs() * sg - beta * ms[k] * vo;
+                            let a = (f[k] + fd) * im[k];
+                            vn = vo + dt * a;
+                            let vm = 0.5 * (vo + vn);
+                            s.damp -= fd * vm * dt;
+                            s.ke += 0.5 * ms[k] * vm * vm;
+                            ac[l][k] = a;
+                        }
+                        vc[l][k] = vn;
+                        uc[l][k] += dt * vn;
+                        ok &= vn.is_finite() && uc[l][k].is_finite() && f[k].is_finite();
+                    }
+                    s.vmax2 = s.vmax2.max(vc[l][0] * vc[l][0] + vc[l][1] * vc[l][1]);
+                    s.fy[group[p] as usize % 3] += f[1];
+                    s.bad |= !ok;
+                }
+                s
+            })
+            .collect();
+        let mut tot = Sums::default();
+        for s in &sums {
+            tot.damp += s.damp;
+            tot.wext += s.wext;
+            tot.ke += s.ke;
+            for g in 0..3 {
+                tot.fy[g] += s.fy[g];
+            }
+            tot.vmax2 = tot.vmax2.max(s.vmax2);
+            tot.bad |= s.bad;
+        }
+        if tot.bad {
+            return Err(self.find_non_finite());
+        }
+        self.group_fy = tot.fy;
+        self.damp += tot.damp;
+        self.wext += tot.wext;
+        // ---- fracture-energy correction (bond order), then debts ----
+        let mut ke = tot.ke;
+        for (b, l_r) in pending {
+            let (i, j) = (self.bonds[b as usize].i, self.bonds[b as usize].j);
+            let group = self.correction_group(i as usize, j as usize);
+            let (removed, debt) = self.apply_correction(&group, l_r, Some((i, j)));
+            self.frac_corr += removed;
+            ke -= removed;
+            if debt > 0.0 {
+                self.debts.push(Debt {
+                    group,
+                    remaining: debt,
+                });
+            }
+        }
+        let every = self.params.debt_interval.max(1) as u64;
+        if !self.debts.is_empty() && self.step % every == 0 {
+            let mut debts = std::mem::take(&mut self.debts);
+            for d in debts.iter_mut() {
+                let (removed, debt) = self.apply_correction(&d.group, d.remaining, None);
+                self.frac_corr += removed;
+                ke -= removed;
+                d.remaining = debt;
+            }
+            debts.retain(|d| d.remaining > 0.0);
+            self.debts = debts;
+        }
+        if self.contact_search {
+            self.disp_bound += tot.vmax2.sqrt() * dt;
+        }
+        if measure {
+            let it = 1.0 / self.thickness;
+            let u_el = e_bonds + e_contacts;
+            if self.initial.is_none() {
+                self.initial = Some(u_el + ke);
+            }
+            let init = self.initial.unwrap_or(0.0);
+            let mut l = Ledger {
+                initial: init * it,
+                external_work: self.wext * it,
+                elastic_bonds: e_bonds * it,
+                elastic_contacts: e_contacts * it,
+                kinetic: ke * it,
+                damping: self.damp * it,
+                fracture_released: self.frac_rel * it,
+                fracture_correction: self.frac_corr * it,
+                friction: self.friction * it,
+                unpaid_debt: self.debts.iter().map(|d| d.remaining).sum::<f64>() * it,
+                closure: 0.0,
+            };
+            let input = l.initial + l.external_work;
+            let stored = l.elastic() + l.kinetic + l.damping + l.fracture() + l.friction;
+            let scale = input.abs().max(stored.abs());
+            l.closure = if scale > 0.0 { (input - stored) / scale } else { 0.0 };
+            self.ledger = l;
+        }
+        self.step += 1;
+        self.time += dt;
+        Ok(())
+    }
+
+    /// Break bond b now; returns L_r when the correction is on.
+    fn break_bond(&mut self, b: usize) -> Option<f64> {
+        let bd = self.bonds[b];
+        let (un, us) = bond_strain(&bd, &self.u);
+        let (f_n, f_s) = (bd.kn * un, bd.ks * us);
+        let mode = if f_n > bd.fn_max { BreakMode::Tension } else { BreakMode::Shear };
+        let e_spring = 0.5 * bd.kn * un * un + 0.5 * bd.ks * us * us;
+        let (i, j) = (bd.i as usize, bd.j as usize);
+        let (pi, pj) = (self.position(i), self.position(j));
+        let (dx, dy) = (pj[0] - pi[0], pj[1] - pi[1]);
+        let d = (dx * dx + dy * dy).sqrt();
+        let nrm = [dx / d, dy / d];
+        let contact = Contact {
+            i: bd.i,
+            j: bd.j,
+            d_ref: self.bond_d0[b],
+            kn: self.bond_k0[b][0],
+            ks: self.bond_k0[b][1],
+            fs: 0.0,
+        };
+        let kept = contact_energy(&contact, d);
+        self.contacts.push(contact);
+        let e_rel = e_spring - kept;
+        self.frac_rel += e_rel;
+        let ac = self.bond_area[b];
+        let residual = self.params.material.fracture_energy.map(|gf| ac * gf - e_rel);
+        let it = 1.0 / self.thickness;
+        let off = bd.ri + 0.5 * (d - bd.ri - bd.rj);
+        self.breaks.push(BreakEvent {
+            bond: b as u32,
+            i: bd.i,
+            j: bd.j,
+            step: self.step,
+            time: self.time,
+            axial_strain: self.strain_tag,
+            mode,
+            point: [pi[0] + off * nrm[0], pi[1] + off * nrm[1]],
+            normal: nrm,
+            contact_area: ac,
+            sigma: f_n / ac,
+            tau: f_s.abs() / ac,
+            e_spring: e_spring * it,
+            e_released: e_rel * it,
+            residual: residual.map(|x| x * it),
+        });
+        let k = &mut self.bonds[b];
+        k.kn = 0.0;
+        k.ks = 0.0;
+        k.fn_max = f64::INFINITY;
+        k.coh = f64::INFINITY;
+        self.bf[b] = [0.0; 3];
+        self.bond_broken[b] = true;
+        self.intact -= 1;
+        residual
+    }
+
+    fn find_non_finite(&self) -> DemError {
+        const NAMES: [[&str; 3]; 3] = [["vx", "vy", "omega"], ["ux", "uy", "theta"], ["ax", "ay", "alpha"]];
+        for p in 0..self.n {
+            for (q, arr) in [&self.v[p], &self.u[p], &self.acc[p]].iter().enumerate() {
+                for k in 0..3 {
+                    if !arr[k].is_finite() {
+                        return DemError::NonFinite {
+                            step: self.step,
+                            particle: p,
+                            quantity: NAMES[q][k],
+                        };
+                    }
+                }
+            }
+        }
+        DemError::NonFinite {
+            step: self.step,
+            particle: 0,
+            quantity: "force",
+        }
+    }
+}
+
+#[inline(always)]
+fn bond_strain(b: &BondRt, u: &[[f64; 3]]) -> (f64, f64) {
+    let (ui, uj) = (u[b.i as usize], u[b.j as usize]);
+    let (dx, dy) = (uj[0] - ui[0], uj[1] - ui[1]);
+    // NOTES section 1: un = n·Δu, us = t·Δu − ri θi − rj θj, t = (−ny, nx)
+    let un = b.nx * dx + b.ny * dy;
+    let us = -b.ny * dx + b.nx * dy - b.ri * ui[2] - b.rj * uj[2];
+    (un, us)
+}
+
+/// Per-bond forces of one chunk: out[b] = [Fx, Fy, Fs] with (Fx, Fy) the force
+/// on particle i (j gets the opposite) and Fs the shear force (moment Fs·r on
+/// both). Breaks (tension first, then Mohr–Coulomb) are returned in bond order.
+#[inline(always)]
+fn bond_chunk<const E: bool>(
+    bonds: &[BondRt],
+    out: &mut [[f64; 3]],
+    u: &[[f64; 3]],
+    tan_phi: f64,
+    base: usize,
+) -> (f64, Vec<u32>) {
+    let mut energy = 0.0;
+    let mut broken = Vec::new();
+    for (k, (b, o)) in bonds.iter().zip(out.iter_mut()).enumerate() {
+        let (un, us) = bond_strain(b, u);
+        let f_n = b.kn * un;
+        let f_s = b.ks * us;
+        // tension: Fn/a_c > σ_t; shear: |Fs|/a_c > c + σ_n tan φ, σ_n = −Fn/a_c
+        if f_n > b.fn_max || f_s.abs() > b.coh - f_n * tan_phi {
+            broken.push((base + k) as u32);
+            *o = [0.0; 3];
+            continue;
+        }
+        if E {
+            energy += 0.5 * (f_n * un + f_s * us);
+        }
+        *o = [f_n * b.nx - f_s * b.ny, f_n * b.ny + f_s * b.nx, f_s];
+    }
+    (energy, broken)
+}

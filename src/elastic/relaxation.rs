@@ -1,0 +1,103 @@
+//! Explicit dynamic relaxation with adaptive viscous damping (Underwood).
+//!
+//! Central differences with Δt = 1 and fictitious masses
+//! m_g = ½ Σ_bonds Σ_b |K_gb| (Gershgorin: ω_max² ≤ 2, so Δt ω_max ≤ √2 < 2,
+//! stable):
+//!
+//! ```text
+//! r^n       = f − K u^n                       (bond forces)
+//! c^n       = 2 √(uⁿ·K uⁿ / uⁿ·M uⁿ)          (Rayleigh estimate of ω_min)
+//! v^{n+½}   = ((2 − c) v^{n−½} + 2 M⁻¹ r^n) / (2 + c)
+//! u^{n+1}   = u^n + v^{n+½}
+//! ```
+//!
+//! until ‖r‖/‖f‖ ≤ tolerance. Error decays like exp(−ω_min n): the step
+//! count grows with the specimen size in particle diameters. Zero-stiffness
+//! DOFs are held at zero (an error if loaded). Sequential: deterministic.
+
+use super::network::{dot, norm, Dofs, Network};
+use super::ElasticError;
+
+/// Result of a dynamic-relaxation run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RelaxationSolution {
+    pub u: Vec<f64>,
+    /// ‖K u − f‖ / ‖f‖ at exit.
+    pub residual: f64,
+    /// Time steps taken.
+    pub steps: usize,
+    /// Zero-stiffness DOFs held at zero.
+    pub zero_modes: usize,
+}
+
+/// Relaxes K u = f to `force_tolerance` in at most `max_steps` steps.
+pub fn solve(
+    net: &Network,
+    dofs: &Dofs,
+    f: &[f64],
+    force_tolerance: f64,
+    max_steps: usize,
+) -> Result<RelaxationSolution, ElasticError> {
+    relax(net, dofs, f, force_tolerance, max_steps, |_, _| {})
+}
+
+/// As [`solve`], calling `observe(step, u)` after every step (benchmarks).
+pub fn relax(
+    net: &Network,
+    dofs: &Dofs,
+    f: &[f64],
+    force_tolerance: f64,
+    max_steps: usize,
+    mut observe: impl FnMut(usize, &[f64]),
+) -> Result<RelaxationSolution, ElasticError> {
+    let nd = dofs.ndof;
+    let (_, rows) = net.diagonal_and_abs_rows(dofs);
+    let rmax = rows.iter().cloned().fold(0.0, f64::max);
+    let mut inv_m = vec![0.0; nd];
+    let mut mass = vec![0.0; nd];
+    let mut zero_modes = 0;
+    for g in 0..nd {
+        if rows[g] > 1e-14 * rmax {
+            mass[g] = 0.5 * rows[g];
+            inv_m[g] = 1.0 / mass[g];
+        } else {
+            if f[g] != 0.0 {
+                let index = dofs
+                    .dof
+                    .iter()
+                    .position(|d| d.iter().any(|&x| x as usize == g))
+                    .unwrap_or(0);
+                return Err(ElasticError::Singular { index });
+            }
+            zero_modes += 1;
+        }
+    }
+    let fnorm = norm(f);
+    let mut u = vec![0.0; nd];
+    let mut v = vec![0.0; nd];
+    let mut ku = vec![0.0; nd];
+    let mut r = f.to_vec();
+    let mut res = 1.0;
+    for step in 1..=max_steps {
+        let uku = dot(&u, &ku);
+        let umu: f64 = u.iter().zip(&mass).map(|(x, m)| m * x * x).sum();
+        let c = if umu > 0.0 { (2.0 * (uku.max(0.0) / umu).sqrt()).min(1.9) } else { 0.0 };
+        for g in 0..nd {
+            v[g] = ((2.0 - c) * v[g] + 2.0 * r[g] * inv_m[g]) / (2.0 + c);
+            u[g] += v[g];
+        }
+        net.internal_force(dofs, &u, &mut ku);
+        for g in 0..nd {
+            r[g] = f[g] - ku[g];
+        }
+        observe(step, &u);
+        res = norm(&r) / fnorm;
+        if !res.is_finite() {
+            break;
+        }
+        if res <= force_tolerance {
+            return Ok(RelaxationSolution { u, residual: res, steps: step, zero_modes });
+        }
+    }
+    Err(ElasticError::NotConverged { steps: max_steps, residual: res })
+}

@@ -1,0 +1,71 @@
+//! Geometric nested dissection of the structured grid.
+//!
+//! Every grid line is a vertex separator (each element lies in one cell), so
+//! the node set is split recursively at the middle grid line of the longer
+//! side of the current box: left part, right part, then the separator
+//! (eliminated last). For an n × n grid this gives O(n² log n) fill, against
+//! AMD's larger constant, and costs no graph search.
+
+use super::assemble::{Dofs, FIXED};
+use super::mesh::Mesh;
+
+/// Boxes with at most this many cells along both sides are not split.
+const LEAF_CELLS: u32 = 2;
+
+/// Node elimination order (a permutation of 0..nodes).
+pub fn nested_dissection(mesh: &Mesh) -> Vec<u32> {
+    let nodes: Vec<u32> = (0..mesh.nodes() as u32).collect();
+    let nx = (mesh.grid.xs.len() - 1) as u32;
+    let ny = (mesh.grid.rows.len()) as u32;
+    let mut out = Vec::with_capacity(nodes.len());
+    dissect(mesh, nodes, [0, nx, 0, ny], &mut out);
+    out
+}
+
+/// Orders `nodes`, which lie in the cell box [i0, i1] × [j0, j1].
+fn dissect(mesh: &Mesh, nodes: Vec<u32>, bx: [u32; 4], out: &mut Vec<u32>) {
+    let [i0, i1, j0, j1] = bx;
+    let (w, h) = (i1 - i0, j1 - j0);
+    if (w <= LEAF_CELLS && h <= LEAF_CELLS) || nodes.len() < 8 {
+        out.extend_from_slice(&nodes);
+        return;
+    }
+    let axis = usize::from(h > w);
+    let cut = if axis == 0 { (i0 + i1) / 2 } else { (j0 + j1) / 2 };
+    let line = 4 * cut;
+    let (mut lo, mut hi, mut sep) = (Vec::new(), Vec::new(), Vec::new());
+    for n in nodes {
+        let k = mesh.key[n as usize][axis];
+        match k.cmp(&line) {
+            std::cmp::Ordering::Less => lo.push(n),
+            std::cmp::Ordering::Greater => hi.push(n),
+            std::cmp::Ordering::Equal => sep.push(n),
+        }
+    }
+    let (blo, bhi) = if axis == 0 {
+        ([i0, cut, j0, j1], [cut, i1, j0, j1])
+    } else {
+        ([i0, i1, j0, cut], [i0, i1, cut, j1])
+    };
+    dissect(mesh, lo, blo, out);
+    dissect(mesh, hi, bhi, out);
+    out.extend_from_slice(&sep);
+}
+
+/// DOF permutation from a node order: (forward, inverse) with forward[new]
+/// = old equation number, inverse[old] = new.
+pub fn dof_permutation(order: &[u32], dofs: &Dofs) -> (Vec<usize>, Vec<usize>) {
+    let mut fwd = Vec::with_capacity(dofs.free);
+    for &n in order {
+        for &d in &dofs.map[2 * n as usize..2 * n as usize + 2] {
+            if d != FIXED {
+                fwd.push(d as usize);
+            }
+        }
+    }
+    let mut inv = vec![0usize; fwd.len()];
+    for (new, &old) in fwd.iter().enumerate() {
+        inv[old] = new;
+    }
+    (fwd, inv)
+}

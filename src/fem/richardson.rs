@@ -1,0 +1,71 @@
+//! Richardson extrapolation of a mesh sequence, for the a-posteriori error
+//! estimate: assume v(h) = v* + C h^p.
+//!
+//! Two meshes need an assumed order p. Three meshes give the observed order
+//! from (v₁ − v₂)/(v₂ − v₃) = (h₁^p − h₂^p)/(h₂^p − h₃^p), solved by
+//! bisection (the right side increases with p for h₁ > h₂ > h₃).
+
+use super::error::FemError;
+
+/// Extrapolated value and error estimate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Extrapolation {
+    /// v*, the extrapolated value.
+    pub value: f64,
+    /// Convergence order p in h (observed with three meshes, assumed with two).
+    pub order: f64,
+    /// Estimated error of the finest mesh, |v_finest − v*|.
+    pub error: f64,
+}
+
+/// Extrapolates values `v` on meshes of size `h` (coarse to fine, strictly
+/// decreasing h, e.g. h = 1/√triangles). With two meshes `order` is
+/// required; with three it is ignored and the observed order is used.
+pub fn richardson(h: &[f64], v: &[f64], order: Option<f64>) -> Result<Extrapolation, FemError> {
+    if h.len() != v.len() || !(2..=3).contains(&h.len()) {
+        return Err(FemError::Richardson("need 2 or 3 (h, value) pairs"));
+    }
+    if h.iter().chain(v).any(|x| !x.is_finite()) || h.iter().any(|&x| x <= 0.0) {
+        return Err(FemError::Richardson("sizes must be positive and values finite"));
+    }
+    if h.windows(2).any(|w| w[1] >= w[0]) {
+        return Err(FemError::Richardson("mesh sizes must strictly decrease"));
+    }
+    let p = match (h.len(), order) {
+        (3, _) => observed_order(h, v)?,
+        (_, Some(p)) if p > 0.0 => p,
+        _ => return Err(FemError::Richardson("two meshes need a positive assumed order")),
+    };
+    let n = h.len();
+    let (h1, h2, v1, v2) = (h[n - 2], h[n - 1], v[n - 2], v[n - 1]);
+    let c = (v1 - v2) / (h1.powf(p) - h2.powf(p));
+    let value = v2 - c * h2.powf(p);
+    Ok(Extrapolation {
+        value,
+        order: p,
+        error: (v2 - value).abs(),
+    })
+}
+
+/// Observed order p of three values (bisection on p ∈ [1e-3, 20]).
+fn observed_order(h: &[f64], v: &[f64]) -> Result<f64, FemError> {
+    let (d1, d2) = (v[0] - v[1], v[1] - v[2]);
+    if d2 == 0.0 || d1 / d2 <= 0.0 {
+        return Err(FemError::Richardson("values do not converge monotonically"));
+    }
+    let target = d1 / d2;
+    let ratio = |p: f64| (h[0].powf(p) - h[1].powf(p)) / (h[1].powf(p) - h[2].powf(p));
+    let (mut lo, mut hi) = (1e-3, 20.0);
+    if ratio(lo) > target || ratio(hi) < target {
+        return Err(FemError::Richardson("observed order outside (0.001, 20)"));
+    }
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if ratio(mid) < target {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    Ok(0.5 * (lo + hi))
+}

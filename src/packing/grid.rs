@@ -1,0 +1,109 @@
+//! Uniform cell grid (linked cells in CSR form) for O(N) neighbour searches.
+//!
+//! With cell side `c ≥ cutoff`, every pair at distance ≤ cutoff lies in the
+//! same or in adjacent cells (3 × 3 stencil). Built by a counting sort, so the
+//! particle order inside a cell is ascending id: searches are deterministic.
+
+/// Cell grid over the rectangle `[0, width] × [0, height]`. Points outside
+/// are clamped into the border cells (still found, just less efficiently).
+#[derive(Debug, Clone)]
+pub struct CellGrid {
+    /// Cell side (m).
+    pub cell: f64,
+    /// Number of cells along x.
+    pub nx: usize,
+    /// Number of cells along y.
+    pub ny: usize,
+    /// `start[c]..start[c + 1]` indexes `items` for cell `c = cy·nx + cx`.
+    pub start: Vec<u32>,
+    /// Particle ids, grouped by cell, ascending inside a cell.
+    pub items: Vec<u32>,
+}
+
+impl CellGrid {
+    /// Grid with cell side ≥ `cutoff` for the points `(x, y)`. The number of
+    /// cells is capped near 4 N (the cell grows) so that sparse inputs in a
+    /// large box cannot exhaust memory.
+    pub fn new(x: &[f64], y: &[f64], width: f64, height: f64, cutoff: f64) -> Self {
+        let n = x.len();
+        let cap = (4 * n).max(16) as f64;
+        let mut cell = cutoff.max(f64::MIN_POSITIVE);
+        if (width / cell) * (height / cell) > cap {
+            cell = (width * height / cap).sqrt().max(cell);
+        }
+        let nx = ((width / cell).floor() as usize).max(1);
+        let ny = ((height / cell).floor() as usize).max(1);
+        // Cells are at least `cell` wide: nx = floor(W / c) gives W / nx ≥ c.
+        let mut grid = CellGrid {
+            cell,
+            nx,
+            ny,
+            start: vec![0; nx * ny + 1],
+            items: vec![0; n],
+        };
+        let ids: Vec<u32> = (0..n)
+            .map(|i| grid.cell_id(x[i], y[i], width, height) as u32)
+            .collect();
+        for &c in &ids {
+            grid.start[c as usize + 1] += 1;
+        }
+        for c in 0..nx * ny {
+            grid.start[c + 1] += grid.start[c];
+        }
+        let mut fill = grid.start.clone();
+        for (i, &c) in ids.iter().enumerate() {
+            let slot = &mut fill[c as usize];
+            grid.items[*slot as usize] = i as u32;
+            *slot += 1;
+        }
+        grid
+    }
+
+    /// Cell coordinates (cx, cy) of a point, clamped into the grid.
+    #[inline]
+    pub fn cell_xy(&self, x: f64, y: f64, width: f64, height: f64) -> (usize, usize) {
+        let fx = (x / width * self.nx as f64).floor();
+        let fy = (y / height * self.ny as f64).floor();
+        let cx = if fx.is_nan() || fx < 0.0 {
+            0
+        } else {
+            (fx as usize).min(self.nx - 1)
+        };
+        let cy = if fy.is_nan() || fy < 0.0 {
+            0
+        } else {
+            (fy as usize).min(self.ny - 1)
+        };
+        (cx, cy)
+    }
+
+    #[inline]
+    fn cell_id(&self, x: f64, y: f64, width: f64, height: f64) -> usize {
+        let (cx, cy) = self.cell_xy(x, y, width, height);
+        cy * self.nx + cx
+    }
+
+    /// Particle ids in cell (cx, cy).
+    #[inline]
+    pub fn cell_items(&self, cx: usize, cy: usize) -> &[u32] {
+        let c = cy * self.nx + cx;
+        &self.items[self.start[c] as usize..self.start[c + 1] as usize]
+    }
+
+    /// Calls `f(j)` for every particle in the 3 × 3 cells around (cx, cy), in
+    /// a fixed order (rows bottom to top, ids ascending within a cell).
+    #[inline]
+    pub fn for_each_near(&self, cx: usize, cy: usize, mut f: impl FnMut(u32)) {
+        let (x0, x1) = (cx.saturating_sub(1), (cx + 1).min(self.nx - 1));
+        let (y0, y1) = (cy.saturating_sub(1), (cy + 1).min(self.ny - 1));
+        for gy in y0..=y1 {
+            let row = gy * self.nx;
+            let lo = self.start[row + x0] as usize;
+            let hi = self.start[row + x1 + 1] as usize;
+            // Cells of one row are contiguous in `items`.
+            for &j in &self.items[lo..hi] {
+                f(j);
+            }
+        }
+    }
+}

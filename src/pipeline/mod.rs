@@ -1,0 +1,11 @@
+//! The pipeline engine: the only part of bpmcal that knows about YAML,
+//! Parquet files and store paths. Physics modules never do I/O.
+
+pub mod catalogue;
+pub mod engine;
+pub mod key;
+pub mod lineage;
+pub mod progress;
+pub mod spec;
+pub mod stage;
+pub mod store;

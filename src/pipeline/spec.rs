@@ -1,0 +1,776 @@
+//! Pipeline specifications (`pipelines/*.yaml`): parsing, `${NAME}`
+//! substitution, `--set` overrides, sweeps, and validation against the
+//! catalogue. The result is a [`Plan`]: every stage instance with its
+//! resolved, canonical parameters and the instances its inputs come from.
+
+use std::collections::{BTreeMap, HashMap};
+
+use serde::Deserialize;
+use serde_json::Value as Json;
+
+use super::catalogue::{check_value, default_value, yaml_to_json, Catalogue};
+
+/// A spec error, with the file and (where known) line and column.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SpecError {
+    pub file: String,
+    pub line: Option<usize>,
+    pub column: Option<usize>,
+    pub stage: Option<String>,
+    pub key: Option<String>,
+    pub message: String,
+}
+
+impl std::fmt::Display for SpecError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}", self.file)?;
+        if let Some(l) = self.line {
+            write!(f, ":{l}")?;
+            if let Some(c) = self.column {
+                write!(f, ":{c}")?;
+            }
+        }
+        write!(f, ": ")?;
+        match (&self.stage, &self.key) {
+            (Some(s), Some(k)) => write!(f, "stage `{s}`, `{k}`: ")?,
+            (Some(s), None) => write!(f, "stage `{s}`: ")?,
+            (None, Some(k)) => write!(f, "`{k}`: ")?,
+            (None, None) => {}
+        }
+        write!(f, "{}", self.message)
+    }
+}
+
+impl std::error::Error for SpecError {}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawPipeline {
+    #[serde(default)]
+    name: Option<String>,
+    #[serde(default)]
+    doc: Option<String>,
+    #[serde(default)]
+    params: serde_yaml_ng::Mapping,
+    stages: serde_yaml_ng::Mapping,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawStage {
+    uses: String,
+    #[serde(default)]
+    with: serde_yaml_ng::Mapping,
+    #[serde(default)]
+    inputs: serde_yaml_ng::Mapping,
+    /// Parameter -> list of values. Grid (cartesian product) by default.
+    #[serde(default)]
+    sweep: serde_yaml_ng::Mapping,
+    /// `grid` (default) or `zip` (lists of equal length, taken together).
+    #[serde(default)]
+    sweep_mode: Option<String>,
+    #[serde(default)]
+    doc: Option<String>,
+    /// Executor settings for this stage (e.g. SLURM resources).
+    #[serde(default)]
+    executor: serde_yaml_ng::Mapping,
+}
+
+/// Where an input comes from: every instance of `stage`, output `output`
+/// (None: the stage's only/first output set, i.e. the whole instance).
+#[derive(Debug, Clone, PartialEq)]
+pub struct InputSource {
+    pub stage: String,
+    pub output: Option<String>,
+}
+
+/// A declared stage of the pipeline (before fan-out into instances).
+#[derive(Debug, Clone)]
+pub struct StageSpec {
+    pub name: String,
+    pub uses: String,
+    pub doc: Option<String>,
+    pub executor: Json,
+}
+
+/// One stage instance of the plan.
+#[derive(Debug, Clone)]
+pub struct Instance {
+    /// `name` or `name[k]` for a sweep/fan-out member.
+    pub id: String,
+    /// Index of the declared stage in [`Plan::stages`].
+    pub stage: usize,
+    pub uses: String,
+    /// Resolved parameters, canonical, defaults filled in.
+    pub params: serde_json::Map<String, Json>,
+    /// Input name -> (instance index, output name or None) in order.
+    pub inputs: BTreeMap<String, Vec<(usize, Option<String>)>>,
+    /// The swept parameter values of this instance (for display).
+    pub sweep_values: serde_json::Map<String, Json>,
+}
+
+#[derive(Debug, Clone)]
+pub struct Plan {
+    pub file: String,
+    pub name: String,
+    pub doc: Option<String>,
+    pub stages: Vec<StageSpec>,
+    pub instances: Vec<Instance>,
+}
+
+impl Plan {
+    pub fn instances_of(&self, stage_name: &str) -> Vec<usize> {
+        self.instances
+            .iter()
+            .enumerate()
+            .filter(|(_, i)| self.stages[i.stage].name == stage_name)
+            .map(|(k, _)| k)
+            .collect()
+    }
+}
+
+/// Best-effort position of `stages.<stage>.<key>` (or of the stage itself)
+/// in the YAML text, for error messages. serde gives positions only for
+/// syntax errors, so semantic errors are located by indentation.
+pub fn locate(
+    text: &str,
+    stage: Option<&str>,
+    key: Option<&str>,
+) -> (Option<usize>, Option<usize>) {
+    let lines: Vec<&str> = text.lines().collect();
+    let indent = |l: &str| l.len() - l.trim_start().len();
+    let is_key = |l: &str, k: &str| {
+        let t = l.trim_start();
+        t.starts_with(k) && t[k.len()..].trim_start().starts_with(':')
+    };
+    let Some(stage) = stage else {
+        if let Some(k) = key {
+            for (n, l) in lines.iter().enumerate() {
+                if let Some(p) = l.find(&format!("{k}:")) {
+                    return (Some(n + 1), Some(p + 1));
+                }
+            }
+        }
+        return (None, None);
+    };
+    let mut start = None;
+    let mut in_stages = None;
+    for (n, l) in lines.iter().enumerate() {
+        if l.trim().is_empty() || l.trim_start().starts_with('#') {
+            continue;
+        }
+        match in_stages {
+            None if is_key(l, "stages") && indent(l) == 0 => in_stages = Some(n),
+            Some(_) if indent(l) > 0 && is_key(l, stage) => {
+                start = Some((n, indent(l)));
+                break;
+            }
+            _ => {}
+        }
+    }
+    let Some((s, ind)) = start else {
+        return (None, None);
+    };
+    let Some(key) = key else {
+        return (Some(s + 1), Some(ind + 1));
+    };
+    for (n, l) in lines.iter().enumerate().skip(s + 1) {
+        if !l.trim().is_empty() && !l.trim_start().starts_with('#') && indent(l) <= ind {
+            break;
+        }
+        let mut from = 0;
+        while let Some(p) = l[from..].find(key) {
+            let at = from + p;
+            let before_ok = at == 0
+                || !l.as_bytes()[at - 1].is_ascii_alphanumeric() && l.as_bytes()[at - 1] != b'_';
+            let rest = &l[at + key.len()..];
+            if before_ok && rest.trim_start().starts_with(':') {
+                return (Some(n + 1), Some(at + 1));
+            }
+            from = at + key.len();
+        }
+    }
+    (Some(s + 1), Some(ind + 1))
+}
+
+struct Ctx<'a> {
+    file: &'a str,
+    text: &'a str,
+}
+
+impl Ctx<'_> {
+    fn err(&self, stage: Option<&str>, key: Option<&str>, message: impl Into<String>) -> SpecError {
+        let (line, column) = locate(self.text, stage, key);
+        SpecError {
+            file: self.file.to_string(),
+            line,
+            column,
+            stage: stage.map(str::to_string),
+            key: key.map(str::to_string),
+            message: message.into(),
+        }
+    }
+}
+
+/// Substitute `${NAME}` references. A string that is exactly `${NAME}` takes
+/// the shared value itself (typed); inside a longer string it is
+/// interpolated as text.
+fn substitute(v: &Json, shared: &serde_json::Map<String, Json>) -> Result<Json, String> {
+    match v {
+        Json::String(s) => {
+            if let Some(name) = s.strip_prefix("${").and_then(|r| r.strip_suffix('}')) {
+                if !name.contains("${") {
+                    return shared
+                        .get(name)
+                        .cloned()
+                        .ok_or_else(|| unknown_ref(name, shared));
+                }
+            }
+            let mut out = String::new();
+            let mut rest = s.as_str();
+            while let Some(p) = rest.find("${") {
+                out.push_str(&rest[..p]);
+                let end = rest[p..]
+                    .find('}')
+                    .ok_or_else(|| format!("unterminated reference in {s:?}"))?;
+                let name = &rest[p + 2..p + end];
+                let val = shared.get(name).ok_or_else(|| unknown_ref(name, shared))?;
+                match val {
+                    Json::String(t) => out.push_str(t),
+                    other => out.push_str(&other.to_string()),
+                }
+                rest = &rest[p + end + 1..];
+            }
+            out.push_str(rest);
+            Ok(Json::String(out))
+        }
+        Json::Array(a) => Ok(Json::Array(
+            a.iter()
+                .map(|e| substitute(e, shared))
+                .collect::<Result<_, _>>()?,
+        )),
+        other => Ok(other.clone()),
+    }
+}
+
+fn unknown_ref(name: &str, shared: &serde_json::Map<String, Json>) -> String {
+    let known: Vec<&str> = shared.keys().map(String::as_str).collect();
+    format!(
+        "`${{{name}}}` is not declared under `params:` (declared: {})",
+        known.join(", ")
+    )
+}
+
+/// Parse a `--set` value: YAML scalar syntax (`3e10`, `true`, `hex`, `[1, 2]`).
+pub fn parse_override(s: &str) -> Json {
+    match serde_yaml_ng::from_str::<serde_yaml_ng::Value>(s) {
+        Ok(v) => yaml_to_json(&v),
+        Err(_) => Json::String(s.to_string()),
+    }
+}
+
+/// Parse and validate a pipeline. `overrides` are `stage.param` (or a shared
+/// `param` declared under `params:`) -> value.
+pub fn parse(
+    file: &str,
+    text: &str,
+    catalogue: &Catalogue,
+    overrides: &[(String, Json)],
+) -> Result<Plan, SpecError> {
+    let cx = Ctx { file, text };
+    let raw: RawPipeline = serde_yaml_ng::from_str(text).map_err(|e| {
+        let loc = e.location();
+        SpecError {
+            file: file.to_string(),
+            line: loc.as_ref().map(|l| l.line()),
+            column: loc.as_ref().map(|l| l.column()),
+            stage: None,
+            key: None,
+            message: e.to_string(),
+        }
+    })?;
+
+    // Shared params, then overrides of shared params.
+    let mut shared = serde_json::Map::new();
+    for (k, v) in &raw.params {
+        let k = k
+            .as_str()
+            .ok_or_else(|| cx.err(None, None, "`params` keys must be strings"))?;
+        shared.insert(k.to_string(), yaml_to_json(v));
+    }
+    let mut stage_over: HashMap<(String, String), Json> = HashMap::new();
+    for (k, v) in overrides {
+        match k.split_once('.') {
+            Some((s, p)) => {
+                stage_over.insert((s.to_string(), p.to_string()), v.clone());
+            }
+            None if shared.contains_key(k) => {
+                shared.insert(k.clone(), v.clone());
+            }
+            None => {
+                return Err(cx.err(
+                    None,
+                    None,
+                    format!("--set {k}=...: expected STAGE.PARAM or a shared parameter declared under `params:`"),
+                ))
+            }
+        }
+    }
+
+    // Declared stages.
+    let mut stages = Vec::new();
+    let mut raws = Vec::new();
+    let mut seen = HashMap::new();
+    for (k, v) in &raw.stages {
+        let name = k
+            .as_str()
+            .ok_or_else(|| cx.err(None, None, "stage names must be strings"))?
+            .to_string();
+        if seen.insert(name.clone(), ()).is_some() {
+            return Err(cx.err(Some(&name), None, format!("duplicate stage name `{name}`")));
+        }
+        let rs: RawStage = serde_yaml_ng::from_value(v.clone())
+            .map_err(|e| cx.err(Some(&name), None, e.to_string()))?;
+        if catalogue.get(&rs.uses).is_none() {
+            return Err(cx.err(
+                Some(&name),
+                Some("uses"),
+                format!(
+                    "unknown stage type `{}` (known: {})",
+                    rs.uses,
+                    catalogue.names().join(", ")
+                ),
+            ));
+        }
+        stages.push(StageSpec {
+            name: name.clone(),
+            uses: rs.uses.clone(),
+            doc: rs.doc.clone(),
+            executor: yaml_to_json(&serde_yaml_ng::Value::Mapping(rs.executor.clone())),
+        });
+        raws.push(rs);
+    }
+    for ((s, p), _) in &stage_over {
+        if !seen.contains_key(s) {
+            return Err(cx.err(
+                None,
+                None,
+                format!("--set {s}.{p}=...: no stage named `{s}` in this pipeline"),
+            ));
+        }
+    }
+
+    // Input edges, validated, and topological order of declared stages.
+    let index: HashMap<&str, usize> = stages
+        .iter()
+        .enumerate()
+        .map(|(i, s)| (s.name.as_str(), i))
+        .collect();
+    let mut edges: Vec<Vec<(String, Vec<InputSource>)>> = Vec::new();
+    for (si, rs) in raws.iter().enumerate() {
+        let name = &stages[si].name;
+        let decl = catalogue.get(&rs.uses).unwrap();
+        let mut ins = Vec::new();
+        for (k, v) in &rs.inputs {
+            let iname = k.as_str().unwrap_or_default().to_string();
+            let Some(idecl) = decl.input(&iname) else {
+                let known: Vec<&str> = decl.inputs.iter().map(|(n, _)| n.as_str()).collect();
+                return Err(cx.err(
+                    Some(name),
+                    Some(&iname),
+                    format!(
+                        "stage type `{}` has no input `{iname}` (inputs: {})",
+                        rs.uses,
+                        known.join(", ")
+                    ),
+                ));
+            };
+            let refs: Vec<String> = match v {
+                serde_yaml_ng::Value::String(s) => vec![s.clone()],
+                serde_yaml_ng::Value::Sequence(seq) => seq
+                    .iter()
+                    .filter_map(|e| e.as_str().map(str::to_string))
+                    .collect(),
+                _ => {
+                    return Err(cx.err(
+                        Some(name),
+                        Some(&iname),
+                        "expected STAGE, STAGE.OUTPUT or a list of them",
+                    ))
+                }
+            };
+            if refs.len() > 1 && !idecl.many {
+                return Err(cx.err(
+                    Some(name),
+                    Some(&iname),
+                    "this input takes one stage, a list was given",
+                ));
+            }
+            let mut srcs = Vec::new();
+            for r in refs {
+                let (s, o) = match r.split_once('.') {
+                    Some((s, o)) => (s.to_string(), Some(o.to_string())),
+                    None => (r.clone(), None),
+                };
+                let Some(&up) = index.get(s.as_str()) else {
+                    return Err(cx.err(
+                        Some(name),
+                        Some(&iname),
+                        format!("input refers to `{r}`, but no stage is named `{s}`"),
+                    ));
+                };
+                let up_decl = catalogue.get(&stages[up].uses).unwrap();
+                if !idecl.stage.iter().any(|t| t == &up_decl.name) {
+                    return Err(cx.err(
+                        Some(name),
+                        Some(&iname),
+                        format!(
+                            "input `{iname}` takes a {} stage, `{s}` is a {}",
+                            idecl.stage.join(" or "),
+                            up_decl.name
+                        ),
+                    ));
+                }
+                if let Some(o) = &o {
+                    if up_decl.output(o).is_none() {
+                        let outs: Vec<&str> =
+                            up_decl.outputs.iter().map(|(n, _)| n.as_str()).collect();
+                        return Err(cx.err(
+                            Some(name),
+                            Some(&iname),
+                            format!(
+                                "stage `{s}` ({}) produces no output `{o}` (outputs: {})",
+                                up_decl.name,
+                                outs.join(", ")
+                            ),
+                        ));
+                    }
+                }
+                srcs.push(InputSource {
+                    stage: s,
+                    output: o,
+                });
+            }
+            ins.push((iname, srcs));
+        }
+        for (iname, idecl) in &decl.inputs {
+            if !idecl.optional && !ins.iter().any(|(n, _)| n == iname) {
+                return Err(cx.err(
+                    Some(name),
+                    Some("inputs"),
+                    format!(
+                        "missing input `{iname}` ({}: {})",
+                        idecl.stage.join(" | "),
+                        idecl.doc
+                    ),
+                ));
+            }
+        }
+        edges.push(ins);
+    }
+    let order = topo_order(&stages, &edges).map_err(|cycle| {
+        cx.err(
+            Some(&cycle[0]),
+            Some("inputs"),
+            format!("the inputs form a cycle: {}", cycle.join(" -> ")),
+        )
+    })?;
+
+    // Instances, in topological order of their declared stage.
+    let mut instances: Vec<Instance> = Vec::new();
+    let mut of_stage: Vec<Vec<usize>> = vec![Vec::new(); stages.len()];
+    for &si in &order {
+        let rs = &raws[si];
+        let name = stages[si].name.clone();
+        let decl = catalogue.get(&rs.uses).unwrap();
+        let mut given = serde_json::Map::new();
+        for (k, v) in &rs.with {
+            let k = k.as_str().unwrap_or_default().to_string();
+            given.insert(k, yaml_to_json(v));
+        }
+        for ((s, p), v) in &stage_over {
+            if s == &name {
+                given.insert(p.clone(), v.clone());
+            }
+        }
+        // Sweep combinations.
+        let mut sweep_keys = Vec::new();
+        let mut sweep_lists = Vec::new();
+        for (k, v) in &rs.sweep {
+            let k = k.as_str().unwrap_or_default().to_string();
+            let list = match yaml_to_json(v) {
+                Json::Array(a) if !a.is_empty() => a,
+                _ => {
+                    return Err(cx.err(
+                        Some(&name),
+                        Some(&k),
+                        "a sweep takes a non-empty list of values",
+                    ))
+                }
+            };
+            if given.contains_key(&k) && !stage_over.contains_key(&(name.clone(), k.clone())) {
+                return Err(cx.err(
+                    Some(&name),
+                    Some(&k),
+                    "parameter is both set under `with:` and swept",
+                ));
+            }
+            sweep_keys.push(k);
+            sweep_lists.push(list);
+        }
+        let combos = match rs.sweep_mode.as_deref().unwrap_or("grid") {
+            "grid" => grid(&sweep_lists),
+            "zip" => {
+                let n = sweep_lists.first().map_or(1, Vec::len);
+                if sweep_lists.iter().any(|l| l.len() != n) {
+                    return Err(cx.err(
+                        Some(&name),
+                        Some("sweep"),
+                        "sweep_mode zip needs lists of equal length",
+                    ));
+                }
+                (0..n)
+                    .map(|i| sweep_lists.iter().map(|l| l[i].clone()).collect())
+                    .collect()
+            }
+            other => {
+                return Err(cx.err(
+                    Some(&name),
+                    Some("sweep_mode"),
+                    format!("expected grid | zip, found {other:?}"),
+                ))
+            }
+        };
+
+        // Fan-out: a single (non-many) input referring to a multi-instance stage.
+        let mut fan: Option<(String, Vec<usize>)> = None;
+        let mut fixed: BTreeMap<String, Vec<(usize, Option<String>)>> = BTreeMap::new();
+        for (iname, srcs) in &edges[si] {
+            let idecl = decl.input(iname).unwrap();
+            let mut all = Vec::new();
+            for src in srcs {
+                let up = index[src.stage.as_str()];
+                for &inst in &of_stage[up] {
+                    all.push((inst, src.output.clone()));
+                }
+            }
+            if !idecl.many && all.len() > 1 {
+                if fan.is_some() {
+                    return Err(cx.err(
+                        Some(&name),
+                        Some(iname),
+                        "only one input may fan out over a sweep",
+                    ));
+                }
+                fan = Some((iname.clone(), all.iter().map(|(i, _)| *i).collect()));
+                fixed.insert(iname.clone(), all);
+            } else {
+                fixed.insert(iname.clone(), all);
+            }
+        }
+        let fan_members: Vec<Option<usize>> = match &fan {
+            Some((_, m)) => m.iter().map(|&i| Some(i)).collect(),
+            None => vec![None],
+        };
+        let total = combos.len() * fan_members.len();
+        let mut k = 0;
+        for member in &fan_members {
+            for combo in &combos {
+                let mut params = given.clone();
+                let mut sweep_values = serde_json::Map::new();
+                for (key, val) in sweep_keys.iter().zip(combo) {
+                    params.insert(key.clone(), val.clone());
+                    sweep_values.insert(key.clone(), val.clone());
+                }
+                let params = resolve_params(&cx, &name, decl, params, &shared)?;
+                let mut inputs = fixed.clone();
+                if let (Some((iname, _)), Some(m)) = (&fan, member) {
+                    let out = inputs[iname]
+                        .iter()
+                        .find(|(i, _)| i == m)
+                        .unwrap()
+                        .1
+                        .clone();
+                    inputs.insert(iname.clone(), vec![(*m, out)]);
+                    if sweep_values.is_empty() {
+                        sweep_values.insert(iname.clone(), Json::String(instances[*m].id.clone()));
+                    }
+                }
+                let id = if total == 1 {
+                    name.clone()
+                } else {
+                    format!("{name}[{k}]")
+                };
+                of_stage[si].push(instances.len());
+                instances.push(Instance {
+                    id,
+                    stage: si,
+                    uses: rs.uses.clone(),
+                    params,
+                    inputs,
+                    sweep_values,
+                });
+                k += 1;
+            }
+        }
+    }
+    Ok(Plan {
+        file: file.to_string(),
+        name: raw.name.unwrap_or_else(|| {
+            std::path::Path::new(file)
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default()
+        }),
+        doc: raw.doc,
+        stages,
+        instances,
+    })
+}
+
+fn grid(lists: &[Vec<Json>]) -> Vec<Vec<Json>> {
+    let mut out: Vec<Vec<Json>> = vec![Vec::new()];
+    for l in lists {
+        let mut next = Vec::with_capacity(out.len() * l.len());
+        for prefix in &out {
+            for v in l {
+                let mut p = prefix.clone();
+                p.push(v.clone());
+                next.push(p);
+            }
+        }
+        out = next;
+    }
+    out
+}
+
+/// Fill defaults, substitute references, type- and range-check every
+/// parameter, reject unknown ones.
+fn resolve_params(
+    cx: &Ctx,
+    stage: &str,
+    decl: &super::catalogue::Stage,
+    given: serde_json::Map<String, Json>,
+    shared: &serde_json::Map<String, Json>,
+) -> Result<serde_json::Map<String, Json>, SpecError> {
+    let mut out = serde_json::Map::new();
+    for (k, v) in &given {
+        let Some(pd) = decl.param(k) else {
+            let known: Vec<&str> = decl.params.iter().map(|(n, _)| n.as_str()).collect();
+            return Err(cx.err(
+                Some(stage),
+                Some(k),
+                format!(
+                    "unknown parameter `{k}` for stage type `{}` (parameters: {})",
+                    decl.name,
+                    known.join(", ")
+                ),
+            ));
+        };
+        let v = substitute(v, shared).map_err(|m| cx.err(Some(stage), Some(k), m))?;
+        let v = check_value(pd, &v).map_err(|m| {
+            let unit = pd
+                .unit
+                .as_deref()
+                .map(|u| format!(" [{u}]"))
+                .unwrap_or_default();
+            cx.err(Some(stage), Some(k), format!("{m}{unit}"))
+        })?;
+        out.insert(k.clone(), v);
+    }
+    for (k, pd) in &decl.params {
+        if out.contains_key(k) {
+            continue;
+        }
+        match default_value(pd) {
+            Some(d) => {
+                out.insert(k.clone(), check_value(pd, &d).unwrap_or(d));
+            }
+            None => {
+                return Err(cx.err(
+                    Some(stage),
+                    Some("with"),
+                    format!("missing required parameter `{k}`: {}", pd.doc),
+                ))
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// Kahn's algorithm over declared stages; on a cycle, returns its stages in
+/// order.
+fn topo_order(
+    stages: &[StageSpec],
+    edges: &[Vec<(String, Vec<InputSource>)>],
+) -> Result<Vec<usize>, Vec<String>> {
+    use petgraph::graph::DiGraph;
+    let mut g = DiGraph::<usize, ()>::new();
+    let nodes: Vec<_> = (0..stages.len()).map(|i| g.add_node(i)).collect();
+    let index: HashMap<&str, usize> = stages
+        .iter()
+        .enumerate()
+        .map(|(i, s)| (s.name.as_str(), i))
+        .collect();
+    for (si, ins) in edges.iter().enumerate() {
+        for (_, srcs) in ins {
+            for s in srcs {
+                g.update_edge(nodes[index[s.stage.as_str()]], nodes[si], ());
+            }
+        }
+    }
+    match petgraph::algo::toposort(&g, None) {
+        Ok(order) => {
+            // Stable: declaration order where the DAG allows it.
+            let mut indeg: Vec<usize> = vec![0; stages.len()];
+            for e in g.edge_indices() {
+                let (_, b) = g.edge_endpoints(e).unwrap();
+                indeg[g[b]] += 1;
+            }
+            let _ = order;
+            let mut done = vec![false; stages.len()];
+            let mut out = Vec::with_capacity(stages.len());
+            while out.len() < stages.len() {
+                let next = (0..stages.len())
+                    .find(|&i| !done[i] && indeg[i] == 0)
+                    .unwrap();
+                done[next] = true;
+                out.push(next);
+                for nb in g.neighbors(nodes[next]) {
+                    indeg[g[nb]] -= 1;
+                }
+            }
+            Ok(out)
+        }
+        Err(c) => {
+            let start = g[c.node_id()];
+            // Walk the cycle through the strongly connected component.
+            let sccs = petgraph::algo::tarjan_scc(&g);
+            let comp = sccs
+                .into_iter()
+                .find(|c| c.iter().any(|n| g[*n] == start))
+                .unwrap_or_default();
+            let in_comp = |i: usize| comp.iter().any(|n| g[*n] == i);
+            let mut cycle = vec![stages[start].name.clone()];
+            let mut cur = start;
+            loop {
+                let next = g
+                    .neighbors(nodes[cur])
+                    .map(|n| g[n])
+                    .filter(|&i| in_comp(i))
+                    .min()
+                    .unwrap();
+                if next == start {
+                    cycle.push(stages[start].name.clone());
+                    break;
+                }
+                cycle.push(stages[next].name.clone());
+                cur = next;
+                if cycle.len() > stages.len() + 1 {
+                    break;
+                }
+            }
+            Err(cycle)
+        }
+    }
+}

@@ -1,0 +1,200 @@
+//! The interface between the engine and a stage implementation.
+//!
+//! A stage reads typed parameters and input artifacts from a
+//! [`StageContext`], calls the pure physics modules, and writes its outputs
+//! through the context (which stamps provenance into every file). It never
+//! sees store paths other than its inputs and its scratch directory.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde::de::DeserializeOwned;
+use serde_json::Value as Json;
+
+use crate::artifact::{read_parquet, write_parquet, Table};
+
+/// Why a stage failed.
+#[derive(Debug, Clone, thiserror::Error)]
+pub enum StageError {
+    /// The user's input is wrong (exit code 2): names the parameter, input
+    /// or file and what was expected.
+    #[error("{0}")]
+    BadInput(String),
+    /// The computation failed (exit code 1).
+    #[error("{0}")]
+    Failed(String),
+}
+
+impl StageError {
+    pub fn bad(msg: impl Into<String>) -> Self {
+        StageError::BadInput(msg.into())
+    }
+    pub fn failed(msg: impl Into<String>) -> Self {
+        StageError::Failed(msg.into())
+    }
+}
+
+impl From<crate::artifact::TableError> for StageError {
+    fn from(e: crate::artifact::TableError) -> Self {
+        StageError::Failed(e.to_string())
+    }
+}
+
+/// One upstream instance as seen by a consumer.
+#[derive(Debug, Clone)]
+pub struct InputRef {
+    /// Instance id in the pipeline (`pack[3]`), or `dynamic` for dynamic instances.
+    pub id: String,
+    pub stage: String,
+    pub key: String,
+    /// Output name -> file in the store (only the selected output when the
+    /// spec named one).
+    pub outputs: BTreeMap<String, PathBuf>,
+    pub params: serde_json::Map<String, Json>,
+    pub summary: serde_json::Map<String, Json>,
+}
+
+impl InputRef {
+    pub fn output(&self, name: &str) -> Result<&Path, StageError> {
+        self.outputs.get(name).map(PathBuf::as_path).ok_or_else(|| {
+            StageError::bad(format!(
+                "input `{}` ({}) has no output `{name}` selected (available: {})",
+                self.id,
+                self.stage,
+                self.outputs.keys().cloned().collect::<Vec<_>>().join(", ")
+            ))
+        })
+    }
+    pub fn table(&self, name: &str) -> Result<Table, StageError> {
+        Ok(read_parquet(self.output(name)?)?.0)
+    }
+    pub fn summary_f64(&self, key: &str) -> Option<f64> {
+        self.summary.get(key).and_then(Json::as_f64)
+    }
+}
+
+/// Runs another stage type's instance on behalf of a stage (the G_f root
+/// finder asks for one fracture run per candidate). Cached and recorded like
+/// any declared instance.
+pub trait DynamicRunner: Sync {
+    fn run_dynamic(
+        &self,
+        uses: &str,
+        params: serde_json::Map<String, Json>,
+        inputs: BTreeMap<String, Vec<InputRef>>,
+    ) -> Result<(InputRef, bool), StageError>;
+}
+
+/// Progress sink: (done, total, message).
+pub type Progress<'a> = &'a (dyn Fn(u64, u64, &str) + Sync);
+
+pub struct StageContext<'a> {
+    pub instance: String,
+    pub stage: String,
+    pub version: u32,
+    pub key: String,
+    pub params: &'a serde_json::Map<String, Json>,
+    pub inputs: BTreeMap<String, Vec<InputRef>>,
+    pub input_hashes: &'a BTreeMap<String, Vec<String>>,
+    pub out_dir: PathBuf,
+    pub progress: Progress<'a>,
+    pub runner: &'a dyn DynamicRunner,
+    /// Keys of dynamic instances run so far.
+    pub children: std::sync::Mutex<Vec<String>>,
+    /// Threads the stage may use (its rayon pool's size).
+    pub threads: usize,
+}
+
+impl StageContext<'_> {
+    /// The typed parameters (unknown keys were rejected by the spec check;
+    /// this also rejects them for dynamic instances).
+    pub fn typed<T: DeserializeOwned>(&self) -> Result<T, StageError> {
+        typed_params(&self.stage, self.params)
+    }
+
+    pub fn input(&self, name: &str) -> Result<&InputRef, StageError> {
+        self.inputs
+            .get(name)
+            .and_then(|v| v.first())
+            .ok_or_else(|| {
+                StageError::bad(format!("stage `{}` needs input `{name}`", self.instance))
+            })
+    }
+
+    pub fn input_opt(&self, name: &str) -> Option<&InputRef> {
+        self.inputs.get(name).and_then(|v| v.first())
+    }
+
+    pub fn inputs_all(&self, name: &str) -> &[InputRef] {
+        self.inputs.get(name).map(Vec::as_slice).unwrap_or(&[])
+    }
+
+    /// Provenance stamped into every artifact: only what determines content.
+    pub fn provenance(&self, output: &str) -> Vec<(String, String)> {
+        vec![
+            ("bpmcal.stage".into(), self.stage.clone()),
+            ("bpmcal.stage_version".into(), self.version.to_string()),
+            ("bpmcal.key".into(), self.key.clone()),
+            ("bpmcal.output".into(), output.to_string()),
+            (
+                "bpmcal.params".into(),
+                crate::pipeline::key::canonical(&Json::Object(self.params.clone())),
+            ),
+            (
+                "bpmcal.inputs".into(),
+                serde_json::to_string(self.input_hashes).expect("input hashes serialise"),
+            ),
+        ]
+    }
+
+    /// Write output `name` as Parquet into the scratch directory.
+    pub fn write_table(&self, name: &str, table: &Table) -> Result<(), StageError> {
+        let p = self.out_dir.join(format!("{name}.parquet"));
+        write_parquet(&p, table, &self.provenance(name))?;
+        Ok(())
+    }
+
+    /// Write a non-Parquet output (VTK, PNG, SVG, Markdown) into scratch.
+    pub fn write_bytes(&self, name: &str, format: &str, bytes: &[u8]) -> Result<(), StageError> {
+        let p = self.out_dir.join(format!("{name}.{format}"));
+        std::fs::write(&p, bytes).map_err(|e| StageError::failed(format!("{}: {e}", p.display())))
+    }
+
+    /// Path where a renderer may write output `name` (e.g. a figure).
+    pub fn output_path(&self, name: &str, format: &str) -> PathBuf {
+        self.out_dir.join(format!("{name}.{format}"))
+    }
+
+    pub fn progress(&self, done: u64, total: u64, msg: &str) {
+        (self.progress)(done, total, msg)
+    }
+
+    pub fn run_dynamic(
+        &self,
+        uses: &str,
+        params: serde_json::Map<String, Json>,
+        inputs: BTreeMap<String, Vec<InputRef>>,
+    ) -> Result<(InputRef, bool), StageError> {
+        let (r, ran) = self.runner.run_dynamic(uses, params, inputs)?;
+        self.children.lock().unwrap().push(r.key.clone());
+        Ok((r, ran))
+    }
+}
+
+/// Deserialize resolved parameters into a stage's typed struct
+/// (`#[serde(deny_unknown_fields)]`).
+pub fn typed_params<T: DeserializeOwned>(
+    stage: &str,
+    params: &serde_json::Map<String, Json>,
+) -> Result<T, StageError> {
+    serde_json::from_value(Json::Object(params.clone()))
+        .map_err(|e| StageError::bad(format!("stage type `{stage}`: parameters: {e}")))
+}
+
+/// A stage implementation.
+pub trait Stage: Sync {
+    /// Cross-parameter checks run before anything executes (exit 2).
+    fn validate(&self, params: &serde_json::Map<String, Json>) -> Result<(), StageError>;
+    /// Compute the outputs and return the summary.
+    fn run(&self, ctx: &StageContext) -> Result<serde_json::Map<String, Json>, StageError>;
+}

@@ -1,0 +1,357 @@
+//! `packing` stage: adapts [`crate::packing`] to artifacts.
+
+use serde::Deserialize;
+use serde_json::{json, Map, Value as Json};
+
+use crate::artifact::{read_parquet, Column, Table};
+use crate::model::{Section, Specimen};
+use crate::packing::{self, RadiusDistribution, RandomParams, RelaxParams, Size};
+use crate::pipeline::stage::{typed_params, Stage, StageContext, StageError};
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PackingParams {
+    pub method: String,
+    pub lattice: String,
+    pub nx: Option<usize>,
+    pub ny: Option<usize>,
+    /// m
+    pub radius: Option<f64>,
+    pub distribution: String,
+    /// m
+    pub r_min: Option<f64>,
+    /// m
+    pub r_max: Option<f64>,
+    /// m
+    pub r_mean: Option<f64>,
+    /// m
+    pub r_std: Option<f64>,
+    /// m
+    pub width: f64,
+    /// m
+    pub height: f64,
+    pub count: Option<usize>,
+    pub packing_fraction: Option<f64>,
+    pub seed: u64,
+    pub tol: f64,
+    pub file: Option<String>,
+    /// m
+    pub slab_thickness: f64,
+    pub relax_iterations: usize,
+}
+
+fn need<T: Copy>(v: Option<T>, name: &str, why: &str) -> Result<T, StageError> {
+    v.ok_or_else(|| StageError::bad(format!("parameter `{name}` is required {why}")))
+}
+
+impl PackingParams {
+    fn distribution(&self) -> Result<RadiusDistribution, StageError> {
+        Ok(match self.distribution.as_str() {
+            "constant" => {
+                // With count and φ both given, the radius is derived: any
+                // shape value does.
+                let r = match (self.radius, self.count, self.packing_fraction) {
+                    (Some(r), _, _) => r,
+                    (None, Some(_), Some(_)) => 1.0,
+                    _ => {
+                        return Err(StageError::bad(
+                            "parameter `radius` is required with distribution constant (unless count and packing_fraction are both given)",
+                        ))
+                    }
+                };
+                RadiusDistribution::Constant(r)
+            }
+            "uniform" => RadiusDistribution::Uniform {
+                r_min: need(self.r_min, "r_min", "with distribution uniform")?,
+                r_max: need(self.r_max, "r_max", "with distribution uniform")?,
+            },
+            _ => RadiusDistribution::UniformMeanStd {
+                mean: need(self.r_mean, "r_mean", "with distribution uniform_mean_std")?,
+                std: need(self.r_std, "r_std", "with distribution uniform_mean_std")?,
+            },
+        })
+    }
+
+    fn size(&self) -> Result<Size, StageError> {
+        match (self.count, self.packing_fraction) {
+            (Some(n), Some(phi)) => Ok(Size::CountAndFraction {
+                count: n,
+                fraction: phi,
+            }),
+            (Some(n), None) => Ok(Size::Count(n)),
+            (None, Some(phi)) => Ok(Size::Fraction(phi)),
+            (None, None) => Err(StageError::bad(
+                "method random needs `count`, `packing_fraction` or both",
+            )),
+        }
+    }
+
+    fn random_params(&self) -> Result<RandomParams, StageError> {
+        Ok(RandomParams {
+            width: self.width,
+            height: self.height,
+            radii: self.distribution()?,
+            size: self.size()?,
+            seed: self.seed,
+            tol: self.tol,
+            relax: RelaxParams {
+                max_iterations: self.relax_iterations,
+                ..RelaxParams::default()
+            },
+        })
+    }
+}
+
+fn bad(e: packing::PackingError) -> StageError {
+    use packing::PackingError as P;
+    match e {
+        P::Unjammed { .. } => StageError::failed(e.to_string()),
+        other => StageError::bad(other.to_string()),
+    }
+}
+
+/// Read x, y, r (m) from a CSV (header row) or Parquet file.
+pub fn read_points(path: &str) -> Result<(Vec<f64>, Vec<f64>, Vec<f64>), StageError> {
+    let p = std::path::Path::new(path);
+    if !p.exists() {
+        return Err(StageError::bad(format!(
+            "parameter `file`: {path} does not exist"
+        )));
+    }
+    let table = if path.ends_with(".parquet") {
+        read_parquet(p)
+            .map_err(|e| StageError::bad(format!("parameter `file`: {e}")))?
+            .0
+    } else {
+        read_csv(path)?
+    };
+    let col = |n: &str| {
+        table.f64s(path, n).map_err(|e| {
+            StageError::bad(format!(
+                "parameter `file`: {e} (x, y, r in metres are required)"
+            ))
+        })
+    };
+    Ok((col("x")?, col("y")?, col("r")?))
+}
+
+/// A numeric CSV with a header row.
+pub fn read_csv(path: &str) -> Result<Table, StageError> {
+    let text =
+        std::fs::read_to_string(path).map_err(|e| StageError::bad(format!("{path}: {e}")))?;
+    let mut lines = text
+        .lines()
+        .filter(|l| !l.trim().is_empty() && !l.trim_start().starts_with('#'));
+    let header: Vec<String> = lines
+        .next()
+        .ok_or_else(|| StageError::bad(format!("{path}: empty file (a header row is required)")))?
+        .split(',')
+        .map(|s| s.trim().to_string())
+        .collect();
+    let mut cols: Vec<Vec<f64>> = vec![Vec::new(); header.len()];
+    for (n, l) in lines.enumerate() {
+        let f: Vec<&str> = l.split(',').collect();
+        if f.len() != header.len() {
+            return Err(StageError::bad(format!(
+                "{path}: row {}: {} fields, the header has {}",
+                n + 2,
+                f.len(),
+                header.len()
+            )));
+        }
+        for (k, v) in f.iter().enumerate() {
+            let x: f64 = v.trim().parse().map_err(|_| {
+                StageError::bad(format!(
+                    "{path}: row {}, column `{}`: {:?} is not a number",
+                    n + 2,
+                    header[k],
+                    v.trim()
+                ))
+            })?;
+            cols[k].push(x);
+        }
+    }
+    Ok(Table {
+        columns: header
+            .into_iter()
+            .zip(cols)
+            .map(|(h, c)| (h, Column::F64(c)))
+            .collect(),
+    })
+}
+
+pub struct PackingStage;
+
+impl PackingStage {
+    fn build(&self, p: &PackingParams) -> Result<(Specimen, Map<String, Json>), StageError> {
+        let mut extra = Map::new();
+        let spec = match p.method.as_str() {
+            "lattice" => {
+                let nx = need(p.nx, "nx", "with method lattice")?;
+                let ny = need(p.ny, "ny", "with method lattice")?;
+                let r = need(p.radius, "radius", "with method lattice")?;
+                match p.lattice.as_str() {
+                    "hex" => packing::hexagonal(nx, ny, r, p.tol),
+                    _ => packing::square(nx, ny, r, p.tol),
+                }
+                .map_err(bad)?
+            }
+            "file" => {
+                let f = p.file.as_deref().ok_or_else(|| {
+                    StageError::bad("parameter `file` is required with method file")
+                })?;
+                let (x, y, r) = read_points(f)?;
+                packing::from_points(x, y, r, p.width, p.height, p.tol)
+                    .map_err(|e| StageError::bad(format!("{f}: {e}")))?
+            }
+            _ => {
+                let (s, rep) = packing::random_with_report(&p.random_params()?).map_err(bad)?;
+                extra.insert("relax_iterations".into(), json!(rep.iterations));
+                extra.insert("relax_converged".into(), json!(rep.converged));
+                extra.insert("relax_max_force".into(), json!(rep.max_force));
+                s
+            }
+        };
+        Ok((spec, extra))
+    }
+}
+
+impl Stage for PackingStage {
+    fn validate(&self, params: &Map<String, Json>) -> Result<(), StageError> {
+        let p: PackingParams = typed_params("packing", params)?;
+        match p.method.as_str() {
+            "lattice" => {
+                need(p.nx, "nx", "with method lattice")?;
+                need(p.ny, "ny", "with method lattice")?;
+                need(p.radius, "radius", "with method lattice")?;
+            }
+            "file" => {
+                p.file.as_deref().ok_or_else(|| {
+                    StageError::bad("parameter `file` is required with method file")
+                })?;
+            }
+            _ => {
+                let d = p.distribution()?;
+                d.validate().map_err(bad)?;
+                let size = p.size()?;
+                packing::radius::particle_count(&d, size, p.width, p.height).map_err(bad)?;
+                let (_, rmax) = d.bounds();
+                if let Size::Count(_) = size {
+                    if 2.0 * rmax > p.width.min(p.height) {
+                        return Err(StageError::bad(format!(
+                            "specimen width × height = {} × {} is too small for one particle of radius {rmax}",
+                            p.width, p.height
+                        )));
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn run(&self, ctx: &StageContext) -> Result<Map<String, Json>, StageError> {
+        let p: PackingParams = ctx.typed()?;
+        ctx.progress(0, 1, "packing");
+        let (s, extra) = self.build(&p)?;
+        let st = packing::statistics(&s, p.tol);
+        let degrees = packing::stats::degrees(&s);
+        ctx.write_table(
+            "particles",
+            &Table::new()
+                .with("id", Column::U32((0..s.len() as u32).collect()))
+                .with("x", Column::F64(s.x.clone()))
+                .with("y", Column::F64(s.y.clone()))
+                .with("r", Column::F64(s.r.clone()))
+                .with("bottom", Column::Bool(s.bottom.clone()))
+                .with("top", Column::Bool(s.top.clone()))
+                .with("bonds", Column::U32(degrees)),
+        )?;
+        let g = packing::bond_geometry(&s, Section::Paper);
+        let t = p.slab_thickness;
+        let f = |k: fn(&packing::BondGeometry) -> f64| Column::F64(g.iter().map(k).collect());
+        ctx.write_table(
+            "bonds",
+            &Table::new()
+                .with("i", Column::U32(g.iter().map(|b| b.i).collect()))
+                .with("j", Column::U32(g.iter().map(|b| b.j).collect()))
+                .with("r_s", f(|b| b.r_s))
+                .with("r_l", f(|b| b.r_l))
+                .with("d", f(|b| b.d))
+                .with("nx", f(|b| b.n[0]))
+                .with("ny", f(|b| b.n[1]))
+                .with("xc", f(|b| b.xc[0]))
+                .with("yc", f(|b| b.xc[1]))
+                .with("area_paper", f(|b| b.area))
+                .with(
+                    "area_slab",
+                    Column::F64(g.iter().map(|b| 2.0 * b.r_s * t).collect()),
+                )
+                .with("overlap", f(|b| b.overlap)),
+        )?;
+        ctx.progress(1, 1, "done");
+        let mut m = Map::new();
+        m.insert("particles".into(), json!(st.particles));
+        m.insert("bonds".into(), json!(st.bonds));
+        m.insert("coordination_number".into(), json!(st.coordination_number));
+        m.insert(
+            "coordination_number_no_rattlers".into(),
+            json!(st.coordination_number_no_rattlers),
+        );
+        m.insert(
+            "coordination_number_bulk".into(),
+            json!(st.coordination_number_bulk),
+        );
+        m.insert("rattlers".into(), json!(st.rattlers));
+        m.insert("packing_fraction".into(), json!(st.packing_fraction));
+        m.insert("quarter_deviation".into(), json!(st.quarter_deviation));
+        m.insert("fabric_anisotropy".into(), json!(st.fabric_anisotropy));
+        m.insert("overlap_mean".into(), json!(st.overlap_mean));
+        m.insert("overlap_max".into(), json!(st.overlap_max));
+        m.insert("r_mean".into(), json!(st.r_mean));
+        m.insert("r_std".into(), json!(st.r_std));
+        m.insert("r_min".into(), json!(st.r_min));
+        m.insert("r_max".into(), json!(st.r_max));
+        m.insert("polydispersity".into(), json!(st.polydispersity));
+        m.insert("boundary_fraction".into(), json!(st.boundary_fraction));
+        m.insert("width".into(), json!(s.width));
+        m.insert("height".into(), json!(s.height));
+        m.insert(
+            "bottom_particles".into(),
+            json!(s.bottom.iter().filter(|&&b| b).count()),
+        );
+        m.insert(
+            "top_particles".into(),
+            json!(s.top.iter().filter(|&&b| b).count()),
+        );
+        m.extend(extra);
+        Ok(m)
+    }
+}
+
+/// Rebuild the [`Specimen`] from a packing stage's artifacts.
+pub fn load_specimen(input: &crate::pipeline::stage::InputRef) -> Result<Specimen, StageError> {
+    let path = input.output("particles")?;
+    let ps = path.display().to_string();
+    let (pt, _) = read_parquet(path)?;
+    let bpath = input.output("bonds")?;
+    let bs = bpath.display().to_string();
+    let (bt, _) = read_parquet(bpath)?;
+    let i = bt.u32s(&bs, "i")?;
+    let j = bt.u32s(&bs, "j")?;
+    let width = input
+        .summary_f64("width")
+        .ok_or_else(|| StageError::failed("packing summary lacks `width`"))?;
+    let height = input
+        .summary_f64("height")
+        .ok_or_else(|| StageError::failed("packing summary lacks `height`"))?;
+    Ok(Specimen {
+        width,
+        height,
+        x: pt.f64s(&ps, "x")?,
+        y: pt.f64s(&ps, "y")?,
+        r: pt.f64s(&ps, "r")?,
+        bonds: i.into_iter().zip(j).map(|(a, b)| [a, b]).collect(),
+        bottom: pt.bools(&ps, "bottom")?,
+        top: pt.bools(&ps, "top")?,
+    })
+}

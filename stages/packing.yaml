@@ -1,0 +1,45 @@
+name: packing
+version: 1
+doc: >-
+  Disk packing of a W × H specimen (random dense, hexagonal or square
+  lattice, or imported), its bonds d ≤ (r_i + r_j)(1 + tol) and the mean
+  neighbour number N_c (NOTES sections 1 and 5).
+params:
+  method: {type: enum, values: [random, lattice, file], default: random, doc: "random dense packing, a lattice of equal disks, or an imported file"}
+  lattice: {type: enum, values: [hex, square], default: hex, doc: "lattice kind (method lattice)"}
+  nx: {type: int, min: 1, optional: true, doc: "disks in an even row (method lattice); the specimen width is 2 r nx"}
+  ny: {type: int, min: 1, optional: true, doc: "rows (method lattice)"}
+  radius: {type: float, unit: m, min: 0, exclusive_min: true, optional: true, doc: "constant radius (distribution constant, and lattices); with count and packing_fraction both given it is derived"}
+  distribution: {type: enum, values: [constant, uniform, uniform_mean_std], default: constant, doc: "radius distribution (method random)"}
+  r_min: {type: float, unit: m, min: 0, exclusive_min: true, optional: true, doc: "smallest radius (distribution uniform)"}
+  r_max: {type: float, unit: m, min: 0, exclusive_min: true, optional: true, doc: "largest radius (distribution uniform)"}
+  r_mean: {type: float, unit: m, min: 0, exclusive_min: true, optional: true, doc: "mean radius (distribution uniform_mean_std)"}
+  r_std: {type: float, unit: m, min: 0, optional: true, doc: "standard deviation of the radius (distribution uniform_mean_std; uniform of half-width √3·std)"}
+  width: {type: float, unit: m, default: 0.1, min: 0, exclusive_min: true, doc: "specimen width W (random and file; lattices derive it)"}
+  height: {type: float, unit: m, default: 0.1, min: 0, exclusive_min: true, doc: "specimen height H (random and file; lattices derive it)"}
+  count: {type: int, min: 1, optional: true, doc: "particle count (random); with packing_fraction, radii are scaled to hit it exactly"}
+  packing_fraction: {type: float, min: 0, exclusive_min: true, max: 1.2, optional: true, doc: "φ = Σπr²/(W·H) (random); the paper uses 1 (slightly overlapping disks)"}
+  seed: {type: int, min: 0, default: 1, doc: "ChaCha8 seed (random)"}
+  tol: {type: float, min: 0, max: 1, exclusive_max: true, default: 0.0, doc: "bond tolerance: bond when d ≤ (r_i + r_j)(1 + tol); N_c depends on it at φ = 1"}
+  file: {type: path, optional: true, doc: "CSV or Parquet with columns x, y, r in metres (method file); its content hash is part of the key"}
+  slab_thickness: {type: float, unit: m, default: 1.0, min: 0, exclusive_min: true, doc: "thickness t of the slab section, for the a_c column area_slab = 2 r_s t"}
+  relax_iterations: {type: int, min: 1, default: 20000, doc: "iteration cap of the overlap relaxation (random)"}
+outputs:
+  particles:
+    doc: one row per disk
+    columns: {id: "u32", x: "f64, m", y: "f64, m", r: "f64, m", bottom: "bool: touches the bottom edge", top: "bool: touches the top edge", bonds: "u32: bond count"}
+  bonds:
+    doc: one row per particle–particle bond (NOTES section 5 geometry)
+    columns: {i: "u32", j: "u32 (i < j)", r_s: "f64, m", r_l: "f64, m", d: "f64, m: centre distance", nx: "f64: unit normal", ny: "f64", xc: "f64, m: contact point", yc: "f64, m", area_paper: "f64, m²: π r_s²", area_slab: "f64, m²: 2 r_s t", overlap: "f64, m: r_i + r_j − d"}
+summary:
+  particles: number of disks N
+  bonds: particle–particle bonds
+  coordination_number: N_c = 2 bonds / N
+  coordination_number_no_rattlers: N_c without particles of fewer than 2 bonds
+  coordination_number_bulk: mean bond count of particles more than 4 r̄ from every wall
+  rattlers: particles with fewer than 2 bonds
+  packing_fraction: φ = Σπr²/(W·H)
+  quarter_deviation: max over quarters of |φ_q/φ − 1|
+  fabric_anisotropy: 2(λ1 − λ2)/(λ1 + λ2) of ⟨n⊗n⟩
+  overlap_mean: mean overlap / r̄_ij
+  overlap_max: max overlap / r̄_ij
