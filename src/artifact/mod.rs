@@ -109,6 +109,40 @@ impl Table {
     pub fn push(&mut self, name: &str, column: Column) {
         self.columns.push((name.to_string(), column));
     }
+    /// blake3 of the table's data alone (column names, types and values,
+    /// bit-exact), independent of the provenance metadata: the content hash
+    /// that downstream keys use, so a rerun whose data comes back identical
+    /// stops the cascade (early cutoff).
+    pub fn content_hash(&self) -> String {
+        let mut h = blake3::Hasher::new();
+        h.update(b"bpmcal-table/1\n");
+        for (name, c) in &self.columns {
+            h.update(&(name.len() as u64).to_le_bytes());
+            h.update(name.as_bytes());
+            h.update(c.type_name().as_bytes());
+            h.update(&(c.len() as u64).to_le_bytes());
+            match c {
+                Column::F64(v) => v.iter().for_each(|x| {
+                    h.update(&x.to_bits().to_le_bytes());
+                }),
+                Column::I64(v) => v.iter().for_each(|x| {
+                    h.update(&x.to_le_bytes());
+                }),
+                Column::U32(v) => v.iter().for_each(|x| {
+                    h.update(&x.to_le_bytes());
+                }),
+                Column::Bool(v) => v.iter().for_each(|&x| {
+                    h.update(&[x as u8]);
+                }),
+                Column::Str(v) => v.iter().for_each(|x| {
+                    h.update(&(x.len() as u64).to_le_bytes());
+                    h.update(x.as_bytes());
+                }),
+            }
+        }
+        h.finalize().to_hex().to_string()
+    }
+
     pub fn rows(&self) -> usize {
         self.columns.first().map_or(0, |(_, c)| c.len())
     }

@@ -101,6 +101,15 @@ impl Default for RunOptions {
     }
 }
 
+/// Threads for stage work: `RAYON_NUM_THREADS` if set, else the core count.
+pub fn default_threads() -> usize {
+    std::env::var("RAYON_NUM_THREADS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .filter(|&n: &usize| n > 0)
+        .unwrap_or_else(default_jobs)
+}
+
 pub fn default_jobs() -> usize {
     std::thread::available_parallelism()
         .map(|n| n.get())
@@ -138,7 +147,7 @@ impl<'a> Engine<'a> {
             store,
             pipeline: pipeline.to_string(),
             ui: ProgressUi::new(show_progress),
-            threads_total: default_jobs(),
+            threads_total: default_threads(),
         }
     }
 
@@ -166,7 +175,7 @@ impl<'a> Engine<'a> {
                 };
                 let r = self.input_ref(&plan.instances[*up].id, m, out.as_deref());
                 for o in r.outputs.keys() {
-                    hv.push(m.outputs[o].hash.clone());
+                    hv.push(m.outputs[o].content.clone());
                 }
                 kv.push(m.key.clone());
                 rv.push(r);
@@ -760,6 +769,7 @@ pub fn producers(store: &Store) -> Result<HashMap<String, Manifest>, StoreError>
     for m in store.manifests()? {
         for o in m.outputs.values() {
             out.insert(o.hash.clone(), m.clone());
+            out.insert(o.content.clone(), m.clone());
         }
     }
     Ok(out)

@@ -151,7 +151,15 @@ impl StageContext<'_> {
     pub fn write_table(&self, name: &str, table: &Table) -> Result<(), StageError> {
         let p = self.out_dir.join(format!("{name}.parquet"));
         write_parquet(&p, table, &self.provenance(name))?;
-        Ok(())
+        // The data's own hash, for downstream keys (early cutoff).
+        let c = self.out_dir.join(format!("{name}.parquet.content"));
+        std::fs::write(&c, table.content_hash())
+            .map_err(|e| StageError::failed(format!("{}: {e}", c.display())))
+    }
+
+    /// The content hash of this instance's own inputs (data hashes).
+    pub fn input_hashes(&self) -> &BTreeMap<String, Vec<String>> {
+        self.input_hashes
     }
 
     /// Write a non-Parquet output (VTK, PNG, SVG, Markdown) into scratch.

@@ -45,7 +45,11 @@ pub fn io(path: &Path) -> impl FnOnce(std::io::Error) -> StoreError + '_ {
 /// One output of a finished instance.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct OutputRecord {
+    /// blake3 of the file's bytes (integrity; the object's name).
     pub hash: String,
+    /// blake3 of the data alone, without provenance metadata (what
+    /// downstream keys use, so identical data stops a rerun cascade).
+    pub content: String,
     pub format: String,
     pub bytes: u64,
 }
@@ -185,6 +189,11 @@ impl Store {
     /// Move a finished file into `objects/` under its hash.
     pub fn publish_object(&self, file: &Path, format: &str) -> Result<OutputRecord, StoreError> {
         let hash = hash_file(file)?;
+        let side = PathBuf::from(format!("{}.content", file.display()));
+        let content = match fs::read_to_string(&side) {
+            Ok(c) => c.trim().to_string(),
+            Err(_) => hash.clone(),
+        };
         let bytes = fs::metadata(file).map_err(io(file))?.len();
         let dest = self.object_path(&hash, format);
         let dir = dest.parent().unwrap();
@@ -197,6 +206,7 @@ impl Store {
         }
         Ok(OutputRecord {
             hash,
+            content,
             format: format.to_string(),
             bytes,
         })

@@ -1,0 +1,66 @@
+//! Helpers shared by the integration tests.
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+pub fn bin() -> PathBuf {
+    PathBuf::from(env!("CARGO_BIN_EXE_bpmcal"))
+}
+
+/// Run bpmcal in `dir` with `args`.
+pub fn bpmcal(dir: &Path, args: &[&str]) -> Output {
+    Command::new(bin())
+        .args(args)
+        .current_dir(dir)
+        .env_remove("BPMCAL_STORE")
+        .output()
+        .expect("bpmcal runs")
+}
+
+pub fn stdout(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+pub fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// `bpmcal run --json` and the parsed document.
+pub fn run_json(dir: &Path, pipeline: &str, extra: &[&str]) -> serde_json::Value {
+    let mut args = vec!["run", pipeline, "--json"];
+    args.extend_from_slice(extra);
+    let o = bpmcal(dir, &args);
+    assert!(
+        o.status.success(),
+        "run failed: {}\n{}",
+        stderr(&o),
+        stdout(&o)
+    );
+    serde_json::from_slice(&o.stdout).expect("stdout is one JSON document")
+}
+
+pub fn statuses(doc: &serde_json::Value) -> Vec<(String, String, String)> {
+    doc["stages"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| {
+            (
+                s["instance"].as_str().unwrap().to_string(),
+                s["status"].as_str().unwrap().to_string(),
+                s["key"].as_str().unwrap_or("").to_string(),
+            )
+        })
+        .collect()
+}
+
+pub fn count(doc: &serde_json::Value, status: &str) -> usize {
+    statuses(doc).iter().filter(|s| s.1 == status).count()
+}
+
+pub fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
