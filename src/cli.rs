@@ -217,7 +217,7 @@ pub fn main_with(cli: Cli) -> Result<(), Exit> {
             let plan = load_plan(pipeline.as_deref(), &set, &catalogue)?;
             let store = open_store(store.as_deref())?;
             let show_progress = !json && std::io::stdout().is_terminal();
-            let engine = Engine::new(&catalogue, &store, &plan.name, show_progress);
+            let engine = Engine::new(&plan.catalogue, &store, &plan.name, show_progress);
             let opts = RunOptions {
                 jobs: jobs.unwrap_or_else(crate::pipeline::engine::default_jobs),
                 targets: target,
@@ -313,7 +313,7 @@ pub fn main_with(cli: Cli) -> Result<(), Exit> {
         } => {
             let plan = load_plan(Some(&pipeline), &set, &catalogue)?;
             let store = open_store(store.as_deref())?;
-            let engine = Engine::new(&catalogue, &store, &plan.name, false);
+            let engine = Engine::new(&plan.catalogue, &store, &plan.name, false);
             let opts = RunOptions {
                 dry_run: true,
                 targets: vec![stage.clone()],
@@ -365,7 +365,7 @@ pub fn main_with(cli: Cli) -> Result<(), Exit> {
         } => {
             let plan = load_plan(pipeline.as_deref(), &set, &catalogue)?;
             let store = open_store(store.as_deref())?;
-            let engine = Engine::new(&catalogue, &store, &plan.name, false);
+            let engine = Engine::new(&plan.catalogue, &store, &plan.name, false);
             let opts = RunOptions {
                 dry_run: true,
                 ..RunOptions::default()

@@ -366,3 +366,136 @@ fn same_inputs_give_byte_identical_artifacts_across_thread_counts() {
     };
     assert_eq!(run("1"), run("2"));
 }
+
+const SCRIPT: &str = r#"
+import json, os, sys
+particles, out = sys.argv[1], sys.argv[2]
+size = os.path.getsize(particles)
+with open(os.path.join(out, "report.csv"), "w") as f:
+    f.write("bytes\n%d\n" % size)
+with open(os.path.join(out, "summary.json"), "w") as f:
+    json.dump({"input_bytes": size, "scale": json.loads(os.environ["BPMCAL_PARAMS"])["scale"]}, f)
+"#;
+
+fn command_pipeline(extra_stage: &str) -> String {
+    format!(
+        r#"
+stage_types:
+  measure:
+    version: 1
+    doc: size of the packing's particle table (an external script)
+    command: ["python3", "{{params.script}}", "{{inputs.packing.particles}}", "{{out}}"]
+    params:
+      script: {{type: path, doc: the script}}
+      scale: {{type: float, default: 1.0, doc: a parameter passed through}}
+    inputs:
+      packing: {{stage: [packing], doc: a packing}}
+    outputs:
+      report: {{format: csv, doc: one row}}
+stages:
+  pack:
+    uses: packing
+    with: {{method: lattice, nx: 10, ny: 11, radius: 1.0e-3, seed: 1}}
+  m:
+    uses: measure
+    inputs: {{packing: pack}}
+    with: {{script: measure.py}}
+{extra_stage}"#
+    )
+}
+
+#[test]
+fn external_command_stage_is_cached_like_a_builtin() {
+    let dir = tempfile::tempdir().unwrap();
+    write(dir.path(), "measure.py", SCRIPT);
+    write(dir.path(), "p.yaml", &command_pipeline(""));
+    let a = run_json(dir.path(), "p.yaml", &[]);
+    assert_eq!(count(&a, "ran"), 2);
+    assert!(a["stages"][1]["summary"]["input_bytes"].as_u64().unwrap() > 100);
+    let b = run_json(dir.path(), "p.yaml", &[]);
+    assert_eq!(count(&b, "cached"), 2);
+    // Editing the script (a `path` parameter) changes its key.
+    write(dir.path(), "measure.py", &format!("{SCRIPT}\n# edited\n"));
+    let c = run_json(dir.path(), "p.yaml", &[]);
+    assert_eq!(
+        statuses(&c)
+            .iter()
+            .map(|s| s.1.as_str())
+            .collect::<Vec<_>>(),
+        vec!["cached", "ran"]
+    );
+}
+
+#[test]
+fn early_cutoff_stops_the_cascade_when_output_is_unchanged() {
+    let dir = tempfile::tempdir().unwrap();
+    write(dir.path(), "measure.py", SCRIPT);
+    write(dir.path(), "p.yaml", &command_pipeline(""));
+    let a = run_json(dir.path(), "p.yaml", &[]);
+    // `seed` does not affect a lattice: the packing reruns (its key changed),
+    // its data comes back identical, so the consumer's key is unchanged.
+    let b = run_json(dir.path(), "p.yaml", &["--set", "pack.seed=2"]);
+    let (sa, sb) = (statuses(&a), statuses(&b));
+    assert_eq!(sb[0].1, "ran");
+    assert_ne!(sa[0].2, sb[0].2);
+    assert_eq!(sb[1].1, "cached", "downstream did not rerun");
+    assert_eq!(sa[1].2, sb[1].2, "downstream key unchanged");
+    // A real change cascades: exactly the downstream keys change.
+    let c = run_json(dir.path(), "p.yaml", &["--set", "pack.nx=11"]);
+    assert_eq!(count(&c, "ran"), 2);
+}
+
+#[test]
+fn input_errors_missing_unknown_output_and_cycles() {
+    let base = command_pipeline("");
+    let e = spec_error(&base.replace("    inputs: {packing: pack}\n", ""));
+    assert!(e.contains("missing input `packing`"), "{e}");
+    let e = spec_error(&base.replace("{packing: pack}", "{packing: pack.nosuch}"));
+    assert!(e.contains("produces no output `nosuch`"), "{e}");
+    let e = spec_error(&base.replace("{packing: pack}", "{packing: ghost}"));
+    assert!(e.contains("no stage is named `ghost`"), "{e}");
+    let cyc = r#"
+stage_types:
+  relay:
+    command: ["true"]
+    inputs:
+      x: {stage: [relay], doc: another relay}
+    outputs:
+      o: {format: csv, doc: nothing}
+stages:
+  a:
+    uses: relay
+    inputs: {x: c}
+  b:
+    uses: relay
+    inputs: {x: a}
+  c:
+    uses: relay
+    inputs: {x: b}
+"#;
+    let e = spec_error(cyc);
+    assert!(
+        e.contains("the inputs form a cycle: a -> b -> c -> a"),
+        "{e}"
+    );
+}
+
+#[test]
+fn dag_and_status_commands() {
+    let dir = tempfile::tempdir().unwrap();
+    write(dir.path(), "measure.py", SCRIPT);
+    write(dir.path(), "p.yaml", &command_pipeline(""));
+    let o = bpmcal(dir.path(), &["dag", "p.yaml", "--format", "mermaid"]);
+    assert!(stdout(&o).contains("pack --> m"), "{}", stdout(&o));
+    let o = bpmcal(dir.path(), &["status", "p.yaml"]);
+    assert!(stdout(&o).contains("missing  pack"), "{}", stdout(&o));
+    run_json(dir.path(), "p.yaml", &[]);
+    let o = bpmcal(dir.path(), &["status", "p.yaml", "--set", "pack.nx=12"]);
+    let s = stdout(&o);
+    assert!(
+        s.contains("stale    pack") && s.contains("parameter `nx` 10 -> 12"),
+        "{s}"
+    );
+    let o = bpmcal(dir.path(), &["show", "p.yaml", "m", "--json"]);
+    assert!(stdout(&o).contains("input_bytes"), "{}", stdout(&o));
+}

@@ -283,7 +283,7 @@ impl<'a> Engine<'a> {
             .catalogue
             .get(uses)
             .ok_or_else(|| StageError::bad(format!("unknown stage type `{uses}`")))?;
-        let imp = crate::stages::implementation(uses)
+        let imp = crate::stages::implementation(decl)
             .ok_or_else(|| StageError::bad(format!("stage type `{uses}` has no implementation")))?;
         let scratch = self
             .store
@@ -381,7 +381,11 @@ impl<'a> Engine<'a> {
         let n = plan.instances.len();
         // Validate every instance's parameters with the stage's own checks.
         for inst in &plan.instances {
-            let imp = crate::stages::implementation(&inst.uses).ok_or_else(|| {
+            let decl = self
+                .catalogue
+                .get(&inst.uses)
+                .expect("spec checked stage types");
+            let imp = crate::stages::implementation(decl).ok_or_else(|| {
                 EngineError::BadInput(format!("stage type `{}` has no implementation", inst.uses))
             })?;
             imp.validate(&inst.params).map_err(|e| {
@@ -676,7 +680,7 @@ impl DynamicRunner for Engine<'_> {
                 params.insert(k.clone(), d);
             }
         }
-        let imp = crate::stages::implementation(uses)
+        let imp = crate::stages::implementation(decl)
             .ok_or_else(|| StageError::bad(format!("no stage `{uses}`")))?;
         imp.validate(&params)?;
         let mut hashes = BTreeMap::new();

@@ -52,6 +52,10 @@ struct RawPipeline {
     doc: Option<String>,
     #[serde(default)]
     params: serde_yaml_ng::Mapping,
+    /// Pipeline-local stage types (external commands), same schema as
+    /// `stages/*.yaml` plus `command:`.
+    #[serde(default)]
+    stage_types: serde_yaml_ng::Mapping,
     stages: serde_yaml_ng::Mapping,
 }
 
@@ -111,6 +115,8 @@ pub struct Instance {
 
 #[derive(Debug, Clone)]
 pub struct Plan {
+    /// The embedded catalogue plus the pipeline's own `stage_types:`.
+    pub catalogue: Catalogue,
     pub file: String,
     pub name: String,
     pub doc: Option<String>,
@@ -274,7 +280,7 @@ pub fn parse_override(s: &str) -> Json {
 pub fn parse(
     file: &str,
     text: &str,
-    catalogue: &Catalogue,
+    base: &Catalogue,
     overrides: &[(String, Json)],
 ) -> Result<Plan, SpecError> {
     let cx = Ctx { file, text };
@@ -289,6 +295,40 @@ pub fn parse(
             message: e.to_string(),
         }
     })?;
+
+    // Pipeline-local stage types.
+    let mut catalogue = base.clone();
+    for (k, v) in &raw.stage_types {
+        let name = k.as_str().unwrap_or_default().to_string();
+        let mut decl = v.clone();
+        if let serde_yaml_ng::Value::Mapping(m) = &mut decl {
+            m.entry("name".into())
+                .or_insert_with(|| name.clone().into());
+            m.entry("version".into()).or_insert_with(|| 1.into());
+            m.entry("doc".into())
+                .or_insert_with(|| "external command".into());
+        }
+        let text = serde_yaml_ng::to_string(&decl).unwrap_or_default();
+        let parsed =
+            Catalogue::parse(&[(file, &text)]).map_err(|m| cx.err(None, Some(&name), m))?;
+        let st = parsed.stages.into_iter().next().unwrap();
+        if st.command.is_none() {
+            return Err(cx.err(
+                None,
+                Some(&name),
+                "a pipeline-local stage type needs `command:` (an argv list)",
+            ));
+        }
+        if catalogue.get(&name).is_some() {
+            return Err(cx.err(
+                None,
+                Some(&name),
+                format!("stage type `{name}` already exists"),
+            ));
+        }
+        catalogue.stages.push(st);
+    }
+    let catalogue = &catalogue;
 
     // Shared params, then overrides of shared params.
     let mut shared = serde_json::Map::new();
@@ -615,6 +655,7 @@ pub fn parse(
         }
     }
     Ok(Plan {
+        catalogue: catalogue.clone(),
         file: file.to_string(),
         name: raw.name.unwrap_or_else(|| {
             std::path::Path::new(file)
@@ -743,13 +784,15 @@ fn topo_order(
             Ok(out)
         }
         Err(c) => {
-            let start = g[c.node_id()];
-            // Walk the cycle through the strongly connected component.
+            let first = g[c.node_id()];
+            // Walk the cycle through the strongly connected component,
+            // starting from its first declared stage.
             let sccs = petgraph::algo::tarjan_scc(&g);
             let comp = sccs
                 .into_iter()
-                .find(|c| c.iter().any(|n| g[*n] == start))
+                .find(|c| c.iter().any(|n| g[*n] == first))
                 .unwrap_or_default();
+            let start = comp.iter().map(|n| g[*n]).min().unwrap_or(first);
             let in_comp = |i: usize| comp.iter().any(|n| g[*n] == i);
             let mut cycle = vec![stages[start].name.clone()];
             let mut cur = start;

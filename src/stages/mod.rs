@@ -2,14 +2,42 @@
 //! pure physics modules. One file per stage type; the declarations
 //! (parameters, units, outputs) are in `stages/*.yaml`.
 
+pub mod command;
 pub mod packing;
 
 use crate::pipeline::stage::Stage;
 
-/// The implementation of a stage type.
-pub fn implementation(name: &str) -> Option<&'static dyn Stage> {
+/// The built-in implementation of a stage type.
+pub fn builtin(name: &str) -> Option<&'static dyn Stage> {
     match name {
         "packing" => Some(&packing::PackingStage),
         _ => None,
+    }
+}
+
+/// The implementation of a declared stage type: an external command when the
+/// declaration has `command:`, else the built-in one.
+pub fn implementation(decl: &crate::pipeline::catalogue::Stage) -> Option<Box<dyn Stage + '_>> {
+    if decl.command.is_some() {
+        return Some(Box::new(command::CommandStage { decl }));
+    }
+    builtin(&decl.name).map(|s| Box::new(Wrap(s)) as Box<dyn Stage>)
+}
+
+struct Wrap(&'static dyn Stage);
+
+impl Stage for Wrap {
+    fn validate(
+        &self,
+        p: &serde_json::Map<String, serde_json::Value>,
+    ) -> Result<(), crate::pipeline::stage::StageError> {
+        self.0.validate(p)
+    }
+    fn run(
+        &self,
+        ctx: &crate::pipeline::stage::StageContext,
+    ) -> Result<serde_json::Map<String, serde_json::Value>, crate::pipeline::stage::StageError>
+    {
+        self.0.run(ctx)
     }
 }
