@@ -108,6 +108,18 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Run time against error for every stage and the engine's overhead;
+    /// writes bench/REPORT.md (or --out).
+    Bench {
+        /// A few minutes instead of the full suite.
+        #[arg(long)]
+        quick: bool,
+        /// Only these groups (repeatable).
+        #[arg(long)]
+        only: Vec<String>,
+        #[arg(long, default_value = "bench/REPORT.md")]
+        out: PathBuf,
+    },
     /// Remove scratch directories and artifacts no instance refers to.
     Gc {
         #[arg(long)]
@@ -460,6 +472,17 @@ pub fn main_with(cli: Cli) -> Result<(), Exit> {
                     bad_rows.len()
                 )))
             }
+        }
+        Command::Bench { quick, only, out } => {
+            let report = crate::bench::run(quick, &only).map_err(failed)?;
+            if let Some(d) = out.parent() {
+                std::fs::create_dir_all(d).map_err(|e| failed(format!("{}: {e}", d.display())))?;
+            }
+            crate::pipeline::store::write_atomic(&out, report.as_bytes())
+                .map_err(|e| failed(e.to_string()))?;
+            print!("{report}");
+            eprintln!("wrote {}", out.display());
+            Ok(())
         }
         Command::Gc { store } => {
             let store = open_store(store.as_deref())?;

@@ -6,6 +6,7 @@
 //! (YAML, store, Parquet, scheduling); `cli` is the command line.
 
 pub mod artifact;
+pub mod bench;
 pub mod cli;
 pub mod model;
 pub mod packing;
