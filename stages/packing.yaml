@@ -17,8 +17,8 @@ params:
   r_std: {type: float, unit: m, min: 0, optional: true, doc: "standard deviation of the radius (distribution uniform_mean_std; uniform of half-width √3·std)"}
   width: {type: float, unit: m, default: 0.1, min: 0, exclusive_min: true, doc: "specimen width W (random and file; lattices derive it)"}
   height: {type: float, unit: m, default: 0.1, min: 0, exclusive_min: true, doc: "specimen height H (random and file; lattices derive it)"}
-  count: {type: int, min: 1, optional: true, doc: "particle count (random); with packing_fraction, radii are scaled to hit it exactly"}
-  packing_fraction: {type: float, min: 0, exclusive_min: true, max: 1.2, optional: true, doc: "φ = Σπr²/(W·H) (random); the paper uses 1 (slightly overlapping disks)"}
+  count: {type: int, min: 1, optional: true, example: 2000, doc: "particle count (random); with packing_fraction, radii are scaled to hit it exactly"}
+  packing_fraction: {type: float, min: 0, exclusive_min: true, max: 1.2, optional: true, example: 1.0, doc: "φ = Σπr²/(W·H) (random); the paper uses 1 (slightly overlapping disks)"}
   seed: {type: int, min: 0, default: 1, doc: "ChaCha8 seed (random)"}
   tol: {type: float, min: 0, max: 1, exclusive_max: true, default: 0.0, doc: "bond tolerance: bond when d ≤ (r_i + r_j)(1 + tol); N_c depends on it at φ = 1"}
   file: {type: path, optional: true, doc: "CSV or Parquet with columns x, y, r in metres (method file); its content hash is part of the key"}

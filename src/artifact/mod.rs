@@ -228,7 +228,11 @@ impl Table {
         Ok(())
     }
 
-    fn to_batch(&self, path: &str) -> Result<RecordBatch, TableError> {
+    fn to_batch(
+        &self,
+        path: &str,
+        metadata: &[(String, String)],
+    ) -> Result<RecordBatch, TableError> {
         self.check()?;
         let mut fields = Vec::with_capacity(self.columns.len());
         let mut arrays: Vec<ArrayRef> = Vec::with_capacity(self.columns.len());
@@ -243,7 +247,14 @@ impl Table {
             fields.push(Field::new(name, dt, false));
             arrays.push(arr);
         }
-        let schema = Arc::new(Schema::new(fields));
+        let schema = Arc::new(
+            Schema::new(fields).with_metadata(
+                metadata
+                    .iter()
+                    .cloned()
+                    .collect::<std::collections::HashMap<String, String>>(),
+            ),
+        );
         RecordBatch::try_new(schema, arrays).map_err(|source| TableError::Arrow {
             path: path.into(),
             source,
@@ -259,7 +270,7 @@ pub fn write_parquet(
     metadata: &[(String, String)],
 ) -> Result<(), TableError> {
     let p = path.display().to_string();
-    let batch = table.to_batch(&p)?;
+    let batch = table.to_batch(&p, metadata)?;
     let kv: Vec<KeyValue> = metadata
         .iter()
         .map(|(k, v)| KeyValue::new(k.clone(), v.clone()))
@@ -306,16 +317,20 @@ pub fn read_parquet_metadata(path: &Path) -> Result<Vec<(String, String)>, Table
 fn kv_of<T>(
     builder: &parquet::arrow::arrow_reader::ArrowReaderBuilder<T>,
 ) -> Vec<(String, String)> {
-    builder
+    let mut kv: Vec<(String, String)> = builder
         .metadata()
         .file_metadata()
         .key_value_metadata()
         .map(|kv| {
             kv.iter()
+                .filter(|e| e.key != "ARROW:schema")
                 .map(|e| (e.key.clone(), e.value.clone().unwrap_or_default()))
                 .collect()
         })
-        .unwrap_or_default()
+        .unwrap_or_default();
+    kv.sort();
+    kv.dedup();
+    kv
 }
 
 /// Read a Parquet file into a [`Table`] plus its key-value metadata.
