@@ -4,10 +4,29 @@ name: default
 params:
   E: 30.0e9
   nu: 0.3
+  pressure: 1.0e6
 stages:
+  # Random single-size packings at φ = 1 in the paper's 10 × 10 cm sample,
+  # count varied (a small version of the paper's case 1).
+  pack:
+    uses: packing
+    with: {method: random, distribution: constant, packing_fraction: 1.0, width: 0.1, height: 0.1}
+    sweep: {count: [2000, 3000, 4000, 6000]}
   hex:
     uses: packing
     with: {method: lattice, lattice: hex, nx: 50, ny: 57, radius: 1.0e-3, tol: 1.0e-6}
-  pack:
-    uses: packing
-    with: {method: random, distribution: constant, count: 2000, packing_fraction: 1.0, width: 0.1, height: 0.1}
+  fem:
+    uses: fem_reference
+    with: {E: "${E}", nu: "${nu}", pressure: "${pressure}", bottom: roller, triangles: 20000}
+  elastic:
+    uses: elastic_run
+    inputs: {packing: pack}
+    with: {E: "${E}", nu: "${nu}", pressure: "${pressure}", bottom: roller}
+  alpha:
+    uses: alpha_fit
+    inputs: {elastic: elastic, fem: fem}
+  # The calibrated stiffness applied to a packing outside the sweep.
+  hex_calibrated:
+    uses: elastic_run
+    inputs: {packing: hex, alpha_fit: alpha}
+    with: {E: "${E}", nu: "${nu}", pressure: "${pressure}", bottom: roller, alpha_law: paper}

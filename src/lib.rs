@@ -8,6 +8,10 @@
 pub mod artifact;
 pub mod bench;
 pub mod cli;
+pub mod elastic;
+pub mod fem;
+pub mod figures;
+pub mod fracture;
 pub mod model;
 pub mod packing;
 pub mod pipeline;

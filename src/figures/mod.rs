@@ -14,7 +14,7 @@
 //! Text uses the bundled DejaVu Sans (no system fonts needed). Non-finite
 //! points (and non-positive ones on a log axis) are skipped.
 
-use plotters::coord::ranged1d::{AsRangedCoord, ValueFormatter};
+use plotters::coord::ranged1d::{DefaultFormatting, KeyPointHint, Ranged};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
@@ -38,7 +38,10 @@ pub enum FigureError {
     Render(String),
     /// Writing or renaming the output failed.
     #[error("cannot write {path}: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
 }
 
 pub type Result<T> = std::result::Result<T, FigureError>;
@@ -86,7 +89,13 @@ pub enum Marker {
 }
 
 /// Markers in the order used for groups.
-pub const MARKERS: [Marker; 5] = [Marker::Circle, Marker::Square, Marker::Triangle, Marker::Diamond, Marker::Cross];
+pub const MARKERS: [Marker; 5] = [
+    Marker::Circle,
+    Marker::Square,
+    Marker::Triangle,
+    Marker::Diamond,
+    Marker::Cross,
+];
 
 /// How a series is drawn.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -111,16 +120,32 @@ pub struct Style {
 
 impl Style {
     pub fn line(color: Rgb) -> Style {
-        Style { color, draw: Draw::Line, width: 2 }
+        Style {
+            color,
+            draw: Draw::Line,
+            width: 2,
+        }
     }
     pub fn dashed(color: Rgb) -> Style {
-        Style { color, draw: Draw::Dashed, width: 2 }
+        Style {
+            color,
+            draw: Draw::Dashed,
+            width: 2,
+        }
     }
     pub fn points(color: Rgb, marker: Marker) -> Style {
-        Style { color, draw: Draw::Points(marker), width: 2 }
+        Style {
+            color,
+            draw: Draw::Points(marker),
+            width: 2,
+        }
     }
     pub fn line_points(color: Rgb, marker: Marker) -> Style {
-        Style { color, draw: Draw::LinePoints(marker), width: 2 }
+        Style {
+            color,
+            draw: Draw::LinePoints(marker),
+            width: 2,
+        }
     }
 }
 
@@ -135,7 +160,11 @@ pub struct Series {
 
 impl Series {
     pub fn new(name: impl Into<String>, points: Vec<(f64, f64)>, style: Style) -> Series {
-        Series { name: name.into(), points, style }
+        Series {
+            name: name.into(),
+            points,
+            style,
+        }
     }
 }
 
@@ -156,7 +185,13 @@ pub struct LogAxes {
 
 /// `n` points of y = f(x) on [x0, x1], spaced logarithmically when `log`
 /// (for fitted curves such as a·N_c^−b).
-pub fn sample_curve(f: impl Fn(f64) -> f64, x0: f64, x1: f64, n: usize, log: bool) -> Vec<(f64, f64)> {
+pub fn sample_curve(
+    f: impl Fn(f64) -> f64,
+    x0: f64,
+    x1: f64,
+    n: usize,
+    log: bool,
+) -> Vec<(f64, f64)> {
     let n = n.max(2);
     (0..n)
         .map(|k| {
@@ -218,7 +253,10 @@ fn with_suffix(stem: &Path, suffix: &str) -> PathBuf {
 /// A figure that can draw itself on any plotters backend.
 trait Figure {
     fn size(&self) -> (u32, u32);
-    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> std::result::Result<(), String>;
+    fn draw<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, Shift>,
+    ) -> std::result::Result<(), String>;
 }
 
 fn rerr<E: std::fmt::Display>(e: E) -> String {
@@ -233,28 +271,44 @@ fn render<F: Figure>(stem: &Path, fig: &F) -> Result<Rendered> {
     let tag = format!(".tmp-{}-{n}", std::process::id());
     let (png, svg) = (with_suffix(stem, ".png"), with_suffix(stem, ".svg"));
     // the bitmap encoder picks the format from the extension: keep ".png" last
-    let (tmp_png, tmp_svg) = (with_suffix(stem, &format!("{tag}.png")), with_suffix(stem, &format!("{tag}.svg")));
+    let (tmp_png, tmp_svg) = (
+        with_suffix(stem, &format!("{tag}.png")),
+        with_suffix(stem, &format!("{tag}.svg")),
+    );
     let size = fig.size();
     let result = (|| -> Result<()> {
         {
             let root = BitMapBackend::new(&tmp_png, size).into_drawing_area();
-            root.fill(&WHITE).map_err(|e| FigureError::Render(e.to_string()))?;
+            root.fill(&WHITE)
+                .map_err(|e| FigureError::Render(e.to_string()))?;
             fig.draw(&root).map_err(FigureError::Render)?;
-            root.present().map_err(|e| FigureError::Render(format!("{}: {e}", tmp_png.display())))?;
+            root.present()
+                .map_err(|e| FigureError::Render(format!("{}: {e}", tmp_png.display())))?;
         }
         let mut text = String::new();
         {
             let root = SVGBackend::with_string(&mut text, size).into_drawing_area();
-            root.fill(&WHITE).map_err(|e| FigureError::Render(e.to_string()))?;
+            root.fill(&WHITE)
+                .map_err(|e| FigureError::Render(e.to_string()))?;
             fig.draw(&root).map_err(FigureError::Render)?;
-            root.present().map_err(|e| FigureError::Render(e.to_string()))?;
+            root.present()
+                .map_err(|e| FigureError::Render(e.to_string()))?;
         }
-        std::fs::write(&tmp_svg, text).map_err(|source| FigureError::Io { path: tmp_svg.clone(), source })?;
-        std::fs::rename(&tmp_png, &png).map_err(|source| FigureError::Io { path: png.clone(), source })?;
+        std::fs::write(&tmp_svg, text).map_err(|source| FigureError::Io {
+            path: tmp_svg.clone(),
+            source,
+        })?;
+        std::fs::rename(&tmp_png, &png).map_err(|source| FigureError::Io {
+            path: png.clone(),
+            source,
+        })?;
         if let Err(source) = std::fs::rename(&tmp_svg, &svg) {
             // keep the pair consistent: no PNG without its SVG
             let _ = std::fs::remove_file(&png);
-            return Err(FigureError::Io { path: svg.clone(), source });
+            return Err(FigureError::Io {
+                path: svg.clone(),
+                source,
+            });
         }
         Ok(())
     })();
@@ -289,24 +343,118 @@ fn fmt_num(v: f64) -> String {
     }
 }
 
-/// Data range of the finite (and, for log, positive) values with 5 % padding.
-fn range(values: impl Iterator<Item = f64>, log: bool) -> Option<(f64, f64)> {
+/// Range of the finite values with 5 % padding (plot space).
+fn padded(values: impl Iterator<Item = f64>) -> Option<(f64, f64)> {
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    for v in values.filter(|v| v.is_finite() && (!log || *v > 0.0)) {
+    for v in values.filter(|v| v.is_finite()) {
         lo = lo.min(v);
         hi = hi.max(v);
     }
     if lo > hi {
         return None;
     }
-    if log {
-        let (l, h) = (lo.log10(), hi.log10());
-        let pad = if h > l { 0.05 * (h - l) } else { 0.5 };
-        Some((10f64.powf(l - pad), 10f64.powf(h + pad)))
+    let span = hi - lo;
+    let pad = if span > 0.0 {
+        0.05 * span
+    } else if lo != 0.0 {
+        0.1 * lo.abs()
     } else {
-        let span = hi - lo;
-        let pad = if span > 0.0 { 0.05 * span } else if lo != 0.0 { 0.1 * lo.abs() } else { 1.0 };
-        Some((lo - pad, hi + pad))
+        1.0
+    };
+    Some((lo - pad, hi + pad))
+}
+
+/// A linear plot-space axis with precomputed major and minor ticks.
+#[derive(Debug, Clone)]
+struct TickAxis {
+    lo: f64,
+    hi: f64,
+    major: Vec<f64>,
+    minor: Vec<f64>,
+}
+
+impl Ranged for TickAxis {
+    type FormatOption = DefaultFormatting;
+    type ValueType = f64;
+    fn range(&self) -> std::ops::Range<f64> {
+        self.lo..self.hi
+    }
+    fn map(&self, v: &f64, limit: (i32, i32)) -> i32 {
+        if self.hi == self.lo {
+            return (limit.0 + limit.1) / 2;
+        }
+        let t = (v - self.lo) / (self.hi - self.lo);
+        let px = limit.0 as f64 + t * (limit.1 - limit.0) as f64;
+        px.round()
+            .clamp(i32::MIN as f64 / 2.0, i32::MAX as f64 / 2.0) as i32
+    }
+    fn key_points<H: KeyPointHint>(&self, hint: H) -> Vec<f64> {
+        if hint.weight().allow_light_points() {
+            self.minor.clone()
+        } else {
+            self.major.clone()
+        }
+    }
+}
+
+/// Major ticks k·step, step ∈ {1, 2, 2.5, 5} × 10^m giving about 6 ticks,
+/// and minor ticks at step/5 (step/4 for 2).
+fn lin_ticks(lo: f64, hi: f64) -> (Vec<f64>, Vec<f64>) {
+    let raw = (hi - lo) / 6.0;
+    if !(raw.is_finite() && raw > 0.0) {
+        return (vec![lo], vec![]);
+    }
+    let mag = 10f64.powf(raw.log10().floor());
+    let (mut step, mut div) = (10.0 * mag, 5.0);
+    for (m, d) in [(1.0, 5.0), (2.0, 4.0), (2.5, 5.0), (5.0, 5.0)] {
+        if m * mag >= raw {
+            (step, div) = (m * mag, d);
+            break;
+        }
+    }
+    let at = |h: f64| -> Vec<f64> {
+        let (k0, k1) = ((lo / h).ceil() as i64, (hi / h).floor() as i64);
+        (k0..=k1).map(|k| k as f64 * h).collect()
+    };
+    (at(step), at(step / div))
+}
+
+/// Ticks of a log10 axis in plot space [lo, hi]: linear ticks under one
+/// decade, 1-2-5 up to three decades, decades beyond (thinned past eight).
+fn log_ticks(lo: f64, hi: f64) -> (Vec<f64>, Vec<f64>) {
+    let d = hi - lo;
+    if !(d.is_finite() && d > 0.0) {
+        return (vec![lo], vec![]);
+    }
+    if d < 1.0 {
+        let (a, b) = lin_ticks(10f64.powf(lo), 10f64.powf(hi));
+        return (
+            a.into_iter().map(f64::log10).collect(),
+            b.into_iter().map(f64::log10).collect(),
+        );
+    }
+    let pick = |ms: &[f64], every: i64| -> Vec<f64> {
+        let mut v = Vec::new();
+        for k in (lo.floor() as i64)..=(hi.ceil() as i64) {
+            if k.rem_euclid(every) != 0 {
+                continue;
+            }
+            for &m in ms {
+                let t = m.log10() + k as f64;
+                if t >= lo && t <= hi {
+                    v.push(t);
+                }
+            }
+        }
+        v
+    };
+    let all: Vec<f64> = (1..10).map(|m| m as f64).collect();
+    if d <= 3.0 {
+        (pick(&[1.0, 2.0, 5.0], 1), pick(&all, 1))
+    } else if d <= 8.0 {
+        (pick(&[1.0], 1), pick(&all, 1))
+    } else {
+        (pick(&[1.0], (d / 8.0).ceil() as i64), vec![])
     }
 }
 
@@ -314,60 +462,127 @@ fn shape(style: &Style) -> ShapeStyle {
     style.color.c().stroke_width(style.width)
 }
 
-/// A marker element at `c` (data or pixel coordinates), radius `s` px.
-fn marker<'a, DB: DrawingBackend + 'a, C: Clone + 'a>(c: C, m: Marker, s: i32, color: RGBColor) -> DynElement<'a, DB, C> {
-    let fill = color.filled();
-    match m {
-        Marker::Circle => (EmptyElement::at(c) + Circle::new((0, 0), s, fill)).into_dyn(),
-        Marker::Square => (EmptyElement::at(c) + Rectangle::new([(-s, -s), (s, s)], fill)).into_dyn(),
-        Marker::Triangle => (EmptyElement::at(c) + TriangleMarker::new((0, 0), s + 1, fill)).into_dyn(),
-        Marker::Diamond => {
-            let t = s + 1;
-            (EmptyElement::at(c) + Polygon::new(vec![(0, -t), (t, 0), (0, t), (-t, 0)], fill)).into_dyn()
+/// Draws markers of kind `$m` at `$pts` with `$method`; evaluates to the
+/// series annotation. (Concrete element types per arm: plotters' dynamic
+/// elements need a `'static` backend, which the bitmap backend is not.)
+macro_rules! draw_markers {
+    ($chart:expr, $method:ident, $pts:expr, $m:expr, $color:expr) => {{
+        let fill = $color.filled();
+        let pts: &[(f64, f64)] = $pts;
+        match $m {
+            Marker::Circle => $chart.$method(pts.iter().map(|&p| Circle::new(p, 4, fill))),
+            Marker::Square => $chart.$method(
+                pts.iter()
+                    .map(|&p| EmptyElement::at(p) + Rectangle::new([(-4, -4), (4, 4)], fill)),
+            ),
+            Marker::Triangle => {
+                $chart.$method(pts.iter().map(|&p| TriangleMarker::new(p, 5, fill)))
+            }
+            Marker::Diamond => $chart.$method(pts.iter().map(|&p| {
+                EmptyElement::at(p) + Polygon::new(vec![(0, -5), (5, 0), (0, 5), (-5, 0)], fill)
+            })),
+            Marker::Cross => $chart.$method(
+                pts.iter()
+                    .map(|&p| Cross::new(p, 4, $color.stroke_width(2))),
+            ),
         }
-        Marker::Cross => (EmptyElement::at(c) + Cross::new((0, 0), s, color.stroke_width(2))).into_dyn(),
-    }
+        .map_err(rerr)?
+    }};
 }
 
-/// Legend sample for a style at pixel (x, y).
-fn legend_elem<'a, DB: DrawingBackend + 'a>(x: i32, y: i32, style: Style) -> DynElement<'a, DB, (i32, i32)> {
-    let st = shape(&style);
-    match style.draw {
-        Draw::Line => (EmptyElement::at((x, y)) + PathElement::new(vec![(0, 0), (24, 0)], st)).into_dyn(),
-        Draw::Dashed => (EmptyElement::at((x, y))
-            + PathElement::new(vec![(0, 0), (8, 0)], st)
-            + PathElement::new(vec![(16, 0), (24, 0)], st))
-        .into_dyn(),
-        Draw::Points(m) => marker((x + 12, y), m, 5, style.color.c()),
-        Draw::LinePoints(m) => (EmptyElement::at((x, y))
-            + PathElement::new(vec![(0, 0), (24, 0)], st)
-            + marker((12, 0), m, 5, style.color.c()))
-        .into_dyn(),
-    }
+/// Attaches the legend sample of `$style` to the annotation `$anno`.
+macro_rules! set_legend {
+    ($anno:expr, $style:expr) => {{
+        let style: Style = $style;
+        let st = shape(&style);
+        let fill = style.color.c().filled();
+        let color = style.color.c();
+        let anno = $anno;
+        let (m, line) = match style.draw {
+            Draw::Line => (None, true),
+            Draw::Dashed => (None, false),
+            Draw::Points(m) => (Some(m), false),
+            Draw::LinePoints(m) => (Some(m), true),
+        };
+        let path: Vec<(i32, i32)> = if line {
+            vec![(0, 0), (24, 0)]
+        } else {
+            vec![(0, 0), (8, 0)]
+        };
+        let dash: Vec<(i32, i32)> = if matches!(style.draw, Draw::Dashed) {
+            vec![(16, 0), (24, 0)]
+        } else {
+            vec![(0, 0)]
+        };
+        let base = move |x: i32, y: i32| {
+            EmptyElement::at((x, y))
+                + PathElement::new(
+                    if m.is_some() && !line {
+                        vec![(12, 0)]
+                    } else {
+                        path.clone()
+                    },
+                    st,
+                )
+                + PathElement::new(
+                    if m.is_some() {
+                        vec![(12, 0)]
+                    } else {
+                        dash.clone()
+                    },
+                    st,
+                )
+        };
+        match m {
+            None => {
+                anno.legend(move |(x, y)| base(x, y));
+            }
+            Some(Marker::Circle) => {
+                anno.legend(move |(x, y)| base(x, y) + Circle::new((12, 0), 5, fill));
+            }
+            Some(Marker::Square) => {
+                anno.legend(move |(x, y)| base(x, y) + Rectangle::new([(8, -4), (16, 4)], fill));
+            }
+            Some(Marker::Triangle) => {
+                anno.legend(move |(x, y)| base(x, y) + TriangleMarker::new((12, 0), 6, fill));
+            }
+            Some(Marker::Diamond) => {
+                anno.legend(move |(x, y)| {
+                    base(x, y) + Polygon::new(vec![(12, -6), (18, 0), (12, 6), (6, 0)], fill)
+                });
+            }
+            Some(Marker::Cross) => {
+                anno.legend(move |(x, y)| {
+                    base(x, y) + Cross::new((12, 0), 5, color.stroke_width(2))
+                });
+            }
+        }
+    }};
 }
 
-/// Draws one series with `$method` (draw_series or draw_secondary_series).
+/// Draws one series with `$method` (draw_series or draw_secondary_series),
+/// skipping points that fail `$ok`.
 macro_rules! draw_one {
     ($chart:expr, $method:ident, $s:expr, $ok:expr) => {{
         let s: &Series = $s;
         let pts: Vec<(f64, f64)> = s.points.iter().copied().filter(|p| $ok(*p)).collect();
         let st = shape(&s.style);
-        let style = s.style;
+        let color = s.style.color.c();
         let anno = match s.style.draw {
             Draw::Line => $chart.$method(LineSeries::new(pts, st)).map_err(rerr)?,
-            Draw::Dashed => $chart.$method(DashedLineSeries::new(pts, 10, 6, st)).map_err(rerr)?,
-            Draw::Points(m) => $chart
-                .$method(pts.iter().map(|&p| marker(p, m, 4, style.color.c())))
+            Draw::Dashed => $chart
+                .$method(DashedLineSeries::new(pts, 10, 6, st))
                 .map_err(rerr)?,
+            Draw::Points(m) => draw_markers!($chart, $method, &pts, m, color),
             Draw::LinePoints(m) => {
-                $chart.$method(LineSeries::new(pts.clone(), st)).map_err(rerr)?;
                 $chart
-                    .$method(pts.iter().map(|&p| marker(p, m, 4, style.color.c())))
-                    .map_err(rerr)?
+                    .$method(LineSeries::new(pts.clone(), st))
+                    .map_err(rerr)?;
+                draw_markers!($chart, $method, &pts, m, color)
             }
         };
         if !s.name.is_empty() {
-            anno.label(s.name.clone()).legend(move |(x, y)| legend_elem(x, y, style));
+            set_legend!(anno.label(s.name.clone()), s.style);
         }
     }};
 }
@@ -380,6 +595,9 @@ struct RefLine {
     name: String,
     style: Style,
 }
+
+/// Plot-space ranges: x, y and the secondary y.
+type Ranges = ((f64, f64), (f64, f64), Option<(f64, f64)>);
 
 /// Internal description of an x–y chart.
 struct XyChart {
@@ -412,43 +630,108 @@ impl XyChart {
         }
     }
 
-    fn ranges(&self) -> Result<((f64, f64), (f64, f64), Option<(f64, f64)>)> {
-        let all_x = self
-            .series
+    /// Data point → plot space (log10 on log axes); `None` if not drawable.
+    fn to_plot(&self, p: (f64, f64)) -> Option<(f64, f64)> {
+        let f = |v: f64, log: bool| {
+            if !v.is_finite() || (log && v <= 0.0) {
+                None
+            } else if log {
+                Some(v.log10())
+            } else {
+                Some(v)
+            }
+        };
+        Some((f(p.0, self.log.x)?, f(p.1, self.log.y)?))
+    }
+
+    /// The series mapped to plot space, undrawable points dropped.
+    fn plot_series(&self, s: &Series) -> Series {
+        Series {
+            points: s.points.iter().filter_map(|&p| self.to_plot(p)).collect(),
+            ..s.clone()
+        }
+    }
+
+    /// Plot-space ranges (x, y, secondary y).
+    fn ranges(&self) -> Result<Ranges> {
+        let prim: Vec<Series> = self.series.iter().map(|s| self.plot_series(s)).collect();
+        let sec: Vec<(f64, f64)> = self
+            .secondary
             .iter()
-            .chain(self.secondary.iter().flat_map(|s| s.series.iter()))
+            .flat_map(|a| a.series.iter())
+            .flat_map(|s| s.points.iter().copied())
+            .filter(|p| p.1.is_finite() && p.0.is_finite())
+            .filter_map(|p| Some((self.to_plot((p.0, 1.0))?.0, p.1)))
+            .collect();
+        let line = |l: &RefLine, vertical: bool| {
+            let log = if vertical { self.log.x } else { self.log.y };
+            (l.vertical == vertical && l.at.is_finite() && (!log || l.at > 0.0)).then(|| {
+                if log {
+                    l.at.log10()
+                } else {
+                    l.at
+                }
+            })
+        };
+        let xs = prim
+            .iter()
             .flat_map(|s| s.points.iter().map(|p| p.0))
-            .chain(self.lines.iter().filter(|l| l.vertical).map(|l| l.at));
-        let xr = range(all_x, self.log.x).ok_or_else(|| FigureError::NoData(format!("x values of '{}'", self.title)))?;
-        let ys = self
-            .series
-            .iter()
-            .flat_map(|s| s.points.iter().map(|p| p.1))
-            .chain(self.lines.iter().filter(|l| !l.vertical).map(|l| l.at));
-        let yr = range(ys, self.log.y).ok_or_else(|| FigureError::NoData(format!("y values of '{}'", self.title)))?;
+            .chain(sec.iter().map(|p| p.0));
+        let xs = xs.chain(self.lines.iter().filter_map(|l| line(l, true)));
+        let xr = padded(xs)
+            .ok_or_else(|| FigureError::NoData(format!("x values of '{}'", self.title)))?;
+        let ys = prim.iter().flat_map(|s| s.points.iter().map(|p| p.1));
+        let ys = ys.chain(self.lines.iter().filter_map(|l| line(l, false)));
+        let yr = padded(ys)
+            .ok_or_else(|| FigureError::NoData(format!("y values of '{}'", self.title)))?;
         let y2 = match &self.secondary {
             None => None,
-            Some(s) => Some(
-                range(s.series.iter().flat_map(|s| s.points.iter().map(|p| p.1)), false)
-                    .ok_or_else(|| FigureError::NoData(format!("secondary y values of '{}'", self.title)))?,
-            ),
+            Some(_) => Some(padded(sec.iter().map(|p| p.1)).ok_or_else(|| {
+                FigureError::NoData(format!("secondary y values of '{}'", self.title))
+            })?),
         };
         Ok((xr, yr, y2))
     }
+}
 
-    fn draw_with<DB, X, Y>(&self, root: &DrawingArea<DB, Shift>, xs: X, ys: Y) -> std::result::Result<(), String>
-    where
-        DB: DrawingBackend,
-        X: AsRangedCoord<Value = f64>,
-        Y: AsRangedCoord<Value = f64>,
-        X::CoordDescType: ValueFormatter<f64>,
-        Y::CoordDescType: ValueFormatter<f64>,
-    {
+impl Figure for XyChart {
+    fn size(&self) -> (u32, u32) {
+        self.size
+    }
+    fn draw<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, Shift>,
+    ) -> std::result::Result<(), String> {
         let ((x0, x1), (y0, y1), y2) = self.ranges().map_err(rerr)?;
-        let (lx, ly) = (self.log.x, self.log.y);
-        let ok = move |p: (f64, f64)| {
-            p.0.is_finite() && p.1.is_finite() && (!lx || p.0 > 0.0) && (!ly || p.1 > 0.0)
+        let axis = |lo: f64, hi: f64, log: bool| {
+            let (major, minor) = if log {
+                log_ticks(lo, hi)
+            } else {
+                lin_ticks(lo, hi)
+            };
+            TickAxis {
+                lo,
+                hi,
+                major,
+                minor,
+            }
         };
+        let (lx, ly) = (self.log.x, self.log.y);
+        let fx = move |v: &f64| {
+            if lx {
+                fmt_num(10f64.powf(*v))
+            } else {
+                fmt_num(*v)
+            }
+        };
+        let fy = move |v: &f64| {
+            if ly {
+                fmt_num(10f64.powf(*v))
+            } else {
+                fmt_num(*v)
+            }
+        };
+        let f2 = |v: &f64| fmt_num(*v);
         let mut builder = ChartBuilder::on(root);
         builder
             .caption(&self.title, (FONT, 30))
@@ -458,78 +741,97 @@ impl XyChart {
         if self.secondary.is_some() {
             builder.right_y_label_area_size(90);
         }
-        let mut chart = builder.build_cartesian_2d(xs, ys).map_err(rerr)?;
-        let fx = |v: &f64| fmt_num(*v);
-        chart
-            .configure_mesh()
-            .x_desc(&self.x_label)
-            .y_desc(&self.y_label)
-            .axis_desc_style((FONT, 22))
-            .label_style((FONT, 17))
-            .x_label_formatter(&fx)
-            .y_label_formatter(&fx)
-            .light_line_style(RGBColor(235, 235, 235))
-            .draw()
+        let chart = builder
+            .build_cartesian_2d(axis(x0, x1, lx), axis(y0, y1, ly))
             .map_err(rerr)?;
-        for l in &self.lines {
-            let pts = if l.vertical { vec![(l.at, y0), (l.at, y1)] } else { vec![(x0, l.at), (x1, l.at)] };
-            let s = Series::new(l.name.clone(), pts, l.style);
-            draw_one!(chart, draw_series, &s, |_p: (f64, f64)| true);
-        }
-        for s in &self.series {
-            draw_one!(chart, draw_series, s, ok);
-        }
-        for (x, y, t) in &self.notes {
-            if ok((*x, *y)) {
-                chart
-                    .draw_series(std::iter::once(Text::new(t.clone(), (*x, *y), (FONT, 16).into_font())))
+        let all = |_p: (f64, f64)| true;
+        let pos = self.legend_pos.clone();
+        // primary mesh, reference lines, series and notes (after the secondary
+        // coordinate is attached, so the right label area belongs to it)
+        macro_rules! primary {
+            ($chart:expr) => {{
+                $chart
+                    .configure_mesh()
+                    .x_desc(&self.x_label)
+                    .y_desc(&self.y_label)
+                    .axis_desc_style((FONT, 22))
+                    .label_style((FONT, 17))
+                    .x_label_formatter(&fx)
+                    .y_label_formatter(&fy)
+                    .light_line_style(RGBColor(235, 235, 235))
+                    .draw()
                     .map_err(rerr)?;
-            }
+                for l in &self.lines {
+                    let at = if l.vertical { (l.at, 1.0) } else { (1.0, l.at) };
+                    let Some(p) = self.to_plot(at) else { continue };
+                    let pts = if l.vertical {
+                        vec![(p.0, y0), (p.0, y1)]
+                    } else {
+                        vec![(x0, p.1), (x1, p.1)]
+                    };
+                    let s = Series::new(l.name.clone(), pts, l.style);
+                    draw_one!($chart, draw_series, &s, all);
+                }
+                for s in &self.series {
+                    draw_one!($chart, draw_series, &self.plot_series(s), all);
+                }
+                for (x, y, t) in &self.notes {
+                    if let Some(p) = self.to_plot((*x, *y)) {
+                        $chart
+                            .draw_series(std::iter::once(Text::new(
+                                t.clone(),
+                                p,
+                                (FONT, 16).into_font(),
+                            )))
+                            .map_err(rerr)?;
+                    }
+                }
+            }};
         }
-        let legend = |chart: &mut ChartContext<'_, DB, _>| -> std::result::Result<(), String> {
-            chart
-                .configure_series_labels()
-                .position(self.legend_pos.clone())
-                .background_style(WHITE.mix(0.85))
-                .border_style(BLACK)
-                .label_font((FONT, 17))
-                .draw()
-                .map_err(rerr)
-        };
+        macro_rules! legend {
+            ($chart:expr) => {
+                $chart
+                    .configure_series_labels()
+                    .position(pos.clone())
+                    .background_style(WHITE.mix(0.85))
+                    .border_style(BLACK)
+                    .label_font((FONT, 17))
+                    .draw()
+                    .map_err(rerr)?
+            };
+        }
         match (&self.secondary, y2) {
             (Some(sec), Some((a, b))) => {
-                let mut dual = chart.set_secondary_coord(x0..x1, a..b);
+                let mut dual = chart.set_secondary_coord(axis(x0, x1, lx), axis(a, b, false));
+                primary!(dual);
                 dual.configure_secondary_axes()
                     .y_desc(&sec.label)
                     .axis_desc_style((FONT, 22))
                     .label_style((FONT, 17))
-                    .y_label_formatter(&fx)
+                    .y_label_formatter(&f2)
                     .draw()
                     .map_err(rerr)?;
-                let ok2 = |p: (f64, f64)| p.0.is_finite() && p.1.is_finite();
                 for s in &sec.series {
-                    draw_one!(dual, draw_secondary_series, s, ok2);
+                    let s = Series {
+                        points: s
+                            .points
+                            .iter()
+                            .filter(|p| p.1.is_finite())
+                            .filter_map(|&p| Some((self.to_plot((p.0, 1.0))?.0, p.1)))
+                            .collect(),
+                        ..s.clone()
+                    };
+                    draw_one!(dual, draw_secondary_series, &s, all);
                 }
-                legend(&mut dual)?;
+                legend!(dual);
             }
-            _ => legend(&mut chart)?,
+            _ => {
+                let mut chart = chart;
+                primary!(chart);
+                legend!(chart);
+            }
         }
         Ok(())
-    }
-}
-
-impl Figure for XyChart {
-    fn size(&self) -> (u32, u32) {
-        self.size
-    }
-    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> std::result::Result<(), String> {
-        let ((x0, x1), (y0, y1), _) = self.ranges().map_err(rerr)?;
-        match (self.log.x, self.log.y) {
-            (false, false) => self.draw_with(root, x0..x1, y0..y1),
-            (true, false) => self.draw_with(root, (x0..x1).log_scale(), y0..y1),
-            (false, true) => self.draw_with(root, x0..x1, (y0..y1).log_scale()),
-            (true, true) => self.draw_with(root, (x0..x1).log_scale(), (y0..y1).log_scale()),
-        }
     }
 }
 
@@ -574,10 +876,24 @@ pub fn scatter_with_fit(
 
 /// The root search f(G_f) = A_1 − A_f(G_f) = 0 (section 4): samples, the
 /// sign-change bracket, numbered iterates and the root.
-pub fn root_finding(path_stem: &Path, title: &str, x_label: &str, y_label: &str, search: &RootSearch) -> Result<Rendered> {
-    let mut series = vec![Series::new("f(G_f) samples", search.samples.clone(), Style::line_points(PALETTE[0], Marker::Circle))];
+pub fn root_finding(
+    path_stem: &Path,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    search: &RootSearch,
+) -> Result<Rendered> {
+    let mut series = vec![Series::new(
+        "f(G_f) samples",
+        search.samples.clone(),
+        Style::line_points(PALETTE[0], Marker::Circle),
+    )];
     if !search.iterates.is_empty() {
-        series.push(Series::new("iterates", search.iterates.clone(), Style::points(PALETTE[2], Marker::Triangle)));
+        series.push(Series::new(
+            "iterates",
+            search.iterates.clone(),
+            Style::points(PALETTE[2], Marker::Triangle),
+        ));
     }
     if let Some(r) = search.root {
         series.push(Series::new(
@@ -587,11 +903,29 @@ pub fn root_finding(path_stem: &Path, title: &str, x_label: &str, y_label: &str,
         ));
     }
     let mut c = XyChart::new(title, x_label, y_label, series);
-    c.lines.push(RefLine { vertical: false, at: 0.0, name: String::new(), style: Style { width: 1, ..Style::line(Rgb::GREY) } });
+    c.lines.push(RefLine {
+        vertical: false,
+        at: 0.0,
+        name: String::new(),
+        style: Style {
+            width: 1,
+            ..Style::line(Rgb::GREY)
+        },
+    });
     if let Some((a, b)) = search.bracket {
         let st = Style::dashed(PALETTE[1]);
-        c.lines.push(RefLine { vertical: true, at: a, name: format!("bracket [{}, {}]", fmt_num(a), fmt_num(b)), style: st });
-        c.lines.push(RefLine { vertical: true, at: b, name: String::new(), style: st });
+        c.lines.push(RefLine {
+            vertical: true,
+            at: a,
+            name: format!("bracket [{}, {}]", fmt_num(a), fmt_num(b)),
+            style: st,
+        });
+        c.lines.push(RefLine {
+            vertical: true,
+            at: b,
+            name: String::new(),
+            style: st,
+        });
     }
     for (k, &(x, y)) in search.iterates.iter().enumerate() {
         c.notes.push((x, y, format!(" {}", k + 1)));
@@ -617,12 +951,19 @@ impl Figure for FieldFigure<'_> {
     fn size(&self) -> (u32, u32) {
         self.size
     }
-    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> std::result::Result<(), String> {
+    fn draw<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, Shift>,
+    ) -> std::result::Result<(), String> {
         // title drawn by hand so the plot area has exactly the planned size
         let (title_area, body) = root.split_vertically(FIELD_TITLE_H);
         let centre = TextStyle::from((FONT, 26).into_font()).pos(Pos::new(HPos::Center, VPos::Top));
         title_area
-            .draw(&Text::new(self.title.clone(), ((self.size.0 / 2) as i32, 12), centre))
+            .draw(&Text::new(
+                self.title.clone(),
+                ((self.size.0 / 2) as i32, 12),
+                centre,
+            ))
             .map_err(rerr)?;
         let (chart_area, legend_area) = body.split_horizontally(self.size.0 - FIELD_LEGEND_W);
         let (w, h) = (self.width * 1e3, self.height * 1e3); // mm
@@ -645,35 +986,67 @@ impl Figure for FieldFigure<'_> {
             .draw()
             .map_err(rerr)?;
         chart
-            .draw_series(std::iter::once(Rectangle::new([(0.0, 0.0), (w, h)], BLACK.stroke_width(2))))
+            .draw_series(std::iter::once(Rectangle::new(
+                [(0.0, 0.0), (w, h)],
+                BLACK.stroke_width(2),
+            )))
             .map_err(rerr)?;
         let half = 0.5 * self.seg * 1e3;
-        let counts = [BreakMode::Shear, BreakMode::Tension].map(|m| self.marks.iter().filter(|b| b.mode == m).count());
+        let counts = [BreakMode::Shear, BreakMode::Tension]
+            .map(|m| self.marks.iter().filter(|b| b.mode == m).count());
         // shear (black) first, tension (red) on top
-        for (mode, color) in [(BreakMode::Shear, BLACK), (BreakMode::Tension, Rgb::RED.c())] {
-            let sel = self.marks.iter().filter(|b| b.mode == mode && b.x.is_finite() && b.y.is_finite());
-            let segs: Vec<_> = sel.clone().filter_map(|b| b.normal.map(|n| (b, n))).collect();
+        for (mode, color) in [
+            (BreakMode::Shear, BLACK),
+            (BreakMode::Tension, Rgb::RED.c()),
+        ] {
+            let sel = self
+                .marks
+                .iter()
+                .filter(|b| b.mode == mode && b.x.is_finite() && b.y.is_finite());
+            let segs: Vec<_> = sel
+                .clone()
+                .filter_map(|b| b.normal.map(|n| (b, n)))
+                .collect();
             chart
                 .draw_series(segs.iter().map(|(b, n)| {
                     let (cx, cy) = (b.x * 1e3, b.y * 1e3);
                     let nn = n[0].hypot(n[1]).max(f64::MIN_POSITIVE);
                     let (tx, ty) = (-n[1] / nn * half, n[0] / nn * half);
-                    PathElement::new(vec![(cx - tx, cy - ty), (cx + tx, cy + ty)], color.stroke_width(2))
+                    PathElement::new(
+                        vec![(cx - tx, cy - ty), (cx + tx, cy + ty)],
+                        color.stroke_width(2),
+                    )
                 }))
                 .map_err(rerr)?;
             chart
-                .draw_series(sel.filter(|b| b.normal.is_none()).map(|b| Circle::new((b.x * 1e3, b.y * 1e3), 2, color.filled())))
+                .draw_series(
+                    sel.filter(|b| b.normal.is_none())
+                        .map(|b| Circle::new((b.x * 1e3, b.y * 1e3), 2, color.filled())),
+                )
                 .map_err(rerr)?;
         }
         // legend in the right strip
         let y0 = 80;
-        for (k, (name, color, n)) in [("shear", BLACK, counts[0]), ("tension", Rgb::RED.c(), counts[1])].into_iter().enumerate() {
+        for (k, (name, color, n)) in [
+            ("shear", BLACK, counts[0]),
+            ("tension", Rgb::RED.c(), counts[1]),
+        ]
+        .into_iter()
+        .enumerate()
+        {
             let y = y0 + 34 * k as i32;
             legend_area
-                .draw(&PathElement::new(vec![(10, y), (40, y)], color.stroke_width(3)))
+                .draw(&PathElement::new(
+                    vec![(10, y), (40, y)],
+                    color.stroke_width(3),
+                ))
                 .map_err(rerr)?;
             legend_area
-                .draw(&Text::new(format!("{name} ({n})"), (50, y - 9), (FONT, 19).into_font()))
+                .draw(&Text::new(
+                    format!("{name} ({n})"),
+                    (50, y - 9),
+                    (FONT, 19).into_font(),
+                ))
                 .map_err(rerr)?;
         }
         legend_area
@@ -708,15 +1081,22 @@ pub fn fracture_field(
     segment_length: f64,
 ) -> Result<Rendered> {
     if !(width.is_finite() && height.is_finite() && width > 0.0 && height > 0.0) {
-        return Err(FigureError::Invalid(format!("specimen size {width} × {height}")));
+        return Err(FigureError::Invalid(format!(
+            "specimen size {width} × {height}"
+        )));
     }
     if !(segment_length.is_finite() && segment_length >= 0.0) {
-        return Err(FigureError::Invalid(format!("segment length {segment_length}")));
+        return Err(FigureError::Invalid(format!(
+            "segment length {segment_length}"
+        )));
     }
     // plot area ≤ 820 × 820 px with the specimen's aspect ratio; around it
     // the title (50), labels (80 left, 60 bottom) and 20 px margins
     let scale = 820.0 / width.max(height);
-    let (pw, ph) = ((width * scale).round().max(100.0) as u32, (height * scale).round().max(100.0) as u32);
+    let (pw, ph) = (
+        (width * scale).round().max(100.0) as u32,
+        (height * scale).round().max(100.0) as u32,
+    );
     let size = (pw + 80 + 40 + FIELD_LEGEND_W, ph + 60 + 40 + FIELD_TITLE_H);
     let fig = FieldFigure {
         title: title.into(),

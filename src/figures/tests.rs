@@ -13,7 +13,8 @@ fn out_dir(name: &str) -> (PathBuf, bool) {
             (d, true)
         }
         None => {
-            let d = std::env::temp_dir().join(format!("bpmcal-figtest-{}-{name}", std::process::id()));
+            let d =
+                std::env::temp_dir().join(format!("bpmcal-figtest-{}-{name}", std::process::id()));
             std::fs::create_dir_all(&d).unwrap();
             (d, false)
         }
@@ -32,15 +33,22 @@ fn check(r: &Rendered, size: Option<(u32, u32)>, texts: &[&str]) {
     }
     assert!(png.len() > 10_000, "PNG only {} bytes", png.len());
     let svg = std::fs::read_to_string(&r.svg).unwrap();
-    assert!(svg.starts_with("<svg") || svg.contains("<svg"), "not an SVG");
+    assert!(
+        svg.starts_with("<svg") || svg.contains("<svg"),
+        "not an SVG"
+    );
     for t in texts {
         assert!(svg.contains(t), "SVG lacks {t:?}");
     }
     // no temporaries left behind
     let dir = r.png.parent().unwrap();
+    let stem = r.png.file_stem().unwrap().to_str().unwrap();
     for e in std::fs::read_dir(dir).unwrap() {
         let n = e.unwrap().file_name().into_string().unwrap();
-        assert!(!n.contains(".tmp-"), "temporary left: {n}");
+        assert!(
+            !(n.starts_with(stem) && n.contains(".tmp-")),
+            "temporary left: {n}"
+        );
     }
 }
 
@@ -60,18 +68,57 @@ fn fmt_ticks() {
 }
 
 #[test]
+fn tick_choice() {
+    let (major, minor) = lin_ticks(-0.05, 3.1);
+    let want = [0.0, 1.0, 2.0, 3.0];
+    assert_eq!(major.len(), want.len());
+    assert!(
+        major.iter().zip(want).all(|(a, b)| (a - b).abs() < 1e-12),
+        "{major:?}"
+    );
+    assert!(minor.len() > major.len());
+    // under a decade: linear ticks 4, 4.5, …, 6.5 in log space
+    let (m, _) = log_ticks(3.8f64.log10(), 6.6f64.log10());
+    let vals: Vec<String> = m.iter().map(|v| fmt_num(10f64.powf(*v))).collect();
+    assert_eq!(vals, ["4", "4.5", "5", "5.5", "6", "6.5"]);
+    // two decades: 1-2-5
+    let (m, _) = log_ticks(-2.1, 0.1);
+    let vals: Vec<String> = m.iter().map(|v| fmt_num(10f64.powf(*v))).collect();
+    assert_eq!(vals, ["0.01", "0.02", "0.05", "0.1", "0.2", "0.5", "1"]);
+    // twelve decades: thinned decades
+    let (m, minor) = log_ticks(-6.0, 6.0);
+    assert!(m.len() <= 9 && minor.is_empty());
+}
+
+#[test]
 fn line_chart_with_secondary_axis() {
     let (d, keep) = out_dir("line");
     // fig. 5 shape: stress rises, peaks at 200 µε, softens; D grows after 150 µε
     let eps: Vec<f64> = (0..=300).map(|k| k as f64).collect();
     let stress: Vec<(f64, f64)> = eps
         .iter()
-        .map(|&e| (e, if e < 200.0 { 30e9 * e * 1e-6 * (1.0 - e / 600.0) / 1e6 } else { 4.0 * (1.0 - (e - 200.0) / 150.0).max(0.1) }))
+        .map(|&e| {
+            (
+                e,
+                if e < 200.0 {
+                    30e9 * e * 1e-6 * (1.0 - e / 600.0) / 1e6
+                } else {
+                    4.0 * (1.0 - (e - 200.0) / 150.0).max(0.1)
+                },
+            )
+        })
         .collect();
-    let dd: Vec<(f64, f64)> = eps.iter().map(|&e| (e, if e < 150.0 { 0.0 } else { 0.0008 * (e - 150.0) })).collect();
+    let dd: Vec<(f64, f64)> = eps
+        .iter()
+        .map(|&e| (e, if e < 150.0 { 0.0 } else { 0.0008 * (e - 150.0) }))
+        .collect();
     let sec = SecondaryAxis {
         label: "fracture degree D (–)".into(),
-        series: vec![Series::new("fracture degree D", dd, Style::dashed(Rgb::RED))],
+        series: vec![Series::new(
+            "fracture degree D",
+            dd,
+            Style::dashed(Rgb::RED),
+        )],
     };
     let r = line_chart(
         &d.join("fig5_stress_strain"),
@@ -82,7 +129,16 @@ fn line_chart_with_secondary_axis() {
         Some(&sec),
     )
     .unwrap();
-    check(&r, Some((1000, 750)), &["axial strain (µε)", "axial stress (MPa)", "fracture degree D (–)", "axial stress"]);
+    check(
+        &r,
+        Some((1000, 750)),
+        &[
+            "axial strain (µε)",
+            "axial stress (MPa)",
+            "fracture degree D (–)",
+            "axial stress",
+        ],
+    );
     cleanup(&d, keep);
 }
 
@@ -94,12 +150,23 @@ fn scatter_with_power_fit_on_log_axes() {
         let pts: Vec<(f64, f64)> = (0..6)
             .map(|k| {
                 let nc = 4.0 + 0.35 * k as f64 + 0.1 * case as f64;
-                (nc, 9.13 * nc.powf(-2.54) * (1.0 + 0.03 * ((k * 7 + case * 3) % 5) as f64 - 0.06))
+                (
+                    nc,
+                    9.13 * nc.powf(-2.54) * (1.0 + 0.03 * ((k * 7 + case * 3) % 5) as f64 - 0.06),
+                )
             })
             .collect();
-        groups.push(Series::new(format!("case {}", case + 1), pts, Style::points(PALETTE[case], MARKERS[case])));
+        groups.push(Series::new(
+            format!("case {}", case + 1),
+            pts,
+            Style::points(PALETTE[case], MARKERS[case]),
+        ));
     }
-    let fit = Series::new("fit 9.13 N_c^-2.54", sample_curve(|x| 9.13 * x.powf(-2.54), 3.8, 6.5, 100, true), Style::line(Rgb::BLACK));
+    let fit = Series::new(
+        "fit 9.13 N_c^-2.54",
+        sample_curve(|x| 9.13 * x.powf(-2.54), 3.8, 6.5, 100, true),
+        Style::line(Rgb::BLACK),
+    );
     let r = scatter_with_fit(
         &d.join("fig2_energy_vs_nc"),
         "Particle strain energy vs mean neighbour number",
@@ -110,9 +177,27 @@ fn scatter_with_power_fit_on_log_axes() {
         LogAxes { x: true, y: true },
     )
     .unwrap();
-    check(&r, Some((1000, 750)), &["mean neighbour number N_c (–)", "strain energy L_p (J/m)", "case 5", "fit 9.13"]);
+    check(
+        &r,
+        Some((1000, 750)),
+        &[
+            "mean neighbour number N_c (–)",
+            "strain energy L_p (J/m)",
+            "case 5",
+            "fit 9.13",
+        ],
+    );
     // linear axes as well
-    let r = scatter_with_fit(&d.join("fig4_alpha"), "α vs N_c", "N_c (–)", "α (–)", &groups, &[], LogAxes::default()).unwrap();
+    let r = scatter_with_fit(
+        &d.join("fig4_alpha"),
+        "α vs N_c",
+        "N_c (–)",
+        "α (–)",
+        &groups,
+        &[],
+        LogAxes::default(),
+    )
+    .unwrap();
     check(&r, None, &["N_c (–)", "α (–)"]);
     cleanup(&d, keep);
 }
@@ -128,7 +213,11 @@ fn fracture_field_keeps_aspect() {
     let ny = 143;
     for j in 0..ny {
         let y = r + j as f64 * 3f64.sqrt() * r;
-        let (n, x0) = if j % 2 == 0 { (nx, r) } else { (nx - 1, 2.0 * r) };
+        let (n, x0) = if j % 2 == 0 {
+            (nx, r)
+        } else {
+            (nx - 1, 2.0 * r)
+        };
         for i in 0..n {
             let x = x0 + 2.0 * r * i as f64;
             for (k, ang) in [0.0f64, 60.0, 120.0].iter().enumerate() {
@@ -138,16 +227,42 @@ fn fracture_field_keeps_aspect() {
                 let dist = (-(cx - 0.025) * th.sin() + (cy - 0.05) * th.cos()).abs();
                 let hash = (i * 31 + j * 17 + k * 7) % 97;
                 if cx < w && cy < h && (dist < 3.0 * r && hash % 3 != 0 || hash == 0) {
-                    let mode = if hash % 4 == 0 { BreakMode::Tension } else { BreakMode::Shear };
-                    marks.push(BreakMark { x: cx, y: cy, normal: Some(nrm), mode });
+                    let mode = if hash % 4 == 0 {
+                        BreakMode::Tension
+                    } else {
+                        BreakMode::Shear
+                    };
+                    marks.push(BreakMark {
+                        x: cx,
+                        y: cy,
+                        normal: Some(nrm),
+                        mode,
+                    });
                 }
             }
         }
     }
-    marks.push(BreakMark { x: 0.01, y: 0.01, normal: None, mode: BreakMode::Tension });
-    let res = fracture_field(&d.join("fig6_fracture_field"), "Fracture field at 258 µε (post-peak)", w, h, &marks, 2.0 * r).unwrap();
+    marks.push(BreakMark {
+        x: 0.01,
+        y: 0.01,
+        normal: None,
+        mode: BreakMode::Tension,
+    });
+    let res = fracture_field(
+        &d.join("fig6_fracture_field"),
+        "Fracture field at 258 µε (post-peak)",
+        w,
+        h,
+        &marks,
+        2.0 * r,
+    )
+    .unwrap();
     // plot area 410 × 820 px: width = 410 + 120 + legend strip
-    check(&res, Some((410 + 120 + FIELD_LEGEND_W, 820 + 150)), &["x (mm)", "y (mm)", "shear", "tension"]);
+    check(
+        &res,
+        Some((410 + 120 + FIELD_LEGEND_W, 820 + 150)),
+        &["x (mm)", "y (mm)", "shear", "tension"],
+    );
     assert!(fracture_field(&d.join("bad"), "t", 0.0, 1.0, &marks, 1e-3).is_err());
     cleanup(&d, keep);
 }
@@ -156,9 +271,20 @@ fn fracture_field_keeps_aspect() {
 fn root_finding_plot() {
     let (d, keep) = out_dir("root");
     let f = |g: f64| 40.0 - 0.5 * g - 8.0 * (g / 30.0).sin();
-    let samples: Vec<(f64, f64)> = (0..=10).map(|k| 10.0 * k as f64).map(|g| (g, f(g))).collect();
-    let iterates: Vec<(f64, f64)> = [60.0, 70.0, 65.0, 66.5].iter().map(|&g| (g, f(g))).collect();
-    let search = RootSearch { samples, bracket: Some((60.0, 70.0)), iterates, root: Some(66.4) };
+    let samples: Vec<(f64, f64)> = (0..=10)
+        .map(|k| 10.0 * k as f64)
+        .map(|g| (g, f(g)))
+        .collect();
+    let iterates: Vec<(f64, f64)> = [60.0, 70.0, 65.0, 66.5]
+        .iter()
+        .map(|&g| (g, f(g)))
+        .collect();
+    let search = RootSearch {
+        samples,
+        bracket: Some((60.0, 70.0)),
+        iterates,
+        root: Some(66.4),
+    };
     let r = root_finding(
         &d.join("gf_root"),
         "G_f calibration: f(G_f) = A_1 − A_f",
@@ -167,28 +293,71 @@ fn root_finding_plot() {
         &search,
     )
     .unwrap();
-    check(&r, Some((1000, 750)), &["fracture energy G_f (J/m²)", "f = A_1 − A_f (J/m)", "bracket", "root G_f"]);
+    check(
+        &r,
+        Some((1000, 750)),
+        &[
+            "fracture energy G_f (J/m²)",
+            "f = A_1 − A_f (J/m)",
+            "bracket",
+            "root G_f",
+        ],
+    );
     cleanup(&d, keep);
 }
 
 #[test]
 fn failures_leave_nothing() {
-    let (d, keep) = out_dir("fail");
+    // always a private directory: other tests write temporaries concurrently
+    let (d, keep) = (
+        std::env::temp_dir().join(format!("bpmcal-figtest-{}-fail", std::process::id())),
+        false,
+    );
+    std::fs::create_dir_all(&d).unwrap();
     let stem = d.join("empty");
     let e = line_chart(&stem, "t", "x (m)", "y (m)", &[], None).unwrap_err();
     assert!(matches!(e, FigureError::NoData(_)), "{e}");
     // only non-positive data on a log axis
-    let s = Series::new("neg", vec![(1.0, -1.0), (2.0, 0.0)], Style::points(PALETTE[0], Marker::Circle));
-    assert!(scatter_with_fit(&stem, "t", "x", "y", &[s.clone()], &[], LogAxes { x: false, y: true }).is_err());
+    let s = Series::new(
+        "neg",
+        vec![(1.0, -1.0), (2.0, 0.0)],
+        Style::points(PALETTE[0], Marker::Circle),
+    );
+    assert!(scatter_with_fit(
+        &stem,
+        "t",
+        "x",
+        "y",
+        std::slice::from_ref(&s),
+        &[],
+        LogAxes { x: false, y: true }
+    )
+    .is_err());
     // unwritable target directory
     let missing = d.join("no/such/dir/fig");
-    assert!(line_chart(&missing, "t", "x (m)", "y (m)", &[s.clone()], None).is_err());
+    assert!(line_chart(
+        &missing,
+        "t",
+        "x (m)",
+        "y (m)",
+        std::slice::from_ref(&s),
+        None
+    )
+    .is_err());
     // target SVG name taken by a directory: no PNG either
     let blocked = d.join("blocked");
     std::fs::create_dir_all(with_suffix(&blocked, ".svg")).unwrap();
     assert!(line_chart(&blocked, "t", "x (m)", "y (m)", &[s], None).is_err());
-    let names: Vec<String> = std::fs::read_dir(&d).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
-    assert!(names.iter().all(|n| !n.starts_with("empty") && !n.contains(".tmp-") && n != "blocked.png"), "{names:?}");
+    let names: Vec<String> = std::fs::read_dir(&d)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .collect();
+    assert!(
+        names
+            .iter()
+            .all(|n| !n.starts_with("empty") && !n.contains(".tmp-") && n != "blocked.png"),
+        "{names:?}"
+    );
     let _ = std::fs::remove_dir_all(with_suffix(&blocked, ".svg"));
     cleanup(&d, keep);
 }

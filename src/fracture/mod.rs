@@ -9,7 +9,7 @@
 //!
 //! * Fracture degree (eq 12): D = Σ_broken a_c / A_t, split by mode.
 //! * Fracture field (eq 13): fD(x0, y0) = (1/A_t) Σ a_c H(x0 − x_c) H(y0 − y_c)
-//!   on a grid, and its finite-difference gradients (eqs 14–15).
+//!   on a grid, and its finite-difference gradients fD_i = ∂fD/∂x_i (eq 14).
 //! * Literal fracture gradient and direction (eqs 15–16, closed forms):
 //!   DD_x = Σ a_c (Ly − y_c) / (V Lx A_t), DD_y = Σ a_c (Lx − x_c) / (V Ly A_t),
 //!   V = Lx Ly, nDD = normalise(V Lx DD_x, V Ly DD_y).
@@ -41,7 +41,13 @@ pub enum FractureError {
     /// Non-positive or infinite specimen size.
     #[error("invalid specimen size Lx = {lx}, Ly = {ly} (both must be finite and > 0)")]
     BadGeometry { lx: f64, ly: f64 },
-    /// The arrays of [`Breaks`] differ in length.
+    /// The requested post-peak state lies before the stress peak.
+    #[error("state at axial strain {strain} is not post-peak (peak at strain {peak_strain})")]
+    BeforePeak { strain: f64, peak_strain: f64 },
+    /// A stress–strain curve without points.
+    #[error("empty stress–strain curve")]
+    EmptyCurve,
+    /// The arrays of [`Breaks`] (or of a curve) differ in length.
     #[error("break arrays differ in length: {0}")]
     LengthMismatch(String),
 }
@@ -96,13 +102,19 @@ impl Reference {
         if self.total_area.is_infinite() || self.total_area <= 0.0 {
             return Err(FractureError::NoBonds(self.total_area));
         }
-        if !(self.width.is_finite() && self.height.is_finite() && self.width > 0.0 && self.height > 0.0)
+        if !(self.width.is_finite()
+            && self.height.is_finite()
+            && self.width > 0.0
+            && self.height > 0.0)
         {
-            return Err(FractureError::BadGeometry { lx: self.width, ly: self.height });
+            return Err(FractureError::BadGeometry {
+                lx: self.width,
+                ly: self.height,
+            });
         }
         Ok(())
     }
-    /// V = Lx Ly (m², the 2D "volume" of eq 16).
+    /// V = Lx Ly (m², the 2D "volume" of eq 15).
     pub fn volume(&self) -> f64 {
         self.width * self.height
     }
@@ -127,7 +139,12 @@ impl Breaks {
     /// Checks equal lengths and no NaN.
     pub fn validate(&self) -> Result<()> {
         let n = self.x.len();
-        let lens = [self.y.len(), self.area.len(), self.mode.len(), self.strain.len()];
+        let lens = [
+            self.y.len(),
+            self.area.len(),
+            self.mode.len(),
+            self.strain.len(),
+        ];
         if lens.iter().any(|&l| l != n) {
             return Err(FractureError::LengthMismatch(format!(
                 "x {n}, y {}, area {}, mode {}, strain {}",
@@ -156,7 +173,13 @@ impl Breaks {
         let mut out = Breaks::default();
         for k in 0..self.len() {
             if self.strain[k] <= strain {
-                out.push(self.x[k], self.y[k], self.area[k], self.mode[k], self.strain[k]);
+                out.push(
+                    self.x[k],
+                    self.y[k],
+                    self.area[k],
+                    self.mode[k],
+                    self.strain[k],
+                );
             }
         }
         Ok(out)
@@ -187,7 +210,11 @@ fn validate(breaks: &Breaks, reference: &Reference) -> Result<()> {
 pub fn contact_point(xi: f64, yi: f64, ri: f64, xj: f64, yj: f64, rj: f64) -> (f64, f64, [f64; 2]) {
     let (dx, dy) = (xj - xi, yj - yi);
     let d = dx.hypot(dy);
-    let n = if d > 0.0 { [dx / d, dy / d] } else { [1.0, 0.0] };
+    let n = if d > 0.0 {
+        [dx / d, dy / d]
+    } else {
+        [1.0, 0.0]
+    };
     let s = ri + 0.5 * (d - ri - rj);
     (xi + s * n[0], yi + s * n[1], n)
 }
@@ -224,7 +251,11 @@ pub fn fracture_degree(breaks: &Breaks, reference: &Reference) -> Result<Fractur
         }
     }
     let at = reference.total_area;
-    Ok(FractureDegree { total: (t + s) / at, tension: t / at, shear: s / at })
+    Ok(FractureDegree {
+        total: (t + s) / at,
+        tension: t / at,
+        shear: s / at,
+    })
 }
 
 /// D(ε) on a strain grid (eq 12 at each state), as a structure of arrays.
@@ -277,7 +308,7 @@ pub fn degree_series(
 }
 
 /// Fracture field fD (eq 13) at the nodes of an nx × ny cell grid over
-/// [0, Lx] × [0, Ly] and its gradients (eqs 14–15).
+/// [0, Lx] × [0, Ly] and its gradients fD_i = ∂fD/∂x_i (eq 14).
 ///
 /// Nodes x_i = i Lx/nx (i = 0..=nx), y_j = j Ly/ny (j = 0..=ny); arrays are
 /// row-major with index `j * (nx + 1) + i`. H(0) = 1, so fD(Lx, Ly) = D for
@@ -309,12 +340,15 @@ impl FractureField {
         j * (self.nx + 1) + i
     }
 
-    /// Numerical DD (eq 16) from the field: DD_i = (1/(V L_i)) ∫_V ∂fD/∂x_i dV,
+    /// Numerical DD (eq 15) from the field: DD_i = (1/(V L_i)) ∫_V ∂fD/∂x_i dV,
     /// trapezoidal rule over the nodes. Converges to [`fracture_gradient`]
     /// as the grid is refined (exact along the differentiated direction).
     pub fn mean_gradient(&self) -> (f64, f64) {
         let (nx, ny) = (self.nx, self.ny);
-        let (dx, dy) = (self.reference.width / nx as f64, self.reference.height / ny as f64);
+        let (dx, dy) = (
+            self.reference.width / nx as f64,
+            self.reference.height / ny as f64,
+        );
         let w = |i: usize, n: usize| if i == 0 || i == n { 0.5 } else { 1.0 };
         let (mut gx, mut gy) = (0.0, 0.0);
         for j in 0..=ny {
@@ -326,12 +360,20 @@ impl FractureField {
             }
         }
         let v = self.reference.volume();
-        (gx / (v * self.reference.width), gy / (v * self.reference.height))
+        (
+            gx / (v * self.reference.width),
+            gy / (v * self.reference.height),
+        )
     }
 }
 
 /// Eq 13 on the nodes of an nx × ny grid, with its gradients.
-pub fn fracture_field(breaks: &Breaks, reference: &Reference, nx: usize, ny: usize) -> Result<FractureField> {
+pub fn fracture_field(
+    breaks: &Breaks,
+    reference: &Reference,
+    nx: usize,
+    ny: usize,
+) -> Result<FractureField> {
     validate(breaks, reference)?;
     if nx == 0 || ny == 0 {
         return Err(FractureError::EmptyGrid { nx, ny });
@@ -368,7 +410,7 @@ pub fn fracture_field(breaks: &Breaks, reference: &Reference, nx: usize, ny: usi
     }
     let at = reference.total_area;
     value.iter_mut().for_each(|v| *v /= at);
-    // eqs 14–15: finite-difference gradients
+    // eq 14: finite-difference gradients
     let d1 = |f: &dyn Fn(usize) -> f64, i: usize, n: usize, h: f64| -> f64 {
         if n == 0 {
             0.0
@@ -389,7 +431,16 @@ pub fn fracture_field(breaks: &Breaks, reference: &Reference, nx: usize, ny: usi
             grad_y[j * w + i] = d1(&|jj| value[jj * w + i], j, ny, hy);
         }
     }
-    Ok(FractureField { nx, ny, x, y, value, grad_x, grad_y, reference: *reference })
+    Ok(FractureField {
+        nx,
+        ny,
+        x,
+        y,
+        value,
+        grad_x,
+        grad_y,
+        reference: *reference,
+    })
 }
 
 /// Literal fracture gradient DD and direction nDD (eqs 15–16).
@@ -484,6 +535,54 @@ pub fn crack_orientation(breaks: &Breaks) -> Result<Option<CrackOrientation>> {
         eigenvalues: [l1, l2],
         centroid: [mx, my],
     }))
+}
+
+/// Peak of a stress–strain curve.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Peak {
+    /// Strain at the peak of |σ|.
+    pub strain: f64,
+    /// σ at the peak (sign kept).
+    pub stress: f64,
+    /// Largest strain of the run (its end).
+    pub max_strain: f64,
+}
+
+/// Checks a "post-peak at strain ε" state (the paper's P1 at 258 µε): ε must
+/// lie at or after the strain of max |σ| and not beyond the run's end
+/// (max strain). Returns the peak; select the bonds with
+/// [`Breaks::up_to`]`(ε, peak.max_strain)`.
+pub fn post_peak_state(strain: &[f64], stress: &[f64], target: f64) -> Result<Peak> {
+    if strain.len() != stress.len() {
+        return Err(FractureError::LengthMismatch(format!(
+            "curve strain {}, stress {}",
+            strain.len(),
+            stress.len()
+        )));
+    }
+    if strain.is_empty() {
+        return Err(FractureError::EmptyCurve);
+    }
+    if strain.iter().chain(stress).any(|v| v.is_nan()) {
+        return Err(FractureError::NaN("stress–strain curve"));
+    }
+    let max_strain = strain.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    check_state(target, max_strain)?;
+    let k = (0..stress.len())
+        .max_by(|&a, &b| stress[a].abs().total_cmp(&stress[b].abs()))
+        .unwrap_or(0);
+    let peak = Peak {
+        strain: strain[k],
+        stress: stress[k],
+        max_strain,
+    };
+    if target < peak.strain {
+        return Err(FractureError::BeforePeak {
+            strain: target,
+            peak_strain: peak.strain,
+        });
+    }
+    Ok(peak)
 }
 
 /// Everything the `fracture_statistics` stage reports at one state; field

@@ -16,23 +16,51 @@ fn t1() -> (Breaks, Reference) {
     b.push(0.01, 0.02, 1.0, BreakMode::Tension, 1e-4);
     b.push(0.025, 0.05, 2.0, BreakMode::Shear, 2e-4);
     b.push(0.04, 0.09, 1.0, BreakMode::Shear, 3e-4);
-    (b, Reference { total_area: 100.0, width: LX, height: LY })
+    (
+        b,
+        Reference {
+            total_area: 100.0,
+            width: LX,
+            height: LY,
+        },
+    )
 }
 
 /// 201 equal points, equally spaced on the chord at `deg` through the centre.
 fn chord(deg: f64, d: f64) -> (Breaks, Reference) {
     let (c, s) = (deg.to_radians().cos(), deg.to_radians().sin());
     // half-length to the first edge hit
-    let tx = if c.abs() > 0.0 { 0.5 * LX / c.abs() } else { f64::INFINITY };
-    let ty = if s.abs() > 0.0 { 0.5 * LY / s.abs() } else { f64::INFINITY };
+    let tx = if c.abs() > 0.0 {
+        0.5 * LX / c.abs()
+    } else {
+        f64::INFINITY
+    };
+    let ty = if s.abs() > 0.0 {
+        0.5 * LY / s.abs()
+    } else {
+        f64::INFINITY
+    };
     let h = tx.min(ty);
     let n = 201;
     let mut b = Breaks::default();
     for k in 0..n {
         let t = -h + 2.0 * h * k as f64 / (n - 1) as f64;
-        b.push(0.5 * LX + t * c, 0.5 * LY + t * s, d / n as f64, BreakMode::Shear, 0.0);
+        b.push(
+            0.5 * LX + t * c,
+            0.5 * LY + t * s,
+            d / n as f64,
+            BreakMode::Shear,
+            0.0,
+        );
     }
-    (b, Reference { total_area: 1.0, width: LX, height: LY })
+    (
+        b,
+        Reference {
+            total_area: 1.0,
+            width: LX,
+            height: LY,
+        },
+    )
 }
 
 #[test]
@@ -46,7 +74,11 @@ fn t1_vector() {
     assert!(close(s.dd_y, 2.0, 1e-6), "{}", s.dd_y);
     assert!(close(s.ndd_x.unwrap(), 0.884918, 1e-6));
     assert!(close(s.ndd_y.unwrap(), 0.465746, 1e-6));
-    assert!(close(s.crack_angle_deg.unwrap(), 66.9792, 1e-4), "{:?}", s.crack_angle_deg);
+    assert!(
+        close(s.crack_angle_deg.unwrap(), 66.9792, 1e-4),
+        "{:?}",
+        s.crack_angle_deg
+    );
     assert_eq!(s.broken, 3);
 }
 
@@ -59,7 +91,11 @@ fn t2_vector() {
     assert!(close(s.dd_y, 2.1, 1e-6), "{}", s.dd_y);
     assert!(close(s.ndd_x.unwrap(), 0.894427, 1e-6));
     assert!(close(s.ndd_y.unwrap(), 0.447214, 1e-6));
-    assert!(close(s.crack_angle_deg.unwrap(), 64.0, 1e-6), "{:?}", s.crack_angle_deg);
+    assert!(
+        close(s.crack_angle_deg.unwrap(), 64.0, 1e-6),
+        "{:?}",
+        s.crack_angle_deg
+    );
     assert!(close(s.anisotropy.unwrap(), 1.0, 1e-9));
 }
 
@@ -81,21 +117,45 @@ fn state_selection_and_series() {
 #[test]
 fn errors() {
     let (b, r) = t1();
-    assert!(matches!(b.up_to(6e-4, 5e-4), Err(FractureError::BeyondRunEnd { .. })));
-    assert!(matches!(degree_series(&b, &r, &[1e-3], 5e-4), Err(FractureError::BeyondRunEnd { .. })));
-    assert!(matches!(fracture_field(&b, &r, 0, 4), Err(FractureError::EmptyGrid { .. })));
-    let none = Reference { total_area: 0.0, ..r };
+    assert!(matches!(
+        b.up_to(6e-4, 5e-4),
+        Err(FractureError::BeyondRunEnd { .. })
+    ));
+    assert!(matches!(
+        degree_series(&b, &r, &[1e-3], 5e-4),
+        Err(FractureError::BeyondRunEnd { .. })
+    ));
+    assert!(matches!(
+        fracture_field(&b, &r, 0, 4),
+        Err(FractureError::EmptyGrid { .. })
+    ));
+    let none = Reference {
+        total_area: 0.0,
+        ..r
+    };
     let e = fracture_degree(&b, &none).unwrap_err();
     assert!(e.to_string().contains("no bonds"), "{e}");
     let mut bad = b.clone();
     bad.y[1] = f64::NAN;
-    assert!(matches!(fracture_gradient(&bad, &r), Err(FractureError::NaN(_))));
+    assert!(matches!(
+        fracture_gradient(&bad, &r),
+        Err(FractureError::NaN(_))
+    ));
     assert!(matches!(b.up_to(f64::NAN, 1.0), Err(FractureError::NaN(_))));
-    let nan_at = Reference { total_area: f64::NAN, ..r };
-    assert!(matches!(statistics(&b, &nan_at), Err(FractureError::NaN(_))));
+    let nan_at = Reference {
+        total_area: f64::NAN,
+        ..r
+    };
+    assert!(matches!(
+        statistics(&b, &nan_at),
+        Err(FractureError::NaN(_))
+    ));
     let mut short = b.clone();
     short.mode.pop();
-    assert!(matches!(fracture_degree(&short, &r), Err(FractureError::LengthMismatch(_))));
+    assert!(matches!(
+        fracture_degree(&short, &r),
+        Err(FractureError::LengthMismatch(_))
+    ));
     // no broken bonds: valid, D = 0, no direction
     let s = statistics(&Breaks::default(), &r).unwrap();
     assert_eq!(s.fracture_degree, 0.0);
@@ -118,10 +178,13 @@ fn field_matches_definition_and_closed_forms() {
                     want += b.area[k];
                 }
             }
-            assert!(close(f.value[f.index(i, j)], want / 100.0, 1e-15), "node {i},{j}");
+            assert!(
+                close(f.value[f.index(i, j)], want / 100.0, 1e-15),
+                "node {i},{j}"
+            );
         }
     }
-    // eq 16 from the field converges to the closed forms at O(h)
+    // eq 15 from the field converges to the closed forms at O(h)
     // (trapezoidal rule across the steps of fD)
     let g = fracture_gradient(&b, &r).unwrap();
     let err = |n: usize| {
@@ -139,7 +202,11 @@ fn hex_contacts(r: f64, nx: usize, ny: usize) -> Vec<[f64; 2]> {
     let mut p = Vec::new();
     let row = |j: usize| -> Vec<[f64; 2]> {
         let y = r + j as f64 * 3f64.sqrt() * r;
-        let (n, x0) = if j % 2 == 0 { (nx, r) } else { (nx - 1, 2.0 * r) };
+        let (n, x0) = if j.is_multiple_of(2) {
+            (nx, r)
+        } else {
+            (nx - 1, 2.0 * r)
+        };
         (0..n).map(|i| [x0 + 2.0 * r * i as f64, y]).collect()
     };
     let rows: Vec<_> = (0..ny).map(row).collect();
@@ -177,12 +244,20 @@ fn crack_bands_on_hex_lattice() {
     let nx = (LX / (2.0 * r)) as usize; // 62 disks across
     let ny = {
         let n = ((LY - 2.0 * r) / (3f64.sqrt() * r)) as usize + 1;
-        if n % 2 == 0 { n - 1 } else { n }
+        if n.is_multiple_of(2) {
+            n - 1
+        } else {
+            n
+        }
     };
     let pts = hex_contacts(r, nx, ny);
     assert!(pts.len() > 10_000);
     let a_c = PI * r * r;
-    let reference = Reference { total_area: a_c * pts.len() as f64, width: LX, height: LY };
+    let reference = Reference {
+        total_area: a_c * pts.len() as f64,
+        width: LX,
+        height: LY,
+    };
     // bands through the centre and one off-centre, half-width 3r
     for (deg, cx, cy) in [
         (15.0, 0.025, 0.05),
@@ -201,7 +276,11 @@ fn crack_bands_on_hex_lattice() {
             // distance to the band's centre line
             let dist = (-(p[0] - cx) * s + (p[1] - cy) * c).abs();
             if dist <= 3.0 * r {
-                let mode = if (p[0] * 1e4) as i64 % 2 == 0 { BreakMode::Shear } else { BreakMode::Tension };
+                let mode = if (p[0] * 1e4) as i64 % 2 == 0 {
+                    BreakMode::Shear
+                } else {
+                    BreakMode::Tension
+                };
                 b.push(p[0], p[1], a_c, mode, 0.0);
             }
         }
@@ -226,7 +305,11 @@ fn crack_bands_on_hex_lattice() {
         assert!(close(ux / nrm, st.ndd_x.unwrap(), 1e-12));
         assert!(close(uy / nrm, st.ndd_y.unwrap(), 1e-12));
         // partition by mode
-        assert!(close(st.fracture_degree_tension + st.fracture_degree_shear, st.fracture_degree, 1e-14));
+        assert!(close(
+            st.fracture_degree_tension + st.fracture_degree_shear,
+            st.fracture_degree,
+            1e-14
+        ));
     }
 }
 
@@ -257,4 +340,31 @@ fn reference_area_uses_section() {
     assert!(close(p, PI * (0.25 + 0.0625), 1e-15));
     let s = reference_area(&sp, Section::Slab { thickness: 2.0 });
     assert!(close(s, 2.0 * 0.5 * 2.0 + 2.0 * 0.25 * 2.0, 1e-15));
+}
+
+#[test]
+fn post_peak_selection() {
+    // σ peaks at 200 µε, run ends at 300 µε (compression negative)
+    let eps: Vec<f64> = (0..=300).map(|k| k as f64 * 1e-6).collect();
+    let sig: Vec<f64> = eps
+        .iter()
+        .map(|e| -(1.0 - ((e - 200e-6) / 200e-6).powi(2)))
+        .collect();
+    let p = post_peak_state(&eps, &sig, 258e-6).unwrap();
+    assert!(close(p.strain, 200e-6, 1e-12) && close(p.stress, -1.0, 1e-12));
+    assert!(close(p.max_strain, 300e-6, 1e-15));
+    assert!(matches!(
+        post_peak_state(&eps, &sig, 150e-6),
+        Err(FractureError::BeforePeak { .. })
+    ));
+    assert!(matches!(
+        post_peak_state(&eps, &sig, 301e-6),
+        Err(FractureError::BeyondRunEnd { .. })
+    ));
+    assert!(matches!(
+        post_peak_state(&[], &[], 0.0),
+        Err(FractureError::EmptyCurve)
+    ));
+    let (b, _) = t1();
+    assert_eq!(b.up_to(258e-6, p.max_strain).unwrap().len(), 2);
 }

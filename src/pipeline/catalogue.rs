@@ -9,10 +9,24 @@ use serde::Deserialize;
 use serde_json::Value as Json;
 
 /// Embedded declarations, in DAG order.
-pub const EMBEDDED: &[(&str, &str)] = &[(
-    "stages/packing.yaml",
-    include_str!("../../stages/packing.yaml"),
-)];
+pub const EMBEDDED: &[(&str, &str)] = &[
+    (
+        "stages/packing.yaml",
+        include_str!("../../stages/packing.yaml"),
+    ),
+    (
+        "stages/fem_reference.yaml",
+        include_str!("../../stages/fem_reference.yaml"),
+    ),
+    (
+        "stages/elastic_run.yaml",
+        include_str!("../../stages/elastic_run.yaml"),
+    ),
+    (
+        "stages/alpha_fit.yaml",
+        include_str!("../../stages/alpha_fit.yaml"),
+    ),
+];
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "snake_case")]

@@ -201,6 +201,7 @@ impl<'a> Engine<'a> {
             outputs,
             params: m.params.clone(),
             summary: m.summary.clone(),
+            input_keys: m.input_keys.clone(),
         }
     }
 
@@ -651,6 +652,16 @@ impl<'a> Engine<'a> {
 }
 
 impl DynamicRunner for Engine<'_> {
+    fn instance(&self, key: &str) -> Result<InputRef, StageError> {
+        match self.cached(key) {
+            Ok(Some(m)) => Ok(self.input_ref(&m.instance, &m, None)),
+            Ok(None) => Err(StageError::failed(format!(
+                "instance {key} is not in the store"
+            ))),
+            Err(why) => Err(StageError::failed(format!("instance {key}: {why}"))),
+        }
+    }
+
     fn run_dynamic(
         &self,
         uses: &str,

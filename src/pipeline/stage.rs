@@ -52,6 +52,8 @@ pub struct InputRef {
     pub outputs: BTreeMap<String, PathBuf>,
     pub params: serde_json::Map<String, Json>,
     pub summary: serde_json::Map<String, Json>,
+    /// Input name -> keys of the instances this one consumed.
+    pub input_keys: BTreeMap<String, Vec<String>>,
 }
 
 impl InputRef {
@@ -83,6 +85,8 @@ pub trait DynamicRunner: Sync {
         params: serde_json::Map<String, Json>,
         inputs: BTreeMap<String, Vec<InputRef>>,
     ) -> Result<(InputRef, bool), StageError>;
+    /// A finished instance by key (e.g. an input's own input).
+    fn instance(&self, key: &str) -> Result<InputRef, StageError>;
 }
 
 /// Progress sink: (done, total, message).
@@ -175,6 +179,11 @@ impl StageContext<'_> {
 
     pub fn progress(&self, done: u64, total: u64, msg: &str) {
         (self.progress)(done, total, msg)
+    }
+
+    /// A finished instance by key, e.g. the packing behind an elastic input.
+    pub fn instance(&self, key: &str) -> Result<InputRef, StageError> {
+        self.runner.instance(key)
     }
 
     pub fn run_dynamic(

@@ -2,7 +2,10 @@
 //! pure physics modules. One file per stage type; the declarations
 //! (parameters, units, outputs) are in `stages/*.yaml`.
 
+pub mod alpha_fit;
 pub mod command;
+pub mod elastic_run;
+pub mod fem_reference;
 pub mod packing;
 
 use crate::pipeline::stage::Stage;
@@ -11,6 +14,9 @@ use crate::pipeline::stage::Stage;
 pub fn builtin(name: &str) -> Option<&'static dyn Stage> {
     match name {
         "packing" => Some(&packing::PackingStage),
+        "fem_reference" => Some(&fem_reference::FemReferenceStage),
+        "elastic_run" => Some(&elastic_run::ElasticRunStage),
+        "alpha_fit" => Some(&alpha_fit::AlphaFitStage),
         _ => None,
     }
 }

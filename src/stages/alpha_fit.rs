@@ -1,0 +1,474 @@
+//! `alpha_fit` stage: the α(N_c) calibration (paper section 2, eq 8) and its
+//! verification, adapting [`crate::elastic::alpha`] to artifacts.
+
+use std::collections::BTreeMap;
+
+use serde::Deserialize;
+use serde_json::{json, Map, Value as Json};
+
+use crate::artifact::{Column, Table};
+use crate::elastic::alpha::{self, Candidate, Descriptors, FittedLaw, CANDIDATES};
+use crate::pipeline::stage::{typed_params, InputRef, Stage, StageContext, StageError};
+
+/// The paper's published values (section 2).
+pub const PAPER_A: f64 = 9.13;
+pub const PAPER_B: f64 = 2.54;
+pub const PAPER_R: f64 = 0.967;
+pub const PAPER_ALPHA_C: f64 = 60.5;
+pub const PAPER_FEM: f64 = 0.151;
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AlphaFitParams {
+    pub fem_energy: String,
+    pub verify: bool,
+    pub subset_min_particles: usize,
+    pub subset_min_fraction: f64,
+}
+
+pub struct AlphaFitStage;
+
+fn f(m: &Map<String, Json>, k: &str) -> f64 {
+    m.get(k).and_then(Json::as_f64).unwrap_or(f64::NAN)
+}
+
+pub fn descriptors(summary: &Map<String, Json>) -> Descriptors {
+    Descriptors {
+        nc: f(summary, "coordination_number"),
+        bulk_nc: f(summary, "coordination_number_bulk"),
+        polydispersity: f(summary, "polydispersity"),
+        boundary_fraction: f(summary, "boundary_fraction"),
+    }
+}
+
+fn candidate_by_name(name: &str) -> Option<Candidate> {
+    CANDIDATES.iter().copied().find(|c| c.name() == name)
+}
+
+fn law_json(l: &FittedLaw) -> Json {
+    json!({"law": l.candidate.name(), "coefficients": l.coef})
+}
+
+fn law_from_json(v: &Json) -> Option<FittedLaw> {
+    let candidate = candidate_by_name(v.get("law")?.as_str()?)?;
+    let coef = v
+        .get("coefficients")?
+        .as_array()?
+        .iter()
+        .filter_map(Json::as_f64)
+        .collect();
+    Some(FittedLaw { candidate, coef })
+}
+
+/// The case of a packing instance id: `case2[3]` -> `case2`.
+fn case_of(id: &str) -> String {
+    id.split('[').next().unwrap_or(id).to_string()
+}
+
+/// α for a packing from a finished α fit (used by elastic_run and
+/// compression_test): the chosen law at the packing's descriptors, or the
+/// packing's own exact α_i when it lies outside the law's validated range
+/// (and was part of the fit) — the summary says which.
+pub fn alpha_from_fit(
+    fit: &InputRef,
+    law: &str,
+    packing: &InputRef,
+) -> Result<(f64, String), StageError> {
+    let s = &fit.summary;
+    let d = descriptors(&packing.summary);
+    let exact = s
+        .get("exact_alpha")
+        .and_then(|m| m.get(&packing.key))
+        .and_then(Json::as_f64);
+    let range = |k: &str| {
+        s.get("validated_range")
+            .and_then(|r| r.get(k))
+            .and_then(|v| v.as_array().cloned())
+    };
+    let inside = |k: &str, x: f64| {
+        range(k).is_some_and(|r| {
+            let lo = r.first().and_then(Json::as_f64).unwrap_or(f64::INFINITY);
+            let hi = r.get(1).and_then(Json::as_f64).unwrap_or(f64::NEG_INFINITY);
+            let tol = 1e-6 + 1e-9 * hi.abs();
+            x >= lo - tol && x <= hi + tol
+        })
+    };
+    if law == "exact" {
+        return exact
+            .map(|a| (a, "exact α_i of this packing (alpha_fit)".to_string()))
+            .ok_or_else(|| {
+                StageError::bad(format!(
+                    "alpha_law exact: packing `{}` was not part of the α fit `{}`",
+                    packing.id, fit.id
+                ))
+            });
+    }
+    let in_range =
+        inside("coordination_number", d.nc) && inside("polydispersity", d.polydispersity);
+    if !in_range {
+        if let Some(a) = exact {
+            return Ok((
+                a,
+                format!("exact α_i: packing outside the {law} law's validated range"),
+            ));
+        }
+        return exact_alpha_inline(fit, packing).map(|a| {
+            (
+                a,
+                format!(
+                    "exact α_i = L_p/L_e from one static solve: packing outside the {law} law's validated range (N_c {:.3})",
+                    d.nc
+                ),
+            )
+        });
+    }
+    let key = if law == "paper" {
+        "paper_law"
+    } else {
+        "best_law"
+    };
+    let l = s
+        .get(key)
+        .and_then(law_from_json)
+        .ok_or_else(|| StageError::failed(format!("α fit `{}` has no `{key}`", fit.id)))?;
+    Ok((
+        l.alpha(&d),
+        format!("{} law of alpha_fit", l.candidate.name()),
+    ))
+}
+
+/// α_i = L_p(α = 1)/L_e of a packing, solved with the fit's own elastic
+/// set-up (the fallback outside a law's validated range).
+fn exact_alpha_inline(fit: &InputRef, packing: &InputRef) -> Result<f64, StageError> {
+    let params = fit
+        .summary
+        .get("elastic_params")
+        .and_then(Json::as_object)
+        .ok_or_else(|| {
+            StageError::failed(format!("α fit `{}` records no elastic parameters", fit.id))
+        })?;
+    let mut params = params.clone();
+    params.insert("alpha".into(), json!(1.0));
+    let ep: super::elastic_run::ElasticStageParams = typed_params("elastic_run", &params)?;
+    let spec = super::packing::load_specimen(packing)?;
+    let r = crate::elastic::run(&spec, &ep.to_params(1.0)?)
+        .map_err(|e| StageError::failed(format!("exact α of packing `{}`: {e}", packing.id)))?;
+    Ok(r.strain_energy / f(&fit.summary, "energy_fem"))
+}
+
+impl Stage for AlphaFitStage {
+    fn validate(&self, params: &Map<String, Json>) -> Result<(), StageError> {
+        let _: AlphaFitParams = typed_params("alpha_fit", params)?;
+        Ok(())
+    }
+
+    fn run(&self, ctx: &StageContext) -> Result<Map<String, Json>, StageError> {
+        let p: AlphaFitParams = ctx.typed()?;
+        let fem = ctx.input("fem")?;
+        let le = fem
+            .summary_f64(if p.fem_energy == "total" {
+                "energy_total"
+            } else {
+                "energy_sample"
+            })
+            .ok_or_else(|| StageError::failed("the FEM reference has no energy in its summary"))?;
+        let runs = ctx.inputs_all("elastic");
+        if runs.len() < 3 {
+            return Err(StageError::bad(format!(
+                "input `elastic`: the fit needs at least 3 elastic runs, {} given",
+                runs.len()
+            )));
+        }
+        for r in runs {
+            if r.summary_f64("alpha")
+                .is_some_and(|a| (a - 1.0).abs() > 1e-12)
+            {
+                return Err(StageError::bad(format!(
+                    "input `elastic`: run `{}` used α ≠ 1; the fit takes uncorrected runs",
+                    r.id
+                )));
+            }
+            for k in ["bottom", "load"] {
+                if let (Some(a), Some(b)) = (r.summary.get(k), fem.summary.get(k)) {
+                    if k == "bottom" && a != b {
+                        return Err(StageError::bad(format!(
+                            "elastic run `{}` has bottom {a} but the FEM reference has bottom {b}: compare L_p only with an FEM reference under the same boundary conditions",
+                            r.id
+                        )));
+                    }
+                }
+            }
+        }
+        let rows: Vec<Descriptors> = runs.iter().map(|r| descriptors(&r.summary)).collect();
+        let lp: Vec<f64> = runs
+            .iter()
+            .map(|r| f(&r.summary, "strain_energy"))
+            .collect();
+        let nc: Vec<f64> = rows.iter().map(|d| d.nc).collect();
+        let alpha_exact: Vec<f64> = lp.iter().map(|l| l / le).collect();
+        let fit_log = alpha::fit_log(&nc, &lp)
+            .map_err(|e| StageError::failed(format!("power-law fit: {e}")))?;
+        let fit_nl = alpha::fit_nonlinear(&nc, &lp).ok();
+        let law = alpha::AlphaLaw::from_fit(&fit_log, le);
+        let paper_law = alpha::fit_law(Candidate::PaperNc, &rows, &alpha_exact)
+            .map_err(|e| StageError::failed(e.to_string()))?;
+        let reports = alpha::compare(&CANDIDATES, &rows, &alpha_exact);
+        let best = alpha::best(&reports)
+            .ok_or_else(|| StageError::failed("no candidate law could be fitted"))?;
+        let best_law = alpha::fit_law(best.candidate, &rows, &alpha_exact)
+            .map_err(|e| StageError::failed(e.to_string()))?;
+        // Energy deviation of a held-out prediction: L_p/L_e − 1 = α_i/α̂_i − 1.
+        let energy_dev = |d: f64| 1.0 / (1.0 + d) - 1.0;
+
+        // Verification: rerun every packing with the calibrated α.
+        let mut ratio_paper = vec![f64::NAN; runs.len()];
+        let mut ratio_best = vec![f64::NAN; runs.len()];
+        let mut dynamic_ran = 0;
+        if p.verify {
+            for (k, r) in runs.iter().enumerate() {
+                ctx.progress(
+                    k as u64,
+                    runs.len() as u64,
+                    "verifying calibrated stiffness",
+                );
+                let pkey = r
+                    .input_keys
+                    .get("packing")
+                    .and_then(|v| v.first())
+                    .ok_or_else(|| StageError::failed("elastic run without a packing"))?;
+                let packing = ctx.instance(pkey)?;
+                for (lawx, out) in [(&paper_law, &mut ratio_paper), (&best_law, &mut ratio_best)] {
+                    let mut params = r.params.clone();
+                    params.insert("alpha".into(), json!(lawx.alpha(&rows[k])));
+                    let mut inputs = BTreeMap::new();
+                    inputs.insert("packing".to_string(), vec![packing.clone()]);
+                    let (res, ran) = ctx.run_dynamic("elastic_run", params, inputs)?;
+                    dynamic_ran += usize::from(ran);
+                    out[k] = f(&res.summary, "strain_energy") / le;
+                }
+            }
+        }
+        let in_subset: Vec<bool> = runs
+            .iter()
+            .map(|r| {
+                r.summary.get("packing_method").and_then(Json::as_str) == Some("random")
+                    && f(&r.summary, "polydispersity") < 1e-9
+                    && f(&r.summary, "particles") >= p.subset_min_particles as f64
+                    && f(&r.summary, "packing_fraction") >= p.subset_min_fraction
+            })
+            .collect();
+        let worst = |v: &[f64], mask: &dyn Fn(usize) -> bool| {
+            v.iter()
+                .enumerate()
+                .filter(|(i, x)| mask(*i) && x.is_finite())
+                .map(|(_, x)| (x - 1.0).abs())
+                .fold(0.0f64, f64::max)
+        };
+        let loo_best: Vec<f64> = best.deviations.iter().map(|&d| energy_dev(d)).collect();
+
+        ctx.write_table(
+            "packings",
+            &Table::new()
+                .with(
+                    "instance",
+                    Column::Str(
+                        runs.iter()
+                            .map(|r| {
+                                r.summary
+                                    .get("packing_instance")
+                                    .and_then(Json::as_str)
+                                    .unwrap_or(&r.id)
+                                    .to_string()
+                            })
+                            .collect(),
+                    ),
+                )
+                .with(
+                    "case",
+                    Column::Str(
+                        runs.iter()
+                            .map(|r| {
+                                case_of(
+                                    r.summary
+                                        .get("packing_instance")
+                                        .and_then(Json::as_str)
+                                        .unwrap_or(&r.id),
+                                )
+                            })
+                            .collect(),
+                    ),
+                )
+                .with(
+                    "particles",
+                    Column::U32(
+                        runs.iter()
+                            .map(|r| f(&r.summary, "particles") as u32)
+                            .collect(),
+                    ),
+                )
+                .with(
+                    "packing_fraction",
+                    Column::F64(
+                        runs.iter()
+                            .map(|r| f(&r.summary, "packing_fraction"))
+                            .collect(),
+                    ),
+                )
+                .with("coordination_number", Column::F64(nc.clone()))
+                .with(
+                    "coordination_number_bulk",
+                    Column::F64(rows.iter().map(|d| d.bulk_nc).collect()),
+                )
+                .with(
+                    "polydispersity",
+                    Column::F64(rows.iter().map(|d| d.polydispersity).collect()),
+                )
+                .with(
+                    "boundary_fraction",
+                    Column::F64(rows.iter().map(|d| d.boundary_fraction).collect()),
+                )
+                .with("strain_energy", Column::F64(lp.clone()))
+                .with("alpha_exact", Column::F64(alpha_exact.clone()))
+                .with(
+                    "alpha_paper_law",
+                    Column::F64(rows.iter().map(|d| paper_law.alpha(d)).collect()),
+                )
+                .with(
+                    "alpha_best_law",
+                    Column::F64(rows.iter().map(|d| best_law.alpha(d)).collect()),
+                )
+                .with("calibrated_ratio_paper", Column::F64(ratio_paper.clone()))
+                .with("calibrated_ratio_best", Column::F64(ratio_best.clone()))
+                .with("loo_deviation_best", Column::F64(loo_best.clone()))
+                .with("in_subset", Column::Bool(in_subset.clone())),
+        )?;
+        let cand_rows: Vec<(String, f64, f64, String)> = reports
+            .iter()
+            .map(|rep| {
+                let coef = alpha::fit_law(rep.candidate, &rows, &alpha_exact)
+                    .map(|l| format!("{:?}", l.coef))
+                    .unwrap_or_default();
+                let w = rep
+                    .deviations
+                    .iter()
+                    .map(|&d| energy_dev(d).abs())
+                    .fold(0.0f64, f64::max);
+                let mut abs: Vec<f64> = rep
+                    .deviations
+                    .iter()
+                    .map(|&d| energy_dev(d).abs())
+                    .collect();
+                abs.sort_by(f64::total_cmp);
+                (
+                    rep.candidate.name().to_string(),
+                    w,
+                    abs[abs.len() / 2],
+                    coef,
+                )
+            })
+            .collect();
+        ctx.write_table(
+            "candidates",
+            &Table::new()
+                .with(
+                    "law",
+                    Column::Str(cand_rows.iter().map(|c| c.0.clone()).collect()),
+                )
+                .with(
+                    "worst",
+                    Column::F64(cand_rows.iter().map(|c| c.1).collect()),
+                )
+                .with(
+                    "median",
+                    Column::F64(cand_rows.iter().map(|c| c.2).collect()),
+                )
+                .with(
+                    "coefficients",
+                    Column::Str(cand_rows.iter().map(|c| c.3.clone()).collect()),
+                ),
+        )?;
+        let range = |v: &[f64]| {
+            json!([
+                v.iter().cloned().fold(f64::INFINITY, f64::min),
+                v.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
+            ])
+        };
+        let mut exact_map = Map::new();
+        for (r, a) in runs.iter().zip(&alpha_exact) {
+            if let Some(k) = r.input_keys.get("packing").and_then(|v| v.first()) {
+                exact_map.insert(k.clone(), json!(a));
+            }
+        }
+        let mut m = Map::new();
+        m.insert("a".into(), json!(fit_log.a));
+        m.insert("b".into(), json!(fit_log.b));
+        m.insert("r".into(), json!(fit_log.r));
+        m.insert("se_a".into(), json!(fit_log.se_a));
+        m.insert("se_b".into(), json!(fit_log.se_b));
+        if let Some(nl) = &fit_nl {
+            m.insert("a_nonlinear".into(), json!(nl.a));
+            m.insert("b_nonlinear".into(), json!(nl.b));
+            m.insert("r_nonlinear".into(), json!(nl.r));
+        }
+        m.insert("energy_fem".into(), json!(le));
+        m.insert("alpha_c".into(), json!(law.c));
+        m.insert(
+            "nc_at_alpha_1".into(),
+            law.nc_at_alpha_1().map(Json::from).unwrap_or(Json::Null),
+        );
+        m.insert("alpha_at_nc_5".into(), json!(law.alpha(5.0)));
+        m.insert("packings".into(), json!(runs.len()));
+        m.insert(
+            "nc_min".into(),
+            json!(nc.iter().cloned().fold(f64::INFINITY, f64::min)),
+        );
+        m.insert(
+            "nc_max".into(),
+            json!(nc.iter().cloned().fold(f64::NEG_INFINITY, f64::max)),
+        );
+        if p.verify {
+            m.insert(
+                "worst_calibrated_deviation".into(),
+                json!(worst(&ratio_paper, &|_| true)),
+            );
+            m.insert(
+                "worst_calibrated_deviation_subset".into(),
+                json!(worst(&ratio_paper, &|i| in_subset[i])),
+            );
+            m.insert(
+                "worst_calibrated_deviation_best_law".into(),
+                json!(worst(&ratio_best, &|_| true)),
+            );
+            m.insert("verification_runs".into(), json!(dynamic_ran));
+        }
+        m.insert(
+            "subset_packings".into(),
+            json!(in_subset.iter().filter(|&&b| b).count()),
+        );
+        m.insert("best_predictor".into(), json!(best.candidate.name()));
+        m.insert(
+            "worst_deviation_best".into(),
+            json!(loo_best.iter().map(|d| d.abs()).fold(0.0f64, f64::max)),
+        );
+        m.insert("paper_law".into(), law_json(&paper_law));
+        m.insert("best_law".into(), law_json(&best_law));
+        m.insert(
+            "validated_range".into(),
+            json!({
+                "coordination_number": range(&nc),
+                "polydispersity": range(&rows.iter().map(|d| d.polydispersity).collect::<Vec<_>>()),
+            }),
+        );
+        m.insert("exact_alpha".into(), Json::Object(exact_map));
+        m.insert(
+            "elastic_params".into(),
+            Json::Object(runs[0].params.clone()),
+        );
+        m.insert(
+            "paper".into(),
+            json!({"a": PAPER_A, "b": PAPER_B, "r": PAPER_R, "alpha_c": PAPER_ALPHA_C, "alpha_at_nc_5": PAPER_ALPHA_C * 5f64.powf(-PAPER_B), "energy_fem": PAPER_FEM}),
+        );
+        ctx.progress(1, 1, "done");
+        Ok(m)
+    }
+}

@@ -1,0 +1,222 @@
+//! `elastic_run` stage: adapts [`crate::elastic`] to artifacts.
+
+use serde::Deserialize;
+use serde_json::{json, Map, Value as Json};
+
+use crate::artifact::{Column, Table};
+use crate::elastic::{self, Bottom, ElasticParams, Load, Solver};
+use crate::model::{Section, Stiffness};
+use crate::pipeline::stage::{typed_params, InputRef, Stage, StageContext, StageError};
+
+use super::alpha_fit::alpha_from_fit;
+use super::packing::load_specimen;
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+#[allow(non_snake_case)]
+pub struct ElasticStageParams {
+    /// Pa
+    pub E: f64,
+    pub nu: f64,
+    /// Pa
+    pub pressure: f64,
+    pub stiffness: String,
+    /// N/m
+    pub kn: Option<f64>,
+    /// N/m
+    pub ks: Option<f64>,
+    pub section: String,
+    /// m
+    pub slab_thickness: f64,
+    pub alpha: Option<f64>,
+    pub alpha_law: String,
+    pub load: String,
+    pub bottom: String,
+    pub solver: String,
+    pub relax_tolerance: f64,
+    pub relax_max_steps: usize,
+}
+
+pub fn parse_stiffness(
+    name: &str,
+    kn: Option<f64>,
+    ks: Option<f64>,
+) -> Result<Stiffness, StageError> {
+    Ok(match name {
+        "eq1" => Stiffness::Eq1,
+        "eq5" => Stiffness::Eq5,
+        "eq6" => Stiffness::Eq6,
+        _ => Stiffness::Explicit {
+            kn: kn.ok_or_else(|| {
+                StageError::bad("parameter `kn` is required with stiffness explicit")
+            })?,
+            ks: ks.ok_or_else(|| {
+                StageError::bad("parameter `ks` is required with stiffness explicit")
+            })?,
+        },
+    })
+}
+
+pub fn parse_section(name: &str, t: f64) -> Section {
+    if name == "slab" {
+        Section::Slab { thickness: t }
+    } else {
+        Section::Paper
+    }
+}
+
+impl ElasticStageParams {
+    pub fn to_params(&self, alpha: f64) -> Result<ElasticParams, StageError> {
+        Ok(ElasticParams {
+            e: self.E,
+            nu: self.nu,
+            pressure: self.pressure,
+            stiffness: parse_stiffness(&self.stiffness, self.kn, self.ks)?,
+            section: parse_section(&self.section, self.slab_thickness),
+            alpha,
+            load: if self.load == "platen" {
+                Load::Platen
+            } else {
+                Load::Traction
+            },
+            bottom: if self.bottom == "fixed" {
+                Bottom::Fixed
+            } else {
+                Bottom::Roller
+            },
+            solver: if self.solver == "relaxation" {
+                Solver::Relaxation {
+                    force_tolerance: self.relax_tolerance,
+                    max_steps: self.relax_max_steps,
+                }
+            } else {
+                Solver::Static
+            },
+        })
+    }
+}
+
+/// Descriptors of the packing carried into the elastic summary (the α fit
+/// reads them from there).
+const PACKING_KEYS: &[&str] = &[
+    "particles",
+    "packing_fraction",
+    "coordination_number",
+    "coordination_number_bulk",
+    "coordination_number_no_rattlers",
+    "polydispersity",
+    "boundary_fraction",
+    "r_mean",
+];
+
+pub struct ElasticRunStage;
+
+/// α for this run: explicit, else from the α fit at this packing, else 1.
+pub fn resolve_alpha(
+    alpha: Option<f64>,
+    law: &str,
+    fit: Option<&InputRef>,
+    packing: &InputRef,
+) -> Result<(f64, String), StageError> {
+    if let Some(a) = alpha {
+        return Ok((a, "parameter".into()));
+    }
+    match fit {
+        Some(f) => alpha_from_fit(f, law, packing),
+        None => Ok((1.0, "default (no alpha_fit input)".into())),
+    }
+}
+
+impl Stage for ElasticRunStage {
+    fn validate(&self, params: &Map<String, Json>) -> Result<(), StageError> {
+        let p: ElasticStageParams = typed_params("elastic_run", params)?;
+        p.to_params(p.alpha.unwrap_or(1.0))?
+            .validate()
+            .map_err(|e| StageError::bad(e.to_string()))
+    }
+
+    fn run(&self, ctx: &StageContext) -> Result<Map<String, Json>, StageError> {
+        let p: ElasticStageParams = ctx.typed()?;
+        let pin = ctx.input("packing")?;
+        let spec = load_specimen(pin)?;
+        let (alpha, alpha_source) =
+            resolve_alpha(p.alpha, &p.alpha_law, ctx.input_opt("alpha_fit"), pin)?;
+        let ep = p.to_params(alpha)?;
+        ctx.progress(0, 1, "solving");
+        let r = elastic::run(&spec, &ep).map_err(|e| match e {
+            elastic::ElasticError::NoTopParticles | elastic::ElasticError::NoBottomParticles => {
+                StageError::bad(format!("packing `{}`: {e}", pin.id))
+            }
+            other => StageError::failed(format!("packing `{}`: {other}", pin.id)),
+        })?;
+        ctx.write_table(
+            "displacements",
+            &Table::new()
+                .with("id", Column::U32((0..spec.len() as u32).collect()))
+                .with("ux", Column::F64(r.ux.clone()))
+                .with("uy", Column::F64(r.uy.clone()))
+                .with("theta", Column::F64(r.theta.clone()))
+                .with("kept", Column::Bool(r.kept.clone())),
+        )?;
+        ctx.write_table(
+            "bond_forces",
+            &Table::new()
+                .with("i", Column::U32(spec.bonds.iter().map(|b| b[0]).collect()))
+                .with("j", Column::U32(spec.bonds.iter().map(|b| b[1]).collect()))
+                .with("kn", Column::F64(r.bond_kn.clone()))
+                .with("ks", Column::F64(r.bond_ks.clone()))
+                .with("un", Column::F64(r.bond_un.clone()))
+                .with("us", Column::F64(r.bond_us.clone()))
+                .with("fn", Column::F64(r.bond_fn.clone()))
+                .with("fs", Column::F64(r.bond_fs.clone()))
+                .with("energy", Column::F64(r.bond_energy.clone()))
+                .with("kept", Column::Bool(r.bond_kept.clone())),
+        )?;
+        ctx.progress(1, 1, "done");
+        let mut m = Map::new();
+        m.insert("strain_energy".into(), json!(r.strain_energy));
+        m.insert("external_work".into(), json!(r.external_work));
+        m.insert(
+            "clapeyron_error".into(),
+            json!(((r.strain_energy - r.external_work) / r.external_work).abs()),
+        );
+        m.insert("effective_modulus".into(), json!(r.effective_modulus));
+        m.insert("top_displacement".into(), json!(r.top_displacement));
+        m.insert(
+            "coordination_number_solved".into(),
+            json!(r.coordination_number),
+        );
+        m.insert("residual".into(), json!(r.residual));
+        m.insert("solver".into(), json!(r.solver));
+        m.insert("steps".into(), json!(r.steps));
+        m.insert("thickness".into(), json!(r.thickness));
+        m.insert("alpha".into(), json!(alpha));
+        m.insert("alpha_source".into(), json!(alpha_source));
+        m.insert("bottom".into(), json!(p.bottom));
+        m.insert("load".into(), json!(p.load));
+        let pc = &r.pruning;
+        m.insert("pruned_rattlers".into(), json!(pc.rattlers));
+        m.insert(
+            "pruned_detached_particles".into(),
+            json!(pc.detached_particles),
+        );
+        m.insert("pruned_dangling".into(), json!(pc.dangling));
+        m.insert(
+            "pruned_hanging_particles".into(),
+            json!(pc.hanging_particles),
+        );
+        m.insert("zero_modes".into(), json!(pc.zero_modes));
+        for k in PACKING_KEYS {
+            if let Some(v) = pin.summary.get(*k) {
+                m.insert((*k).to_string(), v.clone());
+            }
+        }
+        m.insert(
+            "packing_method".into(),
+            pin.params.get("method").cloned().unwrap_or(Json::Null),
+        );
+        m.insert("packing_instance".into(), json!(pin.id));
+        m.insert("packing_key".into(), json!(pin.key));
+        Ok(m)
+    }
+}

@@ -1,0 +1,181 @@
+//! `fem_reference` stage: adapts [`crate::fem`] to artifacts.
+
+use serde::Deserialize;
+use serde_json::{json, Map, Value as Json};
+
+use crate::artifact::{Column, Table};
+use crate::fem::{self, Bottom, ElementKind, FemParams, MeshSize, Pattern, Plane};
+use crate::pipeline::stage::{typed_params, Stage, StageContext, StageError};
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+#[allow(non_snake_case)]
+pub struct FemStageParams {
+    /// m
+    pub width: f64,
+    /// m
+    pub height: f64,
+    /// Pa
+    pub E: f64,
+    pub nu: f64,
+    pub plane: String,
+    pub bottom: String,
+    /// Pa, compressive positive
+    pub pressure: f64,
+    /// m
+    pub plate_thickness: f64,
+    /// Pa
+    pub plate_E: f64,
+    pub plate_nu: f64,
+    pub elements: String,
+    pub cells: Option<usize>,
+    pub triangles: usize,
+    pub pattern: String,
+    /// m
+    pub thickness: f64,
+    pub error_estimate: bool,
+}
+
+impl FemStageParams {
+    pub fn to_fem(&self) -> FemParams {
+        FemParams {
+            width: self.width,
+            height: self.height,
+            e: self.E,
+            nu: self.nu,
+            plane: if self.plane == "stress" {
+                Plane::Stress
+            } else {
+                Plane::Strain
+            },
+            bottom: if self.bottom == "roller" {
+                Bottom::Roller
+            } else {
+                Bottom::Fixed
+            },
+            pressure: self.pressure,
+            plate_thickness: self.plate_thickness,
+            plate_e: self.plate_E,
+            plate_nu: self.plate_nu,
+            elements: if self.elements == "quadratic" {
+                ElementKind::Quadratic
+            } else {
+                ElementKind::Linear
+            },
+            mesh: match self.cells {
+                Some(c) => MeshSize::Cells(c),
+                None => MeshSize::Triangles(self.triangles),
+            },
+            pattern: match self.pattern.as_str() {
+                "uniform" => Pattern::Uniform,
+                "crisscross" => Pattern::CrissCross,
+                _ => Pattern::Alternating,
+            },
+            thickness: self.thickness,
+            ..FemParams::default()
+        }
+    }
+}
+
+pub struct FemReferenceStage;
+
+fn region_name(r: fem::Region) -> String {
+    match r {
+        fem::Region::Sample => "sample",
+        fem::Region::BottomPlate => "bottom_plate",
+        fem::Region::TopPlate => "top_plate",
+    }
+    .to_string()
+}
+
+impl Stage for FemReferenceStage {
+    fn validate(&self, params: &Map<String, Json>) -> Result<(), StageError> {
+        let p: FemStageParams = typed_params("fem_reference", params)?;
+        p.to_fem()
+            .validate()
+            .map_err(|e| StageError::bad(e.to_string()))
+    }
+
+    fn run(&self, ctx: &StageContext) -> Result<Map<String, Json>, StageError> {
+        let p: FemStageParams = ctx.typed()?;
+        let fp = p.to_fem();
+        ctx.progress(0, 3, "fine mesh");
+        let r = fem::run(&fp).map_err(|e| StageError::failed(e.to_string()))?;
+        ctx.write_table(
+            "nodes",
+            &Table::new()
+                .with("x", Column::F64(r.nodes.x.clone()))
+                .with("y", Column::F64(r.nodes.y.clone()))
+                .with("ux", Column::F64(r.nodes.ux.clone()))
+                .with("uy", Column::F64(r.nodes.uy.clone())),
+        )?;
+        ctx.write_table(
+            "elements",
+            &Table::new()
+                .with("cx", Column::F64(r.elements.cx.clone()))
+                .with("cy", Column::F64(r.elements.cy.clone()))
+                .with("sxx", Column::F64(r.elements.sxx.clone()))
+                .with("syy", Column::F64(r.elements.syy.clone()))
+                .with("sxy", Column::F64(r.elements.sxy.clone()))
+                .with(
+                    "region",
+                    Column::Str(r.elements.region.iter().map(|&g| region_name(g)).collect()),
+                ),
+        )?;
+        let mut m = Map::new();
+        m.insert("energy_sample".into(), json!(r.energy_sample));
+        m.insert("energy_total".into(), json!(r.energy_total));
+        m.insert("triangles".into(), json!(r.triangles));
+        m.insert("dofs".into(), json!(r.dofs));
+        m.insert("cells".into(), json!(r.cells));
+        m.insert("h".into(), json!(r.h));
+        m.insert("solve_s".into(), json!(r.timings.total_s));
+        m.insert("factor_s".into(), json!(r.timings.factor_s));
+        m.insert("residual".into(), json!(r.residual));
+        m.insert("solver".into(), json!(r.solver));
+        m.insert("factor_entries".into(), json!(r.factor_entries));
+        m.insert("plane".into(), json!(p.plane));
+        m.insert("bottom".into(), json!(p.bottom));
+        m.insert("plate_thickness".into(), json!(p.plate_thickness));
+        m.insert("pressure".into(), json!(p.pressure));
+        m.insert("width".into(), json!(p.width));
+        m.insert("height".into(), json!(p.height));
+        if p.error_estimate && r.cells >= 8 {
+            let mut hs = vec![r.h];
+            let mut es = vec![r.energy_sample];
+            let mut et = vec![r.energy_total];
+            for (k, div) in [2usize, 4].into_iter().enumerate() {
+                ctx.progress(k as u64 + 1, 3, "coarser mesh for the error estimate");
+                let mut q = fp.clone();
+                q.mesh = MeshSize::Cells(r.cells / div);
+                match fem::run(&q) {
+                    Ok(c) => {
+                        hs.push(c.h);
+                        es.push(c.energy_sample);
+                        et.push(c.energy_total);
+                    }
+                    Err(_) => break,
+                }
+            }
+            if hs.len() == 3 {
+                // Coarse to fine.
+                hs.reverse();
+                es.reverse();
+                et.reverse();
+                if let Ok(x) = fem::richardson::richardson(&hs, &es, None) {
+                    m.insert("energy_sample_extrapolated".into(), json!(x.value));
+                    m.insert("observed_order".into(), json!(x.order));
+                    m.insert(
+                        "error_estimate".into(),
+                        json!(((r.energy_sample - x.value) / x.value).abs()),
+                    );
+                }
+                if let Ok(x) = fem::richardson::richardson(&hs, &et, None) {
+                    m.insert("energy_total_extrapolated".into(), json!(x.value));
+                }
+            }
+        }
+        ctx.progress(3, 3, "done");
+        Ok(m)
+    }
+}

@@ -1,0 +1,39 @@
+name: elastic_run
+version: 1
+doc: >-
+  Bonded spring network of a packing under the FEM reference's load (NOTES
+  section 1): 3 DOF per disk, eq 1/5/6 stiffness times α, floppy parts
+  pruned, static sparse solve (or dynamic relaxation); particle strain
+  energy L_p (eq 2).
+params:
+  E: {type: float, unit: Pa, default: 30.0e9, min: 0, exclusive_min: true, doc: Young's modulus of the material}
+  nu: {type: float, default: 0.3, min: -1, exclusive_min: true, max: 0.5, exclusive_max: true, doc: "Poisson's ratio (dimensionless); gives G = E/(2(1+ν)) for Ks"}
+  pressure: {type: float, unit: Pa, default: 1.0e6, doc: "top pressure σ, compressive positive (total force σ W t)"}
+  stiffness: {type: enum, values: [eq1, eq5, eq6, explicit], default: eq6, doc: "contact stiffness formula: eq 1 (uniform), eq 5 (as printed), eq 6 (polydisperse), or explicit kn/ks"}
+  kn: {type: float, unit: N/m, min: 0, exclusive_min: true, optional: true, doc: normal stiffness (stiffness explicit)}
+  ks: {type: float, unit: N/m, min: 0, optional: true, doc: shear stiffness (stiffness explicit)}
+  section: {type: enum, values: [paper, slab], default: paper, doc: "paper: a_c = π r_s², t = 2 r̄; slab: a_c = 2 r_s t"}
+  slab_thickness: {type: float, unit: m, default: 1.0, min: 0, exclusive_min: true, doc: slab thickness t (section slab)}
+  alpha: {type: float, min: 0, exclusive_min: true, optional: true, doc: "energy correction α (dimensionless, eq 4); null: from the alpha_fit input at this packing, else 1"}
+  alpha_law: {type: enum, values: [best, paper, exact], default: best, doc: "which law of the alpha_fit input gives α: the best leave-one-out law, the paper's power law in N_c, or the packing's own exact α_i when it was in the fit"}
+  load: {type: enum, values: [traction, platen], default: traction, doc: "equal-per-width forces on the top particles, or a rigid platen"}
+  bottom: {type: enum, values: [fixed, roller], default: roller, doc: "bottom particles ux = uy = 0, or uy = 0 with the leftmost ux = 0"}
+  solver: {type: enum, values: [static, relaxation], default: static, doc: "direct sparse Cholesky, or explicit damped dynamic relaxation"}
+  relax_tolerance: {type: float, min: 0, exclusive_min: true, default: 1.0e-9, doc: "relaxation stops at ‖Ku − f‖/‖f‖ below this (dimensionless)"}
+  relax_max_steps: {type: int, min: 1, default: 2000000, doc: relaxation step cap}
+inputs:
+  packing: {stage: [packing], doc: the specimen}
+  alpha_fit: {stage: [alpha_fit], optional: true, doc: "a calibration whose α law gives α at this packing"}
+outputs:
+  displacements:
+    doc: one row per particle
+    columns: {id: "u32", ux: "f64, m", uy: "f64, m", theta: "f64, rad", kept: "bool: survived pruning"}
+  bond_forces:
+    doc: one row per bond
+    columns: {i: u32, j: u32, kn: "f64, N/m", ks: "f64, N/m", un: "f64, m", us: "f64, m", fn: "f64, N", fs: "f64, N", energy: "f64, J (not per metre)", kept: bool}
+summary:
+  strain_energy: "L_p, J/m: particle–particle bonds (eq 2)"
+  coordination_number: the packing's N_c
+  effective_modulus: "σ H / δ_top, Pa"
+  alpha: α used
+  residual: "‖Ku − f‖/‖f‖"

@@ -1,0 +1,39 @@
+name: fem_reference
+version: 1
+doc: >-
+  2D linear-elastic strain energy L_e of the specimen (NOTES section 1):
+  structured triangle mesh (T3 or T6), optional bonded steel plates, sparse
+  Cholesky solve, Richardson error estimate from two coarser meshes.
+params:
+  width: {type: float, unit: m, default: 0.1, min: 0, exclusive_min: true, doc: specimen width W}
+  height: {type: float, unit: m, default: 0.1, min: 0, exclusive_min: true, doc: specimen height H}
+  E: {type: float, unit: Pa, default: 30.0e9, min: 0, exclusive_min: true, doc: Young's modulus of the specimen}
+  nu: {type: float, default: 0.3, min: -1, exclusive_min: true, max: 0.5, exclusive_max: true, doc: "Poisson's ratio of the specimen (dimensionless)"}
+  plane: {type: enum, values: [strain, stress], default: strain, doc: "plane strain (the paper's 0.151 N·m) or plane stress"}
+  bottom: {type: enum, values: [fixed, roller], default: fixed, doc: "bottom edge ux = uy = 0, or uy = 0 with one corner pinned horizontally"}
+  pressure: {type: float, unit: Pa, default: 1.0e6, doc: "uniform pressure on the top face (of the top plate when present), compressive positive"}
+  plate_thickness: {type: float, unit: m, default: 0.0, min: 0, doc: "thickness of the bonded steel plates on top and bottom; 0 = no plates"}
+  plate_E: {type: float, unit: Pa, default: 200.0e9, min: 0, exclusive_min: true, doc: plate Young's modulus}
+  plate_nu: {type: float, default: 0.3, min: -1, exclusive_min: true, max: 0.5, exclusive_max: true, doc: "plate Poisson's ratio (dimensionless)"}
+  elements: {type: enum, values: [linear, quadratic], default: linear, doc: "T3 (constant strain) or T6 (quadratic) triangles"}
+  cells: {type: int, min: 1, optional: true, doc: "divisions along the longer side (takes precedence over triangles)"}
+  triangles: {type: int, min: 2, default: 20000, doc: "target triangle count when cells is not given (the paper used 91 612)"}
+  pattern: {type: enum, values: [alternating, uniform, crisscross], default: alternating, doc: "cell split: alternating diagonals (reproduces the NOTES table), one diagonal, or four triangles per cell"}
+  thickness: {type: float, unit: m, default: 1.0, min: 0, exclusive_min: true, doc: "out-of-plane thickness; 1 gives energies in J/m"}
+  error_estimate: {type: bool, default: true, doc: "also solve on 1/2 and 1/4 of the cells and report a Richardson extrapolation"}
+outputs:
+  nodes:
+    doc: nodal coordinates and displacements
+    columns: {x: "f64, m", y: "f64, m", ux: "f64, m", uy: "f64, m"}
+  elements:
+    doc: element centroids and stresses
+    columns: {cx: "f64, m", cy: "f64, m", sxx: "f64, Pa", syy: "f64, Pa", sxy: "f64, Pa", region: "string: sample | top_plate | bottom_plate"}
+summary:
+  energy_sample: strain energy of the specimen alone, J/m
+  energy_total: strain energy of specimen plus plates (= ½ f·u), J/m
+  triangles: element count
+  dofs: unknowns
+  solve_s: wall time of mesh, assembly, factorisation and solve, s
+  residual: "‖Ku − f‖/‖f‖"
+  energy_sample_extrapolated: Richardson extrapolation of energy_sample, J/m
+  error_estimate: "|energy_sample − extrapolated| / extrapolated"
