@@ -60,6 +60,24 @@ pub enum Command {
         /// Refuse instead of waiting when another run holds the store.
         #[arg(long)]
         no_wait: bool,
+        /// Where instances run: local (default) or slurm (one sbatch job each).
+        #[arg(long, default_value = "local")]
+        executor: String,
+        /// SLURM partition.
+        #[arg(long)]
+        partition: Option<String>,
+        /// SLURM time limit per job (sbatch syntax).
+        #[arg(long)]
+        time: Option<String>,
+        /// SLURM CPUs per task (also the job's thread count).
+        #[arg(long)]
+        cpus_per_task: Option<usize>,
+    },
+    /// Worker side of the SLURM executor: run one instance by key.
+    ExecInstance {
+        key: String,
+        #[arg(long)]
+        store: Option<PathBuf>,
     },
     /// List the stage types with their parameters and units.
     Stages {
@@ -180,7 +198,17 @@ pub fn report_json(r: &RunReport) -> Json {
 }
 
 fn print_run(r: &RunReport, dry: bool) {
-    for s in &r.stages {
+    let mut k = 0;
+    while k < r.stages.len() {
+        let s = &r.stages[k];
+        // Skipped instances of one declared stage collapse into one line.
+        if s.status == Status::Skipped {
+            let n = r.stages[k..].iter().take_while(|t| t.status == Status::Skipped && t.name == s.name).count();
+            let label = if n > 1 { format!("{} ×{n}", s.name) } else { s.instance.clone() };
+            println!("{:<10} {:<28} -  ({})", "skipped", label, s.reason.as_deref().unwrap_or(""));
+            k += n;
+            continue;
+        }
         let status = match s.status {
             Status::Ran => "ran",
             Status::Cached => "cached",
@@ -189,17 +217,10 @@ fn print_run(r: &RunReport, dry: bool) {
             Status::Failed => "FAILED",
         };
         let key = s.key.as_deref().map(|k| &k[..12]).unwrap_or("-");
-        let why = s
-            .reason
-            .as_deref()
-            .map(|r| format!("  ({r})"))
-            .unwrap_or_default();
-        let wall = if s.status == Status::Ran {
-            format!(" {:>8.2}s", s.wall_s)
-        } else {
-            String::new()
-        };
+        let why = s.reason.as_deref().map(|r| format!("  ({r})")).unwrap_or_default();
+        let wall = if s.status == Status::Ran { format!(" {:>8.2}s", s.wall_s) } else { String::new() };
         println!("{:<10} {:<28} {key}{wall}{why}", status, s.instance);
+        k += 1;
     }
     let verb = if dry { "plan" } else { "done" };
     println!(
@@ -225,7 +246,22 @@ pub fn main_with(cli: Cli) -> Result<(), Exit> {
             dry_run,
             json,
             no_wait,
+            executor,
+            partition,
+            time,
+            cpus_per_task,
         } => {
+            let executor = match executor.as_str() {
+                "local" => crate::pipeline::engine::Executor::Local,
+                "slurm" => crate::pipeline::engine::Executor::Slurm(crate::pipeline::slurm::SlurmOptions {
+                    partition,
+                    time,
+                    cpus_per_task,
+                    ..Default::default()
+                }),
+                other => return Err(bad(format!("--executor {other}: expected local or slurm"))),
+            };
+            let slurm = matches!(executor, crate::pipeline::engine::Executor::Slurm(_));
             let plan = load_plan(pipeline.as_deref(), &set, &catalogue)?;
             let store = open_store(store.as_deref())?;
             let show_progress = !json && std::io::stdout().is_terminal();
@@ -236,7 +272,9 @@ pub fn main_with(cli: Cli) -> Result<(), Exit> {
                 dry_run,
                 show_progress,
                 wait_lock: !no_wait,
+                executor,
             };
+            let opts = RunOptions { jobs: if slurm { jobs.unwrap_or(64) } else { opts.jobs }, ..opts };
             let report = engine.run(&plan, &opts).map_err(|e| match e {
                 crate::pipeline::engine::EngineError::BadInput(m) => bad(m),
                 other => failed(other.to_string()),
@@ -261,6 +299,26 @@ pub fn main_with(cli: Cli) -> Result<(), Exit> {
                     message: format!("stage `{}` ({}) failed: {reason}", f.instance, f.uses),
                 });
             }
+            Ok(())
+        }
+        Command::ExecInstance { key, store } => {
+            let store = open_store(store.as_deref())?;
+            let p = store.root.join("jobs").join(format!("{key}.json"));
+            let bytes = std::fs::read(&p).map_err(|e| bad(format!("{}: {e}", p.display())))?;
+            let job: crate::pipeline::engine::JobSpec =
+                serde_json::from_slice(&bytes).map_err(|e| bad(format!("{}: {e}", p.display())))?;
+            let mut cat = catalogue.clone();
+            if let Some(src) = &job.local_stage {
+                let local = Catalogue::parse(&[("job spec", src.as_str())]).map_err(bad)?;
+                cat.stages.extend(local.stages);
+            }
+            let engine = Engine::new(&cat, &store, &job.pipeline, false);
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(job.threads.max(1)).build().map_err(|e| failed(e.to_string()))?;
+            let m = pool.install(|| engine.execute_job(&job)).map_err(|e| match e {
+                crate::pipeline::stage::StageError::BadInput(m) => bad(m),
+                crate::pipeline::stage::StageError::Failed(m) => failed(m),
+            })?;
+            println!("{} {} published {} outputs", m.instance, m.key, m.outputs.len());
             Ok(())
         }
         Command::Stages { json } => {

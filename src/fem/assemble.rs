@@ -130,34 +130,28 @@ fn upper_neighbours(mesh: &Mesh, inc: &Incidence, a: usize) -> Vec<u32> {
     nb
 }
 
-/// Row indices of the columns of node `a`: for each free DOF d of a, rows
-/// d' ≥ d of a itself, then all free DOFs of the neighbours b > a.
-fn node_rows(mesh: &Mesh, inc: &Incidence, dofs: &Dofs, a: usize) -> Vec<Vec<usize>> {
-    let nb = upper_neighbours(mesh, inc, a);
-    let own: Vec<usize> = node_dofs(dofs, a).collect();
-    let tail: Vec<usize> = nb
-        .iter()
-        .flat_map(|&b| node_dofs(dofs, b as usize))
-        .collect();
-    (0..own.len())
-        .map(|c| own[c..].iter().chain(&tail).copied().collect())
-        .collect()
-}
-
-/// The symbolic structure (values zero) of the lower triangle of K.
+/// The symbolic structure (values zero) of the lower triangle of K: the
+/// columns of node a's free DOFs d hold rows d' ≥ d of a itself, then all
+/// free DOFs of the neighbours b > a (sorted, as DOFs follow node order).
 pub fn pattern(mesh: &Mesh, inc: &Incidence, dofs: &Dofs) -> SparseLower {
-    let cols: Vec<Vec<Vec<usize>>> = (0..mesh.nodes())
+    let nb: Vec<Vec<u32>> = (0..mesh.nodes())
         .into_par_iter()
-        .map(|a| node_rows(mesh, inc, dofs, a))
+        .map(|a| upper_neighbours(mesh, inc, a))
         .collect();
     let mut col_ptr = Vec::with_capacity(dofs.free + 1);
     col_ptr.push(0);
-    let nnz: usize = cols.iter().flatten().map(Vec::len).sum();
-    let mut row_idx = Vec::with_capacity(nnz);
-    for col in cols.iter().flatten() {
-        row_idx.extend_from_slice(col);
-        col_ptr.push(row_idx.len());
+    let mut row_idx = Vec::new();
+    for (a, nb) in nb.iter().enumerate() {
+        let own: Vec<usize> = node_dofs(dofs, a).collect();
+        for c in 0..own.len() {
+            row_idx.extend_from_slice(&own[c..]);
+            for &b in nb {
+                row_idx.extend(node_dofs(dofs, b as usize));
+            }
+            col_ptr.push(row_idx.len());
+        }
     }
+    let nnz = row_idx.len();
     SparseLower {
         n: dofs.free,
         col_ptr,
@@ -204,7 +198,25 @@ pub fn triangle(mesh: &Mesh, e: usize) -> Triangle {
     )
 }
 
+/// Free (component, equation) pairs of node `n`, in x, y order.
+fn free_components(dofs: &Dofs, n: usize) -> ([(usize, usize); 2], usize) {
+    let mut out = [(0, 0); 2];
+    let mut len = 0;
+    for c in 0..2 {
+        let d = dofs.map[2 * n + c];
+        if d != FIXED {
+            out[len] = (c, d as usize);
+            len += 1;
+        }
+    }
+    (out, len)
+}
+
 /// Values of the columns of node `a`, written into its slice of K.
+///
+/// Column `ci` of node a holds the rows of column 0 without its first `ci`
+/// entries, and the free DOFs of a node are consecutive rows, so one binary
+/// search per (element, node b) locates all four entries of the 2 × 2 block.
 fn fill_node(
     mesh: &Mesh,
     inc: &Incidence,
@@ -214,32 +226,35 @@ fn fill_node(
     k: &SparseLower,
     vals: &mut [f64],
 ) {
-    let own: Vec<usize> = node_dofs(dofs, a).collect();
-    let Some(&first) = own.first() else { return };
+    let (own, n_own) = free_components(dofs, a);
+    if n_own == 0 {
+        return;
+    }
+    let first = own[0].1;
     let base = k.col_ptr[first];
+    let rows0 = &k.row_idx[base..k.col_ptr[first + 1]];
     let mut block = [0.0; 24];
     for &e in &inc.elem[inc.ptr[a]..inc.ptr[a + 1]] {
         let e = e as usize;
         let nodes = mesh.element(e);
         let la = nodes.iter().position(|&n| n as usize == a).unwrap_or(0);
         let tri = triangle(mesh, e);
-        element::stiffness_columns(mesh.kind, &tri, mat.d(mesh.region[e]), mat.thickness, la, &mut block);
-        for (c, &col) in dofs.map[2 * a..2 * a + 2].iter().enumerate() {
-            if col == FIXED {
+        let d = mat.d(mesh.region[e]);
+        element::stiffness_columns(mesh.kind, &tri, d, mat.thickness, la, &mut block);
+        for (lb, &b) in nodes.iter().enumerate() {
+            let (rb, n_rb) = free_components(dofs, b as usize);
+            if n_rb == 0 || rb[0].1 < first {
                 continue;
             }
-            let col = col as usize;
-            let range = k.col_ptr[col]..k.col_ptr[col + 1];
-            let rows = &k.row_idx[range.clone()];
-            for (lb, &b) in nodes.iter().enumerate() {
-                for (cb, &row) in dofs.map[2 * b as usize..2 * b as usize + 2].iter().enumerate() {
-                    if row == FIXED || (row as usize) < col {
-                        continue;
+            let p0 = rows0
+                .binary_search(&rb[0].1)
+                .expect("the pattern holds every element coupling");
+            for (ci, &(c, col)) in own[..n_own].iter().enumerate() {
+                let start = k.col_ptr[col] - base;
+                for (kk, &(cb, row)) in rb[..n_rb].iter().enumerate() {
+                    if row >= col {
+                        vals[start + p0 + kk - ci] += block[(2 * lb + cb) * 2 + c];
                     }
-                    let pos = rows
-                        .binary_search(&(row as usize))
-                        .expect("the pattern holds every element coupling");
-                    vals[range.start - base + pos] += block[(2 * lb + cb) * 2 + c];
                 }
             }
         }

@@ -148,7 +148,13 @@ pub fn stress(d: &DMatrix, eps: [f64; 3]) -> [f64; 3] {
 }
 
 /// Element strain energy ½ u_eᵀ K_e u_e = ½ t ∫ εᵀ D ε dA (eq 3, L_e).
-pub fn energy(kind: ElementKind, tri: &Triangle, d: &DMatrix, thickness: f64, ue: &[[f64; 2]]) -> f64 {
+pub fn energy(
+    kind: ElementKind,
+    tri: &Triangle,
+    d: &DMatrix,
+    thickness: f64,
+    ue: &[[f64; 2]],
+) -> f64 {
     let mut sum = 0.0;
     for &(l, w) in quadrature(kind) {
         let eps = strain(kind, tri, l, ue);

@@ -120,7 +120,10 @@ fn plate_rows(p: &FemParams, dy: f64) -> usize {
 fn triangle_count(p: &FemParams, cells: usize) -> usize {
     let (nx, ny, _) = sample_divisions(p, cells);
     let np = plate_rows(p, p.height / ny as f64);
-    p.pattern.triangles_per_cell() * nx * (ny + 2 * np)
+    let rows = ny.saturating_add(np.saturating_mul(2));
+    p.pattern
+        .triangles_per_cell()
+        .saturating_mul(nx.saturating_mul(rows))
 }
 
 /// The `cells` value whose mesh has the triangle count closest to `target`.
@@ -149,11 +152,13 @@ pub fn grid(p: &FemParams) -> Result<Grid, FemError> {
     let (nx, ny, h) = sample_divisions(p, cells);
     let dy = p.height / ny as f64;
     let np = plate_rows(p, dy);
-    if nx.saturating_mul(ny + 2 * np) > MAX_CELLS {
-        return Err(FemError::MeshTooLarge {
-            name: "cells",
-            value: nx * (ny + 2 * np),
-        });
+    let total = nx.saturating_mul(ny.saturating_add(np.saturating_mul(2)));
+    if total > MAX_CELLS {
+        let name = match p.mesh {
+            MeshSize::Cells(_) => "cells",
+            MeshSize::Triangles(_) => "triangles",
+        };
+        return Err(FemError::MeshTooLarge { name, value: total });
     }
     if p.has_plates() && p.plate_thickness < dy * (1.0 - 1e-9) {
         return Err(FemError::PlateTooThin {
@@ -168,7 +173,11 @@ pub fn grid(p: &FemParams) -> Result<Grid, FemError> {
     let mut rows = Vec::with_capacity(ny + 2 * np);
     ys.extend(graded(np, beta, true).take(np).map(|s| -tp + tp * s));
     rows.extend(std::iter::repeat_n(Region::BottomPlate, np));
-    ys.extend(graded(ny, beta, sample_two_sided).take(ny).map(|s| p.height * s));
+    ys.extend(
+        graded(ny, beta, sample_two_sided)
+            .take(ny)
+            .map(|s| p.height * s),
+    );
     rows.extend(std::iter::repeat_n(Region::Sample, ny));
     ys.extend(graded(np, beta, true).take(np).map(|s| p.height + tp * s));
     rows.extend(std::iter::repeat_n(Region::TopPlate, np));
@@ -224,7 +233,11 @@ fn linear_mesh(grid: Grid, pattern: Pattern) -> Mesh {
     };
     for j in 0..=rows {
         for i in 0..=nx {
-            mesh.push_node(mesh.grid.xs[i], mesh.grid.ys[j], [4 * i as u32, 4 * j as u32]);
+            mesh.push_node(
+                mesh.grid.xs[i],
+                mesh.grid.ys[j],
+                [4 * i as u32, 4 * j as u32],
+            );
         }
     }
     for j in 0..rows {

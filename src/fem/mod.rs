@@ -38,7 +38,36 @@
 //! values (parallel, bit-identical for any thread count), load →
 //! [`order`] nested dissection → [`solve`] faer Cholesky (symbolic analysis
 //! reusable) → post-processing (energies, centroid stresses) →
-//! [`richardson`] for the a-posteriori error estimate across meshes.
+//! [`richardson`](mod@richardson) for the a-posteriori error estimate across meshes.
+//!
+//! # Mesh pattern and reference values
+//! The NOTES table (fixed bottom: 0.1478491 at 1 250 triangles, 0.1480025 at
+//! 20 000, 0.1480164 at 91 592) is reproduced to all 7 digits by n × n
+//! squares with checkerboard-alternating diagonals ([`Pattern::Alternating`],
+//! the default); the same diagonal everywhere gives 0.1478259 at 25².
+//! Linear and uniform-mesh quadratic elements both converge at h^1.4–1.6
+//! (corner singularities at the fixed bottom corners); a power-graded grid
+//! (`grading` 2.5) restores fast convergence for T6. The graded-T6
+//! extrapolations are in [`table`]: 0.148023863 (fixed bottom; NOTES'
+//! 0.14802), 0.14577451 / 0.15133210 with 1 cm plates (NOTES' 0.14577 /
+//! 0.15133).
+//!
+//! # Time against error (fixed bottom, plane strain; 2-core machine shared
+//! with other jobs, so times are indicative)
+//!
+//! | elements | cells | triangles | DOFs | rel. error | time (s) |
+//! |---|---|---|---|---|---|
+//! | T3 | 50 | 5 000 | 5 100 | 3.75e-4 | 0.02 |
+//! | T3 | 100 | 20 000 | 20 200 | 1.44e-4 | 0.07 |
+//! | T3 | 214 | 91 592 | 92 020 | 5.01e-5 | 0.28–0.45 |
+//! | T3 | 450 | 405 000 | 405 900 | 1.77e-5 | 2.9–3.1 |
+//! | T6 | 50 | 5 000 | 20 200 | 5.41e-5 | 0.07 |
+//! | T6 | 100 | 20 000 | 80 400 | 2.01e-5 | 0.37 |
+//! | T6 | 300 | 180 000 | 721 200 | 4.21e-6 | 6.6 |
+//! | T6 graded 2.5 | 16 | 512 | 2 112 | 1.43e-5 | 0.009 |
+//! | T6 graded 2.5 | 32 | 2 048 | 8 320 | 1.47e-6 | 0.02–0.04 |
+//! | T6 graded 2.5 | 64 | 8 192 | 33 024 | 1.41e-7 | 0.12 |
+//! | T6 graded 2.5 | 128 | 32 768 | 131 584 | 1.27e-8 | 0.84 |
 
 pub mod assemble;
 pub mod element;
@@ -48,6 +77,7 @@ pub mod order;
 mod params;
 pub mod richardson;
 pub mod solve;
+pub mod table;
 #[cfg(test)]
 mod tests;
 
@@ -58,7 +88,7 @@ use rayon::prelude::*;
 pub use error::FemError;
 pub use mesh::Region;
 pub use params::{Bottom, ElementKind, FemParams, MeshSize, Ordering, Pattern, Plane};
-pub use richardson::{richardson, Extrapolation};
+pub use richardson::{estimate_error, richardson, ErrorEstimate, Extrapolation};
 
 use assemble::{Dofs, Materials, FIXED};
 use mesh::Mesh;
@@ -134,6 +164,8 @@ pub struct FemResult {
     pub elements: ElementField,
     /// Solver description, e.g. "faer sparse Cholesky (supernodal, nested dissection)".
     pub solver: String,
+    /// Stored entries of the lower triangle of K.
+    pub matrix_entries: usize,
     /// Stored entries of the Cholesky factor.
     pub factor_entries: usize,
     /// ‖K u − f‖₂ / ‖f‖₂.
@@ -212,6 +244,7 @@ pub fn run(p: &FemParams) -> Result<FemResult, FemError> {
         nodes,
         elements,
         solver: format!("faer sparse Cholesky ({}, {ord})", sym.kind()),
+        matrix_entries: k.val.len(),
         factor_entries: sym.factor_entries(),
         residual,
         timings: tm,
@@ -225,7 +258,9 @@ fn node_field(mesh: &Mesh, dofs: &Dofs, u: &[f64]) -> NodeField {
         x: mesh.x.clone(),
         y: mesh.y.clone(),
         ux: (0..mesh.nodes()).map(|n| get(dofs.map[2 * n])).collect(),
-        uy: (0..mesh.nodes()).map(|n| get(dofs.map[2 * n + 1])).collect(),
+        uy: (0..mesh.nodes())
+            .map(|n| get(dofs.map[2 * n + 1]))
+            .collect(),
     }
 }
 

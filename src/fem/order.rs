@@ -3,14 +3,16 @@
 //! Every grid line is a vertex separator (each element lies in one cell), so
 //! the node set is split recursively at the middle grid line of the longer
 //! side of the current box: left part, right part, then the separator
-//! (eliminated last). For an n × n grid this gives O(n² log n) fill, against
-//! AMD's larger constant, and costs no graph search.
+//! (eliminated last). For an n × n grid this gives O(n² log n) fill and
+//! O(n³) flops and costs no graph search. Measured factor entries (AMD vs
+//! this): T3 214² cells 6.72 M vs 8.39 M (same factor time, the symbolic
+//! phase 2× faster); T6 100² cells 9.69 M vs 7.35 M (factor 1.5× faster).
 
 use super::assemble::{Dofs, FIXED};
 use super::mesh::Mesh;
 
 /// Boxes with at most this many cells along both sides are not split.
-const LEAF_CELLS: u32 = 2;
+const LEAF_CELLS: u32 = 1;
 
 /// Node elimination order (a permutation of 0..nodes).
 pub fn nested_dissection(mesh: &Mesh) -> Vec<u32> {
@@ -31,7 +33,11 @@ fn dissect(mesh: &Mesh, nodes: Vec<u32>, bx: [u32; 4], out: &mut Vec<u32>) {
         return;
     }
     let axis = usize::from(h > w);
-    let cut = if axis == 0 { (i0 + i1) / 2 } else { (j0 + j1) / 2 };
+    let cut = if axis == 0 {
+        (i0 + i1) / 2
+    } else {
+        (j0 + j1) / 2
+    };
     let line = 4 * cut;
     let (mut lo, mut hi, mut sep) = (Vec::new(), Vec::new(), Vec::new());
     for n in nodes {
@@ -52,8 +58,8 @@ fn dissect(mesh: &Mesh, nodes: Vec<u32>, bx: [u32; 4], out: &mut Vec<u32>) {
     out.extend_from_slice(&sep);
 }
 
-/// DOF permutation from a node order: (forward, inverse) with forward[new]
-/// = old equation number, inverse[old] = new.
+/// DOF permutation from a node order: (forward, inverse) with `forward[new]`
+/// = old equation number, `inverse[old]` = new.
 pub fn dof_permutation(order: &[u32], dofs: &Dofs) -> (Vec<usize>, Vec<usize>) {
     let mut fwd = Vec::with_capacity(dofs.free);
     for &n in order {

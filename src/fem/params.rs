@@ -119,7 +119,9 @@ pub struct FemParams {
     pub ordering: Ordering,
     /// Use rayon threads in the numeric factorisation (faer `Par::rayon`).
     /// Assembly is always parallel and bit-identical for any thread count;
-    /// the factorisation is bit-identical too when this is false.
+    /// the factorisation is bit-identical only when this is false (the
+    /// default): with it the last bits of u change (measured at 214² cells),
+    /// and on this shared 2-core machine it was not faster.
     pub parallel_factor: bool,
 }
 

@@ -4,13 +4,12 @@
 //! with the same pattern.
 
 use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::linalg::cholesky::llt::factor::LltError;
 use faer::linalg::cholesky::llt::factor::LltRegularization;
 use faer::perm::PermRef;
 use faer::sparse::linalg::cholesky::{
-    factorize_symbolic_cholesky, LltRef, SymbolicCholesky, SymbolicCholeskyRaw,
-    SymmetricOrdering,
+    factorize_symbolic_cholesky, LltRef, SymbolicCholesky, SymbolicCholeskyRaw, SymmetricOrdering,
 };
-use faer::linalg::cholesky::llt::factor::LltError;
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
 use faer::{Conj, MatMut, Par, Side};
 
@@ -64,10 +63,16 @@ pub struct Factor<'a> {
 
 /// Factorises `k` (same pattern as the analysis). `parallel` selects rayon
 /// threads; `false` is bit-reproducible on any machine thread count.
-pub fn factor<'a>(sym: &'a Symbolic, k: &SparseLower, parallel: bool) -> Result<Factor<'a>, FemError> {
+pub fn factor<'a>(
+    sym: &'a Symbolic,
+    k: &SparseLower,
+    parallel: bool,
+) -> Result<Factor<'a>, FemError> {
     let par = if parallel { Par::rayon(0) } else { Par::Seq };
     let mut values = vec![0.0; sym.inner.len_val()];
-    let scratch = sym.inner.factorize_numeric_llt_scratch::<f64>(par, Default::default());
+    let scratch = sym
+        .inner
+        .factorize_numeric_llt_scratch::<f64>(par, Default::default());
     let mut mem = MemBuffer::try_new(scratch).map_err(|e| FemError::Solver(format!("{e:?}")))?;
     let a = SparseColMatRef::new(symbolic(k), &k.val);
     sym.inner
@@ -97,7 +102,10 @@ impl Factor<'_> {
     /// Solves K u = f in place (`rhs` holds f on entry, u on exit).
     pub fn solve_in_place(&self, rhs: &mut [f64]) {
         let n = rhs.len();
-        let scratch = self.symbolic.inner.solve_in_place_scratch::<f64>(1, self.par);
+        let scratch = self
+            .symbolic
+            .inner
+            .solve_in_place_scratch::<f64>(1, self.par);
         let mut mem = MemBuffer::new(scratch);
         LltRef::new(&self.symbolic.inner, &self.values).solve_in_place_with_conj(
             Conj::No,
@@ -111,7 +119,12 @@ impl Factor<'_> {
 /// Relative residual ‖K u − f‖₂ / ‖f‖₂ (0 when f = 0 and u = 0).
 pub fn residual(k: &SparseLower, u: &[f64], f: &[f64]) -> f64 {
     let ku = k.mul(u);
-    let r = ku.iter().zip(f).map(|(a, b)| (a - b) * (a - b)).sum::<f64>().sqrt();
+    let r = ku
+        .iter()
+        .zip(f)
+        .map(|(a, b)| (a - b) * (a - b))
+        .sum::<f64>()
+        .sqrt();
     let nf = f.iter().map(|v| v * v).sum::<f64>().sqrt();
     if nf > 0.0 {
         r / nf

@@ -84,7 +84,7 @@ pub enum PackingError {
     /// A random packing below jamming: after relaxation the disks do not form
     /// a connected contact network (most are rattlers).
     #[error(
-        "packing_fraction {fraction:.4} is below jamming: after relaxation {rattler_share:.1}% of the \
+        "packing_fraction {fraction:.4} is at or below jamming: after relaxation {rattler_share:.1}% of the \
          particles have fewer than 3 contacts and the mean overlap is {mean_overlap:.2e}·r; raise \
          packing_fraction (jamming is near 0.84 for equal disks) or the count"
     )]

@@ -5,7 +5,7 @@
 //!    exact φ when φ is prescribed ([`super::radius`]). φ is therefore fixed
 //!    before any motion: the relaxation moves centres only.
 //! 2. Area-stratified random placement: the box is cut into b_x × b_y blocks
-//!    of equal area holding ≈ 4 disks each, visited in serpentine order; the
+//!    of equal area holding ≈ 1 disk each, visited in serpentine order; the
 //!    shuffled disks are dealt along that path by cumulative disk area (disk k
 //!    goes to block ⌊(A_<k + a_k/2) / A · n_blocks⌋) and placed uniformly at
 //!    random inside its block. Every union of blocks then holds its share of
@@ -16,7 +16,7 @@
 //!    minimisation of the harmonic overlap energy
 //!    U = Σ_pairs ½ max(0, r_i + r_j − d_ij)² + Σ_walls ½ max(0, r_i − g_iw)²
 //!    (g_iw = centre-to-wall distance; walls at x = 0, W and y = 0, H), unit
-//!    stiffness and mass, on a Verlet list (skin 0.3 r̄) built on a cell grid
+//!    stiffness and mass, on a Verlet list (skin 0.5 r̄) built on a cell grid
 //!    and rebuilt when a disk has moved more than half the skin. At force
 //!    balance the overlaps δ_ij = f_ij / k are as uniform as the contact
 //!    forces of a compressed random packing; the rough initial overlaps are
@@ -24,13 +24,23 @@
 //!    polydisperse) the energy minimum is a connected compressed network;
 //!    below it the disks separate, which is reported as
 //!    [`PackingError::Unjammed`] rather than handing on a cloud of rattlers.
+//!    Test: converge to RMS force ≤ τ r̄ (τ = `force_tol`); if the mean
+//!    overlap is then < 10 τ r̄, converge further to τ' = τ/100; the packing
+//!    is unjammed when more than 20 % of the disks have fewer than 3 contacts
+//!    (walls included) with overlap > τ' r̄, or the mean contact overlap is
+//!    < τ r̄ (= 1e-3 r̄ by default). Measured: equal disks at φ = 0.84 and
+//!    0.85 are refused (25–29 % such disks, mean overlap 1–2e-4 r̄: a
+//!    marginal network), 0.86 passes (9 %, 0.011 r̄); the compression
+//!    specimen's distribution passes from 0.84 (4 %, 0.002 r̄).
 //!
 //! Cost: O(N) per iteration; the iteration count is set by the force
-//! tolerance and grows slowly with N (FIRE is inertial: long-wavelength
-//! modes relax in ∝ L/r iterations, and the stratified start leaves little
-//! to do at long wavelengths). Everything runs sequentially in id order
-//! (the bond search is parallel but order-preserving), so results are
-//! bit-identical on any thread count.
+//! tolerance and grows slowly with N (measured, equal disks at φ = 1:
+//! τ = 1e-3: 490 iterations for 6 000 disks, 920 for 50 000; τ = 1e-2: 160
+//! for 50 000 and 1 000 000; τ = 1e-4: 1 250 and 3 350).
+//! The FIRE update and force sums run sequentially in id order; the bond
+//! search and Verlet-list build are parallel over fixed id blocks whose
+//! results are concatenated in order, so results are bit-identical on any
+//! thread count.
 //!
 //! Why not an advancing-front (Feng–Han–Owen) packing: it is O(N) but makes
 //! non-overlapping packings below jamming (φ ≈ 0.82–0.86), needs a radius
@@ -39,6 +49,7 @@
 
 use rand::rngs::ChaCha8Rng;
 use rand::{Rng, RngExt, SeedableRng};
+use rayon::prelude::*;
 
 use crate::model::Specimen;
 
@@ -52,16 +63,32 @@ use super::{check_positive, check_tol, PackingError};
 pub struct RelaxParams {
     /// Iteration cap.
     pub max_iterations: usize,
-    /// Convergence: max_i |F_i| ≤ force_tol · k · r̄ (k = 1), i.e. the
-    /// largest unbalanced overlap is `force_tol` mean radii.
+    /// Convergence: RMS force (Σ |F_i|² / N)^½ ≤ force_tol · k · r̄ (k = 1),
+    /// i.e. the RMS unbalanced overlap is `force_tol` mean radii (at φ = 1 the
+    /// mean overlap is ≈ 0.1 r̄, so 1e-3 leaves ≈ 1 % force imbalance).
     pub force_tol: f64,
 }
 
 impl Default for RelaxParams {
+    /// force_tol = 1e-3: N_c ≈ 0.5 % below its long-relaxation limit
+    /// (50 000 equal disks at φ = 1: 5.745 against 5.776 at 1e-4).
     fn default() -> Self {
         RelaxParams {
             max_iterations: 20_000,
-            force_tol: 1e-4,
+            force_tol: 1e-3,
+        }
+    }
+}
+
+impl RelaxParams {
+    /// force_tol = 1e-2: ≈ 6× fewer iterations than the default; the network
+    /// is not yet settled (50 000 equal disks at φ = 1: N_c 5.52, 4 % below
+    /// the converged value; mean overlap 0.116 r̄ against 0.105). For speed
+    /// runs and previews, not for the α calibration.
+    pub fn fast() -> Self {
+        RelaxParams {
+            max_iterations: 20_000,
+            force_tol: 1e-2,
         }
     }
 }
@@ -90,14 +117,16 @@ pub struct RandomParams {
 pub struct RelaxReport {
     /// FIRE iterations run.
     pub iterations: usize,
+    /// Final RMS force / r̄ (RMS unbalanced overlap in mean radii).
+    pub rms_force: f64,
     /// Final max_i |F_i| / r̄ (largest unbalanced overlap in mean radii).
     pub max_force: f64,
-    /// `max_force ≤ force_tol` was reached.
+    /// `rms_force ≤ force_tol` was reached.
     pub converged: bool,
     /// Verlet-list rebuilds.
     pub rebuilds: usize,
     /// Share of particles with fewer than 3 load-bearing contacts
-    /// (particle or wall, overlap > 10 · force_tol · r̄).
+    /// (particle or wall, overlap > force_tol · r̄).
     pub rattler_share: f64,
     /// Mean overlap / r̄ over load-bearing particle contacts.
     pub mean_overlap: f64,
@@ -124,11 +153,19 @@ pub fn random_with_report(p: &RandomParams) -> Result<(Specimen, RelaxReport), P
             radius: r_max,
         });
     }
+    let phi = r
+        .iter()
+        .map(|ri| std::f64::consts::PI * ri * ri)
+        .sum::<f64>()
+        / (p.width * p.height);
+    if phi > 1.2 {
+        return Err(PackingError::FractionOutOfRange(phi));
+    }
     let (x, y) = place(&r, p.width, p.height, &mut rng);
     let mut sys = System::new(x, y, r, p.width, p.height);
     let report = sys.relax(&p.relax);
-    let phi = sys.packing_fraction();
-    if report.rattler_share > 0.5 {
+    // module docs, step 3: unjammed test
+    if report.rattler_share > 0.2 || report.mean_overlap < p.relax.force_tol {
         return Err(PackingError::Unjammed {
             fraction: phi,
             rattler_share: 100.0 * report.rattler_share,
@@ -156,16 +193,18 @@ fn place<R: Rng>(r: &[f64], width: f64, height: f64, rng: &mut R) -> (Vec<f64>, 
         let b = ((mid / total * blocks as f64) as usize).min(blocks - 1);
         let (row, k) = (b / bx, b % bx);
         let col = if row % 2 == 0 { k } else { bx - 1 - k };
-        x.push((col as f64 + rng.random::<f64>()) * sx);
-        y.push((row as f64 + rng.random::<f64>()) * sy);
+        x.push((col as f64 + 0.5 + JITTER * (rng.random::<f64>() - 0.5)) * sx);
+        y.push((row as f64 + 0.5 + JITTER * (rng.random::<f64>() - 0.5)) * sy);
     }
     (x, y)
 }
 
 /// Mean disks per placement block.
 const PER_BLOCK: f64 = 1.0;
-/// Particles per independent FIRE block.
-const FIRE_BLOCK: usize = 256;
+/// Jitter amplitude inside a block (1 = uniform over the block).
+const JITTER: f64 = 1.0;
+/// Particles per parallel Verlet-list block.
+const LIST_BLOCK: usize = 8192;
 /// Verlet skin in mean radii.
 const SKIN: f64 = 0.5;
 
@@ -179,7 +218,7 @@ const F_DEC: f64 = 0.5;
 const ALPHA_START: f64 = 0.1;
 const F_ALPHA: f64 = 0.99;
 
-/// FIRE state of one block.
+/// FIRE state: time step, mixing factor, downhill steps in a row.
 #[derive(Debug, Clone, Copy)]
 struct Fire {
     dt: f64,
@@ -208,9 +247,14 @@ struct System {
     vy: Vec<f64>,
     fx: Vec<f64>,
     fy: Vec<f64>,
-    /// Verlet list: pairs (pi[k], pj[k]), pi < pj.
+    /// Verlet list: pairs (pi[k], pj[k]), pi < pj, in id order.
     pi: Vec<u32>,
     pj: Vec<u32>,
+    /// Row starts of the list: pairs of i are `start[i]..start[i + 1]`.
+    start: Vec<u32>,
+    /// Packed (x, y, r) and force scratch for the pair loop (cache locality).
+    q: Vec<[f64; 3]>,
+    f: Vec<[f64; 2]>,
     /// Positions at the last list build.
     x_ref: Vec<f64>,
     y_ref: Vec<f64>,
@@ -236,17 +280,12 @@ impl System {
             fy: vec![0.0; n],
             pi: Vec::new(),
             pj: Vec::new(),
+            start: vec![0; n + 1],
+            q: vec![[0.0; 3]; n],
+            f: vec![[0.0; 2]; n],
             skin: SKIN * r_mean,
             r_mean,
         }
-    }
-
-    fn packing_fraction(&self) -> f64 {
-        self.r
-            .iter()
-            .map(|r| std::f64::consts::PI * r * r)
-            .sum::<f64>()
-            / (self.width * self.height)
     }
 
     /// Verlet list of pairs with d < r_i + r_j + skin (cell grid, O(N)).
@@ -261,64 +300,94 @@ impl System {
         );
         self.pi.clear();
         self.pj.clear();
+        for (k, q) in self.q.iter_mut().enumerate() {
+            *q = [self.x[k], self.y[k], self.r[k]];
+        }
+        let n = self.r.len();
+        let (q, skin, w, h) = (&self.q, self.skin, self.width, self.height);
+        let blocks: Vec<Vec<[u32; 2]>> = (0..n.div_ceil(LIST_BLOCK))
+            .into_par_iter()
+            .map(|b| {
+                let range = b * LIST_BLOCK..((b + 1) * LIST_BLOCK).min(n);
+                list_block(&grid, q, skin, w, h, range)
+            })
+            .collect();
+        for [i, j] in blocks.into_iter().flatten() {
+            self.pi.push(i);
+            self.pj.push(j);
+        }
+        self.start.iter_mut().for_each(|s| *s = 0);
+        for &i in &self.pi {
+            self.start[i as usize + 1] += 1;
+        }
         for i in 0..self.r.len() {
-            let (cx, cy) = grid.cell_xy(self.x[i], self.y[i], self.width, self.height);
-            let (xi, yi, ri) = (self.x[i], self.y[i], self.r[i]);
-            let (x, y, r, skin) = (&self.x, &self.y, &self.r, self.skin);
-            let (pi, pj) = (&mut self.pi, &mut self.pj);
-            grid.for_each_near(cx, cy, |j| {
-                let ju = j as usize;
-                if ju > i {
-                    let reach = ri + r[ju] + skin;
-                    let (dx, dy) = (x[ju] - xi, y[ju] - yi);
-                    if dx * dx + dy * dy < reach * reach {
-                        pi.push(i as u32);
-                        pj.push(j);
-                    }
-                }
-            });
+            self.start[i + 1] += self.start[i];
         }
         self.x_ref.copy_from_slice(&self.x);
         self.y_ref.copy_from_slice(&self.y);
     }
 
-    /// Rebuilds the list when some disk moved more than skin/2 since the last build.
+    /// Rebuilds the list when the two largest displacements since the last
+    /// build sum to more than the skin (only then can a pair outside the list
+    /// have come into contact).
     fn maybe_rebuild(&mut self) -> bool {
-        let lim = 0.25 * self.skin * self.skin;
-        let moved = (0..self.r.len()).any(|k| {
+        let (mut m1, mut m2) = (0.0f64, 0.0f64);
+        for k in 0..self.r.len() {
             let (dx, dy) = (self.x[k] - self.x_ref[k], self.y[k] - self.y_ref[k]);
-            dx * dx + dy * dy > lim
-        });
+            let d2 = dx * dx + dy * dy;
+            if d2 > m2 {
+                (m1, m2) = if d2 > m1 { (d2, m1) } else { (m1, d2) };
+            }
+        }
+        let moved = m1.sqrt() + m2.sqrt() > self.skin;
         if moved {
             self.build_list();
         }
         moved
     }
 
-    /// Harmonic overlap forces (k = 1), pairs then walls.
+    /// Harmonic overlap forces (k = 1): for each i in id order its pairs
+    /// (i, j > i) in list order, then its walls.
     fn forces(&mut self) {
-        self.fx.iter_mut().for_each(|f| *f = 0.0);
-        self.fy.iter_mut().for_each(|f| *f = 0.0);
-        for k in 0..self.pi.len() {
-            let (i, j) = (self.pi[k] as usize, self.pj[k] as usize);
-            let (dx, dy) = (self.x[j] - self.x[i], self.y[j] - self.y[i]);
-            let reach = self.r[i] + self.r[j];
-            let d2 = dx * dx + dy * dy;
-            if d2 >= reach * reach {
-                continue;
+        for (k, q) in self.q.iter_mut().enumerate() {
+            *q = [self.x[k], self.y[k], self.r[k]];
+        }
+        self.f.iter_mut().for_each(|f| *f = [0.0; 2]);
+        let (q, f) = (&self.q, &mut self.f);
+        for i in 0..q.len() {
+            let [xi, yi, ri] = q[i];
+            let (mut fxi, mut fyi) = (0.0, 0.0);
+            let row = self.start[i] as usize..self.start[i + 1] as usize;
+            for &j in &self.pj[row] {
+                let j = j as usize;
+                let [xj, yj, rj] = q[j];
+                let (dx, dy) = (xj - xi, yj - yi);
+                let reach = ri + rj;
+                let d2 = dx * dx + dy * dy;
+                if d2 >= reach * reach {
+                    continue;
+                }
+                let (nx, ny, d) = normal(dx, dy, d2, i, j);
+                let delta = reach - d;
+                fxi -= delta * nx;
+                fyi -= delta * ny;
+                f[j][0] += delta * nx;
+                f[j][1] += delta * ny;
             }
-            let (nx, ny, d) = normal(dx, dy, d2, i, j);
-            let delta = reach - d;
-            self.fx[i] -= delta * nx;
-            self.fy[i] -= delta * ny;
-            self.fx[j] += delta * nx;
-            self.fy[j] += delta * ny;
+            fxi += (ri - xi).max(0.0) - (xi + ri - self.width).max(0.0);
+            fyi += (ri - yi).max(0.0) - (yi + ri - self.height).max(0.0);
+            f[i][0] += fxi;
+            f[i][1] += fyi;
         }
-        for k in 0..self.r.len() {
-            let (x, y, r) = (self.x[k], self.y[k], self.r[k]);
-            self.fx[k] += (r - x).max(0.0) - (x + r - self.width).max(0.0);
-            self.fy[k] += (r - y).max(0.0) - (y + r - self.height).max(0.0);
+        for (k, fk) in self.f.iter().enumerate() {
+            self.fx[k] = fk[0];
+            self.fy[k] = fk[1];
         }
+    }
+
+    /// (Σ |F_i|² / N)^½.
+    fn rms_force(&self) -> f64 {
+        ((dot(&self.fx, &self.fx) + dot(&self.fy, &self.fy)) / self.r.len() as f64).sqrt()
     }
 
     /// max_i |F_i|.
@@ -331,50 +400,74 @@ impl System {
         m2.sqrt()
     }
 
-    /// FIRE 2.0 with semi-implicit Euler (module docs, step 3), run
-    /// independently on blocks of `FIRE_BLOCK` consecutive ids (spatially
-    /// compact: ids follow the placement path), so that a rearrangement in
-    /// one place does not reset the inertia of the whole specimen.
+    /// FIRE 2.0 with semi-implicit Euler (module docs, step 3) until the
+    /// RMS force is ≤ force_tol · r̄. When the mean overlap is then within
+    /// 10 × the tolerance (a packing at or below jamming, where "balanced"
+    /// and "barely touching" cannot be told apart), relaxation continues to a
+    /// 100 × tighter tolerance before the contact census.
     fn relax(&mut self, params: &RelaxParams) -> RelaxReport {
         self.build_list();
         self.forces();
-        let tol = params.force_tol * self.r_mean;
-        let n = self.r.len();
-        let mut fire = vec![Fire::default(); n.div_ceil(FIRE_BLOCK)];
+        let mut fire = Fire::default();
         let (mut it, mut rebuilds) = (0usize, 0usize);
-        let mut fmax = self.max_force();
-        while it < params.max_iterations && fmax > tol {
-            for (b, state) in fire.iter_mut().enumerate() {
-                let range = b * FIRE_BLOCK..((b + 1) * FIRE_BLOCK).min(n);
-                self.fire_block(range, state);
-            }
-            rebuilds += usize::from(self.maybe_rebuild());
-            self.forces();
-            fmax = self.max_force();
-            it += 1;
-            if std::env::var("PACK_DEBUG").is_ok() && it % 100 == 0 {
-                let (rs, mo) = self.contact_census(0.0);
-                let rms = (dot(&self.fx, &self.fx) + dot(&self.fy, &self.fy)).sqrt()
-                    / (self.r.len() as f64).sqrt();
-                let nc = self.contact_nc();
-                eprintln!("it {it} fmax {:.3e} rms {:.3e} rebuilds {rebuilds} rs {rs:.4} mo {mo:.4} nc {nc:.4}", fmax / self.r_mean, rms / self.r_mean);
-            }
+        let mut tol = params.force_tol * self.r_mean;
+        let mut rms = self.run_fire(
+            &mut fire,
+            tol,
+            params.max_iterations,
+            &mut it,
+            &mut rebuilds,
+        );
+        let (mut rattler_share, mut mean_overlap) = self.contact_census(tol);
+        if mean_overlap < 10.0 * params.force_tol {
+            tol *= 0.01;
+            rms = self.run_fire(
+                &mut fire,
+                tol,
+                params.max_iterations,
+                &mut it,
+                &mut rebuilds,
+            );
+            (rattler_share, mean_overlap) = self.contact_census(tol);
         }
-        let (rattler_share, mean_overlap) = self.contact_census(10.0 * tol);
         RelaxReport {
             iterations: it,
-            max_force: fmax / self.r_mean,
-            converged: fmax <= tol,
+            rms_force: rms / self.r_mean,
+            max_force: self.max_force() / self.r_mean,
+            converged: rms <= tol,
             rebuilds,
             rattler_share,
             mean_overlap,
         }
     }
 
-    /// One FIRE 2.0 step of the ids in `range`: power test P = F·v, then
+    /// FIRE iterations until RMS force ≤ `tol` or `*it` reaches `max_it`.
+    fn run_fire(
+        &mut self,
+        fire: &mut Fire,
+        tol: f64,
+        max_it: usize,
+        it: &mut usize,
+        rebuilds: &mut usize,
+    ) -> f64 {
+        let mut rms = self.rms_force();
+        while *it < max_it && rms > tol {
+            self.fire_step(fire);
+            *rebuilds += usize::from(self.maybe_rebuild());
+            self.forces();
+            rms = self.rms_force();
+            *it += 1;
+        }
+        rms
+    }
+
+    /// One FIRE 2.0 step: power test P = F·v (P ≤ 0: half step back, v = 0,
+    /// dt ← dt/2, α ← α_0; else after N_delay downhill steps dt ← 1.1 dt,
+    /// α ← 0.99 α), then
     /// v += dt F; v ← (1 − α) v + α |v| F/|F|; x += dt v (centres kept inside
     /// the box).
-    fn fire_block(&mut self, range: std::ops::Range<usize>, s: &mut Fire) {
+    fn fire_step(&mut self, s: &mut Fire) {
+        let range = 0..self.r.len();
         let (vx, vy) = (&mut self.vx[range.clone()], &mut self.vy[range.clone()]);
         let (fx, fy) = (&self.fx[range.clone()], &self.fy[range.clone()]);
         let (x, y) = (&mut self.x[range.clone()], &mut self.y[range]);
@@ -411,18 +504,6 @@ impl System {
         }
     }
 
-    fn contact_nc(&self) -> f64 {
-        let mut c = 0usize;
-        for k in 0..self.pi.len() {
-            let (i, j) = (self.pi[k] as usize, self.pj[k] as usize);
-            let d = (self.x[j] - self.x[i]).hypot(self.y[j] - self.y[i]);
-            if self.r[i] + self.r[j] >= d {
-                c += 1;
-            }
-        }
-        2.0 * c as f64 / self.r.len() as f64
-    }
-
     /// (share of particles with < 3 contacts of overlap > `min_overlap`
     /// (walls included), mean overlap / r̄ of those particle contacts).
     fn contact_census(&self, min_overlap: f64) -> (f64, f64) {
@@ -453,6 +534,35 @@ impl System {
         };
         (rattlers as f64 / n as f64, mean)
     }
+}
+
+/// Verlet pairs (i, j > i) with d < r_i + r_j + skin for the ids in
+/// `range`, in id order (blocks are concatenated in order: thread-count
+/// independent).
+fn list_block(
+    grid: &CellGrid,
+    q: &[[f64; 3]],
+    skin: f64,
+    width: f64,
+    height: f64,
+    range: std::ops::Range<usize>,
+) -> Vec<[u32; 2]> {
+    let mut out = Vec::with_capacity(4 * range.len());
+    for i in range {
+        let [xi, yi, ri] = q[i];
+        let (cx, cy) = grid.cell_xy(xi, yi, width, height);
+        grid.for_each_near(cx, cy, |j| {
+            if j as usize > i {
+                let [xj, yj, rj] = q[j as usize];
+                let reach = ri + rj + skin;
+                let (dx, dy) = (xj - xi, yj - yi);
+                if dx * dx + dy * dy < reach * reach {
+                    out.push([i as u32, j]);
+                }
+            }
+        });
+    }
+    out
 }
 
 /// Unit normal i → j and distance; coincident centres get a fixed

@@ -150,11 +150,10 @@ fn rattler_stats(s: &Specimen, deg: &[u32]) -> (usize, f64) {
 fn bulk_stats(s: &Specimen, deg: &[u32], r_mean: f64) -> (usize, f64) {
     let m = 4.0 * r_mean;
     let (mut count, mut sum) = (0usize, 0u64);
-    for k in 0..s.len() {
-        let (x, y) = (s.x[k], s.y[k]);
+    for ((&x, &y), &d) in s.x.iter().zip(&s.y).zip(deg) {
         if x > m && x < s.width - m && y > m && y < s.height - m {
             count += 1;
-            sum += u64::from(deg[k]);
+            sum += u64::from(d);
         }
     }
     (

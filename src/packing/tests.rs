@@ -123,6 +123,14 @@ fn check_random(p: &RandomParams, phi: f64) -> PackingStats {
     );
     assert!(s.x.iter().all(|&x| (0.0..=s.width).contains(&x)));
     assert!(s.y.iter().all(|&y| (0.0..=s.height).contains(&y)));
+    // walls carry the packing: disks touch the bottom and top edges
+    assert!(s.bottom.iter().filter(|&&b| b).count() as f64 > 0.5 * s.width / (2.0 * st.r_max));
+    assert!(s.top.iter().filter(|&&t| t).count() as f64 > 0.5 * s.width / (2.0 * st.r_max));
+    assert!(
+        rep.converged && st.overlap_max < 0.6,
+        "overlap max {}",
+        st.overlap_max
+    );
     st
 }
 
@@ -142,6 +150,256 @@ fn random_equal_disks_phi_one() {
 }
 
 #[test]
+fn random_polydisperse_case5() {
+    // case 5: mean 0.7 mm, std 0.2 mm (r in 0.354 … 1.046 mm), φ = 1
+    let dist = RadiusDistribution::UniformMeanStd {
+        mean: 0.7e-3,
+        std: 0.2e-3,
+    };
+    let p = params(0.1, 0.1, dist, Size::Fraction(1.0), 5);
+    let st = check_random(&p, 1.0);
+    assert!(
+        (st.polydispersity - 0.2 / 0.7).abs() < 0.01,
+        "{}",
+        st.polydispersity
+    );
+    assert!(
+        st.r_min >= 0.7e-3 - 3f64.sqrt() * 0.2e-3 - 1e-9
+            && st.r_max <= 0.7e-3 + 3f64.sqrt() * 0.2e-3 + 1e-9
+    );
+    assert!(st.coordination_number > 4.5);
+}
+
+#[test]
+fn random_compression_specimen() {
+    // NOTES section 4: 13 097 disks, r uniform 0.228 … 0.422 mm, 5 × 10 cm, φ = 0.895
+    let dist = RadiusDistribution::Uniform {
+        r_min: 0.228e-3,
+        r_max: 0.422e-3,
+    };
+    let p = params(0.05, 0.1, dist, Size::Count(13_097), 11);
+    let st = check_random(&p, 0.895);
+    assert_eq!(st.particles, 13_097);
+    assert!(st.rattlers < 13_097 / 20, "rattlers {}", st.rattlers);
+    assert!(st.coordination_number > 3.5);
+}
+
+#[test]
+fn random_is_deterministic() {
+    let dist = RadiusDistribution::Uniform {
+        r_min: 0.5e-3,
+        r_max: 0.8e-3,
+    };
+    let p = params(0.03, 0.02, dist, Size::Fraction(0.95), 42);
+    let a = random(&p).unwrap();
+    let b = random(&p).unwrap();
+    let bits = |v: &[f64]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+    assert_eq!(bits(&a.x), bits(&b.x));
+    assert_eq!(bits(&a.y), bits(&b.y));
+    assert_eq!(bits(&a.r), bits(&b.r));
+    assert_eq!(a.bonds, b.bonds);
+    // same arrays when rayon runs on one thread
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
+    let c = pool.install(|| random(&p).unwrap());
+    assert_eq!(a, c);
+    let d = random(&RandomParams { seed: 43, ..p }).unwrap();
+    assert_ne!(bits(&a.x), bits(&d.x));
+}
+
+#[test]
+fn below_jamming_is_an_error() {
+    // case 2 low end: r = 0.728 mm at φ = 0.8325 (5000 disks per 10 × 10 cm)
+    let p = params(
+        0.05,
+        0.05,
+        RadiusDistribution::Constant(0.728e-3),
+        Size::Count(1250),
+        2,
+    );
+    match random_with_report(&p) {
+        Err(PackingError::Unjammed { rattler_share, .. }) => assert!(rattler_share > 20.0),
+        Err(e) => panic!("expected Unjammed, got {e}"),
+        Ok((s, rep)) => panic!("expected Unjammed, got {rep:?} {:?}", statistics(&s, 0.0)),
+    }
+}
+
+#[test]
+fn sizing_by_fraction_is_exact() {
+    let dist = RadiusDistribution::Constant(1e-3);
+    let mut rng = <rand::rngs::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(1);
+    let r = radius::sample_radii(
+        &dist,
+        Size::CountAndFraction {
+            count: 200,
+            fraction: 1.0,
+        },
+        0.1,
+        0.1,
+        &mut rng,
+    )
+    .unwrap();
+    let phi: f64 = r.iter().map(|r| std::f64::consts::PI * r * r).sum::<f64>() / 0.01;
+    assert_eq!(r.len(), 200);
+    assert!((phi - 1.0).abs() < 1e-12);
+    // case 1: r = √(A / (N π))
+    assert!((r[0] - (0.01 / (200.0 * std::f64::consts::PI)).sqrt()).abs() < 1e-15);
+}
+
+#[test]
+fn error_cases_name_the_parameter() {
+    use PackingError as E;
+    let ok = RadiusDistribution::Constant(1e-3);
+    let run = |radii, size| random(&params(0.02, 0.02, radii, size, 0)).unwrap_err();
+    assert!(matches!(
+        run(RadiusDistribution::Constant(0.0), Size::Count(10)),
+        E::NonPositive {
+            param: "radius",
+            ..
+        }
+    ));
+    assert!(matches!(
+        run(RadiusDistribution::Constant(-1.0), Size::Count(10)),
+        E::NonPositive {
+            param: "radius",
+            ..
+        }
+    ));
+    assert!(matches!(
+        run(
+            RadiusDistribution::Uniform {
+                r_min: 2e-3,
+                r_max: 1e-3
+            },
+            Size::Count(10)
+        ),
+        E::MinAboveMax { .. }
+    ));
+    assert!(matches!(
+        run(
+            RadiusDistribution::UniformMeanStd {
+                mean: 0.7e-3,
+                std: 0.41e-3
+            },
+            Size::Count(10)
+        ),
+        E::StdTooLarge { .. }
+    ));
+    assert!(matches!(
+        run(ok, Size::Fraction(0.0)),
+        E::FractionOutOfRange(_)
+    ));
+    assert!(matches!(
+        run(ok, Size::Fraction(1.3)),
+        E::FractionOutOfRange(_)
+    ));
+    assert!(matches!(
+        run(ok, Size::Fraction(f64::NAN)),
+        E::NotFinite {
+            param: "packing_fraction",
+            ..
+        }
+    ));
+    assert!(matches!(
+        run(RadiusDistribution::Constant(f64::NAN), Size::Count(3)),
+        E::NotFinite {
+            param: "radius",
+            ..
+        }
+    ));
+    assert!(matches!(
+        run(ok, Size::Count(0)),
+        E::CountTooSmall { param: "count", .. }
+    ));
+    // 600 disks of r = 1 mm in 2 × 2 cm: φ = 4.7 from the count
+    assert!(matches!(
+        run(ok, Size::Count(600)),
+        E::FractionOutOfRange(_)
+    ));
+    assert!(matches!(
+        run(RadiusDistribution::Constant(0.011), Size::Count(1)),
+        E::SpecimenTooSmall { .. }
+    ));
+    let bad_w = random(&RandomParams {
+        width: f64::NAN,
+        ..params(0.02, 0.02, ok, Size::Count(3), 0)
+    })
+    .unwrap_err();
+    assert!(matches!(bad_w, E::NotFinite { param: "width", .. }));
+    assert!(matches!(
+        hexagonal(3, 3, 0.0, TOL),
+        Err(E::NonPositive {
+            param: "radius",
+            ..
+        })
+    ));
+    assert!(matches!(
+        square(0, 3, 1.0, TOL),
+        Err(E::CountTooSmall { param: "nx", .. })
+    ));
+    assert!(matches!(
+        hexagonal(3, 3, 1.0, -0.1),
+        Err(E::TolOutOfRange(_))
+    ));
+    // messages name the parameter
+    assert!(run(ok, Size::Fraction(1.3))
+        .to_string()
+        .contains("packing_fraction"));
+    assert!(run(RadiusDistribution::Constant(0.0), Size::Count(1))
+        .to_string()
+        .contains("radius"));
+}
+
+#[test]
+fn from_points_validation() {
+    use PackingError as E;
+    let v = |a: &[f64]| a.to_vec();
+    let ok = from_points(
+        v(&[0.5, 1.5]),
+        v(&[0.5, 0.5]),
+        v(&[0.5, 0.5]),
+        2.0,
+        1.0,
+        0.0,
+    )
+    .unwrap();
+    assert_eq!(ok.bonds, vec![[0, 1]]);
+    assert_eq!(
+        (ok.bottom.clone(), ok.top.clone()),
+        (vec![true, true], vec![true, true])
+    );
+    let err =
+        |x: &[f64], y: &[f64], r: &[f64]| from_points(v(x), v(y), v(r), 2.0, 1.0, 0.0).unwrap_err();
+    assert!(matches!(
+        err(&[0.5], &[0.5, 0.6], &[0.1]),
+        E::LengthMismatch { .. }
+    ));
+    assert!(matches!(err(&[], &[], &[]), E::CountTooSmall { .. }));
+    assert!(matches!(
+        err(&[0.5, f64::NAN], &[0.5, 0.5], &[0.1, 0.1]),
+        E::PointNotFinite {
+            index: 1,
+            param: "x",
+            ..
+        }
+    ));
+    assert!(matches!(
+        err(&[0.5], &[0.5], &[0.0]),
+        E::PointRadius { index: 0, .. }
+    ));
+    assert!(matches!(
+        err(&[2.5], &[0.5], &[0.1]),
+        E::PointOutside { index: 0, .. }
+    ));
+    assert!(matches!(
+        err(&[0.5, 0.7, 0.5], &[0.5, 0.5, 0.5], &[0.1, 0.1, 0.2]),
+        E::Coincident { i: 0, j: 2, .. }
+    ));
+}
+
+#[test]
 #[ignore]
 fn bench_random() {
     let n: usize = std::env::var("PACK_N")
@@ -149,10 +407,72 @@ fn bench_random() {
         .and_then(|v| v.parse().ok())
         .unwrap_or(50_000);
     let r = (0.01 / (n as f64 * std::f64::consts::PI)).sqrt();
-    let p = params(0.1, 0.1, RadiusDistribution::Constant(r), Size::Count(n), 3);
-    let t = std::time::Instant::now();
+    let force_tol: f64 = std::env::var("PACK_FTOL")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(1e-3);
+    let mut p = params(0.1, 0.1, RadiusDistribution::Constant(r), Size::Count(n), 3);
+    p.relax.force_tol = force_tol;
+    let (t, cpu) = (std::time::Instant::now(), cpu_seconds());
     let (s, rep) = random_with_report(&p).unwrap();
-    let el = t.elapsed();
+    let (el, cpu) = (t.elapsed(), cpu_seconds() - cpu);
     let st = statistics(&s, 0.0);
-    eprintln!("N={n} time {:.3}s\n{:?}\n{:?}", el.as_secs_f64(), rep, st);
+    eprintln!(
+        "N={n} force_tol {force_tol}: wall {:.3} s, process CPU {cpu:.2} s\n{rep:?}\n{st:?}",
+        el.as_secs_f64()
+    );
+}
+
+#[test]
+#[ignore]
+fn scan_jamming() {
+    for &(phi, poly) in &[
+        (0.84, false),
+        (0.85, false),
+        (0.86, false),
+        (0.88, false),
+        (0.84, true),
+        (0.85, true),
+        (0.86, true),
+    ] {
+        let dist = if poly {
+            RadiusDistribution::Uniform {
+                r_min: 0.228e-3,
+                r_max: 0.422e-3,
+            }
+        } else {
+            RadiusDistribution::Constant(0.5e-3)
+        };
+        let p = params(0.05, 0.05, dist, Size::Fraction(phi), 9);
+        match random_with_report(&p) {
+            Ok((s, rep)) => {
+                let st = statistics(&s, 0.0);
+                eprintln!(
+                    "phi {phi} poly {poly}: OK it {} nc {:.3} rattlers {} ov {:.4} rs {:.3}",
+                    rep.iterations,
+                    st.coordination_number,
+                    st.rattlers,
+                    st.overlap_mean,
+                    rep.rattler_share
+                );
+            }
+            Err(e) => eprintln!("phi {phi} poly {poly}: {e}"),
+        }
+    }
+}
+
+/// User + system CPU seconds of this process (Linux /proc; 0 elsewhere).
+fn cpu_seconds() -> f64 {
+    let stat = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
+    let tail = stat.rsplit(')').next().unwrap_or("");
+    let f: Vec<f64> = tail
+        .split_whitespace()
+        .filter_map(|v| v.parse().ok())
+        .collect();
+    // fields 14, 15 of stat (utime, stime) are 11, 12 after the ")" (state is not numeric)
+    if f.len() > 12 {
+        (f[10] + f[11]) / 100.0
+    } else {
+        0.0
+    }
 }

@@ -129,6 +129,9 @@ pub struct StageDecl {
 /// declarations.
 #[derive(Debug, Clone)]
 pub struct Stage {
+    /// The declaration's YAML text (pipeline-local stage types travel with
+    /// SLURM job specs).
+    pub source: String,
     pub file: String,
     pub name: String,
     pub version: u32,
@@ -197,6 +200,7 @@ impl Catalogue {
                 })
                 .collect();
             stages.push(Stage {
+                source: text.to_string(),
                 file: file.to_string(),
                 name: d.name,
                 version: d.version,

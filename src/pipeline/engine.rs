@@ -48,6 +48,9 @@ pub struct InstanceReport {
     pub reason: Option<String>,
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub dynamic: Vec<String>,
+    /// The sbatch script a SLURM run would submit (dry run only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub script: Option<String>,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -87,6 +90,36 @@ pub struct RunOptions {
     pub show_progress: bool,
     /// Wait for the store lock instead of refusing.
     pub wait_lock: bool,
+    /// Where stage instances run.
+    pub executor: Executor,
+}
+
+/// Where stage instances run.
+#[derive(Debug, Clone, Default)]
+pub enum Executor {
+    /// In this process (the default).
+    #[default]
+    Local,
+    /// As SLURM jobs running `bpmcal exec-instance` on the shared store.
+    Slurm(super::slurm::SlurmOptions),
+}
+
+/// Everything a worker needs to run one instance by key
+/// (`store/jobs/KEY.json`, read by `bpmcal exec-instance`).
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct JobSpec {
+    pub key: String,
+    pub id: String,
+    pub uses: String,
+    pub pipeline: String,
+    pub params: serde_json::Map<String, Json>,
+    /// Input name -> [(upstream key, upstream id, selected outputs)].
+    pub inputs: BTreeMap<String, Vec<(String, String, Vec<String>)>>,
+    pub hashes: BTreeMap<String, Vec<String>>,
+    pub input_keys: BTreeMap<String, Vec<String>>,
+    /// YAML of a pipeline-local stage type (None: built-in).
+    pub local_stage: Option<String>,
+    pub threads: usize,
 }
 
 impl Default for RunOptions {
@@ -97,6 +130,7 @@ impl Default for RunOptions {
             dry_run: false,
             show_progress: false,
             wait_lock: true,
+            executor: Executor::Local,
         }
     }
 }
@@ -351,6 +385,12 @@ impl<'a> Engine<'a> {
         if let Ok(j) = std::env::var("SLURM_JOB_ID") {
             ran_on.insert("executor".into(), Json::from("slurm"));
             ran_on.insert("slurm_job_id".into(), Json::from(j));
+            if let Ok(n) = std::env::var("SLURMD_NODENAME") {
+                ran_on.insert("slurm_node".into(), Json::from(n));
+            }
+            if let Ok(t) = std::env::var("SLURM_ARRAY_TASK_ID") {
+                ran_on.insert("slurm_array_task".into(), Json::from(t));
+            }
         }
         let m = Manifest {
             key: key.to_string(),
@@ -441,6 +481,7 @@ impl<'a> Engine<'a> {
                     .unwrap_or_default(),
                 reason,
                 dynamic: m.map(|m| m.children.clone()).unwrap_or_default(),
+                script: None,
             }
         };
 
@@ -568,23 +609,39 @@ impl<'a> Engine<'a> {
                         Err(why) => format!("cached result unusable: {why}"),
                         _ => self.stale_reason(&inst.id, &inst.params, &hashes, decl.version),
                     };
+                    let threads = (self.threads_total / running.min(jobs).max(1)).max(1);
+                    let stage_exec = &plan.stages[inst.stage].executor;
                     if opts.dry_run {
-                        (
-                            Slot::Unknown,
-                            mk(i, Status::WouldRun, Some(key.clone()), Some(reason), None),
-                        )
+                        let mut r = mk(i, Status::WouldRun, Some(key.clone()), Some(reason), None);
+                        if let Executor::Slurm(so) = &opts.executor {
+                            let so = so.with_overrides(stage_exec);
+                            r.script = Some(super::slurm::sbatch_script(&self.store.root, &key, &inst.id, &so));
+                        }
+                        (Slot::Unknown, r)
                     } else {
-                        let threads = (self.threads_total / running.min(jobs).max(1)).max(1);
-                        match self.execute(
-                            &inst.id,
-                            &inst.uses,
-                            &inst.params,
-                            inputs,
-                            &hashes,
-                            keys,
-                            &key,
-                            threads,
-                        ) {
+                        let result = match &opts.executor {
+                            Executor::Local => self.execute(
+                                &inst.id,
+                                &inst.uses,
+                                &inst.params,
+                                inputs,
+                                &hashes,
+                                keys,
+                                &key,
+                                threads,
+                            ),
+                            Executor::Slurm(so) => {
+                                let job = self.job_spec(&inst.id, &inst.uses, &inst.params, &inputs, &hashes, &keys, &key, threads);
+                                let so = so.with_overrides(stage_exec);
+                                super::slurm::run_job(&self.store, &job, &so).and_then(|()| {
+                                    self.store
+                                        .read_manifest(&key)
+                                        .map_err(|e| StageError::failed(e.to_string()))?
+                                        .ok_or_else(|| StageError::failed(format!("SLURM job for `{}` finished without publishing its manifest", inst.id)))
+                                })
+                            }
+                        };
+                        match result {
                             Ok(m) => {
                                 let _ = self.store.set_last_key(&self.pipeline, &inst.id, &key);
                                 let r =
@@ -634,6 +691,57 @@ impl<'a> Engine<'a> {
             stages,
             wall_s: t0.elapsed().as_secs_f64(),
         })
+    }
+
+    /// The job spec of an instance (for a worker process).
+    #[allow(clippy::too_many_arguments)]
+    pub fn job_spec(
+        &self,
+        id: &str,
+        uses: &str,
+        params: &serde_json::Map<String, Json>,
+        inputs: &BTreeMap<String, Vec<InputRef>>,
+        hashes: &BTreeMap<String, Vec<String>>,
+        input_keys: &BTreeMap<String, Vec<String>>,
+        key: &str,
+        threads: usize,
+    ) -> JobSpec {
+        let decl = self.catalogue.get(uses).expect("declared stage type");
+        let embedded = super::catalogue::EMBEDDED.iter().any(|(f, _)| *f == decl.file);
+        JobSpec {
+            key: key.to_string(),
+            id: id.to_string(),
+            uses: uses.to_string(),
+            pipeline: self.pipeline.clone(),
+            params: params.clone(),
+            inputs: inputs
+                .iter()
+                .map(|(k, v)| (k.clone(), v.iter().map(|r| (r.key.clone(), r.id.clone(), r.outputs.keys().cloned().collect())).collect()))
+                .collect(),
+            hashes: hashes.clone(),
+            input_keys: input_keys.clone(),
+            local_stage: if embedded { None } else { Some(decl.source.clone()) },
+            threads,
+        }
+    }
+
+    /// Run a job spec in this process (the worker side of `exec-instance`).
+    pub fn execute_job(&self, job: &JobSpec) -> Result<Manifest, StageError> {
+        if let Ok(Some(m)) = self.cached(&job.key) {
+            return Ok(m);
+        }
+        let mut inputs = BTreeMap::new();
+        for (name, list) in &job.inputs {
+            let mut refs = Vec::new();
+            for (key, id, outs) in list {
+                let mut r = self.instance(key)?;
+                r.id = id.clone();
+                r.outputs.retain(|o, _| outs.contains(o));
+                refs.push(r);
+            }
+            inputs.insert(name.clone(), refs);
+        }
+        self.execute(&job.id, &job.uses, &job.params, inputs, &job.hashes, job.input_keys.clone(), &job.key, job.threads)
     }
 
     fn lock(&self, wait: bool) -> Result<std::fs::File, StoreError> {

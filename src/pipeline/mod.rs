@@ -6,6 +6,7 @@ pub mod engine;
 pub mod key;
 pub mod lineage;
 pub mod progress;
+pub mod slurm;
 pub mod spec;
 pub mod stage;
 pub mod store;

@@ -548,7 +548,11 @@ pub fn parse(
                     ))
                 }
             };
-            if given.contains_key(&k) && !stage_over.contains_key(&(name.clone(), k.clone())) {
+            if stage_over.contains_key(&(name.clone(), k.clone())) {
+                // `--set` of a swept parameter replaces the sweep.
+                continue;
+            }
+            if given.contains_key(&k) {
                 return Err(cx.err(
                     Some(&name),
                     Some(&k),

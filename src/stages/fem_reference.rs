@@ -33,6 +33,7 @@ pub struct FemStageParams {
     pub pattern: String,
     /// m
     pub thickness: f64,
+    pub grading: f64,
     pub error_estimate: bool,
 }
 
@@ -72,6 +73,7 @@ impl FemStageParams {
                 _ => Pattern::Alternating,
             },
             thickness: self.thickness,
+            grading: self.grading,
             ..FemParams::default()
         }
     }
@@ -129,6 +131,7 @@ impl Stage for FemReferenceStage {
         m.insert("dofs".into(), json!(r.dofs));
         m.insert("cells".into(), json!(r.cells));
         m.insert("h".into(), json!(r.h));
+        // Mesh + assembly + ordering + factorisation + solve + energies.
         m.insert("solve_s".into(), json!(r.timings.total_s));
         m.insert("factor_s".into(), json!(r.timings.factor_s));
         m.insert("residual".into(), json!(r.residual));
@@ -141,37 +144,28 @@ impl Stage for FemReferenceStage {
         m.insert("width".into(), json!(p.width));
         m.insert("height".into(), json!(p.height));
         if p.error_estimate && r.cells >= 8 {
-            let mut hs = vec![r.h];
-            let mut es = vec![r.energy_sample];
-            let mut et = vec![r.energy_total];
-            for (k, div) in [2usize, 4].into_iter().enumerate() {
-                ctx.progress(k as u64 + 1, 3, "coarser mesh for the error estimate");
-                let mut q = fp.clone();
-                q.mesh = MeshSize::Cells(r.cells / div);
-                match fem::run(&q) {
-                    Ok(c) => {
-                        hs.push(c.h);
-                        es.push(c.energy_sample);
-                        et.push(c.energy_total);
+            ctx.progress(1, 3, "coarser meshes for the error estimate");
+            match fem::richardson::estimate_error(&fp, &r) {
+                Ok(x) => {
+                    m.insert("energy_sample_extrapolated".into(), json!(x.sample.value));
+                    m.insert("energy_total_extrapolated".into(), json!(x.total.value));
+                    m.insert("observed_order".into(), json!(x.sample.order));
+                    m.insert("error_estimate".into(), json!(x.sample.error / x.sample.value.abs()));
+                    m.insert("error_estimate_meshes".into(), json!(x.cells));
+                }
+                Err(e) => {
+                    // The patch-test case is exact on every mesh: nothing to extrapolate.
+                    let mut q = fp.clone();
+                    q.mesh = MeshSize::Cells(r.cells / 2);
+                    let exact = fem::run(&q).map(|c| ((c.energy_sample - r.energy_sample) / r.energy_sample).abs() < 1e-10).unwrap_or(false);
+                    if exact {
+                        m.insert("energy_sample_extrapolated".into(), json!(r.energy_sample));
+                        m.insert("energy_total_extrapolated".into(), json!(r.energy_total));
+                        m.insert("error_estimate".into(), json!(0.0));
+                        m.insert("error_estimate_note".into(), json!("mesh-independent (uniform stress): exact"));
+                    } else {
+                        m.insert("error_estimate_note".into(), json!(format!("no estimate: {e}")));
                     }
-                    Err(_) => break,
-                }
-            }
-            if hs.len() == 3 {
-                // Coarse to fine.
-                hs.reverse();
-                es.reverse();
-                et.reverse();
-                if let Ok(x) = fem::richardson::richardson(&hs, &es, None) {
-                    m.insert("energy_sample_extrapolated".into(), json!(x.value));
-                    m.insert("observed_order".into(), json!(x.order));
-                    m.insert(
-                        "error_estimate".into(),
-                        json!(((r.energy_sample - x.value) / x.value).abs()),
-                    );
-                }
-                if let Ok(x) = fem::richardson::richardson(&hs, &et, None) {
-                    m.insert("energy_total_extrapolated".into(), json!(x.value));
                 }
             }
         }

@@ -38,6 +38,7 @@ pub struct PackingParams {
     /// m
     pub slab_thickness: f64,
     pub relax_iterations: usize,
+    pub relax_tolerance: f64,
 }
 
 fn need<T: Copy>(v: Option<T>, name: &str, why: &str) -> Result<T, StageError> {
@@ -209,6 +210,8 @@ impl PackingStage {
                 extra.insert("relax_iterations".into(), json!(rep.iterations));
                 extra.insert("relax_converged".into(), json!(rep.converged));
                 extra.insert("relax_max_force".into(), json!(rep.max_force));
+                extra.insert("relax_rms_force".into(), json!(rep.rms_force));
+                extra.insert("rattler_share".into(), json!(rep.rattler_share));
                 s
             }
         };
