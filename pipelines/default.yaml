@@ -30,3 +30,16 @@ stages:
     uses: elastic_run
     inputs: {packing: hex, alpha_fit: alpha}
     with: {E: "${E}", nu: "${nu}", pressure: "${pressure}", bottom: roller, alpha_law: paper}
+  # A small version of the paper's compression specimen (5 × 10 cm,
+  # φ = 0.895, radii uniform), loaded to post-peak with calibrated stiffness.
+  cpack:
+    uses: packing
+    with: {method: random, distribution: uniform, r_min: 0.6e-3, r_max: 1.1e-3, packing_fraction: 0.895, width: 0.05, height: 0.1, seed: 3}
+  compression:
+    uses: compression_test
+    inputs: {packing: cpack, alpha_fit: alpha}
+    with: {E: "${E}", nu: 0.22, platen_velocity: 0.05, snapshot_strains: [0.0002]}
+  fracture:
+    uses: fracture_statistics
+    inputs: {compression: compression}
+    with: {state: end}

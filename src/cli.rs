@@ -203,9 +203,21 @@ fn print_run(r: &RunReport, dry: bool) {
         let s = &r.stages[k];
         // Skipped instances of one declared stage collapse into one line.
         if s.status == Status::Skipped {
-            let n = r.stages[k..].iter().take_while(|t| t.status == Status::Skipped && t.name == s.name).count();
-            let label = if n > 1 { format!("{} ×{n}", s.name) } else { s.instance.clone() };
-            println!("{:<10} {:<28} -  ({})", "skipped", label, s.reason.as_deref().unwrap_or(""));
+            let n = r.stages[k..]
+                .iter()
+                .take_while(|t| t.status == Status::Skipped && t.name == s.name)
+                .count();
+            let label = if n > 1 {
+                format!("{} ×{n}", s.name)
+            } else {
+                s.instance.clone()
+            };
+            println!(
+                "{:<10} {:<28} -  ({})",
+                "skipped",
+                label,
+                s.reason.as_deref().unwrap_or("")
+            );
             k += n;
             continue;
         }
@@ -217,8 +229,16 @@ fn print_run(r: &RunReport, dry: bool) {
             Status::Failed => "FAILED",
         };
         let key = s.key.as_deref().map(|k| &k[..12]).unwrap_or("-");
-        let why = s.reason.as_deref().map(|r| format!("  ({r})")).unwrap_or_default();
-        let wall = if s.status == Status::Ran { format!(" {:>8.2}s", s.wall_s) } else { String::new() };
+        let why = s
+            .reason
+            .as_deref()
+            .map(|r| format!("  ({r})"))
+            .unwrap_or_default();
+        let wall = if s.status == Status::Ran {
+            format!(" {:>8.2}s", s.wall_s)
+        } else {
+            String::new()
+        };
         println!("{:<10} {:<28} {key}{wall}{why}", status, s.instance);
         k += 1;
     }
@@ -253,12 +273,14 @@ pub fn main_with(cli: Cli) -> Result<(), Exit> {
         } => {
             let executor = match executor.as_str() {
                 "local" => crate::pipeline::engine::Executor::Local,
-                "slurm" => crate::pipeline::engine::Executor::Slurm(crate::pipeline::slurm::SlurmOptions {
-                    partition,
-                    time,
-                    cpus_per_task,
-                    ..Default::default()
-                }),
+                "slurm" => {
+                    crate::pipeline::engine::Executor::Slurm(crate::pipeline::slurm::SlurmOptions {
+                        partition,
+                        time,
+                        cpus_per_task,
+                        ..Default::default()
+                    })
+                }
                 other => return Err(bad(format!("--executor {other}: expected local or slurm"))),
             };
             let slurm = matches!(executor, crate::pipeline::engine::Executor::Slurm(_));
@@ -274,7 +296,10 @@ pub fn main_with(cli: Cli) -> Result<(), Exit> {
                 wait_lock: !no_wait,
                 executor,
             };
-            let opts = RunOptions { jobs: if slurm { jobs.unwrap_or(64) } else { opts.jobs }, ..opts };
+            let opts = RunOptions {
+                jobs: if slurm { jobs.unwrap_or(64) } else { opts.jobs },
+                ..opts
+            };
             let report = engine.run(&plan, &opts).map_err(|e| match e {
                 crate::pipeline::engine::EngineError::BadInput(m) => bad(m),
                 other => failed(other.to_string()),
@@ -313,12 +338,22 @@ pub fn main_with(cli: Cli) -> Result<(), Exit> {
                 cat.stages.extend(local.stages);
             }
             let engine = Engine::new(&cat, &store, &job.pipeline, false);
-            let pool = rayon::ThreadPoolBuilder::new().num_threads(job.threads.max(1)).build().map_err(|e| failed(e.to_string()))?;
-            let m = pool.install(|| engine.execute_job(&job)).map_err(|e| match e {
-                crate::pipeline::stage::StageError::BadInput(m) => bad(m),
-                crate::pipeline::stage::StageError::Failed(m) => failed(m),
-            })?;
-            println!("{} {} published {} outputs", m.instance, m.key, m.outputs.len());
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(job.threads.max(1))
+                .build()
+                .map_err(|e| failed(e.to_string()))?;
+            let m = pool
+                .install(|| engine.execute_job(&job))
+                .map_err(|e| match e {
+                    crate::pipeline::stage::StageError::BadInput(m) => bad(m),
+                    crate::pipeline::stage::StageError::Failed(m) => failed(m),
+                })?;
+            println!(
+                "{} {} published {} outputs",
+                m.instance,
+                m.key,
+                m.outputs.len()
+            );
             Ok(())
         }
         Command::Stages { json } => {

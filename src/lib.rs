@@ -8,6 +8,7 @@
 pub mod artifact;
 pub mod bench;
 pub mod cli;
+pub mod dem;
 pub mod elastic;
 pub mod fem;
 pub mod figures;

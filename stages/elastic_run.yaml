@@ -21,6 +21,7 @@ params:
   solver: {type: enum, values: [static, relaxation], default: static, doc: "direct sparse Cholesky, or explicit damped dynamic relaxation"}
   relax_tolerance: {type: float, min: 0, exclusive_min: true, default: 1.0e-9, doc: "relaxation stops at ‖Ku − f‖/‖f‖ below this (dimensionless)"}
   relax_max_steps: {type: int, min: 1, default: 2000000, doc: relaxation step cap}
+  remove_mechanisms: {type: bool, default: true, doc: "remove the particles of a loaded mechanism found by the static solve (counted in the summary) instead of failing"}
 inputs:
   packing: {stage: [packing], doc: the specimen}
   alpha_fit: {stage: [alpha_fit], optional: true, doc: "a calibration whose α law gives α at this packing"}

@@ -115,6 +115,10 @@ pub fn contact_forces(
         let (dx, dy) = (pj[0] - pi[0], pj[1] - pi[1]);
         let d = (dx * dx + dy * dy).sqrt();
         if d >= c.d_ref || d <= 0.0 {
+            // separation: the shear spring's energy is lost (booked as friction)
+            if c.fs != 0.0 && c.ks > 0.0 {
+                sums.friction += c.fs * c.fs / (2.0 * c.ks);
+            }
             c.fs = 0.0;
             continue;
         }
@@ -124,19 +128,29 @@ pub fn contact_forces(
         let un = d - c.d_ref; // < 0
         let f_n = c.kn * un;
         // incremental shear displacement at the contact point
-        let vt = tx * (v[j][0] - v[i][0]) + ty * (v[j][1] - v[i][1]) - r[i] * v[i][2] - r[j] * v[j][2];
-        let trial = c.fs + c.ks * vt * dt;
+        let vt =
+            tx * (v[j][0] - v[i][0]) + ty * (v[j][1] - v[i][1]) - r[i] * v[i][2] - r[j] * v[j][2];
+        let dus = vt * dt;
+        let trial = c.fs + c.ks * dus;
         let cap = mu * f_n.abs();
         let fs = if trial.abs() > cap {
+            let fs = cap * trial.signum();
             if c.ks > 0.0 {
-                sums.friction += (trial * trial - cap * cap) / (2.0 * c.ks);
+                // dissipation consistent with the trapezoidal work of the
+                // shear force: ½(fs_old + fs_new)·Δus − Δ(fs²/2ks)
+                sums.friction += 0.5 * (c.fs + fs) * dus - (fs * fs - c.fs * c.fs) / (2.0 * c.ks);
             }
-            cap * trial.signum()
+            fs
         } else {
             trial
         };
         c.fs = fs;
-        sums.energy += 0.5 * c.kn * un * un + if c.ks > 0.0 { fs * fs / (2.0 * c.ks) } else { 0.0 };
+        sums.energy += 0.5 * c.kn * un * un
+            + if c.ks > 0.0 {
+                fs * fs / (2.0 * c.ks)
+            } else {
+                0.0
+            };
         let (fx, fy) = (f_n * nx + fs * tx, f_n * ny + fs * ty);
         ext[i][0] += fx;
         ext[i][1] += fy;
@@ -154,5 +168,10 @@ pub fn contact_energy(c: &Contact, d: f64) -> f64 {
         return 0.0;
     }
     let un = d - c.d_ref;
-    0.5 * c.kn * un * un + if c.ks > 0.0 { c.fs * c.fs / (2.0 * c.ks) } else { 0.0 }
+    0.5 * c.kn * un * un
+        + if c.ks > 0.0 {
+            c.fs * c.fs / (2.0 * c.ks)
+        } else {
+            0.0
+        }
 }

@@ -11,6 +11,7 @@ use super::{ContactSearch, DemError, EngineParams};
 use crate::model::{shear_modulus, Specimen};
 use rayon::prelude::*;
 use std::f64::consts::PI;
+use std::time::Instant;
 
 /// DOF flags of [`Engine::fixed`]: x, y, θ prescribed.
 pub const FIX_X: u8 = 1;
@@ -89,8 +90,12 @@ pub struct Ledger {
     pub external_work: f64,
     pub elastic_bonds: f64,
     pub elastic_contacts: f64,
-    /// Kinetic energy of the free DOFs (full step).
+    /// Leapfrog kinetic energy of the free DOFs, K̃_n = ½ Σ m v_{n−½}·v_{n+½}:
+    /// with it the balance of a linear undamped network is exact (to round-off).
     pub kinetic: f64,
+    /// Velocity-Verlet full-step kinetic energy ½ Σ m v_n², v_n = (v_{n−½} + v_{n+½})/2
+    /// (differs from `kinetic` by O(dt²); not part of the balance).
+    pub kinetic_mid: f64,
     pub damping: f64,
     /// Σ e_released of broken bonds.
     pub fracture_released: f64,
@@ -114,12 +119,23 @@ impl Ledger {
 
 #[derive(Debug, Clone, Copy, Default)]
 struct Sums {
-    damp: f64,
-    wext: f64,
+    /// Damping work and external work, split into the halves before and after
+    /// the full step (v_{n-1/2} → v_n → v_{n+1/2}); the second half is booked
+    /// at the next step so that the ledger at step n matches u_n.
+    damp: [f64; 2],
+    wext: [f64; 2],
     ke: f64,
+    ke_mid: f64,
     fy: [f64; 3],
     vmax2: f64,
     bad: bool,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct PStat {
+    m: [f64; 3],
+    inv: [f64; 3],
+    r: f64,
 }
 
 #[derive(Debug, Clone)]
@@ -141,8 +157,10 @@ pub struct Engine {
     /// Mass (kg, including mass scaling) and moment of inertia (kg m²).
     pub mass: Vec<f64>,
     pub inertia: Vec<f64>,
-    inv_m: Vec<f64>,
-    inv_i: Vec<f64>,
+    /// Packed per-particle constants for the particle pass.
+    pstat: Vec<PStat>,
+    /// Store accelerations and damping forces (needed by the correction).
+    keep_history: bool,
     /// Prescribed DOF flags (FIX_X | FIX_Y | FIX_T).
     pub fixed: Vec<u8>,
     /// Prescribed velocities [vx, vy, ω] for the flagged DOFs.
@@ -178,17 +196,26 @@ pub struct Engine {
     /// Σ over steps of intact bonds (for bond-steps/s).
     pub bond_steps: u64,
     pub intact: usize,
+    /// Wall time (s) spent in the bond pass, breaks + contacts, particle pass
+    /// and corrections/ledger (profiling aid).
+    pub pass_time: [f64; 4],
     /// Last step's force sums Σ Fy over particles of group g (N).
     pub group_fy: [f64; 3],
     // ---- scratch ----
     bf: Vec<[f64; 3]>,
     acc: Vec<[f64; 3]>,
+    fdamp: Vec<[f64; 3]>,
     ext: Vec<[f64; 3]>,
     disp_bound: f64,
     skin: f64,
+    /// max(0, d0 − ri − rj) over the bonds: grid reach beyond the skin.
+    max_excess: f64,
     debts: Vec<Debt>,
+    #[allow(clippy::type_complexity)]
+    corr_scratch: (Vec<f64>, Vec<f64>, Vec<[f64; 3]>, Vec<[f64; 3]>),
     // ledger accumulators (J, whole thickness)
     initial: Option<f64>,
+    pending: [f64; 2],
     wext: f64,
     damp: f64,
     friction: f64,
@@ -216,8 +243,10 @@ impl Engine {
         let mut mass = Vec::with_capacity(n);
         let mut inertia = Vec::with_capacity(n);
         for (k, &r) in spec.r.iter().enumerate() {
-            if !(r > 0.0 && r.is_finite()) || !spec.x[k].is_finite() || !spec.y[k].is_finite() {
-                return Err(DemError::InvalidSpecimen(format!("particle {k} has a bad radius or position")));
+            if !(r > 0.0 && r.is_finite() && spec.x[k].is_finite() && spec.y[k].is_finite()) {
+                return Err(DemError::InvalidSpecimen(format!(
+                    "particle {k} has a bad radius or position"
+                )));
             }
             let m = ms * mat.density * PI * r * r * t;
             mass.push(m);
@@ -231,15 +260,21 @@ impl Engine {
         for (b, &[i, j]) in spec.bonds.iter().enumerate() {
             let (iu, ju) = (i as usize, j as usize);
             if iu >= n || ju >= n || iu == ju {
-                return Err(DemError::InvalidSpecimen(format!("bond {b} has bad endpoints")));
+                return Err(DemError::InvalidSpecimen(format!(
+                    "bond {b} has bad endpoints"
+                )));
             }
             let (dx, dy) = (spec.x[ju] - spec.x[iu], spec.y[ju] - spec.y[iu]);
             let d = (dx * dx + dy * dy).sqrt();
             if d <= 0.0 {
-                return Err(DemError::InvalidSpecimen(format!("bond {b} joins coincident particles")));
+                return Err(DemError::InvalidSpecimen(format!(
+                    "bond {b} joins coincident particles"
+                )));
             }
             let (ri, rj) = (spec.r[iu], spec.r[ju]);
-            let (kn, ks) = mat.stiffness.bond(mat.section, mat.youngs_modulus, g, mat.alpha, ri, rj);
+            let (kn, ks) =
+                mat.stiffness
+                    .bond(mat.section, mat.youngs_modulus, g, mat.alpha, ri, rj);
             let ac = mat.section.contact_area(ri.min(rj));
             bonds.push(BondRt {
                 i,
@@ -295,8 +330,16 @@ impl Engine {
                 }
             }
         }
-        let lmax = rows.iter().flat_map(|r| r.iter()).cloned().fold(0.0, f64::max);
-        let dt_crit = if lmax > 0.0 { 2.0 / lmax.sqrt() } else { f64::INFINITY };
+        let lmax = rows
+            .iter()
+            .flat_map(|r| r.iter())
+            .cloned()
+            .fold(0.0, f64::max);
+        let dt_crit = if lmax > 0.0 {
+            2.0 / lmax.sqrt()
+        } else {
+            f64::INFINITY
+        };
         let ts = &params.time_step;
         let dt = match ts.dt {
             Some(dt) => dt,
@@ -316,8 +359,19 @@ impl Engine {
             ContactSearch::Auto => mat.breakable(),
         };
         let nb = bonds.len();
-        let inv_m = mass.iter().map(|m| 1.0 / m).collect();
-        let inv_i = inertia.iter().map(|m| 1.0 / m).collect();
+        let max_excess = bonds
+            .iter()
+            .zip(&bond_d0)
+            .map(|(b, &d0)| d0 - b.ri - b.rj)
+            .fold(0.0, f64::max);
+        let pstat = (0..n)
+            .map(|p| PStat {
+                m: [mass[p], mass[p], inertia[p]],
+                inv: [1.0 / mass[p], 1.0 / mass[p], 1.0 / inertia[p]],
+                r: spec.r[p],
+            })
+            .collect();
+        let keep_history = mat.fracture_energy.is_some();
         Ok(Engine {
             n,
             x0: spec.x.clone(),
@@ -325,8 +379,8 @@ impl Engine {
             r: spec.r.clone(),
             mass,
             inertia,
-            inv_m,
-            inv_i,
+            pstat,
+            keep_history,
             fixed: vec![0; n],
             prescribed: vec![[0.0; 3]; n],
             group: vec![0; n],
@@ -354,13 +408,18 @@ impl Engine {
             bond_steps: 0,
             intact: nb,
             group_fy: [0.0; 3],
+            pass_time: [0.0; 4],
             bf: vec![[0.0; 3]; nb],
             acc: vec![[0.0; 3]; n],
+            fdamp: vec![[0.0; 3]; n],
             ext: vec![[0.0; 3]; n],
             disp_bound: f64::INFINITY,
             skin: params.contact.skin_factor * rbar,
+            max_excess,
             debts: Vec::new(),
+            corr_scratch: Default::default(),
             initial: None,
+            pending: [0.0; 2],
             wext: 0.0,
             damp: 0.0,
             friction: 0.0,
@@ -408,7 +467,7 @@ impl Engine {
             ys.push(q[1]);
         }
         // reach: generous enough for broken bonds whose d0 > ri + rj
-        let pairs = grid_pairs(&xs, &ys, &self.r, self.skin);
+        let pairs = grid_pairs(&xs, &ys, &self.r, self.skin + self.max_excess);
         let mut old = std::mem::take(&mut self.contacts);
         old.sort_by_key(|c| (c.i, c.j));
         let mut oi = 0;
@@ -421,7 +480,11 @@ impl Engine {
             let mut bonded = None;
             for &e in &self.csr_ent[self.csr_off[iu] as usize..self.csr_off[iu + 1] as usize] {
                 let b = (e >> 1) as usize;
-                let other = if e & 1 == 0 { self.bonds[b].j } else { self.bonds[b].i };
+                let other = if e & 1 == 0 {
+                    self.bonds[b].j
+                } else {
+                    self.bonds[b].i
+                };
                 if other == j {
                     bonded = Some(b);
                     break;
@@ -432,7 +495,9 @@ impl Engine {
                 Some(b) => (self.bond_d0[b], self.bond_k0[b][0], self.bond_k0[b][1]),
                 None => {
                     let (ri, rj) = (self.r[iu], self.r[ju]);
-                    let (kn, ks) = mat.stiffness.bond(mat.section, mat.youngs_modulus, g, mat.alpha, ri, rj);
+                    let (kn, ks) =
+                        mat.stiffness
+                            .bond(mat.section, mat.youngs_modulus, g, mat.alpha, ri, rj);
                     (ri + rj, kn, ks)
                 }
             };
@@ -443,7 +508,11 @@ impl Engine {
             while oi < old.len() && (old[oi].i, old[oi].j) < (i, j) {
                 oi += 1;
             }
-            let fs = if oi < old.len() && (old[oi].i, old[oi].j) == (i, j) { old[oi].fs } else { 0.0 };
+            let fs = if oi < old.len() && (old[oi].i, old[oi].j) == (i, j) {
+                old[oi].fs
+            } else {
+                0.0
+            };
             new.push(Contact {
                 i,
                 j,
@@ -462,7 +531,7 @@ impl Engine {
     /// (original) bonded neighbours, without particles with prescribed DOFs.
     pub fn correction_group(&self, i: usize, j: usize) -> Vec<u32> {
         let mut g: Vec<u32> = Vec::with_capacity(16);
-        let mut push = |p: u32, g: &mut Vec<u32>| {
+        let push = |p: u32, g: &mut Vec<u32>| {
             if self.fixed[p as usize] == 0 && !g.contains(&p) {
                 g.push(p);
             }
@@ -480,11 +549,19 @@ impl Engine {
     }
 
     /// Apply a rescaling to the full-step velocities of `group`; returns (removed, debt).
-    fn apply_correction(&mut self, group: &[u32], l_r: f64, pair: Option<(u32, u32)>) -> (f64, f64) {
+    fn apply_correction(
+        &mut self,
+        group: &[u32],
+        l_r: f64,
+        pair: Option<(u32, u32)>,
+    ) -> (f64, f64) {
         let half = 0.5 * self.dt;
-        let mut m = Vec::with_capacity(group.len());
-        let mut inn = Vec::with_capacity(group.len());
-        let mut vf = Vec::with_capacity(group.len());
+        // scratch buffers reused across calls (debts are paid every step)
+        let (mut m, mut inn, mut vf, mut old) = std::mem::take(&mut self.corr_scratch);
+        m.clear();
+        inn.clear();
+        vf.clear();
+        old.clear();
         for &p in group {
             let p = p as usize;
             m.push(self.mass[p]);
@@ -492,7 +569,7 @@ impl Engine {
             let (v, a) = (self.v[p], self.acc[p]);
             vf.push([v[0] - half * a[0], v[1] - half * a[1], v[2] - half * a[2]]);
         }
-        let old = vf.clone();
+        old.extend_from_slice(&vf);
         let pl = pair.and_then(|(i, j)| {
             let a = group.iter().position(|&p| p == i)?;
             let b = group.iter().position(|&p| p == j)?;
@@ -502,14 +579,19 @@ impl Engine {
             Some((a, b, [dx / d, dy / d]))
         });
         let out = rescale_group(&m, &inn, &mut vf, l_r, pl);
+        // The change dv of the full-step velocity is carried by v_{n+1/2} (and
+        // the drift); the energy it adds to K̃ + U is exactly ΔK(v_n) once the
+        // pending second half of the damping work is taken with the new v_{n+1/2}.
         for (k, &p) in group.iter().enumerate() {
             let p = p as usize;
             for c in 0..3 {
                 let dv = vf[k][c] - old[k][c];
                 self.v[p][c] += dv;
                 self.u[p][c] += self.dt * dv;
+                self.pending[0] -= 0.5 * self.dt * self.fdamp[p][c] * dv;
             }
         }
+        self.corr_scratch = (m, inn, vf, old);
         (out.removed, out.debt)
     }
 
@@ -521,6 +603,7 @@ impl Engine {
         }
         let dt = self.dt;
         let tan_phi = self.tan_phi;
+        let t0 = Instant::now();
         // ---- bond pass (parallel, fixed chunks) ----
         let u = &self.u;
         let parts: Vec<(f64, Vec<u32>)> = self
@@ -543,11 +626,12 @@ impl Engine {
             broken.extend(b);
         }
         self.bond_steps += self.intact as u64;
+        let t1 = Instant::now();
         // ---- breaks (sequential, bond order) ----
-        let mut pending: Vec<(u32, f64)> = Vec::new();
+        let mut to_correct: Vec<(u32, f64)> = Vec::new();
         for &b in &broken {
             if let Some(l_r) = self.break_bond(b as usize) {
-                pending.push((b, l_r));
+                to_correct.push((b, l_r));
             }
         }
         // ---- contacts (sequential) ----
@@ -569,44 +653,49 @@ impl Engine {
             self.friction += s.friction;
             e_contacts = s.energy;
         }
+        let t2 = Instant::now();
         // ---- particle pass (parallel gather, kick, drift) ----
         let alpha = self.params.damping.local;
         let beta = self.params.damping.viscous;
         let (bf, off, ent) = (&self.bf, &self.csr_off, &self.csr_ent);
-        let (r, mass, inertia, inv_m, inv_i) = (&self.r, &self.mass, &self.inertia, &self.inv_m, &self.inv_i);
+        let pstat = &self.pstat;
+        let hist = self.keep_history;
         let (fixed, pres, group, ext) = (&self.fixed, &self.prescribed, &self.group, &self.ext);
         let sums: Vec<Sums> = self
             .u
             .par_chunks_mut(PART_CHUNK)
             .zip(self.v.par_chunks_mut(PART_CHUNK))
             .zip(self.acc.par_chunks_mut(PART_CHUNK))
+            .zip(self.fdamp.par_chunks_mut(PART_CHUNK))
             .enumerate()
-            .map(|(c, ((uc, vc), ac))| {
+            .map(|(c, (((uc, vc), ac), dc))| {
                 let base = c * PART_CHUNK;
                 let mut s = Sums::default();
-                for l in 0..uc.len() {
+                let (mut damp0, mut damp1, mut w0, mut w1) = (0.0, 0.0, 0.0, 0.0);
+                let (mut ke, mut ke_mid, mut vmax2) = (0.0, 0.0, 0.0f64);
+                let mut fy = [0.0f64; 3];
+                let mut bad = false;
+                let n = uc.len().min(vc.len());
+                for l in 0..n {
                     let p = base + l;
                     let mut f = [0.0f64; 3];
                     for &e in &ent[off[p] as usize..off[p + 1] as usize] {
                         let q = bf[(e >> 1) as usize];
-                        if e & 1 == 0 {
-                            f[0] += q[0];
-                            f[1] += q[1];
-                        } else {
-                            f[0] -= q[0];
-                            f[1] -= q[1];
-                        }
+                        // side 0 (bond's i) gets +F, side 1 gets −F (branch-free)
+                        let sg = 1.0 - 2.0 * (e & 1) as f64;
+                        f[0] += sg * q[0];
+                        f[1] += sg * q[1];
                         f[2] += q[2];
                     }
-                    f[2] *= r[p];
+                    let ps = &pstat[p];
+                    f[2] *= ps.r;
                     if has_ext {
                         f[0] += ext[p][0];
                         f[1] += ext[p][1];
                         f[2] += ext[p][2];
                     }
                     let fl = fixed[p];
-                    let im = [inv_m[p], inv_m[p], inv_i[p]];
-                    let ms = [mass[p], mass[p], inertia[p]];
+                    let (im, ms) = (&ps.inv, &ps.m);
                     let mut ok = true;
                     for k in 0..3 {
                         let vo = vc[l][k];
@@ -614,54 +703,79 @@ impl Engine {
                         if fl & (1 << k) != 0 {
                             vn = pres[p][k];
                             // reaction −f does work on the prescribed motion
-                            s.wext -= f[k] * 0.5 * (vo + vn) * dt;
-                            ac[l][k] = 0.0;
+                            w0 -= f[k] * 0.5 * vo * dt;
+                            w1 -= f[k] * 0.5 * vn * dt;
+                            if hist {
+                                ac[l][k] = 0.0;
+                                dc[l][k] = 0.0;
+                            }
                         } else {
                             let sg = (vo > 0.0) as i32 as f64 - (vo < 0.0) as i32 as f64;
                             let fd = -alpha * f[k].abs() * sg - beta * ms[k] * vo;
                             let a = (f[k] + fd) * im[k];
                             vn = vo + dt * a;
                             let vm = 0.5 * (vo + vn);
-                            s.damp -= fd * vm * dt;
-                            s.ke += 0.5 * ms[k] * vm * vm;
-                            ac[l][k] = a;
+                            damp0 -= fd * 0.5 * vo * dt;
+                            damp1 -= fd * 0.5 * vn * dt;
+                            ke += 0.5 * ms[k] * vo * vn;
+                            ke_mid += 0.5 * ms[k] * vm * vm;
+                            if hist {
+                                ac[l][k] = a;
+                                dc[l][k] = fd;
+                            }
                         }
                         vc[l][k] = vn;
                         uc[l][k] += dt * vn;
                         ok &= vn.is_finite() && uc[l][k].is_finite() && f[k].is_finite();
                     }
-                    s.vmax2 = s.vmax2.max(vc[l][0] * vc[l][0] + vc[l][1] * vc[l][1]);
-                    s.fy[group[p] as usize % 3] += f[1];
-                    s.bad |= !ok;
+                    vmax2 = vmax2.max(vc[l][0] * vc[l][0] + vc[l][1] * vc[l][1]);
+                    fy[group[p] as usize % 3] += f[1];
+                    bad |= !ok;
                 }
+                s.damp = [damp0, damp1];
+                s.wext = [w0, w1];
+                s.ke = ke;
+                s.ke_mid = ke_mid;
+                s.vmax2 = vmax2;
+                s.fy = fy;
+                s.bad = bad;
                 s
             })
             .collect();
         let mut tot = Sums::default();
         for s in &sums {
-            tot.damp += s.damp;
-            tot.wext += s.wext;
+            for h in 0..2 {
+                tot.damp[h] += s.damp[h];
+                tot.wext[h] += s.wext[h];
+            }
             tot.ke += s.ke;
+            tot.ke_mid += s.ke_mid;
             for g in 0..3 {
                 tot.fy[g] += s.fy[g];
             }
             tot.vmax2 = tot.vmax2.max(s.vmax2);
             tot.bad |= s.bad;
         }
+        let t3 = Instant::now();
         if tot.bad {
             return Err(self.find_non_finite());
         }
         self.group_fy = tot.fy;
-        self.damp += tot.damp;
-        self.wext += tot.wext;
+        // the first halves of step 0 belong to the interval before the ledger starts
+        let first = if self.initial.is_none() { 0.0 } else { 1.0 };
+        self.damp += self.pending[0] + first * tot.damp[0];
+        self.wext += self.pending[1] + first * tot.wext[0];
+        self.pending = [tot.damp[1], tot.wext[1]];
         // ---- fracture-energy correction (bond order), then debts ----
         let mut ke = tot.ke;
-        for (b, l_r) in pending {
+        let mut ke_mid = tot.ke_mid;
+        for (b, l_r) in to_correct {
             let (i, j) = (self.bonds[b as usize].i, self.bonds[b as usize].j);
             let group = self.correction_group(i as usize, j as usize);
             let (removed, debt) = self.apply_correction(&group, l_r, Some((i, j)));
             self.frac_corr += removed;
             ke -= removed;
+            ke_mid -= removed;
             if debt > 0.0 {
                 self.debts.push(Debt {
                     group,
@@ -670,12 +784,13 @@ impl Engine {
             }
         }
         let every = self.params.debt_interval.max(1) as u64;
-        if !self.debts.is_empty() && self.step % every == 0 {
+        if !self.debts.is_empty() && self.step.is_multiple_of(every) {
             let mut debts = std::mem::take(&mut self.debts);
             for d in debts.iter_mut() {
                 let (removed, debt) = self.apply_correction(&d.group, d.remaining, None);
                 self.frac_corr += removed;
                 ke -= removed;
+                ke_mid -= removed;
                 d.remaining = debt;
             }
             debts.retain(|d| d.remaining > 0.0);
@@ -697,6 +812,7 @@ impl Engine {
                 elastic_bonds: e_bonds * it,
                 elastic_contacts: e_contacts * it,
                 kinetic: ke * it,
+                kinetic_mid: ke_mid * it,
                 damping: self.damp * it,
                 fracture_released: self.frac_rel * it,
                 fracture_correction: self.frac_corr * it,
@@ -707,8 +823,19 @@ impl Engine {
             let input = l.initial + l.external_work;
             let stored = l.elastic() + l.kinetic + l.damping + l.fracture() + l.friction;
             let scale = input.abs().max(stored.abs());
-            l.closure = if scale > 0.0 { (input - stored) / scale } else { 0.0 };
+            l.closure = if scale > 0.0 {
+                (input - stored) / scale
+            } else {
+                0.0
+            };
             self.ledger = l;
+        }
+        let t4 = Instant::now();
+        for (k, (a, b)) in [(t0, t1), (t1, t2), (t2, t3), (t3, t4)]
+            .into_iter()
+            .enumerate()
+        {
+            self.pass_time[k] += (b - a).as_secs_f64();
         }
         self.step += 1;
         self.time += dt;
@@ -720,7 +847,11 @@ impl Engine {
         let bd = self.bonds[b];
         let (un, us) = bond_strain(&bd, &self.u);
         let (f_n, f_s) = (bd.kn * un, bd.ks * us);
-        let mode = if f_n > bd.fn_max { BreakMode::Tension } else { BreakMode::Shear };
+        let mode = if f_n > bd.fn_max {
+            BreakMode::Tension
+        } else {
+            BreakMode::Shear
+        };
         let e_spring = 0.5 * bd.kn * un * un + 0.5 * bd.ks * us * us;
         let (i, j) = (bd.i as usize, bd.j as usize);
         let (pi, pj) = (self.position(i), self.position(j));
@@ -740,7 +871,11 @@ impl Engine {
         let e_rel = e_spring - kept;
         self.frac_rel += e_rel;
         let ac = self.bond_area[b];
-        let residual = self.params.material.fracture_energy.map(|gf| ac * gf - e_rel);
+        let residual = self
+            .params
+            .material
+            .fracture_energy
+            .map(|gf| ac * gf - e_rel);
         let it = 1.0 / self.thickness;
         let off = bd.ri + 0.5 * (d - bd.ri - bd.rj);
         self.breaks.push(BreakEvent {
@@ -772,7 +907,11 @@ impl Engine {
     }
 
     fn find_non_finite(&self) -> DemError {
-        const NAMES: [[&str; 3]; 3] = [["vx", "vy", "omega"], ["ux", "uy", "theta"], ["ax", "ay", "alpha"]];
+        const NAMES: [[&str; 3]; 3] = [
+            ["vx", "vy", "omega"],
+            ["ux", "uy", "theta"],
+            ["ax", "ay", "alpha"],
+        ];
         for p in 0..self.n {
             for (q, arr) in [&self.v[p], &self.u[p], &self.acc[p]].iter().enumerate() {
                 for k in 0..3 {

@@ -27,8 +27,8 @@ pub mod engine;
 mod tests;
 
 pub use compression::{
-    run_compression, CompressionParams, CompressionResult, CompressionSummary, SeriesRow,
-    Snapshot, StopReason,
+    run_compression, CompressionParams, CompressionResult, CompressionSummary, SeriesRow, Snapshot,
+    StopReason,
 };
 pub use contact::Contact;
 pub use correction::{rescale_group, CorrectionOutcome};
@@ -122,28 +122,83 @@ impl Material {
     /// Range checks naming the parameter.
     pub fn validate(&self) -> Result<(), DemError> {
         let d = self.density;
-        check("density", d, d > 0.0 && d.is_finite(), "must be positive and finite")?;
+        check(
+            "density",
+            d,
+            d > 0.0 && d.is_finite(),
+            "must be positive and finite",
+        )?;
         let e = self.youngs_modulus;
-        check("youngs_modulus", e, e > 0.0 && e.is_finite(), "must be positive and finite")?;
+        check(
+            "youngs_modulus",
+            e,
+            e > 0.0 && e.is_finite(),
+            "must be positive and finite",
+        )?;
         let nu = self.poisson_ratio;
-        check("poisson_ratio", nu, nu > -1.0 && nu < 0.5, "must lie in (-1, 0.5)")?;
+        check(
+            "poisson_ratio",
+            nu,
+            nu > -1.0 && nu < 0.5,
+            "must lie in (-1, 0.5)",
+        )?;
         let a = self.alpha;
-        check("alpha", a, a > 0.0 && a.is_finite(), "must be positive and finite")?;
+        check(
+            "alpha",
+            a,
+            a > 0.0 && a.is_finite(),
+            "must be positive and finite",
+        )?;
         let s = self.tensile_strength;
-        check("tensile_strength", s, s > 0.0, "must be positive (INFINITY = unbreakable)")?;
+        check(
+            "tensile_strength",
+            s,
+            s > 0.0,
+            "must be positive (INFINITY = unbreakable)",
+        )?;
         let c = self.cohesion;
-        check("cohesion", c, c > 0.0, "must be positive (INFINITY = unbreakable)")?;
+        check(
+            "cohesion",
+            c,
+            c > 0.0,
+            "must be positive (INFINITY = unbreakable)",
+        )?;
         let p = self.friction_angle_deg;
-        check("friction_angle_deg", p, (0.0..90.0).contains(&p), "must lie in [0, 90) degrees")?;
+        check(
+            "friction_angle_deg",
+            p,
+            (0.0..90.0).contains(&p),
+            "must lie in [0, 90) degrees",
+        )?;
         if let Some(g) = self.fracture_energy {
-            check("fracture_energy", g, g >= 0.0 && g.is_finite(), "must be >= 0 and finite")?;
+            check(
+                "fracture_energy",
+                g,
+                g >= 0.0 && g.is_finite(),
+                "must be >= 0 and finite",
+            )?;
         }
         if let Section::Slab { thickness } = self.section {
-            check("thickness", thickness, thickness > 0.0 && thickness.is_finite(), "must be positive")?;
+            check(
+                "thickness",
+                thickness,
+                thickness > 0.0 && thickness.is_finite(),
+                "must be positive",
+            )?;
         }
         if let Stiffness::Explicit { kn, ks } = self.stiffness {
-            check("kn", kn, kn > 0.0 && kn.is_finite(), "must be positive and finite")?;
-            check("ks", ks, ks >= 0.0 && ks.is_finite(), "must be >= 0 and finite")?;
+            check(
+                "kn",
+                kn,
+                kn > 0.0 && kn.is_finite(),
+                "must be positive and finite",
+            )?;
+            check(
+                "ks",
+                ks,
+                ks >= 0.0 && ks.is_finite(),
+                "must be >= 0 and finite",
+            )?;
         }
         Ok(())
     }
@@ -240,9 +295,19 @@ impl EngineParams {
     pub fn validate(&self) -> Result<(), DemError> {
         self.material.validate()?;
         let l = self.damping.local;
-        check("local_damping", l, (0.0..1.0).contains(&l), "must lie in [0, 1)")?;
+        check(
+            "local_damping",
+            l,
+            (0.0..1.0).contains(&l),
+            "must lie in [0, 1)",
+        )?;
         let b = self.damping.viscous;
-        check("viscous_damping", b, b >= 0.0 && b.is_finite(), "must be >= 0 and finite")?;
+        check(
+            "viscous_damping",
+            b,
+            b >= 0.0 && b.is_finite(),
+            "must be >= 0 and finite",
+        )?;
         let ts = &self.time_step;
         let s = ts.safety;
         if ts.allow_unstable {
@@ -251,12 +316,27 @@ impl EngineParams {
             check("safety", s, s > 0.0 && s < 1.0, "must lie in (0, 1)")?;
         }
         if let Some(dt) = ts.dt {
-            check("dt", dt, dt > 0.0 && dt.is_finite(), "must be positive and finite")?;
+            check(
+                "dt",
+                dt,
+                dt > 0.0 && dt.is_finite(),
+                "must be positive and finite",
+            )?;
         }
         let m = ts.mass_scaling;
-        check("mass_scaling", m, m >= 1.0 && m.is_finite(), "must be >= 1 and finite")?;
+        check(
+            "mass_scaling",
+            m,
+            m >= 1.0 && m.is_finite(),
+            "must be >= 1 and finite",
+        )?;
         let k = self.contact.skin_factor;
-        check("skin_factor", k, k > 0.0 && k.is_finite(), "must be positive and finite")?;
+        check(
+            "skin_factor",
+            k,
+            k > 0.0 && k.is_finite(),
+            "must be positive and finite",
+        )?;
         Ok(())
     }
 }

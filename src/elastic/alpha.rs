@@ -58,7 +58,10 @@ fn check(x: &[f64], y: &[f64]) -> Result<(), FitError> {
         return Err(FitError::Length);
     }
     if x.len() < 3 {
-        return Err(FitError::TooFewPoints { need: 3, got: x.len() });
+        return Err(FitError::TooFewPoints {
+            need: 3,
+            got: x.len(),
+        });
     }
     for i in 0..x.len() {
         if !(x[i].is_finite() && x[i] > 0.0 && y[i].is_finite() && y[i] > 0.0) {
@@ -83,7 +86,7 @@ pub fn fit_log(x: &[f64], y: &[f64]) -> Result<PowerLawFit, FitError> {
         sxy += dx * dy;
         syy += dy * dy;
     }
-    if !(sxx > 0.0) {
+    if sxx.is_nan() || sxx <= 0.0 {
         return Err(FitError::Degenerate);
     }
     let slope = sxy / sxx;
@@ -93,7 +96,11 @@ pub fn fit_log(x: &[f64], y: &[f64]) -> Result<PowerLawFit, FitError> {
     let se_slope = (s2 / sxx).sqrt();
     let se_icpt = (s2 * (1.0 / n as f64 + mx * mx / sxx)).sqrt();
     let a = icpt.exp();
-    let r = if syy > 0.0 { (sxy / (sxx * syy).sqrt()).abs() } else { 1.0 };
+    let r = if syy > 0.0 {
+        (sxy / (sxx * syy).sqrt()).abs()
+    } else {
+        1.0
+    };
     Ok(PowerLawFit {
         a,
         b: -slope,
@@ -109,9 +116,8 @@ pub fn fit_log(x: &[f64], y: &[f64]) -> Result<PowerLawFit, FitError> {
 pub fn fit_nonlinear(x: &[f64], y: &[f64]) -> Result<PowerLawFit, FitError> {
     let start = fit_log(x, y)?;
     let n = x.len();
-    let ssr_of = |a: f64, b: f64| -> f64 {
-        (0..n).map(|i| (y[i] - a * x[i].powf(-b)).powi(2)).sum()
-    };
+    let ssr_of =
+        |a: f64, b: f64| -> f64 { (0..n).map(|i| (y[i] - a * x[i].powf(-b)).powi(2)).sum() };
     let (mut a, mut b) = (start.a, start.b);
     let mut ssr = ssr_of(a, b);
     let mut lambda = 1e-3;
@@ -133,7 +139,7 @@ pub fn fit_nonlinear(x: &[f64], y: &[f64]) -> Result<PowerLawFit, FitError> {
         for _ in 0..30 {
             let (maa, mbb) = (jaa * (1.0 + lambda), jbb * (1.0 + lambda));
             let det = maa * mbb - jab * jab;
-            if !(det.abs() > 0.0) {
+            if det.is_nan() || det == 0.0 {
                 break;
             }
             let sa = (mbb * ga - jab * gb) / det;
@@ -173,8 +179,20 @@ pub fn fit_nonlinear(x: &[f64], y: &[f64]) -> Result<PowerLawFit, FitError> {
     };
     let my = y.iter().sum::<f64>() / n as f64;
     let sst: f64 = y.iter().map(|v| (v - my).powi(2)).sum();
-    let r = if sst > 0.0 { (1.0 - ssr / sst).max(0.0).sqrt() } else { 1.0 };
-    Ok(PowerLawFit { a, b, se_a, se_b, r, n, method: "nonlinear" })
+    let r = if sst > 0.0 {
+        (1.0 - ssr / sst).max(0.0).sqrt()
+    } else {
+        1.0
+    };
+    Ok(PowerLawFit {
+        a,
+        b,
+        se_a,
+        se_b,
+        r,
+        n,
+        method: "nonlinear",
+    })
 }
 
 /// α(N_c) = c N_c^(−b) with c = a / L_e (eq 8).
@@ -187,7 +205,10 @@ pub struct AlphaLaw {
 impl AlphaLaw {
     /// From a fit of L_p and the continuum energy L_e (J/m).
     pub fn from_fit(fit: &PowerLawFit, le: f64) -> Self {
-        Self { c: fit.a / le, b: fit.b }
+        Self {
+            c: fit.a / le,
+            b: fit.b,
+        }
     }
     /// α at mean neighbour number `nc`.
     pub fn alpha(&self, nc: f64) -> f64 {
@@ -195,7 +216,7 @@ impl AlphaLaw {
     }
     /// N_c where α = 1: c^(1/b); `None` if b = 0 or c ≤ 0.
     pub fn nc_at_alpha_1(&self) -> Option<f64> {
-        if self.b == 0.0 || !(self.c > 0.0) {
+        if self.b == 0.0 || self.c.is_nan() || self.c <= 0.0 {
             None
         } else {
             Some(self.c.powf(1.0 / self.b))
@@ -284,18 +305,32 @@ impl FittedLaw {
     /// Predicted α.
     pub fn alpha(&self, d: &Descriptors) -> f64 {
         let phi = self.candidate.features(d);
-        phi.iter().zip(&self.coef).map(|(p, c)| p * c).sum::<f64>().exp()
+        phi.iter()
+            .zip(&self.coef)
+            .map(|(p, c)| p * c)
+            .sum::<f64>()
+            .exp()
     }
 }
 
 /// Least-squares fit of `candidate` to exact α values (SVD, rank-checked).
-pub fn fit_law(candidate: Candidate, rows: &[Descriptors], alpha: &[f64]) -> Result<FittedLaw, FitError> {
+pub fn fit_law(
+    candidate: Candidate,
+    rows: &[Descriptors],
+    alpha: &[f64],
+) -> Result<FittedLaw, FitError> {
     if rows.len() != alpha.len() {
         return Err(FitError::Length);
     }
-    let p = candidate.features(&rows[0.min(rows.len().saturating_sub(1))]).len();
+    let Some(first) = rows.first() else {
+        return Err(FitError::TooFewPoints { need: 1, got: 0 });
+    };
+    let p = candidate.features(first).len();
     if rows.len() < p + 1 {
-        return Err(FitError::TooFewPoints { need: p + 1, got: rows.len() });
+        return Err(FitError::TooFewPoints {
+            need: p + 1,
+            got: rows.len(),
+        });
     }
     let mut a = DMatrix::<f64>::zeros(rows.len(), p);
     let mut y = DVector::<f64>::zeros(rows.len());
@@ -314,8 +349,13 @@ pub fn fit_law(candidate: Candidate, rows: &[Descriptors], alpha: &[f64]) -> Res
     if svd.rank(1e-10 * smax) < p {
         return Err(FitError::Degenerate);
     }
-    let c = svd.solve(&y, 1e-12 * smax).map_err(|_| FitError::Degenerate)?;
-    Ok(FittedLaw { candidate, coef: c.iter().cloned().collect() })
+    let c = svd
+        .solve(&y, 1e-12 * smax)
+        .map_err(|_| FitError::Degenerate)?;
+    Ok(FittedLaw {
+        candidate,
+        coef: c.iter().cloned().collect(),
+    })
 }
 
 /// Leave-one-out result of one candidate.
@@ -331,7 +371,11 @@ pub struct LooReport {
 }
 
 /// Fits `candidate` on all rows but i and predicts row i, for every i.
-pub fn leave_one_out(candidate: Candidate, rows: &[Descriptors], alpha: &[f64]) -> Result<LooReport, FitError> {
+pub fn leave_one_out(
+    candidate: Candidate,
+    rows: &[Descriptors],
+    alpha: &[f64],
+) -> Result<LooReport, FitError> {
     if rows.len() != alpha.len() {
         return Err(FitError::Length);
     }
@@ -358,7 +402,12 @@ pub fn leave_one_out(candidate: Candidate, rows: &[Descriptors], alpha: &[f64]) 
     } else {
         0.5 * (abs[m / 2 - 1] + abs[m / 2])
     };
-    Ok(LooReport { candidate, deviations, worst, median })
+    Ok(LooReport {
+        candidate,
+        deviations,
+        worst,
+        median,
+    })
 }
 
 /// Leave-one-out table of `candidates` (those that can be fitted).
@@ -372,5 +421,9 @@ pub fn compare(candidates: &[Candidate], rows: &[Descriptors], alpha: &[f64]) ->
 /// The report with the smallest worst deviation (ties: smaller median, then
 /// table order).
 pub fn best(reports: &[LooReport]) -> Option<&LooReport> {
-    reports.iter().min_by(|a, b| a.worst.total_cmp(&b.worst).then(a.median.total_cmp(&b.median)))
+    reports.iter().min_by(|a, b| {
+        a.worst
+            .total_cmp(&b.worst)
+            .then(a.median.total_cmp(&b.median))
+    })
 }

@@ -55,7 +55,10 @@ pub enum Solver {
     Static,
     /// Explicit damped dynamic relaxation until ‖K u − f‖ / ‖f‖ ≤
     /// `force_tolerance`, at most `max_steps` steps.
-    Relaxation { force_tolerance: f64, max_steps: usize },
+    Relaxation {
+        force_tolerance: f64,
+        max_steps: usize,
+    },
 }
 
 impl Solver {
@@ -86,7 +89,15 @@ pub struct ElasticParams {
     pub load: Load,
     pub bottom: Bottom,
     pub solver: Solver,
+    /// After the topological pruning, remove loaded mechanisms found by the
+    /// static solve (the particle with the largest out-of-balance force, then
+    /// prune again and re-solve, at most [`MAX_MECHANISM_ROUNDS`] times)
+    /// instead of failing with [`ElasticError::Singular`].
+    pub remove_mechanisms: bool,
 }
+
+/// Rounds of loaded-mechanism removal before giving up.
+pub const MAX_MECHANISM_ROUNDS: usize = 200;
 
 impl ElasticParams {
     /// The paper's calibration set-up: E = 30 GPa, ν = 0.3, σ = 1 MPa, eq 6,
@@ -102,13 +113,18 @@ impl ElasticParams {
             load: Load::Traction,
             bottom: Bottom::Roller,
             solver: Solver::Static,
+            remove_mechanisms: true,
         }
     }
 
     /// Checks every parameter; the error names the offending one.
     pub fn validate(&self) -> Result<(), ElasticError> {
         let bad = |name: &'static str, value: f64, reason: &'static str| {
-            Err(ElasticError::BadParameter { name, value, reason })
+            Err(ElasticError::BadParameter {
+                name,
+                value,
+                reason,
+            })
         };
         if !(self.e.is_finite() && self.e > 0.0) {
             return bad("E", self.e, "must be finite and > 0");
@@ -135,7 +151,11 @@ impl ElasticParams {
                 return bad("ks", ks, "must be finite and >= 0");
             }
         }
-        if let Solver::Relaxation { force_tolerance, max_steps } = self.solver {
+        if let Solver::Relaxation {
+            force_tolerance,
+            max_steps,
+        } = self.solver
+        {
             if !(force_tolerance.is_finite() && force_tolerance > 0.0) {
                 return bad("force_tolerance", force_tolerance, "must be finite and > 0");
             }
@@ -152,7 +172,11 @@ impl ElasticParams {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ElasticError {
     #[error("parameter `{name}` = {value}: {reason}")]
-    BadParameter { name: &'static str, value: f64, reason: &'static str },
+    BadParameter {
+        name: &'static str,
+        value: f64,
+        reason: &'static str,
+    },
     #[error("bad specimen: {0}")]
     BadSpecimen(String),
     #[error("no particle on the top edge (before or after pruning)")]
@@ -217,7 +241,8 @@ pub struct ElasticResult {
     pub residual: f64,
     /// `static` or `relaxation`.
     pub solver: &'static str,
-    /// Factorisations (static, 1 + refinement solves) or time steps.
+    /// Triangular solves (static: 1, or 2 with refinement) or time steps
+    /// (relaxation).
     pub steps: usize,
     /// Plate displacement (m) under `Load::Platen`.
     pub plate_uy: Option<f64>,
@@ -263,13 +288,65 @@ fn check_specimen(s: &Specimen) -> Result<(), ElasticError> {
 }
 
 /// Runs the elastic test on `specimen`: prune, assemble, solve, post-process.
+///
+/// With `remove_mechanisms` (static solver), a loaded mechanism that survives
+/// the topological pruning costs its most out-of-balance particle; the
+/// network is pruned again and re-solved. The particles removed this way are
+/// counted in [`PruneCounts::mechanism_particles`].
 pub fn run(specimen: &Specimen, params: &ElasticParams) -> Result<ElasticResult, ElasticError> {
     params.validate()?;
     check_specimen(specimen)?;
+    let mut active = vec![true; specimen.bonds.len()];
+    let mut removed = 0;
+    loop {
+        match solve_once(specimen, params, &active) {
+            Err(ElasticError::Singular { index })
+                if params.remove_mechanisms
+                    && params.solver == Solver::Static
+                    && removed < MAX_MECHANISM_ROUNDS =>
+            {
+                let idx = index as u32;
+                let mut changed = false;
+                for (b, bond) in specimen.bonds.iter().enumerate() {
+                    if active[b] && (bond[0] == idx || bond[1] == idx) {
+                        active[b] = false;
+                        changed = true;
+                    }
+                }
+                if !changed {
+                    return Err(ElasticError::Singular { index });
+                }
+                removed += 1;
+            }
+            Ok(mut res) => {
+                // the removed particles were left without bonds: rattlers
+                res.pruning.rattlers -= removed.min(res.pruning.rattlers);
+                res.pruning.mechanism_particles = removed;
+                return Ok(res);
+            }
+            Err(e) => return Err(e),
+        }
+    }
+}
+
+/// One prune–solve pass over the bonds flagged in `active`.
+fn solve_once(
+    specimen: &Specimen,
+    params: &ElasticParams,
+    active: &[bool],
+) -> Result<ElasticResult, ElasticError> {
     let n = specimen.len();
 
     // NOTES section 6: floppy parts go before the solve.
-    let pruned = prune::prune(n, &specimen.bonds, &specimen.bottom);
+    let ids: Vec<usize> = (0..specimen.bonds.len()).filter(|&b| active[b]).collect();
+    let sub: Vec<[u32; 2]> = ids.iter().map(|&b| specimen.bonds[b]).collect();
+    let mut pruned = prune::prune(n, &sub, &specimen.bottom);
+    let mut full = vec![false; specimen.bonds.len()];
+    for (k, &b) in ids.iter().enumerate() {
+        full[b] = pruned.bond_kept[k];
+    }
+    pruned.counts.removed_bonds = full.iter().filter(|&&k| !k).count();
+    pruned.bond_kept = full;
     let kept = pruned.kept;
     let bond_kept = pruned.bond_kept;
     let mut counts = pruned.counts;
@@ -284,7 +361,9 @@ pub fn run(specimen: &Specimen, params: &ElasticParams) -> Result<ElasticResult,
     let t = params.section.thickness(specimen.mean_radius());
     let g = shear_modulus(params.e, params.nu);
     let net = Network::build(specimen, &bond_kept, |ri, rj| {
-        params.stiffness.bond(params.section, params.e, g, params.alpha, ri, rj)
+        params
+            .stiffness
+            .bond(params.section, params.e, g, params.alpha, ri, rj)
     })?;
 
     // DOF numbering: 3 per surviving particle, constrained ones FIXED,
@@ -335,7 +414,10 @@ pub fn run(specimen: &Specimen, params: &ElasticParams) -> Result<ElasticResult,
     } else {
         None
     };
-    let dofs = Dofs { dof, ndof: ndof as usize };
+    let dofs = Dofs {
+        dof,
+        ndof: ndof as usize,
+    };
 
     // Loads: σ W t in total, downward.
     let mut f = vec![0.0; dofs.ndof];
@@ -358,7 +440,10 @@ pub fn run(specimen: &Specimen, params: &ElasticParams) -> Result<ElasticResult,
             let s = static_solve::solve(&net, &dofs, &f)?;
             (s.u, s.residual, s.solves, s.zero_modes)
         }
-        Solver::Relaxation { force_tolerance, max_steps } => {
+        Solver::Relaxation {
+            force_tolerance,
+            max_steps,
+        } => {
             let s = relaxation::solve(&net, &dofs, &f, force_tolerance, max_steps)?;
             (s.u, s.residual, s.steps, s.zero_modes)
         }

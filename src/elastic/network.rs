@@ -4,11 +4,19 @@
 //!
 //! ```text
 //! un = n·(uj − ui)                      = bn · q
-//! us = t·(uj − ui) − ri θi − rj θj      = bs · q
+//! us = t·(uj − ui) − ℓi θi − ℓj θj      = bs · q
 //! q  = [uxi, uyi, θi, uxj, uyj, θj]
 //! bn = [−nx, −ny, 0,   nx,  ny, 0  ]
-//! bs = [ ny, −nx, −ri, −ny, nx, −rj]
+//! bs = [ ny, −nx, −ℓi, −ny, nx, −ℓj]
 //! ```
+//!
+//! The lever arms are the distances from the centres to the contact point,
+//! ℓi = d ri/(ri + rj), ℓj = d rj/(ri + rj) with d = |xj − xi|: equal to ri, rj
+//! for touching disks (NOTES section 1 literally) and, for overlapping or
+//! gapped bonds, the only choice with ℓi + ℓj = d, which makes a rigid
+//! rotation (ux = −ω y, uy = ω x, θ = ω) strain-free (objectivity). With the
+//! radii themselves a rigid rotation would shear every bond by
+//! ω (d − ri − rj).
 //!
 //! Energy ½ kn un² + ½ ks us² (eq 2); the 6×6 bond stiffness is
 //! kn bn bnᵀ + ks bs bsᵀ and the bond's internal force on q is
@@ -47,8 +55,9 @@ pub struct Bond {
     /// Unit normal from i to j.
     pub nx: f64,
     pub ny: f64,
-    pub ri: f64,
-    pub rj: f64,
+    /// Lever arms ℓi, ℓj (m) from the centres to the contact point.
+    pub li: f64,
+    pub lj: f64,
     /// Normal and shear stiffness (N/m).
     pub kn: f64,
     pub ks: f64,
@@ -61,7 +70,7 @@ impl Bond {
         let (nx, ny) = (self.nx, self.ny);
         (
             [-nx, -ny, 0.0, nx, ny, 0.0],
-            [ny, -nx, -self.ri, -ny, nx, -self.rj],
+            [ny, -nx, -self.li, -ny, nx, -self.lj],
         )
     }
 
@@ -110,6 +119,9 @@ impl Bond {
 pub struct Network {
     /// Number of particles (all, pruned included).
     pub n: usize,
+    /// Particle centres (m), for the fill-reducing ordering.
+    pub x: Vec<f64>,
+    pub y: Vec<f64>,
     pub bonds: Vec<Bond>,
     /// Index of each bond in `Specimen::bonds`.
     pub bond_id: Vec<usize>,
@@ -132,7 +144,7 @@ impl Network {
             let dx = s.x[ju] - s.x[iu];
             let dy = s.y[ju] - s.y[iu];
             let d = dx.hypot(dy);
-            if !(d > 0.0) {
+            if d.is_nan() || d <= 0.0 {
                 return Err(ElasticError::BadSpecimen(format!(
                     "bond {id}: particles {i} and {j} coincide"
                 )));
@@ -143,10 +155,27 @@ impl Network {
                     "bond {id}: stiffness kn = {kn}, ks = {ks}"
                 )));
             }
-            bonds.push(Bond { i, j, nx: dx / d, ny: dy / d, ri: s.r[iu], rj: s.r[ju], kn, ks });
+            let (ri, rj) = (s.r[iu], s.r[ju]);
+            let (li, lj) = (d * ri / (ri + rj), d * rj / (ri + rj));
+            bonds.push(Bond {
+                i,
+                j,
+                nx: dx / d,
+                ny: dy / d,
+                li,
+                lj,
+                kn,
+                ks,
+            });
             bond_id.push(id);
         }
-        Ok(Self { n: s.len(), bonds, bond_id })
+        Ok(Self {
+            n: s.len(),
+            x: s.x.clone(),
+            y: s.y.clone(),
+            bonds,
+            bond_id,
+        })
     }
 
     /// Strain energy Σ ½ kn un² + ½ ks us² (J) of a per-particle field.

@@ -29,8 +29,11 @@ pub struct PruneCounts {
     pub hanging_clusters: usize,
     /// … and the particles in them.
     pub hanging_particles: usize,
-    /// Bonds removed with the particles above.
+    /// Bonds removed with the particles above (and with mechanisms).
     pub removed_bonds: usize,
+    /// Particles removed because a loaded mechanism survived the pruning
+    /// (set by [`super::run`]; their neighbours left floppy are counted above).
+    pub mechanism_particles: usize,
     /// Unloaded zero modes pinned by the solver (not removed): zero-stiffness
     /// DOFs and vanishing Cholesky pivots (e.g. the square lattice's
     /// counter-rotating gear mode).
@@ -40,7 +43,11 @@ pub struct PruneCounts {
 impl PruneCounts {
     /// Total number of particles removed.
     pub fn removed_particles(&self) -> usize {
-        self.rattlers + self.detached_particles + self.dangling + self.hanging_particles
+        self.rattlers
+            + self.detached_particles
+            + self.dangling
+            + self.hanging_particles
+            + self.mechanism_particles
     }
 }
 
@@ -215,7 +222,11 @@ pub fn prune(n: usize, bonds: &[[u32; 2]], bottom: &[bool]) -> Pruned {
     let kept: Vec<bool> = alive[..n].to_vec();
     let bond_kept: Vec<bool> = edge[..nb].to_vec();
     counts.removed_bonds = bond_kept.iter().filter(|&&b| !b).count();
-    Pruned { kept, bond_kept, counts }
+    Pruned {
+        kept,
+        bond_kept,
+        counts,
+    }
 }
 
 /// Iterative Tarjan bridge search from the ground. Returns the particles on

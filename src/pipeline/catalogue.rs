@@ -8,24 +8,23 @@
 use serde::Deserialize;
 use serde_json::Value as Json;
 
+macro_rules! declaration {
+    ($name:literal) => {
+        (
+            concat!("stages/", $name, ".yaml"),
+            include_str!(concat!("../../stages/", $name, ".yaml")),
+        )
+    };
+}
+
 /// Embedded declarations, in DAG order.
 pub const EMBEDDED: &[(&str, &str)] = &[
-    (
-        "stages/packing.yaml",
-        include_str!("../../stages/packing.yaml"),
-    ),
-    (
-        "stages/fem_reference.yaml",
-        include_str!("../../stages/fem_reference.yaml"),
-    ),
-    (
-        "stages/elastic_run.yaml",
-        include_str!("../../stages/elastic_run.yaml"),
-    ),
-    (
-        "stages/alpha_fit.yaml",
-        include_str!("../../stages/alpha_fit.yaml"),
-    ),
+    declaration!("packing"),
+    declaration!("fem_reference"),
+    declaration!("elastic_run"),
+    declaration!("alpha_fit"),
+    declaration!("compression_test"),
+    declaration!("fracture_statistics"),
 ];
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]

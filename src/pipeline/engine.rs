@@ -615,7 +615,12 @@ impl<'a> Engine<'a> {
                         let mut r = mk(i, Status::WouldRun, Some(key.clone()), Some(reason), None);
                         if let Executor::Slurm(so) = &opts.executor {
                             let so = so.with_overrides(stage_exec);
-                            r.script = Some(super::slurm::sbatch_script(&self.store.root, &key, &inst.id, &so));
+                            r.script = Some(super::slurm::sbatch_script(
+                                &self.store.root,
+                                &key,
+                                &inst.id,
+                                &so,
+                            ));
                         }
                         (Slot::Unknown, r)
                     } else {
@@ -631,7 +636,16 @@ impl<'a> Engine<'a> {
                                 threads,
                             ),
                             Executor::Slurm(so) => {
-                                let job = self.job_spec(&inst.id, &inst.uses, &inst.params, &inputs, &hashes, &keys, &key, threads);
+                                let job = self.job_spec(
+                                    &inst.id,
+                                    &inst.uses,
+                                    &inst.params,
+                                    &inputs,
+                                    &hashes,
+                                    &keys,
+                                    &key,
+                                    threads,
+                                );
                                 let so = so.with_overrides(stage_exec);
                                 super::slurm::run_job(&self.store, &job, &so).and_then(|()| {
                                     self.store
@@ -707,7 +721,9 @@ impl<'a> Engine<'a> {
         threads: usize,
     ) -> JobSpec {
         let decl = self.catalogue.get(uses).expect("declared stage type");
-        let embedded = super::catalogue::EMBEDDED.iter().any(|(f, _)| *f == decl.file);
+        let embedded = super::catalogue::EMBEDDED
+            .iter()
+            .any(|(f, _)| *f == decl.file);
         JobSpec {
             key: key.to_string(),
             id: id.to_string(),
@@ -716,11 +732,28 @@ impl<'a> Engine<'a> {
             params: params.clone(),
             inputs: inputs
                 .iter()
-                .map(|(k, v)| (k.clone(), v.iter().map(|r| (r.key.clone(), r.id.clone(), r.outputs.keys().cloned().collect())).collect()))
+                .map(|(k, v)| {
+                    (
+                        k.clone(),
+                        v.iter()
+                            .map(|r| {
+                                (
+                                    r.key.clone(),
+                                    r.id.clone(),
+                                    r.outputs.keys().cloned().collect(),
+                                )
+                            })
+                            .collect(),
+                    )
+                })
                 .collect(),
             hashes: hashes.clone(),
             input_keys: input_keys.clone(),
-            local_stage: if embedded { None } else { Some(decl.source.clone()) },
+            local_stage: if embedded {
+                None
+            } else {
+                Some(decl.source.clone())
+            },
             threads,
         }
     }
@@ -741,7 +774,16 @@ impl<'a> Engine<'a> {
             }
             inputs.insert(name.clone(), refs);
         }
-        self.execute(&job.id, &job.uses, &job.params, inputs, &job.hashes, job.input_keys.clone(), &job.key, job.threads)
+        self.execute(
+            &job.id,
+            &job.uses,
+            &job.params,
+            inputs,
+            &job.hashes,
+            job.input_keys.clone(),
+            &job.key,
+            job.threads,
+        )
     }
 
     fn lock(&self, wait: bool) -> Result<std::fs::File, StoreError> {

@@ -35,6 +35,7 @@ pub struct ElasticStageParams {
     pub solver: String,
     pub relax_tolerance: f64,
     pub relax_max_steps: usize,
+    pub remove_mechanisms: bool,
 }
 
 pub fn parse_stiffness(
@@ -92,6 +93,7 @@ impl ElasticStageParams {
             } else {
                 Solver::Static
             },
+            remove_mechanisms: self.remove_mechanisms,
         })
     }
 }

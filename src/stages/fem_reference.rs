@@ -150,21 +150,34 @@ impl Stage for FemReferenceStage {
                     m.insert("energy_sample_extrapolated".into(), json!(x.sample.value));
                     m.insert("energy_total_extrapolated".into(), json!(x.total.value));
                     m.insert("observed_order".into(), json!(x.sample.order));
-                    m.insert("error_estimate".into(), json!(x.sample.error / x.sample.value.abs()));
+                    m.insert(
+                        "error_estimate".into(),
+                        json!(x.sample.error / x.sample.value.abs()),
+                    );
                     m.insert("error_estimate_meshes".into(), json!(x.cells));
                 }
                 Err(e) => {
                     // The patch-test case is exact on every mesh: nothing to extrapolate.
                     let mut q = fp.clone();
                     q.mesh = MeshSize::Cells(r.cells / 2);
-                    let exact = fem::run(&q).map(|c| ((c.energy_sample - r.energy_sample) / r.energy_sample).abs() < 1e-10).unwrap_or(false);
+                    let exact = fem::run(&q)
+                        .map(|c| {
+                            ((c.energy_sample - r.energy_sample) / r.energy_sample).abs() < 1e-10
+                        })
+                        .unwrap_or(false);
                     if exact {
                         m.insert("energy_sample_extrapolated".into(), json!(r.energy_sample));
                         m.insert("energy_total_extrapolated".into(), json!(r.energy_total));
                         m.insert("error_estimate".into(), json!(0.0));
-                        m.insert("error_estimate_note".into(), json!("mesh-independent (uniform stress): exact"));
+                        m.insert(
+                            "error_estimate_note".into(),
+                            json!("mesh-independent (uniform stress): exact"),
+                        );
                     } else {
-                        m.insert("error_estimate_note".into(), json!(format!("no estimate: {e}")));
+                        m.insert(
+                            "error_estimate_note".into(),
+                            json!(format!("no estimate: {e}")),
+                        );
                     }
                 }
             }

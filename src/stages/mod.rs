@@ -4,8 +4,10 @@
 
 pub mod alpha_fit;
 pub mod command;
+pub mod compression_test;
 pub mod elastic_run;
 pub mod fem_reference;
+pub mod fracture_statistics;
 pub mod packing;
 
 use crate::pipeline::stage::Stage;
@@ -17,6 +19,8 @@ pub fn builtin(name: &str) -> Option<&'static dyn Stage> {
         "fem_reference" => Some(&fem_reference::FemReferenceStage),
         "elastic_run" => Some(&elastic_run::ElasticRunStage),
         "alpha_fit" => Some(&alpha_fit::AlphaFitStage),
+        "compression_test" => Some(&compression_test::CompressionTestStage),
+        "fracture_statistics" => Some(&fracture_statistics::FractureStatisticsStage),
         _ => None,
     }
 }

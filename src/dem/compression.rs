@@ -1,0 +1,384 @@
+//! Uniaxial compression test (paper section 5, NOTES section 4): bottom
+//! particles held vertically (vy = 0; x and θ free), top particles driven
+//! down at the platen velocity; axial strain = platen displacement / H, axial
+//! stress = Σ Fy(top) / (W t). Stops after a post-peak drop or at a strain limit.
+
+use super::engine::{BreakEvent, BreakMode, Engine, Ledger, FIX_Y};
+use super::{check, DemError, EngineParams};
+use crate::model::Specimen;
+use std::time::Instant;
+
+/// Compression-test parameters.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CompressionParams {
+    pub engine: EngineParams,
+    /// Platen speed v (m/s, > 0, downward).
+    pub platen_velocity: f64,
+    /// Linear velocity ramp from 0 to v over this time (s); 0 = sudden start.
+    pub ramp_time: f64,
+    /// Stop when, after a break has occurred, the stress falls below
+    /// `stop_drop × peak` past the peak (in (0, 1)).
+    pub stop_drop: f64,
+    /// Stop at this axial strain (> 0).
+    pub max_strain: f64,
+    /// Hard step limit.
+    pub max_steps: u64,
+    /// Steps between series rows (≥ 1).
+    pub output_interval: u64,
+    /// Axial strains at which snapshots are taken (ascending).
+    pub snapshot_strains: Vec<f64>,
+}
+
+impl Default for CompressionParams {
+    fn default() -> Self {
+        CompressionParams {
+            engine: EngineParams::default(),
+            platen_velocity: 0.05,
+            ramp_time: 0.0,
+            stop_drop: 0.7,
+            max_strain: 0.01,
+            max_steps: 10_000_000,
+            output_interval: 100,
+            snapshot_strains: Vec::new(),
+        }
+    }
+}
+
+/// One time-series row (energies J/m, forces N/m = per metre of thickness).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SeriesRow {
+    pub step: u64,
+    pub time: f64,
+    pub axial_strain: f64,
+    /// Compression positive (Pa).
+    pub axial_stress: f64,
+    pub d_total: f64,
+    pub d_tension: f64,
+    pub d_shear: f64,
+    /// Platen displacement (m, downward positive).
+    pub platen_displacement: f64,
+    /// Σ Fy on the top particles per metre of thickness (N/m).
+    pub boundary_force: f64,
+    pub ledger: Ledger,
+}
+
+/// Particle state at a requested strain.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Snapshot {
+    pub requested_strain: f64,
+    pub axial_strain: f64,
+    pub step: u64,
+    pub x: Vec<f64>,
+    pub y: Vec<f64>,
+    pub ux: Vec<f64>,
+    pub uy: Vec<f64>,
+    /// Half-step velocities (m/s, rad/s).
+    pub vx: Vec<f64>,
+    pub vy: Vec<f64>,
+    pub theta: Vec<f64>,
+    pub bond_broken: Vec<bool>,
+}
+
+/// Why the run stopped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StopReason {
+    PostPeakDrop,
+    StrainLimit,
+    StepLimit,
+}
+
+/// Summary numbers.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CompressionSummary {
+    /// Secant modulus at 50 % of peak stress (Pa).
+    pub youngs_modulus: f64,
+    /// Least-squares slope of stress vs strain over 20–60 % of peak, pre-peak (Pa).
+    pub tangent_modulus: f64,
+    pub peak_stress: f64,
+    pub peak_strain: f64,
+    pub fracture_degree: f64,
+    pub fracture_degree_tension: f64,
+    pub fracture_degree_shear: f64,
+    /// Relative ledger closure at the last row.
+    pub ledger_closure: f64,
+    /// Largest |closure| over all rows.
+    pub ledger_closure_max: f64,
+    pub unpaid_debt: f64,
+    pub steps: u64,
+    pub dt_critical: f64,
+    pub dt: f64,
+    pub mass_scaling: f64,
+    /// Time to the peak (s) and its ratio to the P-wave transit time H/√(E/ρ_eff).
+    pub loading_time: f64,
+    pub wave_transit_time: f64,
+    pub loading_over_transit: f64,
+    /// Intact bonds × steps per second of the time-stepping loop.
+    pub bond_steps_per_s: f64,
+    pub wall_time_s: f64,
+    /// Seconds in the bond pass, breaks + contacts, particle pass, corrections + ledger.
+    pub pass_time: [f64; 4],
+    pub contact_search_ran: bool,
+    pub contact_rebuilds: usize,
+    pub breaks: usize,
+    pub threads: usize,
+    pub stop_reason: StopReason,
+}
+
+/// Everything the compression test produces.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CompressionResult {
+    pub series: Vec<SeriesRow>,
+    pub breaks: Vec<BreakEvent>,
+    pub snapshots: Vec<Snapshot>,
+    pub summary: CompressionSummary,
+}
+
+/// Run the compression test. `progress` receives the fraction done (by strain).
+pub fn run_compression(
+    spec: &Specimen,
+    params: &CompressionParams,
+    progress: &mut dyn FnMut(f64),
+) -> Result<CompressionResult, DemError> {
+    let v = params.platen_velocity;
+    check(
+        "platen_velocity",
+        v,
+        v > 0.0 && v.is_finite(),
+        "must be positive (downward) and finite",
+    )?;
+    let rt = params.ramp_time;
+    check(
+        "ramp_time",
+        rt,
+        rt >= 0.0 && rt.is_finite(),
+        "must be >= 0 and finite",
+    )?;
+    let sd = params.stop_drop;
+    check("stop_drop", sd, sd > 0.0 && sd < 1.0, "must lie in (0, 1)")?;
+    let ms = params.max_strain;
+    check(
+        "max_strain",
+        ms,
+        ms > 0.0 && ms.is_finite(),
+        "must be positive and finite",
+    )?;
+    let oi = params.output_interval as f64;
+    check(
+        "output_interval",
+        oi,
+        params.output_interval >= 1,
+        "must be >= 1",
+    )?;
+    let (w, h) = (spec.width, spec.height);
+    check("width", w, w > 0.0 && w.is_finite(), "must be positive")?;
+    check("height", h, h > 0.0 && h.is_finite(), "must be positive")?;
+    let mut eng = Engine::new(spec, &params.engine)?;
+    let n = eng.n;
+    let (mut nb, mut nt) = (0, 0);
+    for p in 0..n {
+        if spec.bottom[p] && spec.top[p] {
+            return Err(DemError::InvalidSpecimen(format!(
+                "particle {p} touches both platens"
+            )));
+        }
+        if spec.bottom[p] {
+            eng.prescribe(p, FIX_Y, [0.0; 3]);
+            eng.group[p] = 1;
+            nb += 1;
+        }
+        if spec.top[p] {
+            eng.prescribe(p, FIX_Y, [0.0; 3]);
+            eng.group[p] = 2;
+            nt += 1;
+        }
+    }
+    if nb == 0 || nt == 0 {
+        return Err(DemError::InvalidSpecimen(
+            "no bottom or no top particles".into(),
+        ));
+    }
+    let top: Vec<usize> = (0..n).filter(|&p| spec.top[p]).collect();
+    let t = eng.thickness;
+    let a_total: f64 = eng.bond_area.iter().sum();
+    let dt = eng.dt;
+    let mat = params.engine.material;
+    let rho_eff = mat.density * params.engine.time_step.mass_scaling;
+    let transit = h / (mat.youngs_modulus / rho_eff).sqrt();
+
+    let mut series = Vec::new();
+    let mut snapshots = Vec::new();
+    let mut snap_next = 0usize;
+    let mut disp = 0.0;
+    let (mut peak, mut peak_strain, mut peak_time) = (f64::NEG_INFINITY, 0.0, 0.0);
+    let mut closure_max: f64 = 0.0;
+    let mut stop = StopReason::StepLimit;
+    let mut last_measured = false;
+    let mut finishing = false;
+    let mut area_t = 0.0;
+    let mut area_s = 0.0;
+    let mut nbreak_seen = 0usize;
+    let start = Instant::now();
+    let bond_steps0 = eng.bond_steps;
+    let mut last_progress = -1.0;
+    while eng.step < params.max_steps {
+        let strain = disp / h;
+        eng.strain_tag = strain;
+        while snap_next < params.snapshot_strains.len()
+            && strain >= params.snapshot_strains[snap_next]
+        {
+            snapshots.push(snapshot(&eng, params.snapshot_strains[snap_next], strain));
+            snap_next += 1;
+        }
+        // platen velocity for the half step n+1/2
+        let tm = eng.time + 0.5 * dt;
+        let vel = if rt > 0.0 { v * (tm / rt).min(1.0) } else { v };
+        for &p in &top {
+            eng.prescribed[p][1] = -vel;
+        }
+        let measure = finishing || eng.step.is_multiple_of(params.output_interval);
+        eng.step(measure)?;
+        for e in &eng.breaks[nbreak_seen..] {
+            match e.mode {
+                BreakMode::Tension => area_t += e.contact_area,
+                BreakMode::Shear => area_s += e.contact_area,
+            }
+        }
+        nbreak_seen = eng.breaks.len();
+        let stress = eng.group_fy[2] / (w * t);
+        if stress > peak {
+            peak = stress;
+            peak_strain = strain;
+            peak_time = eng.time - dt;
+        }
+        if measure {
+            let l = eng.ledger();
+            closure_max = closure_max.max(l.closure.abs());
+            series.push(SeriesRow {
+                step: eng.step - 1,
+                time: eng.time - dt,
+                axial_strain: strain,
+                axial_stress: stress,
+                d_total: (area_t + area_s) / a_total,
+                d_tension: area_t / a_total,
+                d_shear: area_s / a_total,
+                platen_displacement: disp,
+                boundary_force: eng.group_fy[2] / t,
+                ledger: l,
+            });
+            let f = (strain / ms).min(1.0);
+            if f - last_progress >= 0.01 {
+                progress(f);
+                last_progress = f;
+            }
+        }
+        disp += dt * vel;
+        if finishing {
+            last_measured = true;
+            break;
+        }
+        if nbreak_seen > 0 && strain > peak_strain && stress < sd * peak {
+            stop = StopReason::PostPeakDrop;
+            finishing = true;
+        } else if disp / h >= ms {
+            stop = StopReason::StrainLimit;
+            finishing = true;
+        }
+    }
+    let wall = start.elapsed().as_secs_f64();
+    let _ = last_measured;
+    progress(1.0);
+    // moduli
+    let pre: Vec<&SeriesRow> = series
+        .iter()
+        .filter(|r| r.axial_strain <= peak_strain)
+        .collect();
+    let youngs = pre
+        .windows(2)
+        .find(|p| p[0].axial_stress < 0.5 * peak && p[1].axial_stress >= 0.5 * peak)
+        .map(|p| {
+            let (a, b) = (p[0], p[1]);
+            let e50 = a.axial_strain
+                + (0.5 * peak - a.axial_stress) / (b.axial_stress - a.axial_stress)
+                    * (b.axial_strain - a.axial_strain);
+            0.5 * peak / e50
+        })
+        .unwrap_or(f64::NAN);
+    let win: Vec<(f64, f64)> = pre
+        .iter()
+        .filter(|r| r.axial_stress >= 0.2 * peak && r.axial_stress <= 0.6 * peak)
+        .map(|r| (r.axial_strain, r.axial_stress))
+        .collect();
+    let tangent = if win.len() >= 2 {
+        let m = win.len() as f64;
+        let (sx, sy) = win.iter().fold((0.0, 0.0), |a, p| (a.0 + p.0, a.1 + p.1));
+        let (mx, my) = (sx / m, sy / m);
+        let (sxy, sxx) = win.iter().fold((0.0, 0.0), |a, p| {
+            (a.0 + (p.0 - mx) * (p.1 - my), a.1 + (p.0 - mx) * (p.0 - mx))
+        });
+        sxy / sxx
+    } else {
+        f64::NAN
+    };
+    let last = series.last().copied();
+    let summary = CompressionSummary {
+        youngs_modulus: youngs,
+        tangent_modulus: tangent,
+        peak_stress: peak,
+        peak_strain,
+        fracture_degree: (area_t + area_s) / a_total,
+        fracture_degree_tension: area_t / a_total,
+        fracture_degree_shear: area_s / a_total,
+        ledger_closure: last.map(|r| r.ledger.closure).unwrap_or(0.0),
+        ledger_closure_max: closure_max,
+        unpaid_debt: last.map(|r| r.ledger.unpaid_debt).unwrap_or(0.0),
+        steps: eng.step,
+        dt_critical: eng.dt_crit,
+        dt,
+        mass_scaling: params.engine.time_step.mass_scaling,
+        loading_time: peak_time,
+        wave_transit_time: transit,
+        loading_over_transit: peak_time / transit,
+        bond_steps_per_s: (eng.bond_steps - bond_steps0) as f64 / wall.max(1e-12),
+        wall_time_s: wall,
+        pass_time: eng.pass_time,
+        contact_search_ran: eng.rebuilds > 0,
+        contact_rebuilds: eng.rebuilds,
+        breaks: eng.breaks.len(),
+        threads: rayon::current_num_threads(),
+        stop_reason: stop,
+    };
+    Ok(CompressionResult {
+        series,
+        breaks: std::mem::take(&mut eng.breaks),
+        snapshots,
+        summary,
+    })
+}
+
+fn snapshot(eng: &Engine, requested: f64, strain: f64) -> Snapshot {
+    let n = eng.n;
+    let mut s = Snapshot {
+        requested_strain: requested,
+        axial_strain: strain,
+        step: eng.step,
+        x: Vec::with_capacity(n),
+        y: Vec::with_capacity(n),
+        ux: Vec::with_capacity(n),
+        uy: Vec::with_capacity(n),
+        vx: Vec::with_capacity(n),
+        vy: Vec::with_capacity(n),
+        theta: Vec::with_capacity(n),
+        bond_broken: eng.bond_broken.clone(),
+    };
+    for p in 0..n {
+        let q = eng.position(p);
+        s.x.push(q[0]);
+        s.y.push(q[1]);
+        s.ux.push(eng.u[p][0]);
+        s.uy.push(eng.u[p][1]);
+        s.vx.push(eng.v[p][0]);
+        s.vy.push(eng.v[p][1]);
+        s.theta.push(eng.u[p][2]);
+    }
+    s
+}

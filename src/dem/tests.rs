@@ -1,0 +1,712 @@
+use super::*;
+use crate::model::{Section, Specimen, Stiffness};
+
+/// Hexagonal lattice (NOTES section 1 geometry), optional deterministic jitter
+/// of the centres (fraction of r); bonds where d ≤ (ri + rj)(1 + tol).
+pub(crate) fn hex(nx: usize, ny: usize, r: f64, jitter: f64, tol: f64) -> Specimen {
+    let s3 = 3f64.sqrt();
+    let (mut x, mut y) = (Vec::new(), Vec::new());
+    let mut seed: u64 = 0x9E37_79B9_7F4A_7C15;
+    let mut rnd = || {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+    };
+    for j in 0..ny {
+        let (cnt, x0) = if j % 2 == 0 {
+            (nx, r)
+        } else {
+            (nx - 1, 2.0 * r)
+        };
+        for i in 0..cnt {
+            x.push(x0 + 2.0 * r * i as f64 + jitter * r * rnd());
+            y.push(r + j as f64 * s3 * r + jitter * r * rnd());
+        }
+    }
+    let n = x.len();
+    let rr = vec![r; n];
+    let height = 2.0 * r + (ny - 1) as f64 * s3 * r;
+    let width = 2.0 * r * nx as f64;
+    let mut bonds = Vec::new();
+    for i in 0..n {
+        for j in i + 1..n {
+            let d = ((x[j] - x[i]).powi(2) + (y[j] - y[i]).powi(2)).sqrt();
+            if d <= (rr[i] + rr[j]) * (1.0 + tol) {
+                bonds.push([i as u32, j as u32]);
+            }
+        }
+    }
+    let bottom = (0..n).map(|k| y[k] < 1.5 * r).collect();
+    let top = (0..n).map(|k| y[k] > height - 1.5 * r).collect();
+    Specimen {
+        width,
+        height,
+        x,
+        y,
+        r: rr,
+        bonds,
+        bottom,
+        top,
+    }
+}
+
+fn unbreakable() -> Material {
+    Material {
+        tensile_strength: f64::INFINITY,
+        cohesion: f64::INFINITY,
+        ..Material::default()
+    }
+}
+
+fn undamped(material: Material, safety: f64) -> EngineParams {
+    EngineParams {
+        material,
+        damping: Damping {
+            local: 0.0,
+            viscous: 0.0,
+        },
+        time_step: TimeStep {
+            safety,
+            ..TimeStep::default()
+        },
+        ..EngineParams::default()
+    }
+}
+
+#[test]
+fn correction_test_vectors() {
+    let m = [1.0, 2.0, 1.0];
+    let inertia = [0.0; 3];
+    let v0 = [[1.0, 0.5, 0.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]];
+    let ke = |v: &[[f64; 3]]| -> f64 {
+        (0..3)
+            .map(|k| 0.5 * m[k] * (v[k][0].powi(2) + v[k][1].powi(2)))
+            .sum()
+    };
+    let mom = |v: &[[f64; 3]]| -> (f64, f64) {
+        (0..3).fold((0.0, 0.0), |a, k| {
+            (a.0 + m[k] * v[k][0], a.1 + m[k] * v[k][1])
+        })
+    };
+    assert!((ke(&v0) - 2.125).abs() < 1e-15);
+    for (l_r, ke_want, debt_want) in [
+        (0.1, 2.025, 0.0),
+        (-0.1, 2.225, 0.0),
+        (10.0, 0.78125, 8.65625),
+    ] {
+        let mut v = v0;
+        let out = rescale_group(&m, &inertia, &mut v, l_r, Some((0, 1, [1.0, 0.0])));
+        assert!((ke(&v) - ke_want).abs() < 1e-12, "L_r {l_r}: KE {}", ke(&v));
+        assert!((out.ke_after - ke_want).abs() < 1e-12);
+        assert!((out.debt - debt_want).abs() < 1e-12, "debt {}", out.debt);
+        let p = mom(&v);
+        assert!(
+            p.0.abs() < 1e-14 && (p.1 - 2.5).abs() < 1e-14,
+            "momentum {p:?}"
+        );
+    }
+    // group at rest, L_r < 0: opposite momenta along n
+    let mut v = [[0.0; 3]; 3];
+    let out = rescale_group(&m, &inertia, &mut v, -0.3, Some((0, 1, [0.6, 0.8])));
+    assert!((out.ke_after - 0.3).abs() < 1e-14);
+    let p = mom(&v);
+    assert!(p.0.abs() < 1e-15 && p.1.abs() < 1e-15);
+    let pm = (2.0 * 0.3 * 1.0 * 2.0 / 3.0f64).sqrt();
+    assert!((v[0][0] + pm * 0.6).abs() < 1e-15 && (v[1][1] - pm * 0.8 / 2.0).abs() < 1e-15);
+}
+
+/// The engine's group excludes the prescribed particle and leaves it untouched.
+#[test]
+fn correction_in_engine_excludes_prescribed() {
+    // chain 3 - 0 - 1 - 2 along x; particle 3 prescribed; masses from radii so
+    // that m = [1, 2, 1, 4] × m0
+    let r0 = 1e-3;
+    let rs = [r0, r0 * 2f64.sqrt(), r0, 2.0 * r0];
+    let x = [
+        0.0,
+        rs[0] + rs[1],
+        rs[0] + 2.0 * rs[1] + rs[2],
+        -(rs[0] + rs[3]),
+    ];
+    let spec = Specimen {
+        width: 1.0,
+        height: 1.0,
+        x: x.to_vec(),
+        y: vec![0.0; 4],
+        r: rs.to_vec(),
+        bonds: vec![[0, 1], [0, 3], [1, 2]],
+        bottom: vec![false; 4],
+        top: vec![false; 4],
+    };
+    let mat = Material {
+        section: Section::Slab { thickness: 1.0 },
+        ..unbreakable()
+    };
+    let mut e = Engine::new(&spec, &undamped(mat, 0.5)).unwrap();
+    e.prescribe(3, FIX_X | FIX_Y | FIX_T, [0.0, -1.0, 0.0]);
+    let g = e.correction_group(0, 1);
+    assert_eq!(g, vec![0, 1, 2]);
+    let m0 = e.mass[0];
+    assert!((e.mass[1] / m0 - 2.0).abs() < 1e-12 && (e.mass[3] / m0 - 4.0).abs() < 1e-12);
+}
+
+#[test]
+fn refuses_unstable_step_and_bad_safety() {
+    let spec = hex(6, 5, 1e-3, 0.0, 1e-6);
+    let p = undamped(unbreakable(), 0.5);
+    let e = Engine::new(&spec, &p).unwrap();
+    let crit = e.dt_crit;
+    let mut q = p;
+    q.time_step.dt = Some(1.01 * crit);
+    let err = Engine::new(&spec, &q).unwrap_err();
+    assert!(matches!(err, DemError::UnstableTimeStep { .. }), "{err}");
+    assert!(err.to_string().contains("exceeds the critical step"));
+    let mut q = p;
+    q.time_step.safety = 1.0;
+    match Engine::new(&spec, &q).unwrap_err() {
+        DemError::InvalidParameter { name, .. } => assert_eq!(name, "safety"),
+        other => panic!("{other}"),
+    }
+    // other bad inputs name their parameter
+    for (m, name) in [
+        (
+            Material {
+                tensile_strength: -1.0,
+                ..Material::default()
+            },
+            "tensile_strength",
+        ),
+        (
+            Material {
+                friction_angle_deg: 95.0,
+                ..Material::default()
+            },
+            "friction_angle_deg",
+        ),
+        (
+            Material {
+                density: f64::NAN,
+                ..Material::default()
+            },
+            "density",
+        ),
+    ] {
+        match Engine::new(&spec, &EngineParams { material: m, ..p }).unwrap_err() {
+            DemError::InvalidParameter { name: got, .. } => assert_eq!(got, name),
+            other => panic!("{other}"),
+        }
+    }
+    let cp = CompressionParams {
+        platen_velocity: 0.0,
+        ..CompressionParams::default()
+    };
+    match run_compression(&spec, &cp, &mut |_| {}).unwrap_err() {
+        DemError::InvalidParameter { name, .. } => assert_eq!(name, "platen_velocity"),
+        other => panic!("{other}"),
+    }
+    // true critical step: 1.0×crit is stable (bound is conservative), 3× blows up and is caught
+    let mut q = p;
+    q.time_step.dt = Some(3.0 * crit);
+    q.time_step.allow_unstable = true;
+    let mut e = Engine::new(&spec, &q).unwrap();
+    e.v[3] = [1.0, 0.5, 0.0];
+    let mut res = Ok(());
+    for _ in 0..20_000 {
+        res = e.step(false);
+        if res.is_err() {
+            break;
+        }
+    }
+    match res {
+        Err(DemError::NonFinite { step, .. }) => assert!(step > 0),
+        other => panic!("blow-up not detected: {other:?}"),
+    }
+}
+
+#[test]
+fn nan_detection_names_step_particle_quantity() {
+    let spec = hex(6, 5, 1e-3, 0.0, 1e-6);
+    let mut e = Engine::new(&spec, &undamped(unbreakable(), 0.5)).unwrap();
+    for _ in 0..10 {
+        e.step(false).unwrap();
+    }
+    e.v[7][0] = f64::NAN;
+    let err = e.step(false).unwrap_err();
+    assert_eq!(
+        err,
+        DemError::NonFinite {
+            step: 10,
+            particle: 7,
+            quantity: "vx"
+        }
+    );
+    assert_eq!(err.to_string(), "non-finite vx of particle 7 at step 10");
+}
+
+fn vibration(safety: f64, steps: usize) -> (f64, f64, f64) {
+    let spec = hex(8, 7, 1e-3, 0.0, 1e-6);
+    let mut e = Engine::new(&spec, &undamped(unbreakable(), safety)).unwrap();
+    for p in 0..e.n {
+        let s = (p as f64 * 0.7).sin();
+        e.v[p] = [0.01 * s, 0.01 * (p as f64 * 1.3).cos(), 3.0 * s];
+    }
+    let mut en = Vec::with_capacity(steps);
+    let mut exact = Vec::with_capacity(steps);
+    for _ in 0..steps {
+        e.step(true).unwrap();
+        let l = e.ledger();
+        en.push(l.elastic() + l.kinetic_mid);
+        exact.push(l.elastic() + l.kinetic);
+    }
+    let k = steps / 10;
+    let first = en[..k].iter().sum::<f64>() / k as f64;
+    let last = en[steps - k..].iter().sum::<f64>() / k as f64;
+    let mean = en.iter().sum::<f64>() / steps as f64;
+    let sd = (en.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / steps as f64).sqrt();
+    // the leapfrog energy K̃ + U of a linear network is conserved to round-off
+    let e0 = exact[0];
+    let worst = exact.iter().map(|e| (e - e0).abs()).fold(0.0, f64::max) / e0;
+    assert!(worst < 1e-10, "leapfrog energy varies by {worst}");
+    (first, last, sd / mean)
+}
+
+#[test]
+fn undamped_vibration_no_drift_second_order() {
+    let (f1, l1, s1) = vibration(0.5, 100_000);
+    let drift = (l1 - f1).abs() / f1;
+    eprintln!("drift {drift:.3e} fluct {s1:.3e}");
+    assert!(drift < 1e-4, "drift {drift}");
+    let (_, _, s2) = vibration(0.25, 200_000);
+    let ratio = s1 / s2;
+    eprintln!("fluctuation ratio dt/dt/2 = {ratio:.3}");
+    assert!((3.5..4.5).contains(&ratio), "ratio {ratio}");
+}
+
+fn pair_engine(mat: Material) -> Engine {
+    let r = 1e-3;
+    let spec = Specimen {
+        width: 1.0,
+        height: 1.0,
+        x: vec![0.0, 2.0 * r],
+        y: vec![0.0, 0.0],
+        r: vec![r, r],
+        bonds: vec![[0, 1]],
+        bottom: vec![false; 2],
+        top: vec![false; 2],
+    };
+    let mut e = Engine::new(&spec, &undamped(mat, 0.5)).unwrap();
+    e.prescribe(0, FIX_X | FIX_Y | FIX_T, [0.0; 3]);
+    e
+}
+
+#[test]
+fn pair_breaks_at_tensile_limit() {
+    let mat = Material::default();
+    let mut e = pair_engine(mat);
+    let b = e.bonds[0];
+    let ac = e.bond_area[0];
+    // start just below the limit, then pull slowly
+    e.u[1][0] = 0.999 * mat.tensile_strength * ac / b.kn;
+    let v = 1e-6;
+    e.prescribe(1, FIX_X | FIX_Y | FIX_T, [v, 0.0, 0.0]);
+    let dsig = b.kn * v * e.dt / ac;
+    while e.breaks.is_empty() {
+        e.step(false).unwrap();
+        assert!(e.step < 1_000_000);
+    }
+    let ev = e.breaks[0];
+    assert_eq!(ev.mode, BreakMode::Tension);
+    assert!(ev.sigma > mat.tensile_strength && ev.sigma - dsig <= mat.tensile_strength);
+    let rel = (ev.sigma - mat.tensile_strength) / mat.tensile_strength;
+    eprintln!(
+        "tension: break at σ/σt − 1 = {rel:.2e} (increment {:.2e})",
+        dsig / mat.tensile_strength
+    );
+    assert!(rel < 1e-5);
+    // energy released = ½ kn un² (per metre of thickness)
+    let un = ev.sigma * ac / b.kn;
+    assert!((ev.e_spring - 0.5 * b.kn * un * un / e.thickness).abs() < 1e-9 * ev.e_spring);
+    assert!((ev.e_released - ev.e_spring).abs() < 1e-15);
+    // after breaking: no force, the separating pair has no contact force
+    e.step(false).unwrap();
+    assert_eq!(e.group_fy, [0.0; 3]);
+}
+
+#[test]
+fn pair_breaks_at_mohr_coulomb_limit() {
+    let mat = Material::default();
+    let mut e = pair_engine(mat);
+    let b = e.bonds[0];
+    let ac = e.bond_area[0];
+    // compressive normal stress 4 MPa, then shear at constant rate
+    let sig_n = 4e6;
+    e.u[1][0] = -sig_n * ac / b.kn;
+    let limit0 = mat.cohesion + sig_n * e.tan_phi;
+    e.u[1][1] = 0.999 * limit0 * ac / b.ks;
+    let v = 1e-6;
+    e.prescribe(1, FIX_X | FIX_Y | FIX_T, [0.0, v, 0.0]);
+    let dtau = b.ks * v * e.dt / ac;
+    while e.breaks.is_empty() {
+        e.step(false).unwrap();
+        assert!(e.step < 1_000_000);
+    }
+    let ev = e.breaks[0];
+    assert_eq!(ev.mode, BreakMode::Shear);
+    let limit = mat.cohesion + (-ev.sigma) * e.tan_phi;
+    assert!((-ev.sigma - sig_n).abs() < 1e-6 * sig_n);
+    assert!(
+        ev.tau > limit && ev.tau - dtau <= limit,
+        "tau {} limit {limit}",
+        ev.tau
+    );
+    let rel = (ev.tau - limit) / limit;
+    eprintln!("shear: break at τ/τ_MC − 1 = {rel:.2e}");
+    assert!(rel < 1e-5);
+    // the compressive normal spring survives as a contact: only the shear energy is released
+    let us = ev.tau * ac / b.ks;
+    // (to the contact's geometric nonlinearity, ≈ uy²/(2 d0) in the normal gap)
+    assert!((ev.e_released - 0.5 * b.ks * us * us / e.thickness).abs() < 1e-3 * ev.e_released);
+    assert_eq!(e.contacts.len(), 1);
+    // keep sliding, faster: friction caps the shear force at μ Fn
+    e.prescribe(1, FIX_X | FIX_Y | FIX_T, [0.0, 0.01, 0.0]);
+    for _ in 0..200 {
+        e.step(false).unwrap();
+    }
+    let c = e.contacts[0];
+    let (p0, p1) = (e.position(0), e.position(1));
+    let d = ((p1[0] - p0[0]).powi(2) + (p1[1] - p0[1]).powi(2)).sqrt();
+    let cap = e.tan_phi * c.kn * (c.d_ref - d);
+    assert!((cap / (e.tan_phi * sig_n * ac) - 1.0).abs() < 0.01);
+    // (fs is from the last step's configuration, cap from the current one)
+    assert!(
+        (c.fs.abs() - cap).abs() < 1e-4 * cap,
+        "fs {} cap {cap}",
+        c.fs
+    );
+}
+
+fn hex_modulus(kn: f64, ks: f64, t: f64) -> f64 {
+    2.0 * 3f64.sqrt() * kn * (kn + ks) / ((3.0 * kn + ks) * t)
+}
+
+/// Quasi-static compression of an unbreakable hex lattice vs the infinite-lattice
+/// closed form (NOTES section 1). Strain is platen displacement / H while the
+/// lattice spans the row centres, (ny − 1)√3 r; stress is F / (W t) while the
+/// lattice's mean row width is (nx − ½) 2r. With those two geometric factors
+/// the remaining error is the free-edge softening, ≈ 0.5/nx (−1.8 % at nx 30,
+/// −0.9 % at 60, −0.4 % at 120).
+#[test]
+fn hex_compression_modulus_matches_closed_form() {
+    let (nx, ny, r) = (60, 31, 0.5e-3);
+    let spec = hex(nx, ny, r, 0.0, 1e-6);
+    let cp = CompressionParams {
+        engine: EngineParams {
+            material: unbreakable(),
+            ..EngineParams::default()
+        },
+        platen_velocity: 0.005,
+        ramp_time: 1e-4,
+        max_strain: 1e-4,
+        output_interval: 20,
+        ..CompressionParams::default()
+    };
+    let res = run_compression(&spec, &cp, &mut |_| {}).unwrap();
+    let s = res.summary;
+    let e = Engine::new(&spec, &cp.engine).unwrap();
+    let (kn, ks) = (e.bonds[0].kn, e.bonds[0].ks);
+    let want = hex_modulus(kn, ks, e.thickness);
+    let gauge = (ny - 1) as f64 * 3f64.sqrt() * r / spec.height * nx as f64 / (nx as f64 - 0.5);
+    let tan = s.tangent_modulus * gauge;
+    let sec = s.youngs_modulus * gauge;
+    let (et, es) = ((tan - want) / want, (sec - want) / want);
+    eprintln!(
+        "hex modulus: E* {want:.4e}, tangent {tan:.4e} ({et:+.3e}), secant {sec:.4e} ({es:+.3e}); \
+         steps {}, dt {:.3e} (crit {:.3e}), loading/transit {:.1}, search ran {}",
+        s.steps, s.dt, s.dt_critical, s.loading_over_transit, s.contact_search_ran
+    );
+    assert!(!s.contact_search_ran && s.contact_rebuilds == 0);
+    assert!(et.abs() < 0.015, "tangent error {et}");
+    assert!(es.abs() < 0.015, "secant error {es}");
+    // elastic run: the ledger closes tightly (no breakage)
+    assert!(
+        s.ledger_closure.abs() < 1e-3,
+        "closure {}",
+        s.ledger_closure
+    );
+}
+
+fn small_failure_params(gf: Option<f64>) -> CompressionParams {
+    CompressionParams {
+        engine: EngineParams {
+            material: Material {
+                fracture_energy: gf,
+                ..Material::default()
+            },
+            ..EngineParams::default()
+        },
+        platen_velocity: 0.02,
+        max_strain: 5e-3,
+        output_interval: 10,
+        snapshot_strains: vec![1e-4],
+        ..CompressionParams::default()
+    }
+}
+
+#[test]
+fn ledger_closes_through_failure() {
+    let spec = hex(12, 21, 0.5e-3, 0.05, 0.03);
+    for gf in [None, Some(5.0)] {
+        let res = run_compression(&spec, &small_failure_params(gf), &mut |_| {}).unwrap();
+        let s = res.summary;
+        let l = res.series.last().unwrap().ledger;
+        eprintln!(
+            "gf {gf:?}: stop {:?} steps {} peak {:.3e} Pa at {:.3e}, D {:.4}, breaks {}, closure last {:.2e} max {:.2e}, \
+             W {:.3e} U {:.3e} K {:.3e} damp {:.3e} frac {:.3e} fric {:.3e} debt {:.3e}, rebuilds {}",
+            s.stop_reason, s.steps, s.peak_stress, s.peak_strain, s.fracture_degree, s.breaks,
+            s.ledger_closure, s.ledger_closure_max, l.external_work, l.elastic(), l.kinetic, l.damping,
+            l.fracture(), l.friction, l.unpaid_debt, s.contact_rebuilds
+        );
+        assert_eq!(s.stop_reason, StopReason::PostPeakDrop);
+        assert!(s.breaks > 10 && s.contact_search_ran);
+        assert!(
+            s.ledger_closure_max < 0.01,
+            "closure {}",
+            s.ledger_closure_max
+        );
+        assert_eq!(res.snapshots.len(), 1);
+    }
+}
+
+#[test]
+fn deterministic_across_thread_counts() {
+    let spec = hex(12, 21, 0.5e-3, 0.05, 0.03);
+    let p = small_failure_params(Some(5.0));
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| run_compression(&spec, &p, &mut |_| {}).unwrap())
+    };
+    let (a, b) = (run(1), run(2));
+    assert_eq!(a.series.len(), b.series.len());
+    assert_eq!(a.breaks, b.breaks);
+    for (x, y) in a.series.iter().zip(&b.series) {
+        assert_eq!(x.axial_stress.to_bits(), y.axial_stress.to_bits());
+        assert_eq!(x.ledger.kinetic.to_bits(), y.ledger.kinetic.to_bits());
+        assert_eq!(x.ledger.closure.to_bits(), y.ledger.closure.to_bits());
+    }
+    assert_eq!(a.snapshots, b.snapshots);
+}
+
+/// Benchmark (run with `--ignored --nocapture`): bond-steps/s on a ~13 000
+/// particle hex specimen, 1 and 2 threads.
+#[test]
+#[ignore]
+fn bench_bond_steps() {
+    let spec = hex(80, 165, 0.3e-3, 0.0, 1e-6);
+    let p = EngineParams {
+        material: unbreakable(),
+        ..EngineParams::default()
+    };
+    for threads in [1, 2] {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let mut e = Engine::new(&spec, &p).unwrap();
+            for p in 0..e.n {
+                if spec.top[p] {
+                    e.prescribe(p, FIX_Y, [0.0, -0.05, 0.0]);
+                }
+                if spec.bottom[p] {
+                    e.prescribe(p, FIX_Y, [0.0; 3]);
+                }
+            }
+            for _ in 0..600 {
+                e.step(false).unwrap();
+            }
+            // best of 5 repetitions (the machine is shared)
+            let steps = 300;
+            let (mut best, mut best_pass) = (f64::INFINITY, [0.0; 4]);
+            for _ in 0..5 {
+                let p0 = e.pass_time;
+                let t0 = std::time::Instant::now();
+                for k in 0..steps {
+                    e.step(k % 100 == 0).unwrap();
+                }
+                let el = t0.elapsed().as_secs_f64();
+                if el < best {
+                    best = el;
+                    for k in 0..4 {
+                        best_pass[k] = (e.pass_time[k] - p0[k]) / steps as f64 * 1e6;
+                    }
+                }
+            }
+            eprintln!(
+                "threads {threads}: {} particles, {} bonds, {:.1} M bond-steps/s ({:.3} ms/step; passes us {:?})",
+                e.n,
+                e.bonds.len(),
+                (e.bonds.len() * steps) as f64 / best / 1e6,
+                best / steps as f64 * 1e3,
+                best_pass.map(|t| t.round())
+            );
+        });
+    }
+    let _ = Stiffness::Eq6;
+}
+
+/// With a linear (unbreakable) network the leapfrog ledger is exact for both
+/// damping models: the closure is round-off.
+#[test]
+fn ledger_exact_for_damped_elastic_network() {
+    let spec = hex(8, 7, 1e-3, 0.02, 0.03);
+    let mut p = undamped(unbreakable(), 0.5);
+    p.damping = Damping {
+        local: 0.3,
+        viscous: 2e4,
+    };
+    let mut e = Engine::new(&spec, &p).unwrap();
+    for q in 0..e.n {
+        e.v[q] = [
+            0.01 * (q as f64).sin(),
+            0.01 * (q as f64 * 0.3).cos(),
+            5.0 * (q as f64 * 0.9).sin(),
+        ];
+    }
+    e.prescribe(0, FIX_X | FIX_Y, [0.0, -0.01, 0.0]);
+    let mut worst: f64 = 0.0;
+    for k in 0..20_000 {
+        e.step(k % 100 == 0).unwrap();
+        worst = worst.max(e.ledger().closure.abs());
+    }
+    let l = e.ledger();
+    eprintln!(
+        "damped elastic ledger: worst closure {worst:.2e}, damping {:.3e} of input {:.3e}",
+        l.damping,
+        l.initial + l.external_work
+    );
+    assert!(l.damping > 0.5 * (l.initial + l.external_work));
+    assert!(worst < 1e-9, "closure {worst}");
+    // mass scaling raises the critical step by √factor
+    let mut q = p;
+    q.time_step.mass_scaling = 4.0;
+    let e4 = Engine::new(&spec, &q).unwrap();
+    assert!((e4.dt_crit / e.dt_crit - 2.0).abs() < 1e-12);
+}
+
+/// Paper-size run (`--ignored --nocapture`): 13 120-particle jittered hex
+/// lattice, paper defaults, quasi-static platen, to post-peak.
+#[test]
+#[ignore]
+fn bench_paper_size_compression() {
+    let spec = hex(80, 165, 0.3e-3, 0.05, 0.03);
+    let threads: usize = std::env::var("THREADS")
+        .map(|s| s.parse().unwrap())
+        .unwrap_or(2);
+    let gf: Option<f64> = std::env::var("GF").ok().map(|s| s.parse().unwrap());
+    let v: f64 = std::env::var("VEL")
+        .map(|s| s.parse().unwrap())
+        .unwrap_or(0.05);
+    {
+        let cp = CompressionParams {
+            engine: EngineParams {
+                material: Material {
+                    fracture_energy: gf,
+                    ..Material::default()
+                },
+                ..EngineParams::default()
+            },
+            platen_velocity: v,
+            max_strain: 3e-3,
+            max_steps: 150_000,
+            output_interval: 200,
+            ..CompressionParams::default()
+        };
+        let t0 = std::time::Instant::now();
+        let mut last = 0.0;
+        let mut prog = |f: f64| {
+            if f - last >= 0.02 {
+                eprintln!(
+                    "  {:.0}% of strain limit after {:.1} s",
+                    f * 100.0,
+                    t0.elapsed().as_secs_f64()
+                );
+                last = f;
+            }
+        };
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        let res = pool.install(|| run_compression(&spec, &cp, &mut prog).unwrap());
+        let s = res.summary;
+        eprintln!(
+            "threads {threads} gf {gf:?}: {} particles {} bonds: {s:#?}",
+            spec.len(),
+            spec.bonds.len()
+        );
+    }
+}
+
+#[test]
+#[ignore]
+fn explore_modulus() {
+    for (nx, ny, v, ramp) in [
+        (30, 31, 0.002, 0.0),
+        (60, 31, 0.002, 0.0),
+        (60, 31, 0.005, 1e-4),
+        (60, 31, 0.005, 0.0),
+        (120, 31, 0.005, 1e-4),
+    ] {
+        let r = 0.5e-3;
+        let spec = hex(nx, ny, r, 0.0, 1e-6);
+        let cp = CompressionParams {
+            engine: EngineParams {
+                material: unbreakable(),
+                ..EngineParams::default()
+            },
+            platen_velocity: v,
+            ramp_time: ramp,
+            max_strain: 1e-4,
+            output_interval: 20,
+            ..CompressionParams::default()
+        };
+        let gauge = (ny - 1) as f64 * 3f64.sqrt() * r / spec.height;
+        let res = run_compression(&spec, &cp, &mut |_| {}).unwrap();
+        let e = Engine::new(&spec, &cp.engine).unwrap();
+        let gauge = gauge * nx as f64 / (nx as f64 - 0.5);
+        eprintln!(
+            "steps {} transit {:.3e}",
+            res.summary.steps, res.summary.wave_transit_time
+        );
+        let want = hex_modulus(e.bonds[0].kn, e.bonds[0].ks, e.thickness);
+        let s = res.summary;
+        eprintln!(
+            "nx {nx} ny {ny} v {v}: tan {:+.4} sec {:+.4} last {:+.4}",
+            s.tangent_modulus * gauge / want - 1.0,
+            s.youngs_modulus * gauge / want - 1.0,
+            {
+                let l = res.series.last().unwrap();
+                l.axial_stress / l.axial_strain * gauge / want - 1.0
+            }
+        );
+    }
+}
+
+#[test]
+#[ignore]
+fn explore_ledger() {
+    let spec = hex(12, 21, 0.5e-3, 0.05, 0.03);
+    let gf = std::env::var("GF").ok().map(|s| s.parse::<f64>().unwrap());
+    let res = run_compression(&spec, &small_failure_params(gf), &mut |_| {}).unwrap();
+    for (k, r) in res.series.iter().enumerate() {
+        if k % 100 == 0 {
+            let l = r.ledger;
+            eprintln!("{:6} eps {:.3e} sig {:.3e} D {:.4} cl {:+.3e} W {:.3e} U {:.3e} Uc {:.3e} K {:.3e} dmp {:.3e} fr {:.3e} fric {:.3e} debt {:.3e}",
+                r.step, r.axial_strain, r.axial_stress, r.d_total, l.closure, l.external_work, l.elastic_bonds, l.elastic_contacts, l.kinetic, l.damping, l.fracture(), l.friction, l.unpaid_debt);
+        }
+    }
+}

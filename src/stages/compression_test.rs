@@ -1,0 +1,354 @@
+//! `compression_test` stage: adapts [`crate::dem`] to artifacts (time
+//! series, break events, snapshots, VTK files).
+
+use std::fmt::Write as _;
+
+use serde::Deserialize;
+use serde_json::{json, Map, Value as Json};
+
+use crate::artifact::{Column, Table};
+use crate::dem::{
+    self, CompressionParams, ContactParams, Damping, EngineParams, Material, TimeStep,
+};
+use crate::model::Specimen;
+use crate::pipeline::stage::{typed_params, Stage, StageContext, StageError};
+
+use super::elastic_run::{parse_section, parse_stiffness, resolve_alpha};
+use super::packing::load_specimen;
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+#[allow(non_snake_case)]
+pub struct CompressionStageParams {
+    /// kg/m³
+    pub density: f64,
+    /// Pa
+    pub E: f64,
+    pub nu: f64,
+    pub stiffness: String,
+    /// N/m
+    pub kn: Option<f64>,
+    /// N/m
+    pub ks: Option<f64>,
+    pub section: String,
+    /// m
+    pub slab_thickness: f64,
+    pub alpha: Option<f64>,
+    pub alpha_law: String,
+    /// Pa
+    pub tensile_strength: f64,
+    /// Pa
+    pub cohesion: f64,
+    /// degrees
+    pub friction_angle: f64,
+    /// J/m²
+    pub fracture_energy: Option<f64>,
+    pub unbreakable: bool,
+    pub local_damping: f64,
+    pub viscous_damping: f64,
+    pub safety: f64,
+    pub mass_scaling: f64,
+    /// m/s, downward
+    pub platen_velocity: f64,
+    /// s
+    pub ramp_time: f64,
+    pub stop_drop: f64,
+    pub max_strain: f64,
+    pub max_steps: u64,
+    pub output_interval: u64,
+    pub snapshot_strains: Vec<f64>,
+}
+
+impl CompressionStageParams {
+    pub fn to_params(&self, alpha: f64) -> Result<CompressionParams, StageError> {
+        let (st, coh) = if self.unbreakable {
+            (f64::INFINITY, f64::INFINITY)
+        } else {
+            (self.tensile_strength, self.cohesion)
+        };
+        let material = Material {
+            density: self.density,
+            youngs_modulus: self.E,
+            poisson_ratio: self.nu,
+            alpha,
+            stiffness: parse_stiffness(&self.stiffness, self.kn, self.ks)?,
+            section: parse_section(&self.section, self.slab_thickness),
+            tensile_strength: st,
+            cohesion: coh,
+            friction_angle_deg: self.friction_angle,
+            fracture_energy: self.fracture_energy,
+        };
+        let engine = EngineParams {
+            material,
+            damping: Damping {
+                local: self.local_damping,
+                viscous: self.viscous_damping,
+            },
+            time_step: TimeStep {
+                safety: self.safety,
+                mass_scaling: self.mass_scaling,
+                ..TimeStep::default()
+            },
+            contact: ContactParams::default(),
+            debt_interval: 1,
+        };
+        Ok(CompressionParams {
+            engine,
+            platen_velocity: self.platen_velocity,
+            ramp_time: self.ramp_time,
+            stop_drop: self.stop_drop,
+            max_strain: self.max_strain,
+            max_steps: self.max_steps,
+            output_interval: self.output_interval,
+            snapshot_strains: self.snapshot_strains.clone(),
+        })
+    }
+}
+
+pub struct CompressionTestStage;
+
+fn dem_error(e: dem::DemError) -> StageError {
+    let msg = e.to_string();
+    if matches!(e, dem::DemError::InvalidParameter { .. }) {
+        StageError::bad(msg)
+    } else {
+        StageError::failed(msg)
+    }
+}
+
+/// Legacy-VTK polydata of a snapshot: particles as vertices with radius,
+/// displacement and velocity; bonds as lines with a `broken` flag.
+pub fn vtk_snapshot(spec: &Specimen, s: &dem::Snapshot) -> String {
+    let n = s.x.len();
+    let mut t = String::with_capacity(n * 120);
+    let _ = writeln!(t, "# vtk DataFile Version 3.0\nbpmcal snapshot at axial strain {:.6e}\nASCII\nDATASET POLYDATA", s.axial_strain);
+    let _ = writeln!(t, "POINTS {n} double");
+    for k in 0..n {
+        let _ = writeln!(t, "{:.9e} {:.9e} 0", s.x[k], s.y[k]);
+    }
+    let _ = writeln!(t, "VERTICES {n} {}", 2 * n);
+    for k in 0..n {
+        let _ = writeln!(t, "1 {k}");
+    }
+    let nb = spec.bonds.len();
+    let _ = writeln!(t, "LINES {nb} {}", 3 * nb);
+    for b in &spec.bonds {
+        let _ = writeln!(t, "2 {} {}", b[0], b[1]);
+    }
+    let _ = writeln!(
+        t,
+        "POINT_DATA {n}\nSCALARS radius double 1\nLOOKUP_TABLE default"
+    );
+    for r in &spec.r {
+        let _ = writeln!(t, "{r:.9e}");
+    }
+    let _ = writeln!(t, "VECTORS displacement double");
+    for k in 0..n {
+        let _ = writeln!(t, "{:.9e} {:.9e} 0", s.ux[k], s.uy[k]);
+    }
+    let _ = writeln!(t, "VECTORS velocity double");
+    for k in 0..n {
+        let _ = writeln!(t, "{:.9e} {:.9e} 0", s.vx[k], s.vy[k]);
+    }
+    let _ = writeln!(
+        t,
+        "CELL_DATA {}\nSCALARS vertex_or_broken_bond int 1\nLOOKUP_TABLE default",
+        n + nb
+    );
+    for _ in 0..n {
+        t.push_str("0\n");
+    }
+    for b in &s.bond_broken {
+        t.push_str(if *b { "1\n" } else { "0\n" });
+    }
+    t
+}
+
+impl Stage for CompressionTestStage {
+    fn validate(&self, params: &Map<String, Json>) -> Result<(), StageError> {
+        let p: CompressionStageParams = typed_params("compression_test", params)?;
+        p.to_params(p.alpha.unwrap_or(1.0))?
+            .engine
+            .validate()
+            .map_err(dem_error)
+    }
+
+    fn run(&self, ctx: &StageContext) -> Result<Map<String, Json>, StageError> {
+        let p: CompressionStageParams = ctx.typed()?;
+        let pin = ctx.input("packing")?;
+        let spec = load_specimen(pin)?;
+        let (alpha, alpha_source) =
+            resolve_alpha(p.alpha, &p.alpha_law, ctx.input_opt("alpha_fit"), pin)?;
+        let cp = p.to_params(alpha)?;
+        let mut last = 0u64;
+        let mut progress = |f: f64| {
+            let k = (f * 1000.0) as u64;
+            if k != last {
+                last = k;
+                ctx.progress(k, 1000, "time stepping");
+            }
+        };
+        let r = dem::run_compression(&spec, &cp, &mut progress).map_err(dem_error)?;
+        let s = &r.series;
+        let col = |f: &dyn Fn(&dem::SeriesRow) -> f64| Column::F64(s.iter().map(f).collect());
+        ctx.write_table(
+            "series",
+            &Table::new()
+                .with(
+                    "step",
+                    Column::I64(s.iter().map(|x| x.step as i64).collect()),
+                )
+                .with("time", col(&|x| x.time))
+                .with("axial_strain", col(&|x| x.axial_strain))
+                .with("axial_stress", col(&|x| x.axial_stress))
+                .with("fracture_degree", col(&|x| x.d_total))
+                .with("fracture_degree_tension", col(&|x| x.d_tension))
+                .with("fracture_degree_shear", col(&|x| x.d_shear))
+                .with("platen_displacement", col(&|x| x.platen_displacement))
+                .with("boundary_force", col(&|x| x.boundary_force))
+                .with("external_work", col(&|x| x.ledger.external_work))
+                .with("elastic", col(&|x| x.ledger.elastic()))
+                .with("kinetic", col(&|x| x.ledger.kinetic))
+                .with("damping", col(&|x| x.ledger.damping))
+                .with("fracture", col(&|x| x.ledger.fracture()))
+                .with("friction", col(&|x| x.ledger.friction))
+                .with("unpaid_debt", col(&|x| x.ledger.unpaid_debt))
+                .with("closure", col(&|x| x.ledger.closure)),
+        )?;
+        let b = &r.breaks;
+        let bc = |f: &dyn Fn(&dem::BreakEvent) -> f64| Column::F64(b.iter().map(f).collect());
+        ctx.write_table(
+            "breaks",
+            &Table::new()
+                .with("bond", Column::U32(b.iter().map(|e| e.bond).collect()))
+                .with("i", Column::U32(b.iter().map(|e| e.i).collect()))
+                .with("j", Column::U32(b.iter().map(|e| e.j).collect()))
+                .with(
+                    "step",
+                    Column::I64(b.iter().map(|e| e.step as i64).collect()),
+                )
+                .with("time", bc(&|e| e.time))
+                .with("axial_strain", bc(&|e| e.axial_strain))
+                .with(
+                    "mode",
+                    Column::Str(
+                        b.iter()
+                            .map(|e| {
+                                if e.mode == dem::BreakMode::Shear {
+                                    "shear"
+                                } else {
+                                    "tension"
+                                }
+                                .to_string()
+                            })
+                            .collect(),
+                    ),
+                )
+                .with("xc", bc(&|e| e.point[0]))
+                .with("yc", bc(&|e| e.point[1]))
+                .with("nx", bc(&|e| e.normal[0]))
+                .with("ny", bc(&|e| e.normal[1]))
+                .with("area", bc(&|e| e.contact_area))
+                .with("sigma", bc(&|e| e.sigma))
+                .with("tau", bc(&|e| e.tau))
+                .with("energy_released", bc(&|e| e.e_released)),
+        )?;
+        if !r.snapshots.is_empty() {
+            let mut t = Table::new();
+            let n = spec.len();
+            let mut cols: [Vec<f64>; 9] = Default::default();
+            let mut snap = Vec::new();
+            let mut ids = Vec::new();
+            for (k, sn) in r.snapshots.iter().enumerate() {
+                snap.extend(std::iter::repeat_n(k as u32, n));
+                ids.extend(0..n as u32);
+                cols[0].extend(std::iter::repeat_n(sn.requested_strain, n));
+                cols[1].extend(std::iter::repeat_n(sn.axial_strain, n));
+                for (c, v) in cols[2..]
+                    .iter_mut()
+                    .zip([&sn.x, &sn.y, &sn.ux, &sn.uy, &sn.vx, &sn.vy, &sn.theta])
+                {
+                    c.extend_from_slice(v);
+                }
+            }
+            t.push("snapshot", Column::U32(snap));
+            let names = [
+                "requested_strain",
+                "axial_strain",
+                "x",
+                "y",
+                "ux",
+                "uy",
+                "vx",
+                "vy",
+                "theta",
+            ];
+            for (k, c) in cols.into_iter().enumerate() {
+                if k == 2 {
+                    t.push("id", Column::U32(ids.clone()));
+                }
+                t.push(names[k], Column::F64(c));
+            }
+            ctx.write_table("snapshots", &t)?;
+            for (k, sn) in r.snapshots.iter().take(4).enumerate() {
+                ctx.write_bytes(
+                    &format!("snapshot_{k}"),
+                    "vtk",
+                    vtk_snapshot(&spec, sn).as_bytes(),
+                )?;
+            }
+        }
+        let sm = &r.summary;
+        let section = parse_section(&p.section, p.slab_thickness);
+        let reference_area = crate::fracture::reference_area(&spec, section);
+        let mut m = Map::new();
+        m.insert("youngs_modulus".into(), json!(sm.youngs_modulus));
+        m.insert("tangent_modulus".into(), json!(sm.tangent_modulus));
+        m.insert("peak_stress".into(), json!(sm.peak_stress));
+        m.insert("peak_strain".into(), json!(sm.peak_strain));
+        m.insert("fracture_degree".into(), json!(sm.fracture_degree));
+        m.insert(
+            "fracture_degree_tension".into(),
+            json!(sm.fracture_degree_tension),
+        );
+        m.insert(
+            "fracture_degree_shear".into(),
+            json!(sm.fracture_degree_shear),
+        );
+        m.insert("ledger_closure".into(), json!(sm.ledger_closure));
+        m.insert("ledger_closure_max".into(), json!(sm.ledger_closure_max));
+        m.insert("unpaid_debt".into(), json!(sm.unpaid_debt));
+        m.insert("steps".into(), json!(sm.steps));
+        m.insert("dt_critical".into(), json!(sm.dt_critical));
+        m.insert("dt".into(), json!(sm.dt));
+        m.insert("mass_scaling".into(), json!(sm.mass_scaling));
+        m.insert("loading_time".into(), json!(sm.loading_time));
+        m.insert("wave_transit_time".into(), json!(sm.wave_transit_time));
+        m.insert(
+            "loading_over_transit".into(),
+            json!(sm.loading_over_transit),
+        );
+        m.insert("bond_steps_per_s".into(), json!(sm.bond_steps_per_s));
+        m.insert("loop_wall_s".into(), json!(sm.wall_time_s));
+        m.insert(
+            "contact_search".into(),
+            json!(if sm.contact_search_ran {
+                "ran"
+            } else {
+                "skipped: nothing can break"
+            }),
+        );
+        m.insert("contact_rebuilds".into(), json!(sm.contact_rebuilds));
+        m.insert("breaks".into(), json!(sm.breaks));
+        m.insert("stop_reason".into(), json!(format!("{:?}", sm.stop_reason)));
+        m.insert("alpha".into(), json!(alpha));
+        m.insert("alpha_source".into(), json!(alpha_source));
+        m.insert("reference_area".into(), json!(reference_area));
+        m.insert("section".into(), json!(p.section));
+        m.insert("width".into(), json!(spec.width));
+        m.insert("height".into(), json!(spec.height));
+        m.insert("particles".into(), json!(spec.len()));
+        m.insert("bonds".into(), json!(spec.bonds.len()));
+        Ok(m)
+    }
+}

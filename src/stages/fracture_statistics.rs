@@ -1,0 +1,173 @@
+//! `fracture_statistics` stage: adapts [`crate::fracture`] to artifacts.
+
+use serde::Deserialize;
+use serde_json::{json, Map, Value as Json};
+
+use crate::artifact::{Column, Table};
+use crate::fracture::{self, BreakMode, Breaks, Reference};
+use crate::pipeline::stage::{typed_params, Stage, StageContext, StageError};
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FractureParams {
+    pub state: String,
+    pub strain: Option<f64>,
+    /// µε
+    pub microstrain: f64,
+    pub grid_nx: usize,
+    pub grid_ny: usize,
+    pub series_points: usize,
+}
+
+pub struct FractureStatisticsStage;
+
+fn bad(e: fracture::FractureError) -> StageError {
+    StageError::bad(e.to_string())
+}
+
+impl Stage for FractureStatisticsStage {
+    fn validate(&self, params: &Map<String, Json>) -> Result<(), StageError> {
+        let p: FractureParams = typed_params("fracture_statistics", params)?;
+        if p.state == "strain" && p.strain.is_none() {
+            return Err(StageError::bad(
+                "parameter `strain` is required with state strain",
+            ));
+        }
+        Ok(())
+    }
+
+    fn run(&self, ctx: &StageContext) -> Result<Map<String, Json>, StageError> {
+        let p: FractureParams = ctx.typed()?;
+        let c = ctx.input("compression")?;
+        let reference = Reference {
+            total_area: c.summary_f64("reference_area").unwrap_or(0.0),
+            width: c.summary_f64("width").unwrap_or(f64::NAN),
+            height: c.summary_f64("height").unwrap_or(f64::NAN),
+        };
+        if !(reference.total_area > 0.0) {
+            return Err(StageError::bad(format!(
+                "compression test `{}` has no bonds (A_t = 0): fracture statistics need a bonded specimen",
+                c.id
+            )));
+        }
+        let series = c.table("series")?;
+        let sp = "series.parquet";
+        let strain: Vec<f64> = series
+            .f64s(sp, "axial_strain")?
+            .into_iter()
+            .map(f64::abs)
+            .collect();
+        let stress: Vec<f64> = series.f64s(sp, "axial_stress")?;
+        let bt = c.table("breaks")?;
+        let bp = "breaks.parquet";
+        let modes = bt.strs(bp, "mode")?;
+        let breaks = Breaks {
+            x: bt.f64s(bp, "xc")?,
+            y: bt.f64s(bp, "yc")?,
+            area: bt.f64s(bp, "area")?,
+            mode: modes
+                .iter()
+                .map(|m| {
+                    if m == "shear" {
+                        BreakMode::Shear
+                    } else {
+                        BreakMode::Tension
+                    }
+                })
+                .collect(),
+            strain: bt
+                .f64s(bp, "axial_strain")?
+                .into_iter()
+                .map(f64::abs)
+                .collect(),
+        };
+        let normals = (bt.f64s(bp, "nx")?, bt.f64s(bp, "ny")?);
+        let max_strain = strain.iter().cloned().fold(0.0, f64::max);
+        let state = match p.state.as_str() {
+            "end" => max_strain,
+            "strain" => p.strain.unwrap(),
+            _ => {
+                let target = p.microstrain * 1e-6;
+                fracture::post_peak_state(&strain, &stress, target).map_err(bad)?;
+                target
+            }
+        };
+        let at = breaks.up_to(state, max_strain).map_err(bad)?;
+        let st = fracture::statistics(&at, &reference).map_err(bad)?;
+        let field = fracture::fracture_field(&at, &reference, p.grid_nx, p.grid_ny).map_err(bad)?;
+        let n = p.series_points;
+        let grid: Vec<f64> = (0..n)
+            .map(|k| max_strain * k as f64 / (n - 1) as f64)
+            .collect();
+        let ds = fracture::degree_series(&breaks, &reference, &grid, max_strain).map_err(bad)?;
+
+        let (mut fx, mut fy) = (Vec::new(), Vec::new());
+        for j in 0..=field.ny {
+            for i in 0..=field.nx {
+                fx.push(field.x[i]);
+                fy.push(field.y[j]);
+            }
+        }
+        ctx.write_table(
+            "field",
+            &Table::new()
+                .with("x", Column::F64(fx))
+                .with("y", Column::F64(fy))
+                .with("fd", Column::F64(field.value.clone()))
+                .with("grad_x", Column::F64(field.grad_x.clone()))
+                .with("grad_y", Column::F64(field.grad_y.clone())),
+        )?;
+        ctx.write_table(
+            "degree_series",
+            &Table::new()
+                .with("axial_strain", Column::F64(ds.strain.clone()))
+                .with("fracture_degree", Column::F64(ds.total.clone()))
+                .with("fracture_degree_tension", Column::F64(ds.tension.clone()))
+                .with("fracture_degree_shear", Column::F64(ds.shear.clone())),
+        )?;
+        let keep: Vec<usize> = (0..breaks.len())
+            .filter(|&k| breaks.strain[k] <= state)
+            .collect();
+        let pick = |v: &[f64]| Column::F64(keep.iter().map(|&k| v[k]).collect());
+        ctx.write_table(
+            "broken",
+            &Table::new()
+                .with("xc", pick(&breaks.x))
+                .with("yc", pick(&breaks.y))
+                .with("nx", pick(&normals.0))
+                .with("ny", pick(&normals.1))
+                .with("area", pick(&breaks.area))
+                .with(
+                    "mode",
+                    Column::Str(keep.iter().map(|&k| modes[k].clone()).collect()),
+                )
+                .with("axial_strain", pick(&breaks.strain)),
+        )?;
+        let opt = |v: Option<f64>| v.map(Json::from).unwrap_or(Json::Null);
+        let mut m = Map::new();
+        m.insert("fracture_degree".into(), json!(st.fracture_degree));
+        m.insert(
+            "fracture_degree_tension".into(),
+            json!(st.fracture_degree_tension),
+        );
+        m.insert(
+            "fracture_degree_shear".into(),
+            json!(st.fracture_degree_shear),
+        );
+        m.insert("dd_x".into(), json!(st.dd_x));
+        m.insert("dd_y".into(), json!(st.dd_y));
+        m.insert("ndd_x".into(), opt(st.ndd_x));
+        m.insert("ndd_y".into(), opt(st.ndd_y));
+        m.insert("crack_angle_deg".into(), opt(st.crack_angle_deg));
+        m.insert("anisotropy".into(), opt(st.anisotropy));
+        m.insert("broken".into(), json!(st.broken));
+        m.insert("state_strain".into(), json!(state));
+        m.insert("max_strain".into(), json!(max_strain));
+        m.insert("reference_area".into(), json!(reference.total_area));
+        m.insert(
+            "section".into(),
+            c.summary.get("section").cloned().unwrap_or(Json::Null),
+        );
+        Ok(m)
+    }
+}

@@ -1,0 +1,60 @@
+name: compression_test
+version: 1
+doc: >-
+  Uniaxial compression of the bonded-particle specimen to post-peak (paper
+  section 5, NOTES sections 2 and 4): explicit DEM, bonds breaking in tension
+  or Mohr–Coulomb shear, frictional contacts after breakage, the fracture-
+  energy correction (eqs 9–11) when G_f is given, an energy ledger.
+params:
+  density: {type: float, unit: kg/m³, default: 2500.0, min: 0, exclusive_min: true, doc: particle density ρ}
+  E: {type: float, unit: Pa, default: 30.0e9, min: 0, exclusive_min: true, doc: Young's modulus of the material}
+  nu: {type: float, default: 0.22, min: -1, exclusive_min: true, max: 0.5, exclusive_max: true, doc: "Poisson's ratio (dimensionless; the paper's compression test uses 0.22)"}
+  stiffness: {type: enum, values: [eq1, eq5, eq6, explicit], default: eq6, doc: contact stiffness formula}
+  kn: {type: float, unit: N/m, min: 0, exclusive_min: true, optional: true, doc: normal stiffness (stiffness explicit)}
+  ks: {type: float, unit: N/m, min: 0, optional: true, doc: shear stiffness (stiffness explicit)}
+  section: {type: enum, values: [paper, slab], default: paper, doc: "paper: a_c = π r_s², t = 2 r̄; slab: a_c = 2 r_s t"}
+  slab_thickness: {type: float, unit: m, default: 1.0, min: 0, exclusive_min: true, doc: slab thickness t (section slab)}
+  alpha: {type: float, min: 0, exclusive_min: true, optional: true, doc: "energy correction α (dimensionless); null: from the alpha_fit input at this packing, else 1"}
+  alpha_law: {type: enum, values: [best, paper, exact], default: best, doc: which law of the alpha_fit input gives α}
+  tensile_strength: {type: float, unit: Pa, default: 3.0e6, min: 0, exclusive_min: true, doc: "bond tensile strength σ_t (normal force / a_c)"}
+  cohesion: {type: float, unit: Pa, default: 3.0e6, min: 0, exclusive_min: true, doc: "bond cohesion c of the Mohr–Coulomb criterion |τ| > c + σ_n tan φ"}
+  friction_angle: {type: float, unit: deg, default: 30.0, min: 0, max: 90, exclusive_max: true, doc: "friction angle φ (Mohr–Coulomb, and Coulomb friction μ = tan φ after breakage)"}
+  fracture_energy: {type: float, unit: J/m², min: 0, optional: true, doc: "G_f of the fracture-energy correction (eqs 9–11); null = the plain linear brittle model"}
+  unbreakable: {type: bool, default: false, doc: "bonds never break (elastic scene: contact search is skipped)"}
+  local_damping: {type: float, default: 0.7, min: 0, max: 1, exclusive_max: true, doc: "PFC-style local non-viscous damping coefficient (dimensionless)"}
+  viscous_damping: {type: float, default: 0.0, min: 0, doc: "viscous damping ratio of the bond contact (dimensionless)"}
+  safety: {type: float, default: 0.5, min: 0, exclusive_min: true, max: 1, exclusive_max: true, doc: "time step = safety × critical step (dimensionless)"}
+  mass_scaling: {type: float, default: 1.0, min: 1, doc: "mass and inertia scaling factor (dimensionless, 1 = none); reported"}
+  platen_velocity: {type: float, unit: m/s, default: 0.05, min: 0, exclusive_min: true, doc: "downward velocity of the top platen (quasi-static when the loading time is many wave transit times)"}
+  ramp_time: {type: float, unit: s, default: 0.0, min: 0, doc: "the platen accelerates linearly to its velocity over this time"}
+  stop_drop: {type: float, default: 0.7, min: 0, max: 1, exclusive_max: true, doc: "stop when the stress has fallen to this fraction of the peak (dimensionless)"}
+  max_strain: {type: float, default: 0.01, min: 0, exclusive_min: true, doc: axial strain limit (dimensionless)}
+  max_steps: {type: int, min: 1, default: 10000000, doc: time-step limit}
+  output_interval: {type: int, min: 1, default: 100, doc: "steps between time-series rows (and ledger checks)"}
+  snapshot_strains: {type: float_list, default: [], min: 0, doc: "axial strains at which particle snapshots (Parquet and VTK) are taken (at most 4 VTK files)"}
+inputs:
+  packing: {stage: [packing], doc: the specimen}
+  alpha_fit: {stage: [alpha_fit], optional: true, doc: "a calibration whose α law gives α at this packing"}
+outputs:
+  series:
+    doc: one row per output interval
+    columns: {step: i64, time: "f64, s", axial_strain: f64, axial_stress: "f64, Pa (compressive positive)", fracture_degree: f64, fracture_degree_tension: f64, fracture_degree_shear: f64, platen_displacement: "f64, m", boundary_force: "f64, N", external_work: "f64, J/m", elastic: "f64, J/m", kinetic: "f64, J/m", damping: "f64, J/m", fracture: "f64, J/m", friction: "f64, J/m", unpaid_debt: "f64, J/m", closure: "f64: ledger closure error (relative)"}
+  breaks:
+    doc: one row per broken bond
+    columns: {bond: u32, i: u32, j: u32, step: i64, time: "f64, s", axial_strain: f64, mode: "string: tension | shear", xc: "f64, m", yc: "f64, m", nx: f64, ny: f64, area: "f64, m²", sigma: "f64, Pa", tau: "f64, Pa", energy_released: "f64, J"}
+  snapshots:
+    optional: true
+    doc: particle states at the requested strains
+    columns: {snapshot: u32, requested_strain: f64, axial_strain: f64, id: u32, x: "f64, m", y: "f64, m", ux: "f64, m", uy: "f64, m", vx: "f64, m/s", vy: "f64, m/s", theta: "f64, rad"}
+  snapshot_0: {format: vtk, optional: true, doc: "first snapshot as a VTK polydata file (particles as points with radius, bonds as lines with a broken flag)"}
+  snapshot_1: {format: vtk, optional: true, doc: second snapshot (VTK)}
+  snapshot_2: {format: vtk, optional: true, doc: third snapshot (VTK)}
+  snapshot_3: {format: vtk, optional: true, doc: fourth snapshot (VTK)}
+summary:
+  youngs_modulus: secant modulus at 50 % of the peak stress, Pa
+  peak_stress: Pa
+  peak_strain: axial strain at the peak
+  fracture_degree: D at the end of the run
+  ledger_closure: "|W_ext − (elastic + kinetic + damping + fracture + friction + debt)| / W_ext at the end"
+  steps: time steps run
+  bond_steps_per_s: bond updates per second of the time-stepping loop
