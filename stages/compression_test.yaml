@@ -27,7 +27,7 @@ params:
   mass_scaling: {type: float, default: 1.0, min: 1, doc: "mass and inertia scaling factor (dimensionless, 1 = none); reported"}
   platen_velocity: {type: float, unit: m/s, default: 0.05, min: 0, exclusive_min: true, doc: "downward velocity of the top platen (quasi-static when the loading time is many wave transit times)"}
   ramp_time: {type: float, unit: s, default: 0.0, min: 0, doc: "the platen accelerates linearly to its velocity over this time"}
-  stop_drop: {type: float, default: 0.7, min: 0, max: 1, exclusive_max: true, doc: "stop when the stress has fallen to this fraction of the peak (dimensionless)"}
+  stop_drop: {type: float, default: 0.7, min: 0, exclusive_min: true, max: 1, exclusive_max: true, doc: "stop when the stress has fallen to this fraction of the peak (dimensionless)"}
   max_strain: {type: float, default: 0.01, min: 0, exclusive_min: true, doc: axial strain limit (dimensionless)}
   max_steps: {type: int, min: 1, default: 10000000, doc: time-step limit}
   output_interval: {type: int, min: 1, default: 100, doc: "steps between time-series rows (and ledger checks)"}

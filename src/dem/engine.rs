@@ -18,8 +18,8 @@ pub const FIX_X: u8 = 1;
 pub const FIX_Y: u8 = 2;
 pub const FIX_T: u8 = 4;
 
-const BOND_CHUNK: usize = 4096;
-const PART_CHUNK: usize = 2048;
+const BOND_CHUNK: usize = 1024;
+const PART_CHUNK: usize = 512;
 
 /// Hot per-bond data (reference geometry, stiffness, strength as forces).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -556,7 +556,7 @@ impl Engine {
         pair: Option<(u32, u32)>,
     ) -> (f64, f64) {
         let half = 0.5 * self.dt;
-        // scratch buffers reused across calls (debts are paid every step)
+        // scratch buffers reused across calls (debts are paid repeatedly)
         let (mut m, mut inn, mut vf, mut old) = std::mem::take(&mut self.corr_scratch);
         m.clear();
         inn.clear();
@@ -661,6 +661,22 @@ impl Engine {
         let pstat = &self.pstat;
         let hist = self.keep_history;
         let (fixed, pres, group, ext) = (&self.fixed, &self.prescribed, &self.group, &self.ext);
+        let ctx = PCtx {
+            alpha,
+            beta,
+            dt,
+            has_ext,
+            hist,
+            measure,
+            bf,
+            off,
+            ent,
+            pstat,
+            fixed,
+            pres,
+            group,
+            ext,
+        };
         let sums: Vec<Sums> = self
             .u
             .par_chunks_mut(PART_CHUNK)
@@ -668,79 +684,7 @@ impl Engine {
             .zip(self.acc.par_chunks_mut(PART_CHUNK))
             .zip(self.fdamp.par_chunks_mut(PART_CHUNK))
             .enumerate()
-            .map(|(c, (((uc, vc), ac), dc))| {
-                let base = c * PART_CHUNK;
-                let mut s = Sums::default();
-                let (mut damp0, mut damp1, mut w0, mut w1) = (0.0, 0.0, 0.0, 0.0);
-                let (mut ke, mut ke_mid, mut vmax2) = (0.0, 0.0, 0.0f64);
-                let mut fy = [0.0f64; 3];
-                let mut bad = false;
-                let n = uc.len().min(vc.len());
-                for l in 0..n {
-                    let p = base + l;
-                    let mut f = [0.0f64; 3];
-                    for &e in &ent[off[p] as usize..off[p + 1] as usize] {
-                        let q = bf[(e >> 1) as usize];
-                        // side 0 (bond's i) gets +F, side 1 gets −F (branch-free)
-                        let sg = 1.0 - 2.0 * (e & 1) as f64;
-                        f[0] += sg * q[0];
-                        f[1] += sg * q[1];
-                        f[2] += q[2];
-                    }
-                    let ps = &pstat[p];
-                    f[2] *= ps.r;
-                    if has_ext {
-                        f[0] += ext[p][0];
-                        f[1] += ext[p][1];
-                        f[2] += ext[p][2];
-                    }
-                    let fl = fixed[p];
-                    let (im, ms) = (&ps.inv, &ps.m);
-                    let mut ok = true;
-                    for k in 0..3 {
-                        let vo = vc[l][k];
-                        let vn;
-                        if fl & (1 << k) != 0 {
-                            vn = pres[p][k];
-                            // reaction −f does work on the prescribed motion
-                            w0 -= f[k] * 0.5 * vo * dt;
-                            w1 -= f[k] * 0.5 * vn * dt;
-                            if hist {
-                                ac[l][k] = 0.0;
-                                dc[l][k] = 0.0;
-                            }
-                        } else {
-                            let sg = (vo > 0.0) as i32 as f64 - (vo < 0.0) as i32 as f64;
-                            let fd = -alpha * f[k].abs() * sg - beta * ms[k] * vo;
-                            let a = (f[k] + fd) * im[k];
-                            vn = vo + dt * a;
-                            let vm = 0.5 * (vo + vn);
-                            damp0 -= fd * 0.5 * vo * dt;
-                            damp1 -= fd * 0.5 * vn * dt;
-                            ke += 0.5 * ms[k] * vo * vn;
-                            ke_mid += 0.5 * ms[k] * vm * vm;
-                            if hist {
-                                ac[l][k] = a;
-                                dc[l][k] = fd;
-                            }
-                        }
-                        vc[l][k] = vn;
-                        uc[l][k] += dt * vn;
-                        ok &= vn.is_finite() && uc[l][k].is_finite() && f[k].is_finite();
-                    }
-                    vmax2 = vmax2.max(vc[l][0] * vc[l][0] + vc[l][1] * vc[l][1]);
-                    fy[group[p] as usize % 3] += f[1];
-                    bad |= !ok;
-                }
-                s.damp = [damp0, damp1];
-                s.wext = [w0, w1];
-                s.ke = ke;
-                s.ke_mid = ke_mid;
-                s.vmax2 = vmax2;
-                s.fy = fy;
-                s.bad = bad;
-                s
-            })
+            .map(|(c, (((uc, vc), ac), dc))| ctx.chunk(c * PART_CHUNK, uc, vc, ac, dc))
             .collect();
         let mut tot = Sums::default();
         for s in &sums {
@@ -933,6 +877,129 @@ impl Engine {
     }
 }
 
+/// Read-only context of the particle pass.
+#[derive(Clone, Copy)]
+struct PCtx<'a> {
+    alpha: f64,
+    beta: f64,
+    dt: f64,
+    has_ext: bool,
+    hist: bool,
+    measure: bool,
+    bf: &'a [[f64; 3]],
+    off: &'a [u32],
+    ent: &'a [u32],
+    pstat: &'a [PStat],
+    fixed: &'a [u8],
+    pres: &'a [[f64; 3]],
+    group: &'a [u8],
+    ext: &'a [[f64; 3]],
+}
+
+impl PCtx<'_> {
+    /// Gather the bond (and contact) forces of particles base.., apply damping,
+    /// kick and drift (leapfrog), and return the chunk's partial sums.
+    #[inline(never)]
+    fn chunk(
+        &self,
+        base: usize,
+        uc: &mut [[f64; 3]],
+        vc: &mut [[f64; 3]],
+        ac: &mut [[f64; 3]],
+        dc: &mut [[f64; 3]],
+    ) -> Sums {
+        let PCtx {
+            alpha,
+            beta,
+            dt,
+            has_ext,
+            hist,
+            measure,
+            bf,
+            off,
+            ent,
+            pstat,
+            fixed,
+            pres,
+            group,
+            ext,
+        } = *self;
+        let mut s = Sums::default();
+        let (mut damp0, mut damp1, mut w0, mut w1) = (0.0, 0.0, 0.0, 0.0);
+        let (mut ke, mut ke_mid, mut vmax2) = (0.0, 0.0, 0.0f64);
+        let mut fy = [0.0f64; 3];
+        let mut bad = false;
+        let n = uc.len().min(vc.len());
+        for l in 0..n {
+            let p = base + l;
+            let mut f = [0.0f64; 3];
+            for &e in &ent[off[p] as usize..off[p + 1] as usize] {
+                let q = bf[(e >> 1) as usize];
+                // side 0 (bond's i) gets +F, side 1 gets −F (branch-free)
+                let sg = 1.0 - 2.0 * (e & 1) as f64;
+                f[0] += sg * q[0];
+                f[1] += sg * q[1];
+                f[2] += q[2];
+            }
+            let ps = &pstat[p];
+            f[2] *= ps.r;
+            if has_ext {
+                f[0] += ext[p][0];
+                f[1] += ext[p][1];
+                f[2] += ext[p][2];
+            }
+            let fl = fixed[p];
+            let (im, ms) = (&ps.inv, &ps.m);
+            let mut chk = 0.0f64;
+            for k in 0..3 {
+                let vo = vc[l][k];
+                let vn;
+                if fl & (1 << k) != 0 {
+                    vn = pres[p][k];
+                    // reaction −f does work on the prescribed motion
+                    w0 -= f[k] * 0.5 * vo * dt;
+                    w1 -= f[k] * 0.5 * vn * dt;
+                    if hist {
+                        ac[l][k] = 0.0;
+                        dc[l][k] = 0.0;
+                    }
+                } else {
+                    let sg = (vo > 0.0) as i32 as f64 - (vo < 0.0) as i32 as f64;
+                    let fd = -alpha * f[k].abs() * sg - beta * ms[k] * vo;
+                    let a = (f[k] + fd) * im[k];
+                    vn = vo + dt * a;
+                    let vm = 0.5 * (vo + vn);
+                    damp0 -= fd * 0.5 * vo * dt;
+                    damp1 -= fd * 0.5 * vn * dt;
+                    if measure {
+                        ke += 0.5 * ms[k] * vo * vn;
+                        ke_mid += 0.5 * ms[k] * vm * vm;
+                    }
+                    if hist {
+                        ac[l][k] = a;
+                        dc[l][k] = fd;
+                    }
+                }
+                vc[l][k] = vn;
+                uc[l][k] += dt * vn;
+                // NaN/Inf propagate through the sum; checked once per particle
+                chk += vn + uc[l][k] + f[k];
+            }
+            vmax2 = vmax2.max(vc[l][0] * vc[l][0] + vc[l][1] * vc[l][1]);
+            fy[group[p] as usize % 3] += f[1];
+            bad |= !chk.is_finite();
+        }
+        s.damp = [damp0, damp1];
+        s.wext = [w0, w1];
+        s.ke = ke;
+        s.ke_mid = ke_mid;
+        s.vmax2 = vmax2;
+        s.fy = fy;
+        s.bad = bad;
+        s
+    }
+}
+
 #[inline(always)]
 fn bond_strain(b: &BondRt, u: &[[f64; 3]]) -> (f64, f64) {
     let (ui, uj) = (u[b.i as usize], u[b.j as usize]);
@@ -946,7 +1013,7 @@ fn bond_strain(b: &BondRt, u: &[[f64; 3]]) -> (f64, f64) {
 /// Per-bond forces of one chunk: out[b] = [Fx, Fy, Fs] with (Fx, Fy) the force
 /// on particle i (j gets the opposite) and Fs the shear force (moment Fs·r on
 /// both). Breaks (tension first, then Mohr–Coulomb) are returned in bond order.
-#[inline(always)]
+#[inline(never)]
 fn bond_chunk<const E: bool>(
     bonds: &[BondRt],
     out: &mut [[f64; 3]],

@@ -14,6 +14,17 @@
 //! Forces are for the whole thickness t (N); stresses are F / (W t) (Pa);
 //! every reported energy is divided by t (J per metre of thickness).
 //!
+//! Energy ledger: with the leapfrog kinetic energy K̃_n = ½ Σ m v_{n−½}·v_{n+½}
+//! and the damping / boundary work split at the full step, the balance of a
+//! linear network is exact to round-off for any damping; breakage, contacts and
+//! friction add O(dt) terms (closure ≈ 1e-4 … 1e-3 through failure).
+//!
+//! Determinism: per-bond forces are computed in parallel into a bond array and
+//! gathered per particle over a CSR adjacency in fixed order; every reduction is
+//! a fixed-size-chunk partial summed in chunk order; contacts, breaks and
+//! corrections are sequential in list / bond order. Results are bit-identical
+//! for any rayon thread count.
+//!
 //! Modules: [`engine`] (integrator, breakage, ledger), [`contact`] (cell grid,
 //! Verlet list, frictional contacts), [`correction`] (eqs 9–11 group
 //! rescaling), [`compression`] (the uniaxial test driver).
@@ -281,14 +292,29 @@ impl Default for ContactParams {
 }
 
 /// Everything the engine needs.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EngineParams {
     pub material: Material,
     pub damping: Damping,
     pub time_step: TimeStep,
     pub contact: ContactParams,
-    /// Energy debts (NOTES section 2) are paid every `debt_interval` steps (≥ 1; 0 → 1).
+    /// Energy debts (NOTES section 2) are paid from their group's relative
+    /// kinetic energy every `debt_interval` steps (0 → 1). Default 10: in
+    /// quasi-static runs nearly every break leaves a debt, and paying all of
+    /// them every step costs more than the time step itself.
     pub debt_interval: u32,
+}
+
+impl Default for EngineParams {
+    fn default() -> Self {
+        EngineParams {
+            material: Material::default(),
+            damping: Damping::default(),
+            time_step: TimeStep::default(),
+            contact: ContactParams::default(),
+            debt_interval: 10,
+        }
+    }
 }
 
 impl EngineParams {

@@ -528,6 +528,29 @@ fn bench_bond_steps() {
             for _ in 0..600 {
                 e.step(false).unwrap();
             }
+            {
+                use rayon::prelude::*;
+                let ids: Vec<Option<usize>> = (0..64)
+                    .into_par_iter()
+                    .map(|_| {
+                        std::thread::sleep(std::time::Duration::from_millis(2));
+                        rayon::current_thread_index()
+                    })
+                    .collect();
+                let mut ids: Vec<usize> = ids.into_iter().flatten().collect();
+                ids.sort();
+                ids.dedup();
+                eprintln!("pool threads {} used {:?}", rayon::current_num_threads(), ids);
+                // machine check: a CPU-bound parallel loop (best of 5)
+                let mut best = f64::INFINITY;
+                for _ in 0..5 {
+                    let t0 = std::time::Instant::now();
+                    let x: f64 = (0..4_000_000u64).into_par_iter().map(|k| (k as f64).sqrt().sin()).sum();
+                    best = best.min(t0.elapsed().as_secs_f64());
+                    assert!(x.is_finite());
+                }
+                eprintln!("cpu-bound reference loop: {:.1} ms", best * 1e3);
+            }
             // best of 5 repetitions (the machine is shared)
             let steps = 300;
             let (mut best, mut best_pass) = (f64::INFINITY, [0.0; 4]);
@@ -648,65 +671,5 @@ fn bench_paper_size_compression() {
             spec.len(),
             spec.bonds.len()
         );
-    }
-}
-
-#[test]
-#[ignore]
-fn explore_modulus() {
-    for (nx, ny, v, ramp) in [
-        (30, 31, 0.002, 0.0),
-        (60, 31, 0.002, 0.0),
-        (60, 31, 0.005, 1e-4),
-        (60, 31, 0.005, 0.0),
-        (120, 31, 0.005, 1e-4),
-    ] {
-        let r = 0.5e-3;
-        let spec = hex(nx, ny, r, 0.0, 1e-6);
-        let cp = CompressionParams {
-            engine: EngineParams {
-                material: unbreakable(),
-                ..EngineParams::default()
-            },
-            platen_velocity: v,
-            ramp_time: ramp,
-            max_strain: 1e-4,
-            output_interval: 20,
-            ..CompressionParams::default()
-        };
-        let gauge = (ny - 1) as f64 * 3f64.sqrt() * r / spec.height;
-        let res = run_compression(&spec, &cp, &mut |_| {}).unwrap();
-        let e = Engine::new(&spec, &cp.engine).unwrap();
-        let gauge = gauge * nx as f64 / (nx as f64 - 0.5);
-        eprintln!(
-            "steps {} transit {:.3e}",
-            res.summary.steps, res.summary.wave_transit_time
-        );
-        let want = hex_modulus(e.bonds[0].kn, e.bonds[0].ks, e.thickness);
-        let s = res.summary;
-        eprintln!(
-            "nx {nx} ny {ny} v {v}: tan {:+.4} sec {:+.4} last {:+.4}",
-            s.tangent_modulus * gauge / want - 1.0,
-            s.youngs_modulus * gauge / want - 1.0,
-            {
-                let l = res.series.last().unwrap();
-                l.axial_stress / l.axial_strain * gauge / want - 1.0
-            }
-        );
-    }
-}
-
-#[test]
-#[ignore]
-fn explore_ledger() {
-    let spec = hex(12, 21, 0.5e-3, 0.05, 0.03);
-    let gf = std::env::var("GF").ok().map(|s| s.parse::<f64>().unwrap());
-    let res = run_compression(&spec, &small_failure_params(gf), &mut |_| {}).unwrap();
-    for (k, r) in res.series.iter().enumerate() {
-        if k % 100 == 0 {
-            let l = r.ledger;
-            eprintln!("{:6} eps {:.3e} sig {:.3e} D {:.4} cl {:+.3e} W {:.3e} U {:.3e} Uc {:.3e} K {:.3e} dmp {:.3e} fr {:.3e} fric {:.3e} debt {:.3e}",
-                r.step, r.axial_strain, r.axial_stress, r.d_total, l.closure, l.external_work, l.elastic_bonds, l.elastic_contacts, l.kinetic, l.damping, l.fracture(), l.friction, l.unpaid_debt);
-        }
     }
 }

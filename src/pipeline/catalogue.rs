@@ -23,6 +23,7 @@ pub const EMBEDDED: &[(&str, &str)] = &[
     declaration!("fem_reference"),
     declaration!("elastic_run"),
     declaration!("alpha_fit"),
+    declaration!("gf_calibration"),
     declaration!("compression_test"),
     declaration!("fracture_statistics"),
 ];

@@ -488,6 +488,20 @@ fn queue_entry(id: &str, max_age: Duration) -> Result<Option<QueueEntry>, String
     }
 }
 
+/// Is job `id` still pending or running the script at `script`?
+fn still_queued(id: &str, script: &Path) -> bool {
+    if id.is_empty() || !id.chars().all(|c| c.is_ascii_digit()) {
+        return false;
+    }
+    run("squeue", &["-h", "-j", id, "-o", "%T|%o"]).is_ok_and(|out| {
+        out.lines().any(|l| {
+            l.split_once('|').is_some_and(|(st, cmd)| {
+                is_active(st) && !st.is_empty() && Path::new(cmd.trim()) == script
+            })
+        })
+    })
+}
+
 fn unwatch(id: &str) {
     poller().watched.remove(id);
 }
@@ -530,24 +544,39 @@ pub fn run_job(store: &Store, job: &JobSpec, o: &SlurmOptions) -> Result<(), Sta
     let jobs = store.root.join("jobs");
     std::fs::create_dir_all(&jobs)
         .map_err(|e| StageError::failed(format!("{}: {e}", jobs.display())))?;
-    // The worker uses the CPUs the job asked for, not the local share.
-    let spec = JobSpec {
-        threads: o.threads(),
-        ..job.clone()
-    };
-    let spec_path = jobs.join(format!("{}.json", job.key));
-    write_atomic(
-        &spec_path,
-        &serde_json::to_vec_pretty(&spec).expect("job spec serialises"),
-    )
-    .map_err(|e| StageError::failed(e.to_string()))?;
-    let script = sbatch_script(&store.root, &job.key, &job.id, o);
-    let script_path = jobs.join(format!("{}.sbatch", job.key));
-    write_atomic(&script_path, script.as_bytes()).map_err(|e| StageError::failed(e.to_string()))?;
+    let script_path = abs(&jobs).join(format!("{}.sbatch", job.key));
+    let id_path = jobs.join(format!("{}.jobid", job.key));
     let log = log_path(&store.root, &job.key);
-    let _ = std::fs::remove_file(&log);
-    let id = submit(&script_path)
-        .map_err(|e| StageError::failed(format!("instance `{}`: {e}", job.id)))?;
+    // A job an interrupted run submitted for this key may still be queued
+    // or running: wait for it rather than run the instance twice.
+    let adopted = std::fs::read_to_string(&id_path)
+        .ok()
+        .map(|s| s.trim().to_string())
+        .filter(|id| still_queued(id, &script_path));
+    let id = match adopted {
+        Some(id) => id,
+        None => {
+            // The worker uses the CPUs the job asked for, not the local share.
+            let spec = JobSpec {
+                threads: o.threads(),
+                ..job.clone()
+            };
+            let spec_path = jobs.join(format!("{}.json", job.key));
+            write_atomic(
+                &spec_path,
+                &serde_json::to_vec_pretty(&spec).expect("job spec serialises"),
+            )
+            .map_err(|e| StageError::failed(e.to_string()))?;
+            let script = sbatch_script(&store.root, &job.key, &job.id, o);
+            write_atomic(&script_path, script.as_bytes())
+                .map_err(|e| StageError::failed(e.to_string()))?;
+            let _ = std::fs::remove_file(&log);
+            let id = submit(&script_path)
+                .map_err(|e| StageError::failed(format!("instance `{}`: {e}", job.id)))?;
+            let _ = write_atomic(&id_path, format!("{id}\n").as_bytes());
+            id
+        }
+    };
     let mut guard = CancelOnDrop(&id, true);
     let t0 = Instant::now();
     let mut failing_since: Option<Instant> = None;

@@ -8,6 +8,7 @@ pub mod compression_test;
 pub mod elastic_run;
 pub mod fem_reference;
 pub mod fracture_statistics;
+pub mod gf_calibration;
 pub mod packing;
 
 use crate::pipeline::stage::Stage;
@@ -21,6 +22,7 @@ pub fn builtin(name: &str) -> Option<&'static dyn Stage> {
         "alpha_fit" => Some(&alpha_fit::AlphaFitStage),
         "compression_test" => Some(&compression_test::CompressionTestStage),
         "fracture_statistics" => Some(&fracture_statistics::FractureStatisticsStage),
+        "gf_calibration" => Some(&gf_calibration::GfCalibrationStage),
         _ => None,
     }
 }
