@@ -43,3 +43,10 @@ stages:
     uses: fracture_statistics
     inputs: {compression: compression}
     with: {state: end}
+  # G_f by inverse analysis against data/experiment_curve.csv, a synthetic
+  # "experiment" made by this very model at G_f = 0.5 J/m² (a twin
+  # experiment; data/make_experiment_curve.sh regenerates it).
+  gf:
+    uses: gf_calibration
+    inputs: {template: compression}
+    with: {curve: data/experiment_curve.csv, x_unit: "1", y_unit: Pa, final_strain: 3.9e-4, gf_low: 0.1, gf_high: 2.0}

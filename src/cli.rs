@@ -138,6 +138,25 @@ pub enum Command {
         #[arg(long, default_value = "bench/REPORT.md")]
         out: PathBuf,
     },
+    /// Regenerate the paper's figures (PNG and SVG) and REPORT.md from the
+    /// pipeline's artifacts, running only what is not cached.
+    Report {
+        pipeline: Option<PathBuf>,
+        #[arg(long)]
+        store: Option<PathBuf>,
+        /// Output directory (default: report/ in the working directory).
+        #[arg(long, default_value = "report")]
+        out: PathBuf,
+        #[arg(long = "set", value_name = "K=V")]
+        set: Vec<String>,
+    },
+    /// Print a Parquet artifact as CSV (its provenance as `#` comment lines).
+    Export {
+        file: PathBuf,
+        /// Only these columns, comma-separated.
+        #[arg(long)]
+        columns: Option<String>,
+    },
     /// Remove scratch directories and artifacts no instance refers to.
     Gc {
         #[arg(long)]
@@ -166,6 +185,27 @@ fn failed(message: impl Into<String>) -> Exit {
 }
 
 /// Load a pipeline (or the embedded default) with overrides.
+/// The directory relative `path` parameters of a pipeline are resolved
+/// against: the pipeline file's directory; for the embedded default, the
+/// source checkout it was built from (else the working directory).
+pub fn base_dir(path: Option<&Path>) -> PathBuf {
+    match path {
+        Some(p) => p
+            .parent()
+            .filter(|d| !d.as_os_str().is_empty())
+            .map(Path::to_path_buf)
+            .unwrap_or_else(|| PathBuf::from(".")),
+        None => {
+            let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+            if root.join(DEFAULT_PIPELINE.0).exists() {
+                root
+            } else {
+                PathBuf::from(".")
+            }
+        }
+    }
+}
+
 pub fn load_plan(path: Option<&Path>, set: &[String], catalogue: &Catalogue) -> Result<Plan, Exit> {
     let (file, text) = match path {
         Some(p) => {
@@ -287,7 +327,8 @@ pub fn main_with(cli: Cli) -> Result<(), Exit> {
             let plan = load_plan(pipeline.as_deref(), &set, &catalogue)?;
             let store = open_store(store.as_deref())?;
             let show_progress = !json && std::io::stdout().is_terminal();
-            let engine = Engine::new(&plan.catalogue, &store, &plan.name, show_progress);
+            let mut engine = Engine::new(&plan.catalogue, &store, &plan.name, show_progress);
+            engine.base_dir = base_dir(pipeline.as_deref());
             let opts = RunOptions {
                 jobs: jobs.unwrap_or_else(crate::pipeline::engine::default_jobs),
                 targets: target,
@@ -337,7 +378,8 @@ pub fn main_with(cli: Cli) -> Result<(), Exit> {
                 let local = Catalogue::parse(&[("job spec", src.as_str())]).map_err(bad)?;
                 cat.stages.extend(local.stages);
             }
-            let engine = Engine::new(&cat, &store, &job.pipeline, false);
+            let mut engine = Engine::new(&cat, &store, &job.pipeline, false);
+            engine.base_dir = PathBuf::from(&job.base_dir);
             let pool = rayon::ThreadPoolBuilder::new()
                 .num_threads(job.threads.max(1))
                 .build()
@@ -418,7 +460,8 @@ pub fn main_with(cli: Cli) -> Result<(), Exit> {
         } => {
             let plan = load_plan(Some(&pipeline), &set, &catalogue)?;
             let store = open_store(store.as_deref())?;
-            let engine = Engine::new(&plan.catalogue, &store, &plan.name, false);
+            let mut engine = Engine::new(&plan.catalogue, &store, &plan.name, false);
+            engine.base_dir = base_dir(Some(&pipeline));
             let opts = RunOptions {
                 dry_run: true,
                 targets: vec![stage.clone()],
@@ -470,7 +513,8 @@ pub fn main_with(cli: Cli) -> Result<(), Exit> {
         } => {
             let plan = load_plan(pipeline.as_deref(), &set, &catalogue)?;
             let store = open_store(store.as_deref())?;
-            let engine = Engine::new(&plan.catalogue, &store, &plan.name, false);
+            let mut engine = Engine::new(&plan.catalogue, &store, &plan.name, false);
+            engine.base_dir = base_dir(pipeline.as_deref());
             let opts = RunOptions {
                 dry_run: true,
                 ..RunOptions::default()
@@ -575,6 +619,62 @@ pub fn main_with(cli: Cli) -> Result<(), Exit> {
                 .map_err(|e| failed(e.to_string()))?;
             print!("{report}");
             eprintln!("wrote {}", out.display());
+            Ok(())
+        }
+        Command::Report {
+            pipeline,
+            store,
+            out,
+            set,
+        } => {
+            let plan = load_plan(pipeline.as_deref(), &set, &catalogue)?;
+            let store = open_store(store.as_deref())?;
+            let show = std::io::stdout().is_terminal();
+            let r =
+                crate::report::run(&plan, &plan.catalogue, &store, &out, show).map_err(failed)?;
+            println!(
+                "report: {} instances ran, {} cached; wrote {} files under {}",
+                r.ran,
+                r.cached,
+                r.files.len(),
+                out.display()
+            );
+            for f in &r.files {
+                println!("  {}", f.display());
+            }
+            Ok(())
+        }
+        Command::Export { file, columns } => {
+            let (t, md) = crate::artifact::read_parquet(&file).map_err(|e| bad(e.to_string()))?;
+            let want: Vec<String> = match &columns {
+                Some(c) => c.split(',').map(|s| s.trim().to_string()).collect(),
+                None => t.columns.iter().map(|(n, _)| n.clone()).collect(),
+            };
+            for (k, v) in &md {
+                println!("# {k} = {v}");
+            }
+            let cols: Vec<&crate::artifact::Column> = want
+                .iter()
+                .map(|n| {
+                    t.column(n)
+                        .ok_or_else(|| bad(format!("{}: no column `{n}`", file.display())))
+                })
+                .collect::<Result<_, _>>()?;
+            println!("{}", want.join(","));
+            use crate::artifact::Column as C;
+            for r in 0..t.rows() {
+                let row: Vec<String> = cols
+                    .iter()
+                    .map(|c| match c {
+                        C::F64(v) => format!("{:?}", v[r]),
+                        C::I64(v) => v[r].to_string(),
+                        C::U32(v) => v[r].to_string(),
+                        C::Bool(v) => v[r].to_string(),
+                        C::Str(v) => v[r].clone(),
+                    })
+                    .collect();
+                println!("{}", row.join(","));
+            }
             Ok(())
         }
         Command::Gc { store } => {

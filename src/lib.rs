@@ -16,4 +16,5 @@ pub mod fracture;
 pub mod model;
 pub mod packing;
 pub mod pipeline;
+pub mod report;
 pub mod stages;

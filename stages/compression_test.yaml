@@ -32,6 +32,7 @@ params:
   max_steps: {type: int, min: 1, default: 10000000, doc: time-step limit}
   output_interval: {type: int, min: 1, default: 100, doc: "steps between time-series rows (and ledger checks)"}
   snapshot_strains: {type: float_list, default: [], min: 0, doc: "axial strains at which particle snapshots (Parquet and VTK) are taken (at most 4 VTK files)"}
+  debt_interval: {type: int, min: 1, default: 10, doc: "energy debts of the fracture-energy correction (NOTES section 2) are paid from the group's kinetic energy every this many steps; paying every step acts as strong local damping at cracks (peak 32.7 vs 15.2 MPa on a small test)"}
 inputs:
   packing: {stage: [packing], doc: the specimen}
   alpha_fit: {stage: [alpha_fit], optional: true, doc: "a calibration whose α law gives α at this packing"}

@@ -212,7 +212,6 @@ pub fn run_compression(
     let (mut peak, mut peak_strain, mut peak_time) = (f64::NEG_INFINITY, 0.0, 0.0);
     let mut closure_max: f64 = 0.0;
     let mut stop = StopReason::StepLimit;
-    let mut last_measured = false;
     let mut finishing = false;
     let mut area_t = 0.0;
     let mut area_s = 0.0;
@@ -273,7 +272,6 @@ pub fn run_compression(
         }
         disp += dt * vel;
         if finishing {
-            last_measured = true;
             break;
         }
         if nbreak_seen > 0 && strain > peak_strain && stress < sd * peak {
@@ -285,7 +283,6 @@ pub fn run_compression(
         }
     }
     let wall = start.elapsed().as_secs_f64();
-    let _ = last_measured;
     progress(1.0);
     // moduli
     let pre: Vec<&SeriesRow> = series

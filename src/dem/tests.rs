@@ -1,5 +1,5 @@
 use super::*;
-use crate::model::{Section, Specimen, Stiffness};
+use crate::model::{Section, Specimen};
 
 /// Hexagonal lattice (NOTES section 1 geometry), optional deterministic jitter
 /// of the centres (fraction of r); bonds where d ≤ (ri + rj)(1 + tol).
@@ -578,7 +578,6 @@ fn bench_bond_steps() {
             );
         });
     }
-    let _ = Stiffness::Eq6;
 }
 
 /// With a linear (unbreakable) network the leapfrog ledger is exact for both

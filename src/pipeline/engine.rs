@@ -120,6 +120,9 @@ pub struct JobSpec {
     /// YAML of a pipeline-local stage type (None: built-in).
     pub local_stage: Option<String>,
     pub threads: usize,
+    /// The directory relative `path` parameters are resolved against.
+    #[serde(default)]
+    pub base_dir: String,
 }
 
 impl Default for RunOptions {
@@ -165,6 +168,10 @@ pub struct Engine<'a> {
     pub catalogue: &'a Catalogue,
     pub store: &'a Store,
     pub pipeline: String,
+    /// Relative `path` parameters are resolved against this directory (the
+    /// pipeline file's); the key holds the path as written plus the file's
+    /// content hash, so it does not depend on where the checkout lives.
+    pub base_dir: std::path::PathBuf,
     ui: ProgressUi,
     threads_total: usize,
 }
@@ -180,6 +187,7 @@ impl<'a> Engine<'a> {
             catalogue,
             store,
             pipeline: pipeline.to_string(),
+            base_dir: std::path::PathBuf::from("."),
             ui: ProgressUi::new(show_progress),
             threads_total: default_threads(),
         }
@@ -337,6 +345,7 @@ impl<'a> Engine<'a> {
             out_dir: scratch.clone(),
             progress: &progress,
             runner: self,
+            base_dir: &self.base_dir,
             children: Mutex::new(Vec::new()),
             threads,
         };
@@ -582,7 +591,7 @@ impl<'a> Engine<'a> {
             let inst = &plan.instances[i];
             let decl = self.catalogue.get(&inst.uses).unwrap();
             let mut hashes = hashes;
-            if let Err(e) = add_source_files(decl, &inst.params, &mut hashes) {
+            if let Err(e) = add_source_files(&self.base_dir, decl, &inst.params, &mut hashes) {
                 *reports[i].lock().unwrap() = Some(mk(
                     i,
                     Status::Failed,
@@ -755,6 +764,10 @@ impl<'a> Engine<'a> {
                 Some(decl.source.clone())
             },
             threads,
+            base_dir: std::fs::canonicalize(&self.base_dir)
+                .unwrap_or_else(|_| self.base_dir.clone())
+                .display()
+                .to_string(),
         }
     }
 
@@ -859,7 +872,7 @@ impl DynamicRunner for Engine<'_> {
             hashes.insert(name.clone(), hv);
             keys.insert(name.clone(), refs.iter().map(|r| r.key.clone()).collect());
         }
-        add_source_files(decl, &params, &mut hashes).map_err(StageError::bad)?;
+        add_source_files(&self.base_dir, decl, &params, &mut hashes).map_err(StageError::bad)?;
         let key = instance_key(uses, decl.version, &params, &hashes);
         if let Ok(Some(m)) = self.cached(&key) {
             return Ok((self.input_ref("dynamic", &m, None), false));
@@ -874,6 +887,7 @@ impl DynamicRunner for Engine<'_> {
 /// Source files named by `path` parameters enter the key (and the
 /// artifacts' provenance) by content: input `file:PARAM` -> [blake3].
 fn add_source_files(
+    base: &std::path::Path,
     decl: &super::catalogue::Stage,
     params: &serde_json::Map<String, Json>,
     hashes: &mut BTreeMap<String, Vec<String>>,
@@ -883,8 +897,13 @@ fn add_source_files(
             continue;
         }
         if let Some(Json::String(p)) = params.get(name) {
-            let h = super::store::hash_file(std::path::Path::new(p))
-                .map_err(|e| format!("parameter `{name}`: cannot read {p}: {e}"))?;
+            let full = base.join(p);
+            let h = super::store::hash_file(&full).map_err(|e| {
+                format!(
+                    "parameter `{name}`: cannot read {p} (resolved to {}): {e}",
+                    full.display()
+                )
+            })?;
             hashes.insert(format!("file:{name}"), vec![h]);
         }
     }

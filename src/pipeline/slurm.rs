@@ -370,41 +370,41 @@ pub fn is_active(state: &str) -> bool {
 pub fn explain(state: &str, exit_code: &str, o: &SlurmOptions) -> String {
     let code = exit_code.split(':').next().unwrap_or("");
     let signal = exit_code.split(':').nth(1).unwrap_or("0");
+    let or_default = |v: &Option<String>, flag: &str| {
+        v.as_deref()
+            .map_or("the partition's default".to_string(), |x| {
+                format!("--{flag}={x}")
+            })
+    };
     match state {
-        "TIMEOUT" => {
-            format!(
+        "TIMEOUT" => format!(
             "exceeded its time limit ({}); raise `--time` or the stage's `executor: {{time: ...}}`",
-            o.time
-                .as_deref()
-                .map_or("the partition's default".to_string(), |t| format!("--time={t}"))
-        )
-        }
+            or_default(&o.time, "time")
+        ),
         "OUT_OF_MEMORY" => format!(
             "ran out of memory ({}); raise the stage's `executor: {{mem: ...}}`",
-            o.mem
-                .as_deref()
-                .map_or("the partition's default".to_string(), |m| format!(
-                    "--mem={m}"
-                ))
+            or_default(&o.mem, "mem")
         ),
-        "CANCELLED" => "was cancelled (scancel, an administrator, or a dependency)".into(),
-        "PREEMPTED" => "was preempted by a higher-priority job".into(),
-        "NODE_FAIL" => "was killed by the failure of its node".into(),
-        "BOOT_FAIL" => "could not start: its node failed to boot".into(),
+        "CANCELLED" => "cancelled (scancel, an administrator, or a dependency)".into(),
+        "PREEMPTED" => "preempted by a higher-priority job".into(),
+        "NODE_FAIL" => "its node failed".into(),
+        "BOOT_FAIL" => "its node failed to boot".into(),
         "DEADLINE" => "missed its deadline".into(),
-        "FAILED" if code == "2" => "failed: bad input (exit code 2)".into(),
+        "FAILED" if code == "2" => "bad input (exit code 2)".into(),
+        "FAILED" if code == "126" || code == "127" => format!(
+            "exit code {code}: the node cannot run {} (the bpmcal binary must exist at that \
+             path on every compute node; set BPMCAL_SLURM_EXE to where it is)",
+            o.exe.display()
+        ),
         "FAILED" if !code.is_empty() && signal != "0" => {
-            format!("failed (exit code {code}, signal {signal})")
+            format!("exit code {code}, signal {signal}")
         }
-        "FAILED" if !code.is_empty() => format!("failed (exit code {code})"),
-        "FAILED" => "failed".into(),
+        "FAILED" if !code.is_empty() => format!("exit code {code}"),
         "COMPLETED" => "completed but published no manifest: is the store on a file system \
-                        shared with the compute nodes (same path everywhere)?"
+                        shared with the compute nodes, at the same path?"
             .into(),
-        "UNKNOWN" => "left the queue; its final state is unknown (no squeue, scontrol or \
-                      sacct record)"
-            .into(),
-        other => format!("ended {other}"),
+        "UNKNOWN" => "left the queue with no final state in squeue, scontrol or sacct".into(),
+        _ => "the stage did not finish".into(),
     }
 }
 
@@ -449,8 +449,11 @@ fn final_state(job: &str) -> Option<(String, String)> {
 /// one call per tick answers every waiting thread.
 struct Poller {
     watched: BTreeMap<String, Instant>,
-    last: Option<(Instant, Result<BTreeMap<String, QueueEntry>, String>)>,
+    /// When the last squeue call started, and what it returned.
+    last: Option<(Instant, QueueSnapshot)>,
 }
+
+type QueueSnapshot = Result<BTreeMap<String, QueueEntry>, String>;
 
 static POLLER: Mutex<Poller> = Mutex::new(Poller {
     watched: BTreeMap::new(),
@@ -636,15 +639,13 @@ pub fn run_job(store: &Store, job: &JobSpec, o: &SlurmOptions) -> Result<(), Sta
             }
         }
     }
+    let mut what = explain(&state, &code, o);
+    if state != "FAILED" && !code.is_empty() && code != "0:0" {
+        what.push_str(&format!(" (exit code {code})"));
+    }
     Err(StageError::failed(format!(
-        "SLURM job {id} for instance `{}` ended {state}{}: it {}; log {}:\n{}",
+        "SLURM job {id} for instance `{}` ended {state}: {what}; log {}:\n{}",
         job.id,
-        if code.is_empty() || code == "0:0" {
-            String::new()
-        } else {
-            format!(" (exit code {code})")
-        },
-        explain(&state, &code, o),
         log.display(),
         log_tail(&log, 15)
     )))
@@ -724,6 +725,7 @@ mod tests {
         assert!(explain("TIMEOUT", "0:0", &o).contains("--time=1"));
         assert!(explain("OUT_OF_MEMORY", "0:125", &o).contains("mem"));
         assert!(explain("FAILED", "3:0", &o).contains("exit code 3"));
+        assert!(explain("FAILED", "127:0", &o).contains("BPMCAL_SLURM_EXE"));
         assert!(explain("CANCELLED", "0:15", &o).contains("cancelled"));
         assert!(transient(
             "sbatch: error: Batch job submission failed: Socket timed out on send/recv operation"

@@ -103,6 +103,8 @@ pub struct StageContext<'a> {
     pub out_dir: PathBuf,
     pub progress: Progress<'a>,
     pub runner: &'a dyn DynamicRunner,
+    /// Relative `path` parameters are resolved against this directory.
+    pub base_dir: &'a Path,
     /// Keys of dynamic instances run so far.
     pub children: std::sync::Mutex<Vec<String>>,
     /// Threads the stage may use (its rayon pool's size).
@@ -114,6 +116,11 @@ impl StageContext<'_> {
     /// this also rejects them for dynamic instances).
     pub fn typed<T: DeserializeOwned>(&self) -> Result<T, StageError> {
         typed_params(&self.stage, self.params)
+    }
+
+    /// A `path` parameter's file, resolved against the pipeline's directory.
+    pub fn path(&self, p: &str) -> PathBuf {
+        self.base_dir.join(p)
     }
 
     pub fn input(&self, name: &str) -> Result<&InputRef, StageError> {

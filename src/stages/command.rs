@@ -22,7 +22,7 @@ pub struct CommandStage<'a> {
     pub decl: &'a Decl,
 }
 
-fn render(template: &str, ctx: &StageContext) -> Result<String, StageError> {
+fn render(template: &str, ctx: &StageContext, decl: &Decl) -> Result<String, StageError> {
     let mut out = String::new();
     let mut rest = template;
     while let Some(p) = rest.find('{') {
@@ -34,7 +34,12 @@ fn render(template: &str, ctx: &StageContext) -> Result<String, StageError> {
         let value = if field == "out" {
             ctx.out_dir.display().to_string()
         } else if let Some(name) = field.strip_prefix("params.") {
+            // `path` parameters are resolved against the pipeline's directory.
+            let is_path = decl
+                .param(name)
+                .is_some_and(|d| d.ty == crate::pipeline::catalogue::ParamType::Path);
             match ctx.params.get(name) {
+                Some(Json::String(s)) if is_path => ctx.path(s).display().to_string(),
                 Some(Json::String(s)) => s.clone(),
                 Some(Json::Null) | None => {
                     return Err(StageError::bad(format!(
@@ -78,7 +83,7 @@ impl Stage for CommandStage<'_> {
             .as_ref()
             .unwrap()
             .iter()
-            .map(|a| render(a, ctx))
+            .map(|a| render(a, ctx, self.decl))
             .collect::<Result<_, _>>()?;
         let inputs: Map<String, Json> = ctx
             .inputs

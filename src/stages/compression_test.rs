@@ -57,6 +57,7 @@ pub struct CompressionStageParams {
     pub max_steps: u64,
     pub output_interval: u64,
     pub snapshot_strains: Vec<f64>,
+    pub debt_interval: u32,
 }
 
 impl CompressionStageParams {
@@ -90,7 +91,7 @@ impl CompressionStageParams {
                 ..TimeStep::default()
             },
             contact: ContactParams::default(),
-            debt_interval: 1,
+            debt_interval: self.debt_interval,
         };
         Ok(CompressionParams {
             engine,

@@ -73,10 +73,11 @@ fn y_scale(u: &str) -> f64 {
 /// Read and validate the experimental curve; returns (strain, stress in Pa).
 pub fn read_curve(
     p: &GfParams,
+    path: &std::path::Path,
     width: f64,
     height: f64,
 ) -> Result<(Vec<f64>, Vec<f64>), StageError> {
-    let path = &p.curve;
+    let path = &path.display().to_string();
     let table = if path.ends_with(".parquet") {
         read_parquet(std::path::Path::new(path))
             .map_err(|e| StageError::bad(format!("parameter `curve`: {e}")))?
@@ -223,7 +224,7 @@ impl Stage for GfCalibrationStage {
         let template = ctx.input("template")?;
         let width = template.summary_f64("width").unwrap_or(f64::NAN);
         let height = template.summary_f64("height").unwrap_or(f64::NAN);
-        let (xs, ys) = read_curve(&p, width, height)?;
+        let (xs, ys) = read_curve(&p, &ctx.path(&p.curve), width, height)?;
         let a1 = work_to(&xs, &ys, p.final_strain);
         // The template's own inputs (packing, α fit), by key.
         let mut inputs = BTreeMap::new();

@@ -184,7 +184,11 @@ pub fn read_csv(path: &str) -> Result<Table, StageError> {
 pub struct PackingStage;
 
 impl PackingStage {
-    fn build(&self, p: &PackingParams) -> Result<(Specimen, Map<String, Json>), StageError> {
+    fn build(
+        &self,
+        p: &PackingParams,
+        base: &std::path::Path,
+    ) -> Result<(Specimen, Map<String, Json>), StageError> {
         let mut extra = Map::new();
         let spec = match p.method.as_str() {
             "lattice" => {
@@ -201,7 +205,8 @@ impl PackingStage {
                 let f = p.file.as_deref().ok_or_else(|| {
                     StageError::bad("parameter `file` is required with method file")
                 })?;
-                let (x, y, r) = read_points(f)?;
+                let full = base.join(f);
+                let (x, y, r) = read_points(&full.display().to_string())?;
                 packing::from_points(x, y, r, p.width, p.height, p.tol)
                     .map_err(|e| StageError::bad(format!("{f}: {e}")))?
             }
@@ -255,7 +260,7 @@ impl Stage for PackingStage {
     fn run(&self, ctx: &StageContext) -> Result<Map<String, Json>, StageError> {
         let p: PackingParams = ctx.typed()?;
         ctx.progress(0, 1, "packing");
-        let (s, extra) = self.build(&p)?;
+        let (s, extra) = self.build(&p, ctx.base_dir)?;
         let st = packing::statistics(&s, p.tol);
         let degrees = packing::stats::degrees(&s);
         ctx.write_table(
