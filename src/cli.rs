@@ -352,6 +352,11 @@ pub fn main_with(cli: Cli) -> Result<(), Exit> {
                 );
             } else {
                 print_run(&report, dry_run);
+                for s in &report.stages {
+                    if let Some(script) = &s.script {
+                        println!("\n# sbatch script for {}:\n{script}", s.instance);
+                    }
+                }
             }
             if let Some(f) = report.first_failure() {
                 let reason = f.reason.clone().unwrap_or_default();

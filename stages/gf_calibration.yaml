@@ -8,12 +8,12 @@ doc: >-
   Illinois method. Every evaluation is a dynamic compression_test instance
   (the template's parameters with fracture_energy = G_f), cached by its key.
 params:
-  curve: {type: path, doc: "the experimental curve, CSV (header row) or Parquet; imported by content hash"}
+  curve: {type: path, example: data/experiment_curve.csv, doc: "the experimental curve, CSV (header row) or Parquet; imported by content hash"}
   curve_kind: {type: enum, values: [stress_strain, force_displacement], default: stress_strain, doc: "what the curve's two columns hold"}
   x_column: {type: string, default: strain, doc: "column of the strain (or displacement)"}
   y_column: {type: string, default: stress, doc: "column of the stress (or force)"}
-  x_unit: {type: enum, values: ["1", percent, microstrain, m, mm, um], doc: "unit of the x column: 1 (strain), percent, microstrain, or m, mm, um for displacements"}
-  y_unit: {type: enum, values: [Pa, kPa, MPa, N, kN], doc: "unit of the y column: Pa, kPa, MPa (stress) or N, kN (force)"}
+  x_unit: {type: enum, values: ["1", percent, microstrain, m, mm, um], example: "1", doc: "unit of the x column: 1 (strain), percent, microstrain, or m, mm, um for displacements"}
+  y_unit: {type: enum, values: [Pa, kPa, MPa, N, kN], example: Pa, doc: "unit of the y column: Pa, kPa, MPa (stress) or N, kN (force)"}
   curve_thickness: {type: float, unit: m, min: 0, exclusive_min: true, optional: true, doc: "out-of-plane thickness of the experiment (force_displacement: σ = F / (W t))"}
   final_strain: {type: float, min: 0, exclusive_min: true, doc: "both works are integrated to this axial strain (dimensionless); must not exceed the curve's end", example: 0.0001}
   gf_low: {type: float, unit: J/m², min: 0, default: 10.0, doc: lower end of the initial G_f range}
