@@ -5,7 +5,8 @@
 # Deviations from the paper, each because the paper's value cannot give a
 # connected network (NOTES section 6: below the jamming fraction φ ≈ 0.84 a
 # relaxed random packing of equal disks has no contacts):
-# - case 2 counts start at 5200 (φ = 0.866) instead of 5000 (φ = 0.833);
+# - case 2 counts start at 5400 (φ = 0.899) instead of 5000 (φ = 0.833;
+#   5200, φ = 0.866, is still refused as unjammed);
 # - case 4 radii span 0.69 … 0.79 mm (φ = 0.897 … 1.176) instead of
 #   0.67 … 0.82 mm (φ = 0.846 … 1.267: below jamming, and above the packing
 #   stage's φ ≤ 1.2 limit).
@@ -27,7 +28,7 @@ stages:
   case2:
     uses: packing
     with: {method: random, distribution: constant, radius: 0.728e-3, width: "${W}", height: "${H}", tol: "${tol}"}
-    sweep: {count: [5200, 5600, 6000, 6400, 6800, 7000]}
+    sweep: {count: [5400, 5700, 6000, 6300, 6600, 7000]}
   # Case 3: radius 0.728 mm and count 6000, arrangement varied.
   case3:
     uses: packing
@@ -60,3 +61,20 @@ stages:
   alpha:
     uses: alpha_fit
     inputs: {elastic: [el1, el2, el3, el4, el5], fem: fem}
+  # Section 5: the uniaxial compression test. 10 cm × 5 cm, r uniform
+  # 0.228–0.422 mm at φ = 0.895 (≈ 13 100 particles), ρ 2500, E 30 GPa,
+  # ν 0.22, σ_t = c = 3 MPa, φ = 30°, calibrated stiffness from the α fit.
+  cpack:
+    uses: packing
+    with: {method: random, distribution: uniform, r_min: 0.228e-3, r_max: 0.422e-3, packing_fraction: 0.895, width: 0.05, height: 0.1, seed: 5}
+  compression:
+    uses: compression_test
+    inputs: {packing: cpack, alpha_fit: alpha}
+    with: {E: "${E}", nu: 0.22, density: 2500.0, tensile_strength: 3.0e6, cohesion: 3.0e6, friction_angle: 30.0, platen_velocity: 0.05, stop_drop: 0.7}
+  # The fracture field after the peak. The paper's P1 is at 258 µε past a
+  # peak near 200 µε; this model peaks later (≈ 470 µε), so the state is the
+  # end of the run (stress dropped to 70 % of the peak).
+  fracture:
+    uses: fracture_statistics
+    inputs: {compression: compression}
+    with: {state: end}

@@ -255,16 +255,20 @@ pub enum Candidate {
     LogLinear(Second),
     /// ln α = c0 + c1 ln N_c,bulk + c2 · second.
     BulkLogLinear(Second),
+    /// ln α = c0 + c1 ln N_c,bulk + c2 p + c3 p², p = polydispersity: α of
+    /// the paper's case 5 is not monotone in p (it peaks near p = 0.3).
+    BulkPolydispersityQuadratic,
 }
 
 /// Every candidate, in table order.
-pub const CANDIDATES: [Candidate; 6] = [
+pub const CANDIDATES: [Candidate; 7] = [
     Candidate::PaperNc,
     Candidate::BulkNc,
     Candidate::LogLinear(Second::Polydispersity),
     Candidate::LogLinear(Second::BoundaryFraction),
     Candidate::BulkLogLinear(Second::Polydispersity),
     Candidate::BulkLogLinear(Second::BoundaryFraction),
+    Candidate::BulkPolydispersityQuadratic,
 ];
 
 impl Candidate {
@@ -277,6 +281,7 @@ impl Candidate {
             Candidate::LogLinear(Second::BoundaryFraction) => "nc_boundary_fraction",
             Candidate::BulkLogLinear(Second::Polydispersity) => "bulk_nc_polydispersity",
             Candidate::BulkLogLinear(Second::BoundaryFraction) => "bulk_nc_boundary_fraction",
+            Candidate::BulkPolydispersityQuadratic => "bulk_nc_polydispersity_quadratic",
         }
     }
     /// Feature vector φ(d) (first entry 1).
@@ -290,6 +295,9 @@ impl Candidate {
             Candidate::BulkNc => vec![1.0, d.bulk_nc.ln()],
             Candidate::LogLinear(s) => vec![1.0, d.nc.ln(), second(s)],
             Candidate::BulkLogLinear(s) => vec![1.0, d.bulk_nc.ln(), second(s)],
+            Candidate::BulkPolydispersityQuadratic => {
+                vec![1.0, d.bulk_nc.ln(), d.polydispersity, d.polydispersity * d.polydispersity]
+            }
         }
     }
 }
