@@ -193,7 +193,9 @@ impl<'a> Engine<'a> {
         }
     }
 
-    /// Input refs and input hashes of an instance from its upstream manifests.
+    /// Input refs, input content hashes and input keys of an instance from
+    /// its upstream manifests (None while an upstream is unsettled).
+    #[allow(clippy::type_complexity)]
     fn gather_inputs(
         &self,
         plan: &Plan,
@@ -656,7 +658,7 @@ impl<'a> Engine<'a> {
                                     threads,
                                 );
                                 let so = so.with_overrides(stage_exec);
-                                super::slurm::run_job(&self.store, &job, &so).and_then(|()| {
+                                super::slurm::run_job(self.store, &job, &so).and_then(|()| {
                                     self.store
                                         .read_manifest(&key)
                                         .map_err(|e| StageError::failed(e.to_string()))?

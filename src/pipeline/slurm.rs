@@ -584,8 +584,11 @@ pub fn run_job(store: &Store, job: &JobSpec, o: &SlurmOptions) -> Result<(), Sta
     let t0 = Instant::now();
     let mut failing_since: Option<Instant> = None;
     let seen = loop {
-        std::thread::sleep(interval(t0.elapsed(), o));
-        match queue_entry(&id, o.poll / 2) {
+        // A squeue answer up to half an interval old will do: with many
+        // long jobs in flight, one call serves them all.
+        let wait = interval(t0.elapsed(), o);
+        std::thread::sleep(wait);
+        match queue_entry(&id, wait / 2) {
             Ok(Some(e)) if is_active(&e.state) => failing_since = None,
             Ok(Some(e)) => break Some(e),
             Ok(None) => break None,

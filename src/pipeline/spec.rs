@@ -277,6 +277,7 @@ pub fn parse_override(s: &str) -> Json {
 
 /// Parse and validate a pipeline. `overrides` are `stage.param` (or a shared
 /// `param` declared under `params:`) -> value.
+#[allow(clippy::result_large_err)] // parsed once per command; the error carries its location
 pub fn parse(
     file: &str,
     text: &str,
@@ -382,15 +383,19 @@ pub fn parse(
                 ),
             ));
         }
+        let executor = yaml_to_json(&serde_yaml_ng::Value::Mapping(rs.executor.clone()));
+        if let Err(m) = super::slurm::check_overrides(&executor) {
+            return Err(cx.err(Some(&name), Some("executor"), m));
+        }
         stages.push(StageSpec {
             name: name.clone(),
             uses: rs.uses.clone(),
             doc: rs.doc.clone(),
-            executor: yaml_to_json(&serde_yaml_ng::Value::Mapping(rs.executor.clone())),
+            executor,
         });
         raws.push(rs);
     }
-    for ((s, p), _) in &stage_over {
+    for (s, p) in stage_over.keys() {
         if !seen.contains_key(s) {
             return Err(cx.err(
                 None,
@@ -691,6 +696,7 @@ fn grid(lists: &[Vec<Json>]) -> Vec<Vec<Json>> {
 
 /// Fill defaults, substitute references, type- and range-check every
 /// parameter, reject unknown ones.
+#[allow(clippy::result_large_err)]
 fn resolve_params(
     cx: &Ctx,
     stage: &str,

@@ -44,7 +44,7 @@ impl Stage for FractureStatisticsStage {
             width: c.summary_f64("width").unwrap_or(f64::NAN),
             height: c.summary_f64("height").unwrap_or(f64::NAN),
         };
-        if !(reference.total_area > 0.0) {
+        if reference.total_area.is_nan() || reference.total_area <= 0.0 {
             return Err(StageError::bad(format!(
                 "compression test `{}` has no bonds (A_t = 0): fracture statistics need a bonded specimen",
                 c.id

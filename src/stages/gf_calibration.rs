@@ -99,7 +99,7 @@ pub fn read_curve(
         )));
     }
     for k in 1..x.len() {
-        if !(x[k] > x[k - 1]) {
+        if x[k].is_nan() || x[k] <= x[k - 1] {
             return Err(StageError::bad(format!(
                 "{path}: row {}: `{}` = {} does not increase (previous {}): the displacement must be monotone",
                 k + 2,
@@ -210,7 +210,7 @@ impl GfCalibrationStage {
 impl Stage for GfCalibrationStage {
     fn validate(&self, params: &Map<String, Json>) -> Result<(), StageError> {
         let p: GfParams = typed_params("gf_calibration", params)?;
-        if !(p.gf_low < p.gf_high) {
+        if p.gf_low >= p.gf_high {
             return Err(StageError::bad(format!(
                 "the G_f range is empty or inverted: gf_low = {} must be below gf_high = {}",
                 p.gf_low, p.gf_high

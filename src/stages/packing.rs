@@ -111,8 +111,11 @@ fn bad(e: packing::PackingError) -> StageError {
     }
 }
 
+/// Centre x, centre y and radius columns (m).
+pub type Points = (Vec<f64>, Vec<f64>, Vec<f64>);
+
 /// Read x, y, r (m) from a CSV (header row) or Parquet file.
-pub fn read_points(path: &str) -> Result<(Vec<f64>, Vec<f64>, Vec<f64>), StageError> {
+pub fn read_points(path: &str) -> Result<Points, StageError> {
     let p = std::path::Path::new(path);
     if !p.exists() {
         return Err(StageError::bad(format!(
