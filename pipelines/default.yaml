@@ -49,4 +49,4 @@ stages:
   gf:
     uses: gf_calibration
     inputs: {template: compression}
-    with: {curve: data/experiment_curve.csv, x_unit: "1", y_unit: Pa, final_strain: 3.9e-4, gf_low: 0.1, gf_high: 2.0}
+    with: {curve: ../data/experiment_curve.csv, x_unit: "1", y_unit: Pa, final_strain: 3.9e-4, gf_low: 0.1, gf_high: 2.0}

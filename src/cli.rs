@@ -196,9 +196,12 @@ pub fn base_dir(path: Option<&Path>) -> PathBuf {
             .map(Path::to_path_buf)
             .unwrap_or_else(|| PathBuf::from(".")),
         None => {
+            // The embedded file's own directory in the checkout it was built
+            // from, so `bpmcal run` and `bpmcal run pipelines/default.yaml`
+            // resolve `../data/...` alike.
             let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
             if root.join(DEFAULT_PIPELINE.0).exists() {
-                root
+                root.join("pipelines")
             } else {
                 PathBuf::from(".")
             }
@@ -635,8 +638,15 @@ pub fn main_with(cli: Cli) -> Result<(), Exit> {
             let plan = load_plan(pipeline.as_deref(), &set, &catalogue)?;
             let store = open_store(store.as_deref())?;
             let show = std::io::stdout().is_terminal();
-            let r =
-                crate::report::run(&plan, &plan.catalogue, &store, &out, show).map_err(failed)?;
+            let r = crate::report::run_with_base(
+                &plan,
+                &plan.catalogue,
+                &store,
+                &out,
+                &base_dir(pipeline.as_deref()),
+                show,
+            )
+            .map_err(failed)?;
             println!(
                 "report: {} instances ran, {} cached; wrote {} files under {}",
                 r.ran,

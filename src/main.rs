@@ -1,3 +1,11 @@
 fn main() {
+    // Rust ignores SIGPIPE, so `bpmcal … | head` would panic on the closed
+    // pipe; restore the default (exit quietly), as command-line tools do.
+    #[cfg(unix)]
+    // SAFETY: setting a signal disposition to its default before any thread
+    // starts has no preconditions.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     std::process::exit(bpmcal::cli::main());
 }

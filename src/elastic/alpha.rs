@@ -296,7 +296,12 @@ impl Candidate {
             Candidate::LogLinear(s) => vec![1.0, d.nc.ln(), second(s)],
             Candidate::BulkLogLinear(s) => vec![1.0, d.bulk_nc.ln(), second(s)],
             Candidate::BulkPolydispersityQuadratic => {
-                vec![1.0, d.bulk_nc.ln(), d.polydispersity, d.polydispersity * d.polydispersity]
+                vec![
+                    1.0,
+                    d.bulk_nc.ln(),
+                    d.polydispersity,
+                    d.polydispersity * d.polydispersity,
+                ]
             }
         }
     }

@@ -49,10 +49,10 @@ pub enum PackingError {
     #[error("r_min ({r_min}) must not exceed r_max ({r_max})")]
     MinAboveMax { r_min: f64, r_max: f64 },
     /// Uniform(mean, std) whose half-width √3·std reaches r ≤ 0.
-    #[error("std {std} makes radii ≤ 0 for mean {mean}: uniform half-width √3·std must be < mean (std < {limit})")]
+    #[error("r_std {std} makes radii ≤ 0 for r_mean {mean}: the uniform half-width √3·r_std must be < r_mean (r_std < {limit})")]
     StdTooLarge { mean: f64, std: f64, limit: f64 },
     /// A negative standard deviation.
-    #[error("std must be ≥ 0 (got {0})")]
+    #[error("r_std must be ≥ 0 (got {0})")]
     NegativeStd(f64),
     /// packing_fraction outside (0, 1.2].
     #[error("packing_fraction must be in (0, 1.2] (got {0})")]

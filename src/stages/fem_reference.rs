@@ -102,7 +102,12 @@ impl Stage for FemReferenceStage {
         let p: FemStageParams = ctx.typed()?;
         let fp = p.to_fem();
         ctx.progress(0, 3, "fine mesh");
-        let r = fem::run(&fp).map_err(|e| StageError::failed(e.to_string()))?;
+        // Errors that name a parameter (a plate thinner than one element, a mesh
+        // too large) are the user's input: exit 2.
+        let r = fem::run(&fp).map_err(|e| match e.parameter() {
+            Some(_) => StageError::bad(e.to_string()),
+            None => StageError::failed(e.to_string()),
+        })?;
         ctx.write_table(
             "nodes",
             &Table::new()

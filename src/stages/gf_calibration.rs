@@ -277,7 +277,7 @@ impl Stage for GfCalibrationStage {
             fhi = run(hi, "bracket", &mut evals)?;
             k += 1;
         }
-        let (bracket_low, bracket_high) = (lo, hi);
+        let initial_bracket = (lo, hi);
         // Safeguarded root finding.
         let mut side = 0i32;
         let mut root = if flo.abs() < fhi.abs() {
@@ -325,6 +325,15 @@ impl Stage for GfCalibrationStage {
             }
         }
         let iterations = evals.len();
+        // The root: of the final bracket's ends (both evaluated), the one
+        // with the smaller |f| (Illinois' halved f values are not used here).
+        if let Some(e) = evals
+            .iter()
+            .filter(|e| e.gf == lo || e.gf == hi)
+            .min_by(|a, b| a.f.abs().total_cmp(&b.f.abs()))
+        {
+            root = (e.gf, e.f);
+        }
         // Monotonicity of A_f over the evaluated G_f.
         let mut pts: Vec<(f64, f64)> = evals.iter().map(|e| (e.gf, e.a_model)).collect();
         pts.sort_by(|a, b| a.0.total_cmp(&b.0));
@@ -401,8 +410,12 @@ impl Stage for GfCalibrationStage {
         );
         m.insert("f_at_root".into(), json!(root.1));
         m.insert("f_at_root_relative".into(), json!(root.1 / a1));
-        m.insert("bracket_low".into(), json!(bracket_low));
-        m.insert("bracket_high".into(), json!(bracket_high));
+        m.insert("bracket_low".into(), json!(lo));
+        m.insert("bracket_high".into(), json!(hi));
+        m.insert(
+            "initial_bracket".into(),
+            json!([initial_bracket.0, initial_bracket.1]),
+        );
         m.insert("final_bracket".into(), json!([lo, hi]));
         m.insert("a_1".into(), json!(a1));
         m.insert("a_model_at_root".into(), json!(best.a_model));

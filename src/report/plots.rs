@@ -1,0 +1,580 @@
+//! The report's figures, each rendered from one instance's artifacts.
+
+use std::path::PathBuf;
+
+use crate::figures::{
+    fracture_field, line_chart, root_finding, sample_curve, scatter_with_fit, BreakMark, Draw,
+    LogAxes, Rgb, RootSearch, SecondaryAxis, Series, Style, MARKERS, PALETTE,
+};
+use crate::fracture::BreakMode;
+
+use super::{group_by, Ctx, Found};
+
+/// The paper's power law L_p = 9.13 N_c^−2.54, α = 60.5 N_c^−2.54.
+pub(crate) const PAPER_A: f64 = 9.13;
+pub(crate) const PAPER_B: f64 = 2.54;
+pub(crate) const PAPER_ALPHA_C: f64 = 60.5;
+
+/// One figure of the report.
+pub(crate) struct Fig {
+    /// File stem under the output directory.
+    pub stem: &'static str,
+    pub title: &'static str,
+    /// What it shows and which artifact it comes from.
+    pub caption: String,
+    /// The PNG and SVG written, or why not.
+    pub result: Result<(PathBuf, PathBuf), String>,
+}
+
+const NOT_IN: &str = "not in this pipeline";
+
+fn why(f: &Found, stage: &str) -> String {
+    match f {
+        Found::Absent => format!("{NOT_IN} (no `{stage}` stage)"),
+        Found::Failed(m) => m.clone(),
+        Found::Ok(_) => String::new(),
+    }
+}
+
+/// A thin reference line (α = 1, the ±5 % band).
+fn thin(color: Rgb, draw: Draw) -> Style {
+    Style {
+        color,
+        draw,
+        width: 1,
+    }
+}
+
+fn case_style(k: usize) -> Style {
+    // the cross is kept for the best law of fig. 3
+    Style::points(PALETTE[k % 7], MARKERS[k % (MARKERS.len() - 1)])
+}
+
+/// Render every figure the pipeline has the stages for.
+pub(crate) fn render_all(ctx: &Ctx, files: &mut Vec<PathBuf>) -> Vec<Fig> {
+    let mut figs = Vec::new();
+    let mut push = |stem: &'static str,
+                    title: &'static str,
+                    found: Found,
+                    stage: &str,
+                    f: &dyn Fn(usize) -> Result<String, String>| {
+        let (caption, result) = match found {
+            Found::Ok(i) => match f(i) {
+                Ok(caption) => {
+                    let base = ctx.out_dir.join(stem);
+                    let png = base.with_extension("png");
+                    let svg = base.with_extension("svg");
+                    files.push(png.clone());
+                    files.push(svg.clone());
+                    (caption, Ok((png, svg)))
+                }
+                Err(e) => (String::new(), Err(format!("not rendered: {e}"))),
+            },
+            other => (String::new(), Err(why(&other, stage))),
+        };
+        figs.push(Fig {
+            stem,
+            title,
+            caption,
+            result,
+        });
+    };
+    push(
+        "fig2_strain_energy",
+        "Fig. 2: particle strain energy against mean neighbour number",
+        ctx.alpha(),
+        "alpha_fit",
+        &|i| fig2(ctx, i),
+    );
+    push(
+        "fig3_calibration",
+        "Fig. 3: calibration check, L_p/L_e after calibration",
+        ctx.alpha(),
+        "alpha_fit",
+        &|i| fig3(ctx, i),
+    );
+    push(
+        "fig4_alpha",
+        "Fig. 4: correction factor α against mean neighbour number",
+        ctx.alpha(),
+        "alpha_fit",
+        &|i| fig4(ctx, i),
+    );
+    push(
+        "fig5_stress_strain",
+        "Fig. 5: axial stress and fracture degree against axial strain",
+        ctx.compression(),
+        "compression_test",
+        &|i| fig5(ctx, i),
+    );
+    push(
+        "fig6_fracture_field",
+        "Fig. 6: fracture field",
+        ctx.fracture(),
+        "fracture_statistics",
+        &|i| fig6(ctx, i),
+    );
+    push(
+        "gf_root_search",
+        "G_f calibration: root search of f(G_f) = A_1 − A_f",
+        ctx.gf(),
+        "gf_calibration",
+        &|i| gf_root(ctx, i),
+    );
+    push(
+        "gf_curves",
+        "G_f calibration: model at the root against the experiment",
+        ctx.gf(),
+        "gf_calibration",
+        &|i| gf_curves(ctx, i),
+    );
+    figs
+}
+
+/// Columns of the α fit's `packings` output.
+pub(crate) struct Packings {
+    pub instance: Vec<String>,
+    pub case: Vec<String>,
+    pub particles: Vec<f64>,
+    pub nc: Vec<f64>,
+    pub lp: Vec<f64>,
+    pub alpha_exact: Vec<f64>,
+    pub alpha_paper: Vec<f64>,
+    pub ratio_paper: Vec<f64>,
+    pub ratio_best: Vec<f64>,
+    pub in_subset: Vec<bool>,
+}
+
+impl Packings {
+    pub fn read(ctx: &Ctx, i: usize) -> Result<Packings, String> {
+        let (t, path) = ctx.table(i, "packings")?;
+        let e = |e: crate::artifact::TableError| e.to_string();
+        Ok(Packings {
+            instance: t.strs(&path, "instance").map_err(e)?,
+            case: t.strs(&path, "case").map_err(e)?,
+            particles: t.f64s(&path, "particles").map_err(e)?,
+            nc: t.f64s(&path, "coordination_number").map_err(e)?,
+            lp: t.f64s(&path, "strain_energy").map_err(e)?,
+            alpha_exact: t.f64s(&path, "alpha_exact").map_err(e)?,
+            alpha_paper: t.f64s(&path, "alpha_paper_law").map_err(e)?,
+            ratio_paper: t.f64s(&path, "calibrated_ratio_paper").map_err(e)?,
+            ratio_best: t.f64s(&path, "calibrated_ratio_best").map_err(e)?,
+            in_subset: t.bools(&path, "in_subset").map_err(e)?,
+        })
+    }
+
+    /// Whether the packings were rerun with the calibrated stiffness.
+    pub fn verified(&self) -> bool {
+        self.ratio_paper.iter().any(|v| v.is_finite())
+    }
+
+    /// L_p/L_e after calibration with the paper's law: the rerun when there
+    /// is one, else the load-control prediction α_exact / α_law.
+    pub fn ratio_paper_or_predicted(&self) -> Vec<f64> {
+        if self.verified() {
+            self.ratio_paper.clone()
+        } else {
+            self.alpha_exact
+                .iter()
+                .zip(&self.alpha_paper)
+                .map(|(a, b)| a / b)
+                .collect()
+        }
+    }
+
+    fn nc_range(&self) -> (f64, f64) {
+        let fin = self
+            .nc
+            .iter()
+            .copied()
+            .filter(|v| v.is_finite() && *v > 0.0);
+        let lo = fin.clone().fold(f64::INFINITY, f64::min);
+        let hi = fin.fold(f64::NEG_INFINITY, f64::max);
+        if lo.is_finite() && hi.is_finite() {
+            (lo * 0.97, hi * 1.03)
+        } else {
+            (4.0, 6.0)
+        }
+    }
+
+    /// One point series per case from column `y`.
+    fn by_case(&self, y: &[f64]) -> Vec<Series> {
+        group_by(&self.case)
+            .into_iter()
+            .enumerate()
+            .map(|(k, (case, rows))| {
+                Series::new(
+                    format!("{case} ({} packings)", rows.len()),
+                    rows.iter().map(|&r| (self.nc[r], y[r])).collect(),
+                    case_style(k),
+                )
+            })
+            .collect()
+    }
+}
+
+fn f(ctx: &Ctx, i: usize, key: &str) -> Result<f64, String> {
+    ctx.num(i, key).ok_or_else(|| {
+        format!(
+            "`{}` summary has no number `{key}`",
+            ctx.reports[i].instance
+        )
+    })
+}
+
+fn fe(e: crate::figures::FigureError) -> String {
+    e.to_string()
+}
+
+fn fig2(ctx: &Ctx, i: usize) -> Result<String, String> {
+    let p = Packings::read(ctx, i)?;
+    let (a, b) = (f(ctx, i, "a")?, f(ctx, i, "b")?);
+    let r = ctx.num(i, "r").unwrap_or(f64::NAN);
+    let (lo, hi) = p.nc_range();
+    let fits = [
+        Series::new(
+            format!("bpmcal fit L_p = {a:.3}·N_c^−{b:.2} (R = {r:.3})"),
+            sample_curve(|x| a * x.powf(-b), lo, hi, 120, true),
+            Style::line(Rgb::BLACK),
+        ),
+        Series::new(
+            format!("paper L_p = {PAPER_A}·N_c^−{PAPER_B} (R = 0.967)"),
+            sample_curve(|x| PAPER_A * x.powf(-PAPER_B), lo, hi, 120, true),
+            Style::dashed(Rgb::GREY),
+        ),
+    ];
+    scatter_with_fit(
+        &ctx.out_dir.join("fig2_strain_energy"),
+        "Particle strain energy L_p against mean neighbour number N_c (α = 1)",
+        "mean neighbour number N_c (–)",
+        "particle strain energy L_p (J/m)",
+        &p.by_case(&p.lp),
+        &fits,
+        LogAxes { x: true, y: true },
+    )
+    .map_err(fe)?;
+    Ok(format!(
+        "L_p of every packing (uncorrected stiffness, α = 1), grouped by case, with the log-space power-law fit a·N_c^−b (summary `a`, `b`, `r`) and the paper's 9.13·N_c^−2.54 (dashed); log–log axes. Data: `packings` of `{}`.",
+        ctx.reports[i].instance
+    ))
+}
+
+fn fig3(ctx: &Ctx, i: usize) -> Result<String, String> {
+    let p = Packings::read(ctx, i)?;
+    let verified = p.verified();
+    let ratio = p.ratio_paper_or_predicted();
+    let mut groups = p.by_case(&ratio);
+    for g in &mut groups {
+        g.name = format!("{}, paper law", g.name);
+    }
+    if p.ratio_best.iter().any(|v| v.is_finite()) {
+        let best = ctx
+            .text(i, "best_predictor")
+            .unwrap_or_else(|| "best".into());
+        groups.push(Series::new(
+            format!("all packings, best law ({best})"),
+            p.nc.iter()
+                .copied()
+                .zip(p.ratio_best.iter().copied())
+                .collect(),
+            Style::points(Rgb::BLACK, crate::figures::Marker::Cross),
+        ));
+    }
+    let (lo, hi) = p.nc_range();
+    let band = |y: f64| vec![(lo, y), (hi, y)];
+    let fits = [
+        Series::new("L_p = L_e", band(1.0), thin(Rgb::GREY, Draw::Line)),
+        Series::new("±5 % band", band(1.05), thin(Rgb::RED, Draw::Dashed)),
+        Series::new("", band(0.95), thin(Rgb::RED, Draw::Dashed)),
+    ];
+    scatter_with_fit(
+        &ctx.out_dir.join("fig3_calibration"),
+        if verified {
+            "Calibration check: L_p/L_e rerun with the calibrated stiffness"
+        } else {
+            "Calibration check: L_p/L_e predicted (no verification reruns)"
+        },
+        "mean neighbour number N_c (–)",
+        "L_p/L_e after calibration (–)",
+        &groups,
+        &fits,
+        LogAxes::default(),
+    )
+    .map_err(fe)?;
+    Ok(format!(
+        "L_p/L_e of every packing after calibration ({}), with the paper's α law (per case) and the best leave-one-out law (crosses), against the ±5 % band. This figure replaces the paper's fig. 3 (the same power-law fit as fig. 2): it is what a researcher checking the calibration needs, i.e. whether one law brings every packing's energy within 5 % of the continuum. Data: columns `calibrated_ratio_paper`, `calibrated_ratio_best` of `packings` of `{}`.",
+        if verified {
+            "each packing rerun with the calibrated α"
+        } else {
+            "no reruns: the load-control prediction α_exact/α_law"
+        },
+        ctx.reports[i].instance
+    ))
+}
+
+fn fig4(ctx: &Ctx, i: usize) -> Result<String, String> {
+    let p = Packings::read(ctx, i)?;
+    let (c, b) = (f(ctx, i, "alpha_c")?, f(ctx, i, "b")?);
+    let (lo, hi) = p.nc_range();
+    let mut fits = vec![
+        Series::new(
+            format!("bpmcal α = {c:.3}·N_c^−{b:.2}"),
+            sample_curve(|x| c * x.powf(-b), lo, hi, 120, false),
+            Style::line(Rgb::BLACK),
+        ),
+        Series::new(
+            format!("paper α = {PAPER_ALPHA_C}·N_c^−{PAPER_B}"),
+            sample_curve(|x| PAPER_ALPHA_C * x.powf(-PAPER_B), lo, hi, 120, false),
+            Style::dashed(Rgb::GREY),
+        ),
+        Series::new(
+            "α = 1",
+            vec![(lo, 1.0), (hi, 1.0)],
+            thin(Rgb::RED, Draw::Line),
+        ),
+    ];
+    if let Some(n1) = ctx
+        .num(i, "nc_at_alpha_1")
+        .filter(|n| (lo..=hi).contains(n))
+    {
+        fits.push(Series::new(
+            format!("α = 1 at N_c = {n1:.2}"),
+            vec![(n1, 1.0)],
+            Style::points(Rgb::RED, crate::figures::Marker::Cross),
+        ));
+    }
+    scatter_with_fit(
+        &ctx.out_dir.join("fig4_alpha"),
+        "Correction factor α = L_p/L_e against mean neighbour number N_c",
+        "mean neighbour number N_c (–)",
+        "correction factor α = L_p/L_e (–)",
+        &p.by_case(&p.alpha_exact),
+        &fits,
+        LogAxes::default(),
+    )
+    .map_err(fe)?;
+    Ok(format!(
+        "α of every packing (`alpha_exact`), the fitted α(N_c) = alpha_c·N_c^−b, the paper's 60.5·N_c^−2.54 (dashed) and α = 1. Data: `packings` and summary of `{}`.",
+        ctx.reports[i].instance
+    ))
+}
+
+fn fig5(ctx: &Ctx, i: usize) -> Result<String, String> {
+    let (t, path) = ctx.table(i, "series")?;
+    let e = |e: crate::artifact::TableError| e.to_string();
+    let eps = t.f64s(&path, "axial_strain").map_err(e)?;
+    let sig = t.f64s(&path, "axial_stress").map_err(e)?;
+    let col = |n: &str| t.f64s(&path, n).map_err(e);
+    let (d, dt, ds) = (
+        col("fracture_degree")?,
+        col("fracture_degree_tension")?,
+        col("fracture_degree_shear")?,
+    );
+    let us = |k: usize| eps[k] * 1e6;
+    let curve = |v: &[f64], scale: f64| -> Vec<(f64, f64)> {
+        (0..eps.len()).map(|k| (us(k), v[k] * scale)).collect()
+    };
+    let mut primary = vec![Series::new(
+        "axial stress σ",
+        curve(&sig, 1e-6),
+        Style::line(PALETTE[0]),
+    )];
+    if let (Some(ps), Some(pe)) = (ctx.num(i, "peak_stress"), ctx.num(i, "peak_strain")) {
+        primary.push(Series::new(
+            format!("peak {:.2} MPa at {:.0} µε", ps * 1e-6, pe * 1e6),
+            vec![(pe * 1e6, ps * 1e-6)],
+            Style::points(PALETTE[0], crate::figures::Marker::Diamond),
+        ));
+    }
+    // The state of fig. 6 (the fracture statistics of this test).
+    if let Found::Ok(fi) = ctx.fracture() {
+        if ctx.input_of(fi, "compression") == Some(i) {
+            if let Some(s) = ctx.num(fi, "state_strain") {
+                let top = sig.iter().copied().fold(0.0f64, f64::max) * 1e-6;
+                primary.push(Series::new(
+                    format!("fig. 6 state ({:.0} µε)", s * 1e6),
+                    vec![(s * 1e6, 0.0), (s * 1e6, top)],
+                    thin(Rgb::GREY, Draw::Dashed),
+                ));
+            }
+        }
+    }
+    let secondary = SecondaryAxis {
+        label: "fracture degree D (%)".into(),
+        series: vec![
+            Series::new("D total", curve(&d, 100.0), Style::line(PALETTE[2])),
+            Series::new("D tension", curve(&dt, 100.0), Style::dashed(Rgb::RED)),
+            Series::new("D shear", curve(&ds, 100.0), Style::dashed(Rgb::BLACK)),
+        ],
+    };
+    line_chart(
+        &ctx.out_dir.join("fig5_stress_strain"),
+        "Axial stress and fracture degree against axial strain",
+        "axial strain ε (µε)",
+        "axial stress σ (MPa, compression positive)",
+        &primary,
+        Some(&secondary),
+    )
+    .map_err(fe)?;
+    Ok(format!(
+        "Axial stress (left axis) and fracture degree D, total, tension and shear (right axis), against axial strain. Data: `series` of `{}` ({path}).",
+        ctx.reports[i].instance
+    ))
+}
+
+/// Mean particle diameter of the compression specimen (segment length of
+/// the fracture field): from its packing's N, φ, W, H.
+fn mean_diameter(ctx: &Ctx, c: usize, width: f64, height: f64) -> f64 {
+    let from = |k: usize| -> Option<f64> {
+        let n = ctx.num(k, "particles")?;
+        let phi = ctx.num(k, "packing_fraction").unwrap_or(0.9);
+        (n > 0.0).then(|| 2.0 * (phi * width * height / (std::f64::consts::PI * n)).sqrt())
+    };
+    ctx.input_of(c, "packing")
+        .and_then(from)
+        .or_else(|| from(c))
+        .unwrap_or(0.01 * width.min(height))
+}
+
+fn fig6(ctx: &Ctx, i: usize) -> Result<String, String> {
+    let (t, path) = ctx.table(i, "broken")?;
+    let e = |e: crate::artifact::TableError| e.to_string();
+    let (x, y) = (
+        t.f64s(&path, "xc").map_err(e)?,
+        t.f64s(&path, "yc").map_err(e)?,
+    );
+    let (nx, ny) = (
+        t.f64s(&path, "nx").map_err(e)?,
+        t.f64s(&path, "ny").map_err(e)?,
+    );
+    let mode = t.strs(&path, "mode").map_err(e)?;
+    let marks: Vec<BreakMark> = (0..x.len())
+        .map(|k| BreakMark {
+            x: x[k],
+            y: y[k],
+            normal: (nx[k].is_finite() && ny[k].is_finite()).then_some([nx[k], ny[k]]),
+            mode: if mode[k] == "shear" {
+                BreakMode::Shear
+            } else {
+                BreakMode::Tension
+            },
+        })
+        .collect();
+    let c = ctx
+        .input_of(i, "compression")
+        .ok_or("the fracture statistics have no compression input")?;
+    let width = f(ctx, c, "width")?;
+    let height = f(ctx, c, "height")?;
+    let seg = mean_diameter(ctx, c, width, height);
+    let state = ctx.num(i, "state_strain");
+    let title = match state {
+        Some(s) => format!("Fracture field at axial strain {:.0} µε", s * 1e6),
+        None => "Fracture field".to_string(),
+    };
+    fracture_field(
+        &ctx.out_dir.join("fig6_fracture_field"),
+        &title,
+        width,
+        height,
+        &marks,
+        seg,
+    )
+    .map_err(fe)?;
+    Ok(format!(
+        "Bonds broken up to the fracture-statistics state, drawn at their contact points as segments of one mean particle diameter ({:.2} mm) across the bond normal: shear black, tension red; the outline is the {:.0} × {:.0} mm specimen. Data: `broken` of `{}`.",
+        seg * 1e3,
+        width * 1e3,
+        height * 1e3,
+        ctx.reports[i].instance
+    ))
+}
+
+fn gf_root(ctx: &Ctx, i: usize) -> Result<String, String> {
+    let (t, path) = ctx.table(i, "history")?;
+    let e = |e: crate::artifact::TableError| e.to_string();
+    let gf = t.f64s(&path, "gf").map_err(e)?;
+    let fv = t.f64s(&path, "f").map_err(e)?;
+    let role = t.strs(&path, "role").map_err(e)?;
+    let mut samples: Vec<(f64, f64)> = (0..gf.len())
+        .filter(|&k| role[k] != "noise")
+        .map(|k| (gf[k], fv[k]))
+        .collect();
+    samples.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let iterates: Vec<(f64, f64)> = (0..gf.len())
+        .filter(|&k| role[k] == "iterate")
+        .map(|k| (gf[k], fv[k]))
+        .collect();
+    // The bracket the search started from (after expansion); the summary's
+    // bracket_low/bracket_high are the final, narrow bracket.
+    let initial = ctx.reports[i]
+        .summary
+        .get("initial_bracket")
+        .and_then(|v| v.as_array())
+        .and_then(|a| Some((a.first()?.as_f64()?, a.get(1)?.as_f64()?)));
+    let bracket = initial.or(
+        match (ctx.num(i, "bracket_low"), ctx.num(i, "bracket_high")) {
+            (Some(a), Some(b)) => Some((a, b)),
+            _ => None,
+        },
+    );
+    let search = RootSearch {
+        samples,
+        bracket,
+        iterates,
+        root: ctx.num(i, "gf"),
+    };
+    root_finding(
+        &ctx.out_dir.join("gf_root_search"),
+        "G_f by inverse analysis: f(G_f) = A_1 − A_f(G_f)",
+        "fracture energy G_f (J/m²)",
+        "f = A_1 − A_f (J/m³)",
+        &search,
+    )
+    .map_err(fe)?;
+    Ok(format!(
+        "Every evaluation of f(G_f) (work density of the experiment minus the model's, both to the same final strain), the sign-change bracket, the numbered iterates and the root. Data: `history` of `{}`.",
+        ctx.reports[i].instance
+    ))
+}
+
+fn gf_curves(ctx: &Ctx, i: usize) -> Result<String, String> {
+    let e = |e: crate::artifact::TableError| e.to_string();
+    let read = |name: &str| -> Result<Vec<(f64, f64)>, String> {
+        let (t, path) = ctx.table(i, name)?;
+        let x = t.f64s(&path, "axial_strain").map_err(e)?;
+        let y = t.f64s(&path, "axial_stress").map_err(e)?;
+        Ok(x.iter().zip(&y).map(|(a, b)| (a * 1e6, b * 1e-6)).collect())
+    };
+    let exp = read("experiment_curve")?;
+    let model = read("model_curve")?;
+    let root = ctx.num(i, "gf").unwrap_or(f64::NAN);
+    let mut series = vec![
+        Series::new("experiment", exp.clone(), Style::line(Rgb::BLACK)),
+        Series::new(
+            format!("model at G_f = {root:.4} J/m²"),
+            model,
+            Style::dashed(PALETTE[0]),
+        ),
+    ];
+    if let Some(fs) = ctx.param_f64(i, "final_strain") {
+        let top = exp.iter().map(|p| p.1).fold(0.0f64, f64::max);
+        series.push(Series::new(
+            format!("work integrated to {:.0} µε", fs * 1e6),
+            vec![(fs * 1e6, 0.0), (fs * 1e6, top)],
+            thin(Rgb::GREY, Draw::Dashed),
+        ));
+    }
+    line_chart(
+        &ctx.out_dir.join("gf_curves"),
+        "Stress–strain: model at the calibrated G_f against the experiment",
+        "axial strain ε (µε)",
+        "axial stress σ (MPa, compression positive)",
+        &series,
+        None,
+    )
+    .map_err(fe)?;
+    Ok(format!(
+        "The experimental stress–strain curve and the model's at the root G_f. Data: `experiment_curve` and `model_curve` of `{}`.",
+        ctx.reports[i].instance
+    ))
+}

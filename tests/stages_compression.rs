@@ -1,0 +1,268 @@
+//! Compression test stage through the real CLI (issue 6): a ~1900-disk
+//! specimen to post-peak, its summary keys checked against the exported
+//! series / breaks / bonds, thread-count determinism, the measured modulus
+//! against the static elastic solve, the unbreakable shortcut and bad input →
+//! exit 2.
+
+mod common;
+use common::*;
+
+use serde_json::Value;
+use std::path::Path;
+use std::process::Command;
+use std::sync::OnceLock;
+
+const PIPELINE: &str = r#"
+stages:
+  cpack:
+    uses: packing
+    with: {method: random, distribution: uniform, r_min: 0.6e-3, r_max: 1.1e-3, packing_fraction: 0.895, width: 0.05, height: 0.1, seed: 3}
+  comp:
+    uses: compression_test
+    inputs: {packing: cpack}
+    with: {alpha: 1.2, nu: 0.22, platen_velocity: 0.05}
+  el:
+    uses: elastic_run
+    inputs: {packing: cpack}
+    with: {alpha: 1.2, nu: 0.22, bottom: roller, load: platen}
+  ub:
+    uses: compression_test
+    inputs: {packing: cpack}
+    with: {alpha: 1.2, nu: 0.22, unbreakable: true, max_strain: 1.0e-4}
+"#;
+
+struct Runs {
+    one: Value,
+    two: Value,
+    /// (series, breaks) bytes with 1 and with 2 threads.
+    bytes_one: (Vec<u8>, Vec<u8>),
+    bytes_two: (Vec<u8>, Vec<u8>),
+    series: Vec<Vec<f64>>,
+    breaks_area: Vec<f64>,
+    bonds_area: Vec<f64>,
+}
+
+fn run_threads(dir: &Path, threads: &str, store: &str, extra: &[&str]) -> Value {
+    let mut args = vec!["run", "p.yaml", "--json", "--store", store];
+    args.extend_from_slice(extra);
+    let o = Command::new(bin())
+        .args(&args)
+        .current_dir(dir)
+        .env_remove("BPMCAL_STORE")
+        .env("RAYON_NUM_THREADS", threads)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "run failed: {}", stderr(&o));
+    serde_json::from_slice(&o.stdout).unwrap()
+}
+
+fn stage<'a>(doc: &'a Value, instance: &str) -> &'a Value {
+    doc["stages"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["instance"] == instance)
+        .unwrap_or_else(|| panic!("no instance `{instance}`"))
+}
+
+fn num(v: &Value, key: &str) -> f64 {
+    v["summary"][key]
+        .as_f64()
+        .unwrap_or_else(|| panic!("summary key `{key}` missing: {}", v["summary"]))
+}
+
+fn export(dir: &Path, file: &str, cols: &str) -> Vec<Vec<f64>> {
+    let o = bpmcal(dir, &["export", file, "--columns", cols]);
+    assert!(o.status.success(), "export failed: {}", stderr(&o));
+    stdout(&o)
+        .lines()
+        .filter(|l| !l.starts_with('#') && !l.is_empty())
+        .skip(1)
+        .map(|l| l.split(',').map(|x| x.parse().unwrap()).collect())
+        .collect()
+}
+
+fn runs() -> &'static Runs {
+    static RUNS: OnceLock<Runs> = OnceLock::new();
+    RUNS.get_or_init(|| {
+        let dir = tempfile::tempdir().unwrap();
+        let d = dir.path();
+        write(d, "p.yaml", PIPELINE);
+        let one = run_threads(d, "1", "s1", &[]);
+        let two = run_threads(d, "2", "s2", &["--target", "comp"]);
+        let bytes = |doc: &Value| {
+            let c = stage(doc, "comp");
+            let read = |k: &str| std::fs::read(d.join(c["outputs"][k].as_str().unwrap())).unwrap();
+            (read("series"), read("breaks"))
+        };
+        let c = stage(&one, "comp");
+        let out = |s: &Value, k: &str| s["outputs"][k].as_str().unwrap().to_string();
+        let series = export(d, &out(c, "series"), "axial_strain,axial_stress");
+        let breaks_area = export(d, &out(c, "breaks"), "area")
+            .into_iter()
+            .map(|r| r[0])
+            .collect();
+        let bonds_area = export(d, &out(stage(&one, "cpack"), "bonds"), "area_paper")
+            .into_iter()
+            .map(|r| r[0])
+            .collect();
+        Runs {
+            bytes_one: bytes(&one),
+            bytes_two: bytes(&two),
+            one,
+            two,
+            series,
+            breaks_area,
+            bonds_area,
+        }
+    })
+}
+
+#[test]
+fn runs_to_post_peak_with_a_closed_ledger() {
+    let r = runs();
+    let c = stage(&r.one, "comp");
+    for key in [
+        "youngs_modulus",
+        "peak_stress",
+        "peak_strain",
+        "fracture_degree",
+        "ledger_closure",
+        "steps",
+        "bond_steps_per_s",
+    ] {
+        assert!(
+            c["summary"][key].is_number(),
+            "`{key}` missing: {}",
+            c["summary"]
+        );
+    }
+    assert!(
+        num(c, "ledger_closure").abs() < 0.01,
+        "ledger {}",
+        num(c, "ledger_closure")
+    );
+    assert!(num(c, "steps") > 0.0 && num(c, "bond_steps_per_s") > 0.0);
+    eprintln!(
+        "peak {} Pa at {}, D {}, ledger {}, steps {}, bond-steps/s {}",
+        num(c, "peak_stress"),
+        num(c, "peak_strain"),
+        num(c, "fracture_degree"),
+        num(c, "ledger_closure"),
+        num(c, "steps"),
+        num(c, "bond_steps_per_s")
+    );
+    // Peak from the series, and the run went past it to the 70 % drop.
+    let (peak_i, peak) = r
+        .series
+        .iter()
+        .enumerate()
+        .map(|(i, v)| (i, v[1]))
+        .fold((0, f64::MIN), |a, b| if b.1 > a.1 { b } else { a });
+    // The peak is tracked every step, the series every output interval.
+    let ps = num(c, "peak_stress");
+    assert!(ps >= peak && ps < 1.05 * peak, "peak {ps} vs series {peak}");
+    let interval = r.series[1][0] - r.series[0][0];
+    assert!(
+        (num(c, "peak_strain") - r.series[peak_i][0]).abs() <= 2.0 * interval,
+        "peak strain {} vs series {}",
+        num(c, "peak_strain"),
+        r.series[peak_i][0]
+    );
+    let last = r.series.last().unwrap();
+    assert!(last[0] > num(c, "peak_strain"), "did not pass the peak");
+    assert!(
+        last[1] <= 0.7 * ps * (1.0 + 1e-9),
+        "final stress {} vs peak {ps}",
+        last[1]
+    );
+    // D = Σ_broken a_c / A_t (paper section: a_c = π r_s²).
+    let at: f64 = r.bonds_area.iter().sum();
+    let broken: f64 = r.breaks_area.iter().sum();
+    let d = num(c, "fracture_degree");
+    assert!(d > 0.0 && d < 1.0);
+    assert!(
+        (d / (broken / at) - 1.0).abs() < 1e-9,
+        "D {d} vs {}",
+        broken / at
+    );
+    // Secant modulus at 50 % of the peak, from the series (interpolated).
+    let half = 0.5 * peak;
+    let k = r.series.iter().position(|v| v[1] >= half).unwrap();
+    let (a, b) = (&r.series[k - 1], &r.series[k]);
+    let e_half = a[0] + (b[0] - a[0]) * (half - a[1]) / (b[1] - a[1]);
+    let secant = half / e_half;
+    assert!(
+        (num(c, "youngs_modulus") / secant - 1.0).abs() < 0.02,
+        "youngs_modulus {} vs series secant {secant}",
+        num(c, "youngs_modulus")
+    );
+}
+
+#[test]
+fn one_and_two_threads_give_identical_artifacts() {
+    let r = runs();
+    assert_eq!(stage(&r.one, "comp")["key"], stage(&r.two, "comp")["key"]);
+    assert!(
+        r.bytes_one.0 == r.bytes_two.0,
+        "series differs between 1 and 2 threads"
+    );
+    assert!(
+        r.bytes_one.1 == r.bytes_two.1,
+        "breaks differ between 1 and 2 threads"
+    );
+    assert!(!r.bytes_one.1.is_empty() && !r.breaks_area.is_empty());
+}
+
+#[test]
+fn measured_modulus_matches_the_static_elastic_solve() {
+    let r = runs();
+    let c = stage(&r.one, "comp");
+    let el = stage(&r.one, "el");
+    let (em, es) = (num(c, "youngs_modulus"), num(el, "effective_modulus"));
+    assert_eq!(num(c, "alpha"), num(el, "alpha"));
+    eprintln!(
+        "compression E {em:.6e} vs static {es:.6e}: {:+.2} %",
+        100.0 * (em / es - 1.0)
+    );
+    assert!(
+        (em / es - 1.0).abs() < 0.03,
+        "compression {em} vs static {es}"
+    );
+}
+
+#[test]
+fn unbreakable_skips_contact_search() {
+    let r = runs();
+    let u = stage(&r.one, "ub");
+    let cs = u["summary"]["contact_search"].as_str().unwrap_or("");
+    assert!(cs.starts_with("skipped"), "contact_search = {cs}");
+    assert_eq!(num(u, "fracture_degree"), 0.0);
+    assert!(num(u, "ledger_closure").abs() < 1e-6);
+}
+
+fn bad(with: &str, needles: &[&str]) {
+    let dir = tempfile::tempdir().unwrap();
+    write(
+        dir.path(),
+        "p.yaml",
+        &format!("stages:\n  p:\n    uses: packing\n    with: {{method: lattice, nx: 5, ny: 5, radius: 1.0e-3, tol: 1.0e-6}}\n  a:\n    uses: compression_test\n    inputs: {{packing: p}}\n    with: {with}\n"),
+    );
+    let o = bpmcal(dir.path(), &["run", "p.yaml"]);
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{with}: expected exit 2: {e}");
+    for n in needles {
+        assert!(e.contains(n), "{with}: stderr does not name {n}: {e}");
+    }
+}
+
+#[test]
+fn bad_inputs_exit_2_naming_the_parameter() {
+    bad("{platen_velocity: 0.0}", &["`platen_velocity`"]);
+    bad("{platen_velocity: -0.05}", &["`platen_velocity`"]);
+    bad("{safety: 1.0}", &["`safety`"]);
+    bad("{friction_angle: 95.0}", &["`friction_angle`"]);
+    bad("{tensile_strength: 0.0}", &["`tensile_strength`"]);
+    bad("{E: .nan}", &["`E`", "NaN"]);
+    bad("{fracture_energy: .nan}", &["`fracture_energy`", "NaN"]);
+}

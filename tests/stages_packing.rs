@@ -1,0 +1,291 @@
+//! Packing stage through the real CLI (issue 3): exact lattice counts, the
+//! summary keys external scripts rely on, φ / homogeneity / isotropy of a
+//! random packing checked against numbers recomputed from the exported
+//! artifacts, the `file` method round trip, and bad input → exit 2.
+
+mod common;
+use common::*;
+
+use serde_json::Value;
+use std::path::Path;
+
+fn stage<'a>(doc: &'a Value, instance: &str) -> &'a Value {
+    doc["stages"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["instance"] == instance)
+        .unwrap_or_else(|| panic!("no instance `{instance}` in {doc}"))
+}
+
+fn num(v: &Value, key: &str) -> f64 {
+    v["summary"][key].as_f64().unwrap_or_else(|| {
+        panic!(
+            "summary key `{key}` missing or not a number: {}",
+            v["summary"]
+        )
+    })
+}
+
+/// `bpmcal export FILE --columns COLS` parsed into rows of numbers.
+fn export(dir: &Path, file: &str, cols: &str) -> Vec<Vec<f64>> {
+    let o = bpmcal(dir, &["export", file, "--columns", cols]);
+    assert!(o.status.success(), "export failed: {}", stderr(&o));
+    let text = stdout(&o);
+    let mut lines = text.lines().filter(|l| !l.starts_with('#'));
+    let header = lines.next().expect("a header row");
+    assert_eq!(header, cols, "export header");
+    lines
+        .filter(|l| !l.is_empty())
+        .map(|l| l.split(',').map(|x| x.parse::<f64>().unwrap()).collect())
+        .collect()
+}
+
+fn output(s: &Value, name: &str) -> String {
+    s["outputs"][name].as_str().unwrap().to_string()
+}
+
+/// Brute-force O(N²) bond count: d ≤ (r_i + r_j)(1 + tol).
+fn brute_force_bonds(p: &[Vec<f64>], tol: f64) -> usize {
+    let mut n = 0;
+    for i in 0..p.len() {
+        for j in i + 1..p.len() {
+            let d = ((p[i][0] - p[j][0]).powi(2) + (p[i][1] - p[j][1]).powi(2)).sqrt();
+            if d <= (p[i][2] + p[j][2]) * (1.0 + tol) {
+                n += 1;
+            }
+        }
+    }
+    n
+}
+
+#[test]
+fn hexagonal_lattice_counts_are_exact() {
+    let dir = tempfile::tempdir().unwrap();
+    let r = 1.0e-3;
+    let cases = [(3, 3, 8, 13), (4, 5, 18, 37), (10, 11, 105, 274)];
+    let mut yaml = String::from("stages:\n");
+    for (k, (nx, ny, _, _)) in cases.iter().enumerate() {
+        yaml += &format!(
+            "  h{k}:\n    uses: packing\n    with: {{method: lattice, lattice: hex, nx: {nx}, ny: {ny}, radius: {r:e}, tol: 1.0e-6}}\n"
+        );
+    }
+    write(dir.path(), "p.yaml", &yaml);
+    let doc = run_json(dir.path(), "p.yaml", &[]);
+    for (k, (nx, ny, np, nb)) in cases.iter().enumerate() {
+        let s = stage(&doc, &format!("h{k}"));
+        for key in [
+            "particles",
+            "bonds",
+            "coordination_number",
+            "packing_fraction",
+            "rattlers",
+        ] {
+            assert!(
+                s["summary"][key].is_number(),
+                "h{k}: summary key `{key}` missing"
+            );
+        }
+        assert_eq!(num(s, "particles") as usize, *np, "{nx}×{ny} particles");
+        assert_eq!(num(s, "bonds") as usize, *nb, "{nx}×{ny} bonds");
+        let nc = 2.0 * *nb as f64 / *np as f64;
+        assert!((num(s, "coordination_number") - nc).abs() < 1e-12);
+        // φ = N π r² / (W H), W = 2 r nx, H = 2r + (ny − 1)√3 r.
+        let w = 2.0 * r * *nx as f64;
+        let h = 2.0 * r + (*ny as f64 - 1.0) * 3f64.sqrt() * r;
+        let phi = *np as f64 * std::f64::consts::PI * r * r / (w * h);
+        assert!(
+            (num(s, "packing_fraction") / phi - 1.0).abs() < 1e-9,
+            "φ {} vs {phi}",
+            num(s, "packing_fraction")
+        );
+        // The geometry of NOTES section 1, row by row, and a brute-force bond count.
+        let p = export(dir.path(), &output(s, "particles"), "x,y,r");
+        assert_eq!(p.len(), *np);
+        for q in &p {
+            let j = ((q[1] - r) / (3f64.sqrt() * r)).round();
+            assert!(
+                (q[1] - (r + j * 3f64.sqrt() * r)).abs() < 1e-12,
+                "row y {}",
+                q[1]
+            );
+            let x0 = if j as i64 % 2 == 0 { r } else { 2.0 * r };
+            let i = ((q[0] - x0) / (2.0 * r)).round();
+            assert!((q[0] - (x0 + 2.0 * r * i)).abs() < 1e-12, "x {}", q[0]);
+            assert_eq!(q[2], r);
+        }
+        assert_eq!(brute_force_bonds(&p, 1.0e-6), *nb);
+    }
+}
+
+#[test]
+fn random_packing_hits_phi_and_is_homogeneous_and_isotropic() {
+    let dir = tempfile::tempdir().unwrap();
+    write(
+        dir.path(),
+        "p.yaml",
+        "stages:\n  r:\n    uses: packing\n    with: {method: random, distribution: constant, count: 6000, packing_fraction: 1.0, width: 0.1, height: 0.1, seed: 7}\n",
+    );
+    let doc = run_json(dir.path(), "p.yaml", &[]);
+    let s = stage(&doc, "r");
+    let (w, h) = (0.1, 0.1);
+    let p = export(dir.path(), &output(s, "particles"), "x,y,r");
+    assert_eq!(p.len(), 6000);
+    assert_eq!(num(s, "particles"), 6000.0);
+    // φ from the exported radii.
+    let area: f64 = p.iter().map(|q| std::f64::consts::PI * q[2] * q[2]).sum();
+    let phi = area / (w * h);
+    assert!((phi - 1.0).abs() < 1e-3, "φ = {phi}");
+    assert!((num(s, "packing_fraction") - phi).abs() < 1e-9);
+    // Quarters: disks assigned by centre.
+    let mut q = [0.0f64; 4];
+    for d in &p {
+        let k = (d[0] >= w / 2.0) as usize + 2 * (d[1] >= h / 2.0) as usize;
+        q[k] += std::f64::consts::PI * d[2] * d[2];
+    }
+    let worst = q
+        .iter()
+        .map(|a| (a / (w * h / 4.0) / phi - 1.0).abs())
+        .fold(0.0, f64::max);
+    assert!(worst < 0.02, "quarter deviation by centre {worst}");
+    assert!(num(s, "quarter_deviation") < 0.02);
+    // Fabric: 2(λ1 − λ2)/(λ1 + λ2) of ⟨n⊗n⟩ from the exported bond normals.
+    let b = export(dir.path(), &output(s, "bonds"), "nx,ny");
+    assert_eq!(b.len() as f64, num(s, "bonds"));
+    let n = b.len() as f64;
+    let (mut axx, mut ayy, mut axy) = (0.0, 0.0, 0.0);
+    for v in &b {
+        axx += v[0] * v[0] / n;
+        ayy += v[1] * v[1] / n;
+        axy += v[0] * v[1] / n;
+    }
+    let tr = axx + ayy;
+    let dev = ((axx - ayy).powi(2) + 4.0 * axy * axy).sqrt();
+    let aniso = 2.0 * dev / tr;
+    eprintln!(
+        "φ {phi}, quarter deviation {worst} (summary {}), fabric anisotropy {aniso}",
+        num(s, "quarter_deviation")
+    );
+    assert!(aniso < 0.05, "fabric anisotropy {aniso}");
+    assert!(
+        (num(s, "fabric_anisotropy") - aniso).abs() < 1e-9,
+        "summary {} vs recomputed {aniso}",
+        num(s, "fabric_anisotropy")
+    );
+    // N_c = 2 bonds / N, and a plausible φ = 1 value (NOTES: 5.1 … 5.9).
+    let nc = num(s, "coordination_number");
+    assert!((nc - 2.0 * n / 6000.0).abs() < 1e-12);
+    assert!((5.0..6.0).contains(&nc), "N_c {nc}");
+    assert!(num(s, "rattlers") >= 0.0);
+}
+
+#[test]
+fn file_method_round_trips_a_csv_and_names_a_missing_column() {
+    let dir = tempfile::tempdir().unwrap();
+    write(
+        dir.path(),
+        "p.yaml",
+        "stages:\n  r:\n    uses: packing\n    with: {method: random, distribution: uniform, r_min: 0.6e-3, r_max: 1.1e-3, packing_fraction: 0.895, width: 0.05, height: 0.1, seed: 3}\n",
+    );
+    let doc = run_json(dir.path(), "p.yaml", &[]);
+    let s = stage(&doc, "r");
+    let p = export(dir.path(), &output(s, "particles"), "x,y,r");
+    let csv: String = std::iter::once("x,y,r\n".to_string())
+        .chain(p.iter().map(|q| format!("{},{},{}\n", q[0], q[1], q[2])))
+        .collect();
+    write(dir.path(), "pk.csv", &csv);
+    write(
+        dir.path(),
+        "f.yaml",
+        "stages:\n  f:\n    uses: packing\n    with: {method: file, file: pk.csv, width: 0.05, height: 0.1}\n",
+    );
+    let doc2 = run_json(dir.path(), "f.yaml", &[]);
+    let f = stage(&doc2, "f");
+    for key in [
+        "particles",
+        "bonds",
+        "coordination_number",
+        "packing_fraction",
+        "rattlers",
+    ] {
+        assert_eq!(
+            s["summary"][key], f["summary"][key],
+            "`{key}` differs after the CSV round trip"
+        );
+    }
+    assert_eq!(export(dir.path(), &output(f, "particles"), "x,y,r"), p);
+    let bonds = |st: &Value| export(dir.path(), &output(st, "bonds"), "i,j,d");
+    assert_eq!(bonds(s), bonds(f));
+    assert_eq!(brute_force_bonds(&p, 0.0) as f64, num(f, "bonds"));
+
+    // A CSV without `r`: exit 2 naming the column.
+    let xy: String = std::iter::once("x,y\n".to_string())
+        .chain(p.iter().map(|q| format!("{},{}\n", q[0], q[1])))
+        .collect();
+    write(dir.path(), "xy.csv", &xy);
+    write(
+        dir.path(),
+        "g.yaml",
+        "stages:\n  g:\n    uses: packing\n    with: {method: file, file: xy.csv, width: 0.05, height: 0.1}\n",
+    );
+    let o = bpmcal(dir.path(), &["run", "g.yaml"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("column `r`"), "{}", stderr(&o));
+}
+
+/// Run one packing stage with `with`, expect exit 2 and every needle in stderr.
+fn bad(with: &str, needles: &[&str]) {
+    let dir = tempfile::tempdir().unwrap();
+    write(
+        dir.path(),
+        "p.yaml",
+        &format!("stages:\n  a:\n    uses: packing\n    with: {with}\n"),
+    );
+    let o = bpmcal(dir.path(), &["run", "p.yaml"]);
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{with}: expected exit 2: {e}");
+    for n in needles {
+        assert!(e.contains(n), "{with}: stderr does not name {n}: {e}");
+    }
+}
+
+#[test]
+fn bad_inputs_exit_2_naming_the_parameter() {
+    bad(
+        "{method: lattice, nx: 3, ny: 3, radius: 0.0}",
+        &["`radius`"],
+    );
+    bad(
+        "{method: random, count: 100, radius: -1.0e-3}",
+        &["`radius`"],
+    );
+    bad(
+        "{method: random, distribution: uniform, r_min: 2.0e-3, r_max: 1.0e-3, count: 100}",
+        &["r_min", "r_max"],
+    );
+    bad(
+        "{method: random, count: 100, packing_fraction: 1.5}",
+        &["`packing_fraction`"],
+    );
+    bad(
+        "{method: random, radius: 0.2, width: 0.1, height: 0.1, count: 1}",
+        &["too small", "width", "height"],
+    );
+    bad(
+        "{method: random, count: 100, packing_fraction: .nan}",
+        &["`packing_fraction`", "NaN"],
+    );
+    bad(
+        "{method: random, count: 100, width: .nan}",
+        &["`width`", "NaN"],
+    );
+}
+
+#[test]
+fn negative_radius_from_r_std_names_r_std() {
+    // √3·std ≥ mean makes the smallest radii ≤ 0.
+    bad(
+        "{method: random, distribution: uniform_mean_std, r_mean: 1.0e-3, r_std: 0.7e-3, count: 100}",
+        &["r_std"],
+    );
+}
