@@ -23,7 +23,8 @@ params:
   gf_tolerance: {type: float, min: 0, exclusive_min: true, default: 0.01, doc: "stop when the bracket is narrower than this fraction of G_f (dimensionless)"}
   f_tolerance: {type: float, min: 0, exclusive_min: true, default: 0.001, doc: "…or when |f| < this fraction of A_1 (dimensionless)"}
   max_evaluations: {type: int, min: 2, default: 20, doc: cap on fracture runs}
-  noise_seed_offset: {type: int, min: 0, default: 1, doc: "the noise of f is measured by one more run at the root on the same packing with its seed shifted by this (0: skip)"}
+  noise_seed_offset: {type: int, min: 0, default: 1, doc: "the noise of f is measured by repeat runs at the root on the packing with its seed shifted by k × this (0: skip)"}
+  noise_repeats: {type: int, min: 0, default: 2, doc: "repeat runs for the noise of f; f_noise is the standard deviation of f over the root run and the repeats"}
 inputs:
   template: {stage: [compression_test], doc: "the model: its packing, α fit and parameters are reused with fracture_energy = G_f, run to final_strain"}
 outputs:

@@ -32,6 +32,7 @@ pub struct GfParams {
     pub f_tolerance: f64,
     pub max_evaluations: usize,
     pub noise_seed_offset: u64,
+    pub noise_repeats: usize,
 }
 
 /// Work density ∫σ dε (J/m³) of a curve up to `end` by the trapezoid rule,
@@ -347,18 +348,30 @@ impl Stage for GfCalibrationStage {
             "not monotone"
         };
         // Noise of f: one more run at the root on the packing with another seed.
+        // Noise of f: repeats at the root on packings with shifted seeds;
+        // f_noise is the standard deviation of f over the root run and the
+        // repeats (one sample per packing).
         let mut f_noise = Json::Null;
-        if p.noise_seed_offset > 0 {
+        if p.noise_seed_offset > 0 && p.noise_repeats > 0 {
             if let Some(pk) = inputs.get("packing").and_then(|v| v.first()).cloned() {
-                let mut pp = pk.params.clone();
-                let seed = pp.get("seed").and_then(Json::as_u64).unwrap_or(1) + p.noise_seed_offset;
-                pp.insert("seed".into(), json!(seed));
-                let (pk2, _) = ctx.run_dynamic("packing", pp, BTreeMap::new())?;
-                let mut in2 = inputs.clone();
-                in2.insert("packing".into(), vec![pk2]);
-                let e = self.evaluate(ctx, template, &in2, root.0, p.final_strain, a1, "noise")?;
-                f_noise = json!((e.f - root.1).abs());
-                evals.push(e);
+                let mut fs = vec![root.1];
+                for k in 1..=p.noise_repeats as u64 {
+                    let mut pp = pk.params.clone();
+                    let seed = pp.get("seed").and_then(Json::as_u64).unwrap_or(1)
+                        + k * p.noise_seed_offset;
+                    pp.insert("seed".into(), json!(seed));
+                    let (pk2, _) = ctx.run_dynamic("packing", pp, BTreeMap::new())?;
+                    let mut in2 = inputs.clone();
+                    in2.insert("packing".into(), vec![pk2]);
+                    let e =
+                        self.evaluate(ctx, template, &in2, root.0, p.final_strain, a1, "noise")?;
+                    fs.push(e.f);
+                    evals.push(e);
+                }
+                let mean = fs.iter().sum::<f64>() / fs.len() as f64;
+                let var =
+                    fs.iter().map(|f| (f - mean).powi(2)).sum::<f64>() / (fs.len() - 1) as f64;
+                f_noise = json!(var.sqrt());
             }
         }
         let best = evals[..iterations].iter().find(|e| e.gf == root.0).unwrap();
