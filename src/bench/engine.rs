@@ -56,7 +56,7 @@ fn time_process(dir: &Path, exe: &Path, reps: usize) -> Vec<f64> {
 }
 
 pub fn run(quick: bool, rows: &mut Vec<Row>) -> Result<(), String> {
-    let exe = std::env::current_exe().map_err(|e| e.to_string())?;
+    let exe = super::exe()?;
     let cases: &[(usize, usize, bool, &str)] = if quick {
         &[(50, 10, true, "50-way sweep → reduce + 10-stage chain")]
     } else {
@@ -84,7 +84,10 @@ pub fn run(quick: bool, rows: &mut Vec<Row>) -> Result<(), String> {
             error: None,
             reference: "all cached; wall time of `bpmcal run --json` as a process, median of runs"
                 .into(),
-            note: format!("cold run {cold:.2} s (each instance spawns `sh`)"),
+            note: super::note(
+                &format!("cold run {cold:.2} s (each instance spawns `sh`)"),
+                f64::NAN,
+            ),
         });
         let _ = std::fs::remove_dir_all(&dir);
     }

@@ -5,7 +5,13 @@
 //! and the reference the error is measured against. Hardware and thread
 //! count head the report.
 
+pub mod compression;
+pub mod elastic;
 pub mod engine;
+pub mod fem;
+pub mod packing;
+pub mod skips;
+pub mod stress;
 
 use std::fmt::Write as _;
 
@@ -37,6 +43,108 @@ pub(crate) fn unique() -> u128 {
         .unwrap_or(0)
 }
 
+static EXE: std::sync::OnceLock<Result<std::path::PathBuf, String>> = std::sync::OnceLock::new();
+
+/// A private copy of this binary for the groups that spawn `bpmcal run`: the
+/// target directory is shared, and a rebuild during the bench would replace
+/// (and, for `current_exe`, delete) the running binary. Copied at bench start.
+pub fn exe() -> Result<std::path::PathBuf, String> {
+    EXE.get_or_init(|| {
+        let src = std::env::current_exe().map_err(|e| e.to_string())?;
+        let dst = std::env::temp_dir().join(format!("bpmcal-bench-exe-{}", std::process::id()));
+        std::fs::copy(&src, &dst).map_err(|e| format!("copying {}: {e}", src.display()))?;
+        Ok(dst)
+    })
+    .clone()
+}
+
+/// The 1-minute load average (first field of /proc/loadavg), or "?".
+pub fn loadavg() -> String {
+    std::fs::read_to_string("/proc/loadavg")
+        .ok()
+        .and_then(|s| s.split_whitespace().next().map(str::to_string))
+        .unwrap_or_else(|| "?".into())
+}
+
+/// User + system CPU time of this process (s), from /proc/self/stat
+/// (clock ticks assumed 100 Hz, the Linux default).
+pub fn cpu_seconds() -> f64 {
+    let Ok(s) = std::fs::read_to_string("/proc/self/stat") else {
+        return f64::NAN;
+    };
+    // fields after the parenthesised command name; utime, stime are 14, 15
+    let rest = s.rsplit_once(')').map(|(_, r)| r).unwrap_or("");
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let tick = |k: usize| {
+        f.get(k)
+            .and_then(|v| v.parse::<f64>().ok())
+            .unwrap_or(f64::NAN)
+    };
+    (tick(11) + tick(12)) / 100.0
+}
+
+/// Peak resident set size of this process (MB), /proc/self/status VmHWM.
+pub fn peak_rss_mb() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let l = s.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: f64 = l.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb / 1024.0)
+}
+
+/// Current resident set size of this process (MB), /proc/self/status VmRSS.
+pub fn rss_mb() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let l = s.lines().find(|l| l.starts_with("VmRSS:"))?;
+    let kb: f64 = l.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb / 1024.0)
+}
+
+/// Resets the peak RSS counter (writes 5 to /proc/self/clear_refs); false
+/// when the kernel refuses, in which case VmHWM is the process peak so far.
+pub fn reset_peak_rss() -> bool {
+    std::fs::write("/proc/self/clear_refs", "5").is_ok()
+}
+
+/// Runs `f`, returning its value, wall time and CPU time (s).
+pub fn timed<T>(f: impl FnOnce() -> T) -> (T, f64, f64) {
+    let c0 = cpu_seconds();
+    let t0 = std::time::Instant::now();
+    let v = f();
+    (v, t0.elapsed().as_secs_f64(), cpu_seconds() - c0)
+}
+
+/// The standard row note: `extra`, CPU time, rayon threads and machine load.
+pub fn note(extra: &str, cpu_s: f64) -> String {
+    let mut s = String::new();
+    if !extra.is_empty() {
+        s.push_str(extra);
+        s.push_str("; ");
+    }
+    if cpu_s.is_finite() {
+        let _ = write!(s, "CPU {cpu_s:.2} s; ");
+    }
+    let _ = write!(
+        s,
+        "{} threads, load {}",
+        rayon::current_num_threads(),
+        loadavg()
+    );
+    s
+}
+
+/// A row for a peer or case that could not run.
+pub fn skipped(stage: &str, case: &str, why: &str) -> Row {
+    Row {
+        stage: stage.into(),
+        case: case.into(),
+        resolution: "–".into(),
+        time_s: 0.0,
+        error: None,
+        reference: "–".into(),
+        note: format!("skipped: {why}"),
+    }
+}
+
 fn cpu_model() -> String {
     std::fs::read_to_string("/proc/cpuinfo")
         .ok()
@@ -49,16 +157,67 @@ fn cpu_model() -> String {
 }
 
 /// Which benchmark groups to run.
-pub const GROUPS: &[&str] = &["engine"];
+/// `packing` runs first so that its peak-RSS rows are not masked by heap the
+/// allocator retained from earlier groups.
+pub const GROUPS: &[&str] = &[
+    "packing",
+    "fem",
+    "elastic",
+    "compression",
+    "skips",
+    "stress",
+    "engine",
+];
 
 pub fn run(quick: bool, only: &[String]) -> Result<String, String> {
     let t0 = std::time::Instant::now();
     let mut rows = Vec::new();
     let want = |g: &str| only.is_empty() || only.iter().any(|o| o == g);
-    if want("engine") {
-        engine::run(quick, &mut rows)?;
+    for g in only {
+        if !GROUPS.contains(&g.as_str()) {
+            return Err(format!(
+                "unknown bench group `{g}` (groups: {})",
+                GROUPS.join(", ")
+            ));
+        }
     }
-    Ok(render(&rows, quick, t0.elapsed().as_secs_f64()))
+    let _ = exe();
+    let mut stress_rows = Vec::new();
+    for g in GROUPS {
+        if !want(g) {
+            continue;
+        }
+        eprintln!("bench: group {g} (load {})", loadavg());
+        let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| match *g {
+            "fem" => fem::run(quick, &mut rows),
+            "elastic" => elastic::run(quick, &mut rows),
+            "packing" => packing::run(quick, &mut rows),
+            "compression" => compression::run(quick, &mut rows),
+            "skips" => skips::run(quick, &mut rows),
+            "stress" => stress::run(quick, &mut stress_rows),
+            _ => engine::run(quick, &mut rows),
+        }))
+        .unwrap_or_else(|_| Err("panicked (see stderr)".into()));
+        if let Err(e) = r {
+            rows.push(Row {
+                stage: (*g).into(),
+                case: "group failed".into(),
+                resolution: "–".into(),
+                time_s: 0.0,
+                error: None,
+                reference: "–".into(),
+                note: e,
+            });
+        }
+    }
+    if let Some(Ok(p)) = EXE.get() {
+        let _ = std::fs::remove_file(p);
+    }
+    let mut s = render(&rows, quick, t0.elapsed().as_secs_f64());
+    if !stress_rows.is_empty() {
+        s.push_str(&stress::render(&stress_rows));
+    }
+    Ok(s)
 }
 
 pub fn render(rows: &[Row], quick: bool, total_s: f64) -> String {
@@ -79,7 +238,9 @@ pub fn render(rows: &[Row], quick: bool, total_s: f64) -> String {
     );
     let _ = writeln!(s, "|---|---|---|---|---|---|---|");
     for r in rows {
-        let t = if r.time_s < 1.0 {
+        let t = if r.time_s <= 0.0 {
+            "–".to_string()
+        } else if r.time_s < 1.0 {
             format!("{:.1} ms", r.time_s * 1e3)
         } else {
             format!("{:.2} s", r.time_s)
@@ -88,10 +249,15 @@ pub fn render(rows: &[Row], quick: bool, total_s: f64) -> String {
             .error
             .map(|e| format!("{e:.2e}"))
             .unwrap_or_else(|| "–".into());
+        let c = |x: &str| x.replace('|', "\\|");
         let _ = writeln!(
             s,
             "| {} | {} | {} | {t} | {e} | {} | {} |",
-            r.stage, r.case, r.resolution, r.reference, r.note
+            c(&r.stage),
+            c(&r.case),
+            c(&r.resolution),
+            c(&r.reference),
+            c(&r.note)
         );
     }
     s
