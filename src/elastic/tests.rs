@@ -658,90 +658,6 @@ fn leave_one_out_ranks_the_laws() {
     );
 }
 
-/// Timings for the report (run with `--ignored --nocapture`).
-#[test]
-#[ignore]
-fn bench_static_and_relaxation() {
-    for (nx, ny) in [(40, 41), (77, 79), (224, 225)] {
-        let s = hex(nx, ny, R);
-        let p = paper_params();
-        let t0 = std::time::Instant::now();
-        let st = run(&s, &p).unwrap();
-        let ts = t0.elapsed();
-        eprintln!(
-            "N = {:6}: static {:?}, residual {:.2e}",
-            s.len(),
-            ts,
-            st.residual
-        );
-        if s.len() > 20_000 {
-            let q = ElasticParams {
-                solver: Solver::Relaxation {
-                    force_tolerance: 1e-5,
-                    max_steps: 200_000,
-                },
-                ..p
-            };
-            let t0 = std::time::Instant::now();
-            let dr = run(&s, &q).unwrap();
-            eprintln!(
-                "  relaxation force tol 1e-5: {} steps, {:?}, energy error {:.1e}",
-                dr.steps,
-                t0.elapsed(),
-                rel(dr.strain_energy, st.strain_energy)
-            );
-            continue;
-        }
-        let mut targets = vec![1e-2, 1e-4, 1e-6];
-        let mut tol = 1e-1;
-        while !targets.is_empty() && tol > 1e-12 {
-            let q = ElasticParams {
-                solver: Solver::Relaxation {
-                    force_tolerance: tol,
-                    max_steps: 1_000_000,
-                },
-                ..p
-            };
-            let t0 = std::time::Instant::now();
-            let dr = run(&s, &q).unwrap();
-            let err = rel(dr.strain_energy, st.strain_energy);
-            if err <= targets[0] {
-                eprintln!("  relaxation to energy error {:.0e}: force tol {tol:.0e}, {} steps, {:?} (err {err:.1e})", targets[0], dr.steps, t0.elapsed());
-                targets.remove(0);
-            } else {
-                tol *= 0.1;
-            }
-        }
-    }
-}
-
-/// Hexagonal-lattice numbers for the report (`--ignored --nocapture`).
-#[test]
-#[ignore]
-fn report_hexagonal_lattice() {
-    let kn = 1e7;
-    for ratio in [0.0, 0.25, 0.384615, 1.0] {
-        let (e_star, nu_star) = hex_closed_form(kn, ratio * kn);
-        let (e1, nu1) = hex_moduli(kn, ratio * kn, 50, 51);
-        let (e2, nu2) = hex_moduli(kn, ratio * kn, 100, 101);
-        let (e, nu) = (2.0 * e2 - e1, 2.0 * nu2 - nu1);
-        eprintln!(
-            "ks/kn = {ratio}: E(50) {:+.3}%, E(100) {:+.3}%, extrapolated {:+.4}%; ν(100) {nu2:.5}, extrapolated {nu:.5}, ν* {nu_star:.5} (Δ {:+.5})",
-            100.0 * (e1 / e_star - 1.0),
-            100.0 * (e2 / e_star - 1.0),
-            100.0 * (e / e_star - 1.0),
-            nu - nu_star
-        );
-    }
-    // paper convention α of the hexagonal lattice, plane strain L_e
-    let s = hex(60, 61, R);
-    let p = paper_params();
-    let res = run(&s, &p).unwrap();
-    let area = s.width * s.height;
-    let le = p.pressure * p.pressure * (1.0 - p.nu * p.nu) * area / (2.0 * p.e);
-    eprintln!("hex 60x61 paper/eq6/roller/traction: L_p {:.6e} J/m, L_e {:.6e}, α = {:.4}, E_eff {:.4e}, N_c {:.4}", res.strain_energy, le, res.strain_energy / le, res.effective_modulus, res.coordination_number);
-}
-
 #[test]
 fn boundary_semantics_and_load_total() {
     let s = jittered(14, 15, 31);
@@ -792,44 +708,6 @@ fn boundary_semantics_and_load_total() {
         rel(reaction, total) < 1e-10,
         "reaction {reaction} vs σWt {total}"
     );
-}
-
-/// On-CPU time of the calling thread (ns), from /proc (Linux only).
-fn thread_cpu_ns() -> u64 {
-    std::fs::read_to_string("/proc/thread-self/schedstat")
-        .ok()
-        .and_then(|s| s.split_whitespace().next().and_then(|v| v.parse().ok()))
-        .unwrap_or(0)
-}
-
-/// 50 000-particle static solve: wall clock and on-CPU time of the solving
-/// thread (the machine is shared; `--ignored --nocapture`).
-#[test]
-#[ignore]
-fn bench_static_50k() {
-    let s = hex(224, 225, R);
-    let p = ElasticParams {
-        solver: Solver::Static,
-        ..paper_params()
-    };
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(1)
-        .build()
-        .unwrap();
-    for _ in 0..3 {
-        let (res, c0, c1, t1) = pool.install(|| {
-            let (c0, t0) = (thread_cpu_ns(), std::time::Instant::now());
-            let res = run(&s, &p).unwrap();
-            (res, c0, thread_cpu_ns(), t0.elapsed())
-        });
-        eprintln!(
-            "N = {}: wall {:?}, cpu {:.3} s (1 thread), residual {:.1e}",
-            s.len(),
-            t1,
-            (c1 - c0) as f64 * 1e-9,
-            res.residual
-        );
-    }
 }
 
 #[test]
