@@ -56,21 +56,6 @@ fn run_threads(dir: &Path, threads: &str, store: &str, extra: &[&str]) -> Value 
     serde_json::from_slice(&o.stdout).unwrap()
 }
 
-fn stage<'a>(doc: &'a Value, instance: &str) -> &'a Value {
-    doc["stages"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|s| s["instance"] == instance)
-        .unwrap_or_else(|| panic!("no instance `{instance}`"))
-}
-
-fn num(v: &Value, key: &str) -> f64 {
-    v["summary"][key]
-        .as_f64()
-        .unwrap_or_else(|| panic!("summary key `{key}` missing: {}", v["summary"]))
-}
-
 fn export(dir: &Path, file: &str, cols: &str) -> Vec<Vec<f64>> {
     let o = bpmcal(dir, &["export", file, "--columns", cols]);
     assert!(o.status.success(), "export failed: {}", stderr(&o));
@@ -248,12 +233,7 @@ fn bad(with: &str, needles: &[&str]) {
         "p.yaml",
         &format!("stages:\n  p:\n    uses: packing\n    with: {{method: lattice, nx: 5, ny: 5, radius: 1.0e-3, tol: 1.0e-6}}\n  a:\n    uses: compression_test\n    inputs: {{packing: p}}\n    with: {with}\n"),
     );
-    let o = bpmcal(dir.path(), &["run", "p.yaml"]);
-    let e = stderr(&o);
-    assert_eq!(o.status.code(), Some(2), "{with}: expected exit 2: {e}");
-    for n in needles {
-        assert!(e.contains(n), "{with}: stderr does not name {n}: {e}");
-    }
+    expect_exit_2(dir.path(), with, needles);
 }
 
 #[test]

@@ -7,29 +7,9 @@
 mod common;
 use common::*;
 
-use serde_json::Value;
 use std::path::Path;
 
 const SQRT3: f64 = 1.732_050_807_568_877_2;
-
-fn stage<'a>(doc: &'a Value, instance: &str) -> &'a Value {
-    doc["stages"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|s| s["instance"] == instance)
-        .unwrap_or_else(|| panic!("no instance `{instance}`"))
-}
-
-fn num(v: &Value, key: &str) -> f64 {
-    v["summary"][key]
-        .as_f64()
-        .unwrap_or_else(|| panic!("summary key `{key}` missing: {}", v["summary"]))
-}
-
-fn rel(a: f64, b: f64) -> f64 {
-    (a / b - 1.0).abs()
-}
 
 /// `bpmcal export` as a header and rows of strings.
 fn export(dir: &Path, file: &str) -> (Vec<String>, Vec<Vec<String>>) {
@@ -328,12 +308,7 @@ fn bad(pre: &str, with: &str, needles: &[&str]) {
         "p.yaml",
         &format!("stages:\n{pre}  a:\n    uses: elastic_run\n    inputs: {{packing: p}}\n    with: {with}\n"),
     );
-    let o = bpmcal(dir.path(), &["run", "p.yaml"]);
-    let e = stderr(&o);
-    assert_eq!(o.status.code(), Some(2), "{with}: expected exit 2: {e}");
-    for n in needles {
-        assert!(e.contains(n), "{with}: stderr does not name {n}: {e}");
-    }
+    expect_exit_2(dir.path(), with, needles);
 }
 
 #[test]

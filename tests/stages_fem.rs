@@ -8,25 +8,6 @@ use common::*;
 
 use serde_json::Value;
 
-fn stage<'a>(doc: &'a Value, instance: &str) -> &'a Value {
-    doc["stages"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|s| s["instance"] == instance)
-        .unwrap_or_else(|| panic!("no instance `{instance}`"))
-}
-
-fn num(v: &Value, key: &str) -> f64 {
-    v["summary"][key]
-        .as_f64()
-        .unwrap_or_else(|| panic!("summary key `{key}` missing: {}", v["summary"]))
-}
-
-fn rel(a: f64, b: f64) -> f64 {
-    (a / b - 1.0).abs()
-}
-
 fn run_stages(stages: &[(&str, &str)]) -> Value {
     let dir = tempfile::tempdir().unwrap();
     let mut yaml = String::from("stages:\n");
@@ -181,12 +162,7 @@ fn bad(with: &str, needles: &[&str]) {
         "p.yaml",
         &format!("stages:\n  a:\n    uses: fem_reference\n    with: {with}\n"),
     );
-    let o = bpmcal(dir.path(), &["run", "p.yaml"]);
-    let e = stderr(&o);
-    assert_eq!(o.status.code(), Some(2), "{with}: expected exit 2: {e}");
-    for n in needles {
-        assert!(e.contains(n), "{with}: stderr does not name {n}: {e}");
-    }
+    expect_exit_2(dir.path(), with, needles);
 }
 
 #[test]

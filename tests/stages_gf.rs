@@ -19,21 +19,6 @@ const G_STAR: f64 = 1.5;
 
 const PACK: &str = "  cpack:\n    uses: packing\n    with: {method: random, distribution: uniform, r_min: 0.6e-3, r_max: 1.1e-3, packing_fraction: 0.895, width: 0.05, height: 0.1, seed: 3}\n";
 
-fn stage<'a>(doc: &'a Value, instance: &str) -> &'a Value {
-    doc["stages"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|s| s["instance"] == instance)
-        .unwrap_or_else(|| panic!("no instance `{instance}`"))
-}
-
-fn num(v: &Value, key: &str) -> f64 {
-    v["summary"][key]
-        .as_f64()
-        .unwrap_or_else(|| panic!("summary key `{key}` missing: {}", v["summary"]))
-}
-
 /// `bpmcal export` without the `#` provenance lines.
 fn export(dir: &Path, file: &str, cols: Option<&str>) -> String {
     let mut args = vec!["export", file];
@@ -213,12 +198,7 @@ fn bad(csv: &str, with: &str, needles: &[&str]) {
         "p.yaml",
         &format!("stages:\n  p:\n    uses: packing\n    with: {{method: lattice, nx: 10, ny: 21, radius: 1.0e-3, tol: 1.0e-6}}\n  tmpl:\n    uses: compression_test\n    inputs: {{packing: p}}\n    with: {{alpha: 1.0, max_strain: 1.0e-5}}\n  gf:\n    uses: gf_calibration\n    inputs: {{template: tmpl}}\n    with: {with}\n"),
     );
-    let o = bpmcal(dir.path(), &["run", "p.yaml"]);
-    let e = stderr(&o);
-    assert_eq!(o.status.code(), Some(2), "{with}: expected exit 2: {e}");
-    for n in needles {
-        assert!(e.contains(n), "{with}: stderr does not name {n}: {e}");
-    }
+    expect_exit_2(dir.path(), with, needles);
 }
 
 #[test]

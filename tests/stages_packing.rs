@@ -9,24 +9,6 @@ use common::*;
 use serde_json::Value;
 use std::path::Path;
 
-fn stage<'a>(doc: &'a Value, instance: &str) -> &'a Value {
-    doc["stages"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|s| s["instance"] == instance)
-        .unwrap_or_else(|| panic!("no instance `{instance}` in {doc}"))
-}
-
-fn num(v: &Value, key: &str) -> f64 {
-    v["summary"][key].as_f64().unwrap_or_else(|| {
-        panic!(
-            "summary key `{key}` missing or not a number: {}",
-            v["summary"]
-        )
-    })
-}
-
 /// `bpmcal export FILE --columns COLS` parsed into rows of numbers.
 fn export(dir: &Path, file: &str, cols: &str) -> Vec<Vec<f64>> {
     let o = bpmcal(dir, &["export", file, "--columns", cols]);
@@ -241,12 +223,7 @@ fn bad(with: &str, needles: &[&str]) {
         "p.yaml",
         &format!("stages:\n  a:\n    uses: packing\n    with: {with}\n"),
     );
-    let o = bpmcal(dir.path(), &["run", "p.yaml"]);
-    let e = stderr(&o);
-    assert_eq!(o.status.code(), Some(2), "{with}: expected exit 2: {e}");
-    for n in needles {
-        assert!(e.contains(n), "{with}: stderr does not name {n}: {e}");
-    }
+    expect_exit_2(dir.path(), with, needles);
 }
 
 #[test]

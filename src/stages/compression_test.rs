@@ -329,6 +329,18 @@ impl Stage for CompressionTestStage {
             "loading_over_transit".into(),
             json!(sm.loading_over_transit),
         );
+        // A run loaded in fewer than ~10 wave transit times (fast platen, or
+        // mass scaling) is not quasi-static: say so beside the numbers.
+        if sm.loading_over_transit < 10.0 {
+            m.insert(
+                "warning".into(),
+                json!(format!(
+                    "not quasi-static: loading time is {:.1} wave transit times (< 10); lower platen_velocity{}",
+                    sm.loading_over_transit,
+                    if sm.mass_scaling > 1.0 { " or mass_scaling" } else { "" }
+                )),
+            );
+        }
         m.insert("bond_steps_per_s".into(), json!(sm.bond_steps_per_s));
         m.insert("loop_wall_s".into(), json!(sm.wall_time_s));
         m.insert(

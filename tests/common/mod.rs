@@ -64,3 +64,35 @@ pub fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
     std::fs::write(&p, text).unwrap();
     p
 }
+
+/// The report of instance `instance` in a `run --json` document.
+pub fn stage<'a>(doc: &'a serde_json::Value, instance: &str) -> &'a serde_json::Value {
+    doc["stages"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["instance"] == instance)
+        .unwrap_or_else(|| panic!("no instance `{instance}`"))
+}
+
+/// A numeric summary key of an instance report.
+pub fn num(v: &serde_json::Value, key: &str) -> f64 {
+    v["summary"][key]
+        .as_f64()
+        .unwrap_or_else(|| panic!("summary key `{key}` missing: {}", v["summary"]))
+}
+
+/// Relative difference |a/b − 1|.
+pub fn rel(a: f64, b: f64) -> f64 {
+    (a / b - 1.0).abs()
+}
+
+/// `bpmcal run p.yaml` in `dir` must exit 2 and name every needle on stderr.
+pub fn expect_exit_2(dir: &Path, label: &str, needles: &[&str]) {
+    let o = bpmcal(dir, &["run", "p.yaml"]);
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{label}: expected exit 2: {e}");
+    for n in needles {
+        assert!(e.contains(n), "{label}: stderr does not name {n}: {e}");
+    }
+}
