@@ -619,7 +619,12 @@ pub fn main_with(cli: Cli) -> Result<(), Exit> {
             }
         }
         Command::Bench { quick, only, out } => {
-            let report = crate::bench::run(quick, &only).map_err(failed)?;
+            let dir = out
+                .parent()
+                .map(Path::to_path_buf)
+                .unwrap_or_else(|| PathBuf::from("."));
+            std::fs::create_dir_all(&dir).map_err(|e| failed(format!("{}: {e}", dir.display())))?;
+            let report = crate::bench::run_with_plots(quick, &only, Some(&dir)).map_err(failed)?;
             if let Some(d) = out.parent() {
                 std::fs::create_dir_all(d).map_err(|e| failed(format!("{}: {e}", d.display())))?;
             }

@@ -90,8 +90,90 @@ pub fn run(quick: bool, rows: &mut Vec<Row>) -> Result<(), String> {
             ),
         });
         let _ = std::fs::remove_dir_all(&dir);
+        rows.push(snakemake_peer(n, chain, reduce, what, median(&noop), quick));
     }
     Ok(())
+}
+
+/// The same DAG as a Snakefile (one rule per stage, the sweep as a wildcard).
+pub fn snakefile_text(n_sweep: usize, chain: usize, reduce: bool) -> String {
+    let mut s = format!("N = range({n_sweep})\n\nrule all:\n    input: ");
+    let last = if chain > 0 {
+        format!("\"c{}.csv\"", chain - 1)
+    } else if reduce {
+        "\"reduce.csv\"".into()
+    } else {
+        "expand(\"src_{i}.csv\", i=N)".into()
+    };
+    s.push_str(&last);
+    s.push_str("\n\nrule src:\n    output: \"src_{i}.csv\"\n    shell: \"echo {wildcards.i} > {output}\"\n");
+    let mut prev = "expand(\"src_{i}.csv\", i=N)".to_string();
+    if reduce {
+        s.push_str(&format!("\nrule reduce:\n    input: {prev}\n    output: \"reduce.csv\"\n    shell: \"cat {{input}} > {{output}}\"\n"));
+        prev = "\"reduce.csv\"".into();
+    }
+    for c in 0..chain {
+        s.push_str(&format!("\nrule c{c}:\n    input: {prev}\n    output: \"c{c}.csv\"\n    shell: \"echo {c} > {{output}}\"\n"));
+        prev = format!("\"c{c}.csv\"");
+    }
+    s
+}
+
+/// Snakemake's no-op rerun of the same DAG, when `snakemake` is on PATH.
+fn snakemake_peer(n: usize, chain: usize, reduce: bool, what: &str, ours: f64, quick: bool) -> Row {
+    let case = format!("peer: Snakemake, {what}, no-op rerun");
+    let ok = std::process::Command::new("snakemake")
+        .arg("--version")
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false);
+    if !ok {
+        return super::skipped(
+            "engine",
+            &case,
+            "snakemake not installed (`python3 -m pip install snakemake` enables it)",
+        );
+    }
+    let run = |dir: &Path| {
+        let t = Instant::now();
+        let o = std::process::Command::new("snakemake")
+            .args(["-j", "1", "--quiet", "all"])
+            .current_dir(dir)
+            .output();
+        (
+            t.elapsed().as_secs_f64(),
+            o.map(|o| o.status.success()).unwrap_or(false),
+        )
+    };
+    let Ok(dir) = tempfile_dir() else {
+        return super::skipped("engine", &case, "no temp dir");
+    };
+    let _ = std::fs::write(dir.join("Snakefile"), snakefile_text(n, chain, reduce));
+    let (cold, ok) = run(&dir);
+    if !ok {
+        let _ = std::fs::remove_dir_all(&dir);
+        return super::skipped(
+            "engine",
+            &case,
+            "snakemake failed on the generated Snakefile",
+        );
+    }
+    let reps = if quick { 3 } else { 5 };
+    let t: Vec<f64> = (0..reps).map(|_| run(&dir).0).collect();
+    let _ = std::fs::remove_dir_all(&dir);
+    let theirs = median(&t);
+    Row {
+        stage: "engine".into(),
+        case,
+        resolution: format!("{} jobs", n + chain + usize::from(reduce)),
+        time_s: theirs,
+        error: None,
+        reference: "all up to date; wall time of `snakemake -j 1 --quiet`, median of runs".into(),
+        note: super::note(
+            &format!("cold {cold:.2} s; bpmcal is {:.0}× faster", theirs / ours),
+            f64::NAN,
+        ),
+    }
 }
 
 pub fn tempfile_dir() -> Result<std::path::PathBuf, String> {

@@ -169,7 +169,84 @@ pub const GROUPS: &[&str] = &[
     "engine",
 ];
 
+/// Time-against-error plots, one per stage with at least two rows that
+/// have an error: `DIR/STAGE_time_error.{png,svg}` (log–log), one series per
+/// case (a case's resolutions joined by a line). Returns the stems written.
+pub fn plots(rows: &[Row], dir: &std::path::Path) -> Vec<String> {
+    use crate::figures::{scatter_with_fit, LogAxes, Marker, Series, Style, MARKERS, PALETTE};
+    let mut written = Vec::new();
+    let mut stages: Vec<&str> = rows.iter().map(|r| r.stage.as_str()).collect();
+    stages.dedup();
+    for st in stages {
+        let pts: Vec<&Row> = rows
+            .iter()
+            .filter(|r| r.stage == st && r.time_s > 0.0 && r.error.is_some_and(|e| e > 0.0))
+            .collect();
+        if pts.len() < 2 {
+            continue;
+        }
+        // Series key: the case without its per-row detail.
+        let key = |c: &str| {
+            c.split(" to ")
+                .next()
+                .unwrap_or(c)
+                .split(" (")
+                .next()
+                .unwrap_or(c)
+                .to_string()
+        };
+        let mut names: Vec<String> = pts.iter().map(|r| key(&r.case)).collect();
+        names.dedup();
+        names.sort();
+        names.dedup();
+        let series: Vec<Series> = names
+            .iter()
+            .enumerate()
+            .map(|(k, n)| {
+                let mut p: Vec<(f64, f64)> = pts
+                    .iter()
+                    .filter(|r| &key(&r.case) == n)
+                    .map(|r| (r.time_s, r.error.unwrap()))
+                    .collect();
+                p.sort_by(|a, b| a.0.total_cmp(&b.0));
+                let marker: Marker = MARKERS[k % MARKERS.len()];
+                Series {
+                    name: n.clone(),
+                    points: p,
+                    style: Style::line_points(PALETTE[k % PALETTE.len()], marker),
+                }
+            })
+            .collect();
+        let stem = dir.join(format!("{st}_time_error"));
+        let title = format!("{st}: run time against error");
+        if scatter_with_fit(
+            &stem,
+            &title,
+            "wall time (s)",
+            "relative error",
+            &series,
+            &[],
+            LogAxes { x: true, y: true },
+        )
+        .is_ok()
+        {
+            written.push(format!("{st}_time_error"));
+        }
+    }
+    written
+}
+
 pub fn run(quick: bool, only: &[String]) -> Result<String, String> {
+    run_with_plots(quick, only, None)
+}
+
+/// Run the groups; with `plot_dir`, also write the time-against-error plots
+/// there and link them from the report.
+pub fn run_with_plots(
+    quick: bool,
+    only: &[String],
+    plot_dir: Option<&std::path::Path>,
+) -> Result<String, String> {
     let t0 = std::time::Instant::now();
     let mut rows = Vec::new();
     let want = |g: &str| only.is_empty() || only.iter().any(|o| o == g);
@@ -214,6 +291,15 @@ pub fn run(quick: bool, only: &[String]) -> Result<String, String> {
         let _ = std::fs::remove_file(p);
     }
     let mut s = render(&rows, quick, t0.elapsed().as_secs_f64());
+    if let Some(d) = plot_dir {
+        let stems = plots(&rows, d);
+        if !stems.is_empty() {
+            s.push_str("\n## Time against error\n\n");
+            for st in stems {
+                s.push_str(&format!("![{st}]({st}.png) ([SVG]({st}.svg))\n\n"));
+            }
+        }
+    }
     if !stress_rows.is_empty() {
         s.push_str(&stress::render(&stress_rows));
     }
