@@ -365,8 +365,12 @@ impl Factor {
                 }
             }
         }
+        // Zero pivots kept appearing: the network is floppy far beyond a few
+        // unloaded modes (N_c near 2, most particles in mechanisms).
         Err(err(format!(
-            "more than {MAX_PIN_ROUNDS} rounds of zero-pivot pinning"
+            "the bond network is floppy: zero pivots remained after {MAX_PIN_ROUNDS} rounds of \
+             pinning unloaded modes (too few bonds per particle for a rigid network; raise the \
+             packing density or the bond tolerance `tol`)"
         )))
     }
 
