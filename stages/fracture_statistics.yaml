@@ -1,5 +1,5 @@
 name: fracture_statistics
-version: 1
+version: 2
 doc: >-
   Fracture degree D (eq 12; total, tension, shear), the fracture field fD on
   a grid with its gradients, the literal fracture gradient DD and direction

@@ -269,6 +269,19 @@ pub struct DegreeSeries {
 
 /// D(ε_k) = Σ_{ε_b ≤ ε_k} a_c / A_t for each grid strain ε_k (any order);
 /// every ε_k must be ≤ `max_strain`. O((n + m) log n).
+/// `n` strains evenly spaced on [0, max_strain] for [`degree_series`],
+/// ending exactly at `max_strain`: ε_k = max_strain · (k / (n − 1)), whose
+/// factor is exactly 1 at the end (max_strain · k / (n − 1) can round one
+/// ulp past the run's end and be refused). `n` < 2 gives `[max_strain]`.
+pub fn strain_grid(max_strain: f64, n: usize) -> Vec<f64> {
+    if n < 2 {
+        return vec![max_strain];
+    }
+    (0..n)
+        .map(|k| max_strain * (k as f64 / (n - 1) as f64))
+        .collect()
+}
+
 pub fn degree_series(
     breaks: &Breaks,
     reference: &Reference,

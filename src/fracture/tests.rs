@@ -368,3 +368,28 @@ fn post_peak_selection() {
     let (b, _) = t1();
     assert_eq!(b.up_to(258e-6, p.max_strain).unwrap().len(), 2);
 }
+
+/// Regression: the degree-series grid was built as max · k / (n − 1), whose
+/// last point can round one ulp above max (seen: 3.8531545216963583e-4 for
+/// a run ending at 3.853154521696358e-4), and the stage then refused its
+/// own grid as "beyond the run's end".
+#[test]
+fn strain_grid_ends_exactly_at_the_run_end() {
+    let bad = 3.853154521696358e-4;
+    let n = 200;
+    assert!(
+        bad * (n - 1) as f64 / (n - 1) as f64 > bad,
+        "the old formula overshoots here"
+    );
+    for k in 0..2000u32 {
+        let max = bad * (1.0 + k as f64 * 1.3e-3);
+        for n in [2usize, 3, 7, 22, 50, 101, 200, 400] {
+            let g = strain_grid(max, n);
+            assert_eq!(g.len(), n);
+            assert_eq!(g[0], 0.0);
+            assert_eq!(g[n - 1], max);
+            assert!(g.windows(2).all(|w| w[0] <= w[1] && w[1] <= max));
+        }
+    }
+    assert_eq!(strain_grid(bad, 1), vec![bad]);
+}

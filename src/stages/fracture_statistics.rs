@@ -96,9 +96,7 @@ impl Stage for FractureStatisticsStage {
         let st = fracture::statistics(&at, &reference).map_err(bad)?;
         let field = fracture::fracture_field(&at, &reference, p.grid_nx, p.grid_ny).map_err(bad)?;
         let n = p.series_points;
-        let grid: Vec<f64> = (0..n)
-            .map(|k| max_strain * k as f64 / (n - 1) as f64)
-            .collect();
+        let grid = fracture::strain_grid(max_strain, n);
         let ds = fracture::degree_series(&breaks, &reference, &grid, max_strain).map_err(bad)?;
 
         let (mut fx, mut fy) = (Vec::new(), Vec::new());
