@@ -18,6 +18,10 @@ pub struct CellGrid {
     pub start: Vec<u32>,
     /// Particle ids, grouped by cell, ascending inside a cell.
     pub items: Vec<u32>,
+    /// Cell of each particle: `cell_of[i] = cy·nx + cx`.
+    pub cell_of: Vec<u32>,
+    /// Position of each particle in `items`: `items[slot[i]] == i`.
+    pub slot: Vec<u32>,
 }
 
 impl CellGrid {
@@ -25,55 +29,82 @@ impl CellGrid {
     /// cells is capped near 4 N (the cell grows) so that sparse inputs in a
     /// large box cannot exhaust memory.
     pub fn new(x: &[f64], y: &[f64], width: f64, height: f64, cutoff: f64) -> Self {
-        let n = x.len();
+        let mut grid = CellGrid::empty();
+        grid.refill(x.len(), |i| (x[i], y[i]), width, height, cutoff);
+        grid
+    }
+
+    /// A grid with no cells; [`CellGrid::refill`] makes it usable.
+    pub fn empty() -> Self {
+        CellGrid {
+            cell: 0.0,
+            nx: 0,
+            ny: 0,
+            start: Vec::new(),
+            items: Vec::new(),
+            cell_of: Vec::new(),
+            slot: Vec::new(),
+        }
+    }
+
+    /// Rebuilds the grid in place for `n` points `pos(i)`, reusing its
+    /// buffers (the Verlet-list rebuilds of the random packer call this
+    /// hundreds of times). Same cell rule as [`CellGrid::new`].
+    pub fn refill(
+        &mut self,
+        n: usize,
+        pos: impl Fn(usize) -> (f64, f64),
+        width: f64,
+        height: f64,
+        cutoff: f64,
+    ) {
         let cap = (4 * n).max(16) as f64;
         let mut cell = cutoff.max(f64::MIN_POSITIVE);
         if (width / cell) * (height / cell) > cap {
             cell = (width * height / cap).sqrt().max(cell);
         }
-        let nx = ((width / cell).floor() as usize).max(1);
-        let ny = ((height / cell).floor() as usize).max(1);
         // Cells are at least `cell` wide: nx = floor(W / c) gives W / nx ≥ c.
-        let mut grid = CellGrid {
-            cell,
-            nx,
-            ny,
-            start: vec![0; nx * ny + 1],
-            items: vec![0; n],
-        };
-        let ids: Vec<u32> = (0..n)
-            .map(|i| grid.cell_id(x[i], y[i], width, height) as u32)
-            .collect();
-        for &c in &ids {
-            grid.start[c as usize + 1] += 1;
+        self.cell = cell;
+        self.nx = ((width / cell).floor() as usize).max(1);
+        self.ny = ((height / cell).floor() as usize).max(1);
+        let cells = self.nx * self.ny;
+        self.start.clear();
+        self.start.resize(cells + 1, 0);
+        self.items.clear();
+        self.items.resize(n, 0);
+        self.cell_of.clear();
+        for i in 0..n {
+            let (x, y) = pos(i);
+            let c = self.cell_id(x, y, width, height);
+            self.cell_of.push(c as u32);
+            self.start[c + 1] += 1;
         }
-        for c in 0..nx * ny {
-            grid.start[c + 1] += grid.start[c];
+        for c in 0..cells {
+            self.start[c + 1] += self.start[c];
         }
-        let mut fill = grid.start.clone();
-        for (i, &c) in ids.iter().enumerate() {
-            let slot = &mut fill[c as usize];
-            grid.items[*slot as usize] = i as u32;
+        // Counting sort, stable: ids ascend inside a cell. `start[c]` is
+        // used as the fill cursor and restored afterwards.
+        self.slot.clear();
+        for (i, &c) in self.cell_of.iter().enumerate() {
+            let slot = &mut self.start[c as usize];
+            self.items[*slot as usize] = i as u32;
+            self.slot.push(*slot);
             *slot += 1;
         }
-        grid
+        for c in (1..=cells).rev() {
+            self.start[c] = self.start[c - 1];
+        }
+        self.start[0] = 0;
     }
 
     /// Cell coordinates (cx, cy) of a point, clamped into the grid.
     #[inline]
     pub fn cell_xy(&self, x: f64, y: f64, width: f64, height: f64) -> (usize, usize) {
-        let fx = (x / width * self.nx as f64).floor();
-        let fy = (y / height * self.ny as f64).floor();
-        let cx = if fx.is_nan() || fx < 0.0 {
-            0
-        } else {
-            (fx as usize).min(self.nx - 1)
-        };
-        let cy = if fy.is_nan() || fy < 0.0 {
-            0
-        } else {
-            (fy as usize).min(self.ny - 1)
-        };
+        // `as usize` truncates toward zero and saturates (negative and NaN
+        // give 0), so for the clamped result it equals floor() without the
+        // libm call.
+        let cx = ((x / width * self.nx as f64) as usize).min(self.nx - 1);
+        let cy = ((y / height * self.ny as f64) as usize).min(self.ny - 1);
         (cx, cy)
     }
 
