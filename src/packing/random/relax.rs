@@ -25,7 +25,7 @@ use super::{RelaxParams, RelaxReport};
 /// Particles per work block: the unit of parallel work in the list build,
 /// the force pass and the update. A constant, never derived from the thread
 /// count, so every sum is taken in the same order on any number of threads.
-const WORK_BLOCK: usize = 2048;
+const WORK_BLOCK: usize = 4096;
 /// Verlet skin in mean radii. At φ ≈ 1 the second neighbour shell lies
 /// beyond 3.2 r̄, so a skin of 1 r̄ lists only ≈ 10 % more pairs than there
 /// are contacts while rebuilds are 2.5× rarer than at 0.5 r̄ (measured,
@@ -567,17 +567,18 @@ fn list_block(
         for range in [same_row, above, above2] {
             let m = range.len();
             let (cand, ids) = (&sorted[range.clone()], &grid.items[range]);
-            let (nbr, owner) = (&mut b.nbr[len..len + m], &mut b.owner[len..len + m]);
+            let nbr = &mut b.nbr[len..len + m];
             let mut kept = 0usize;
             for (q, &j) in cand.iter().zip(ids) {
                 let reach = ri + q[2] + skin;
                 let (dx, dy) = (q[0] - xi, q[1] - yi);
                 nbr[kept] = j;
-                owner[kept] = i as u32;
                 kept += usize::from(dx * dx + dy * dy < reach * reach);
             }
             len += kept;
         }
+        let row_start = *b.start.last().expect("starts at 0") as usize;
+        b.owner[row_start..len].fill(i as u32);
         b.start.push(len as u32);
     }
     // `nbr` and `owner` keep their high-water length (no refill of zeros on
@@ -646,7 +647,9 @@ mod tests {
     /// centres up to the walls, one coincident pair.
     fn crowded(n: usize, seed: u64) -> System {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let (w, h) = (0.06, 0.04);
+        // φ ≈ 1.3, in any n
+        let scale = (n as f64 / 10_000.0).sqrt();
+        let (w, h) = (0.07 * scale, 0.045 * scale);
         let mut x: Vec<f64> = (0..n).map(|_| rng.random::<f64>() * w).collect();
         let mut y: Vec<f64> = (0..n).map(|_| rng.random::<f64>() * h).collect();
         let r: Vec<f64> = (0..n).map(|_| 2e-4 + 3e-4 * rng.random::<f64>()).collect();
@@ -666,7 +669,7 @@ mod tests {
     /// r_i + r_j + skin is listed, exactly once, and nothing else is.
     #[test]
     fn verlet_list_matches_brute_force() {
-        let mut s = crowded(5000, 1);
+        let mut s = crowded(10_000, 1);
         s.build_list();
         assert!(s.blocks.len() >= 3, "several work blocks");
         let listed = listed_pairs(&s);
@@ -682,7 +685,11 @@ mod tests {
                 }
             }
         }
-        assert!(brute.len() > 5000, "crowded enough ({} pairs)", brute.len());
+        assert!(
+            brute.len() > 20_000,
+            "crowded enough ({} pairs)",
+            brute.len()
+        );
         assert_eq!(set, brute);
     }
 
@@ -690,7 +697,7 @@ mod tests {
     /// (to rounding), walls included, and pushes coincident centres apart.
     #[test]
     fn forces_match_direct_sum() {
-        let mut s = crowded(5000, 2);
+        let mut s = crowded(10_000, 2);
         s.build_list();
         let sums = s.forces();
         let n = s.len();
@@ -746,7 +753,7 @@ mod tests {
                 .build()
                 .unwrap();
             pool.install(|| {
-                let mut s = crowded(9000, 3);
+                let mut s = crowded(13_000, 3);
                 let rep = s.relax(&RelaxParams::default());
                 let (x, y, _) = s.into_xyr();
                 let bits: Vec<u64> = x.iter().chain(&y).map(|v| v.to_bits()).collect();
