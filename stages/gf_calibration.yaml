@@ -1,10 +1,11 @@
 name: gf_calibration
-version: 1
+version: 2
 doc: >-
   Fracture energy G_f by inverse analysis (paper section 4, NOTES section 3):
   f(G_f) = A_1 − A_f, the work of the experiment's boundary force minus the
   model's, both integrated (trapezoid rule) to the same final strain; a sign
-  change is bracketed by expanding the given range, then bisection or the
+  change is bracketed (the range's ends, then interior points, then widening
+  the range), then bisection or the
   Illinois method. Every evaluation is a dynamic compression_test instance
   (the template's parameters with fracture_energy = G_f), cached by its key.
 params:
@@ -18,6 +19,7 @@ params:
   final_strain: {type: float, min: 0, exclusive_min: true, doc: "both works are integrated to this axial strain (dimensionless); must not exceed the curve's end", example: 0.0001}
   gf_low: {type: float, unit: J/m², min: 0, default: 10.0, doc: lower end of the initial G_f range}
   gf_high: {type: float, unit: J/m², min: 0, exclusive_min: true, default: 200.0, doc: upper end of the initial G_f range}
+  scan: {type: int, min: 0, default: 6, doc: "interior points (geometrically spaced) tried when f has the same sign at gf_low and gf_high, before the range is widened: A_f(G_f) is noisy where breakage is chaotic"}
   expand: {type: int, min: 0, default: 2, doc: "times the range may be doubled outward to find a sign change"}
   method: {type: enum, values: [bisection, illinois], default: bisection, doc: "bisection (the paper's), or the Illinois variant of regula falsi (fewer runs)"}
   gf_tolerance: {type: float, min: 0, exclusive_min: true, default: 0.01, doc: "stop when the bracket is narrower than this fraction of G_f (dimensionless)"}

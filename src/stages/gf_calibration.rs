@@ -27,6 +27,8 @@ pub struct GfParams {
     /// J/m²
     pub gf_high: f64,
     pub expand: usize,
+    /// Interior points tried when the range's ends do not bracket a root.
+    pub scan: usize,
     pub method: String,
     pub gf_tolerance: f64,
     pub f_tolerance: f64,
@@ -254,19 +256,41 @@ impl Stage for GfCalibrationStage {
             evals.push(e);
             Ok(f)
         };
-        // Bracket a sign change, expanding outward.
+        // Bracket a sign change: the ends, then `scan` interior points
+        // (geometric spacing: G_f > 0; linear from a zero lower end), then
+        // doubling the range outward. A_f(G_f) is noisy where breakage is
+        // chaotic, so f can dip across zero between two ends of one sign.
+        let same_sign = |a: f64, b: f64| a.signum() == b.signum() && a != 0.0 && b != 0.0;
         let (mut lo, mut hi) = (p.gf_low, p.gf_high);
         let mut flo = run(lo, "bracket", &mut evals)?;
         let mut fhi = run(hi, "bracket", &mut evals)?;
+        if same_sign(flo, fhi) && p.scan > 0 {
+            let mut prev = (lo, flo);
+            for k in 1..=p.scan {
+                let t = k as f64 / (p.scan + 1) as f64;
+                let g = if lo > 0.0 {
+                    lo * (hi / lo).powf(t)
+                } else {
+                    lo + (hi - lo) * t
+                };
+                let fg = run(g, "scan", &mut evals)?;
+                if !same_sign(prev.1, fg) {
+                    (lo, flo, hi, fhi) = (prev.0, prev.1, g, fg);
+                    break;
+                }
+                prev = (g, fg);
+            }
+        }
         let mut k = 0;
-        while flo.signum() == fhi.signum() && flo != 0.0 && fhi != 0.0 {
+        while same_sign(flo, fhi) {
             if k >= p.expand {
                 let seen: Vec<String> = evals
                     .iter()
                     .map(|e| format!("f({:.4}) = {:.6e}", e.gf, e.f))
                     .collect();
                 return Err(StageError::failed(format!(
-                    "no sign change of f = A_1 − A_f in G_f ∈ [{lo}, {hi}] after {} expansions (A_1 = {a1:.6e} J/m³); values seen: {}",
+                    "no sign change of f = A_1 − A_f in G_f ∈ [{lo}, {hi}] after {} interior points and {} expansions (A_1 = {a1:.6e} J/m³); values seen: {}; widen gf_low/gf_high, raise `scan`, or check that the model can reach the experiment's work",
+                    p.scan,
                     p.expand,
                     seen.join(", ")
                 )));
