@@ -24,7 +24,7 @@ params:
   file: {type: path, optional: true, doc: "CSV or Parquet with columns x, y, r in metres (method file); its content hash is part of the key"}
   slab_thickness: {type: float, unit: m, default: 1.0, min: 0, exclusive_min: true, doc: "thickness t of the slab section, for the a_c column area_slab = 2 r_s t"}
   relax_iterations: {type: int, min: 1, default: 20000, doc: "iteration cap of the overlap relaxation (random)"}
-  relax_tolerance: {type: float, min: 0, exclusive_min: true, default: 1.0e-3, doc: "relaxation stops when the RMS unbalanced overlap force is below this many mean radii (dimensionless); 1e-2 is ~5× faster with N_c ~4 % low"}
+  relax_tolerance: {type: float, min: 0, exclusive_min: true, default: 1.0e-3, doc: "relaxation stops when the RMS unbalanced overlap force is below this many mean radii (dimensionless); 1e-2 is ~4× faster with N_c ~3 % low; 1e-4 is ~3.5× slower, N_c ~0.5 % higher"}
 outputs:
   particles:
     doc: one row per disk
