@@ -25,7 +25,8 @@ pub struct PackingStats {
     pub coordination_number_bulk: f64,
     /// φ = Σ π r² / (W H).
     pub packing_fraction: f64,
-    /// φ of each quarter, counting a disk where its centre is:
+    /// φ of each quarter, each disk's area split at the quarter lines
+    /// (the quarters sum to 4 φ):
     /// [bottom-left, bottom-right, top-left, top-right].
     pub quarter_fraction: [f64; 4],
     /// max_q |φ_q / φ − 1|.
@@ -100,10 +101,57 @@ fn quarter_fractions(s: &Specimen) -> [f64; 4] {
     let mut area = [0.0; 4];
     let (hw, hh) = (0.5 * s.width, 0.5 * s.height);
     for k in 0..s.len() {
-        let q = usize::from(s.x[k] >= hw) + 2 * usize::from(s.y[k] >= hh);
-        area[q] += PI * s.r[k] * s.r[k];
+        let parts = disk_quarters(s.x[k] - hw, s.y[k] - hh, s.r[k]);
+        for q in 0..4 {
+            area[q] += parts[q];
+        }
     }
     area.map(|a| a / (hw * hh))
+}
+
+/// Area of a disk of radius r centred at (cx, cy) relative to the quarter
+/// lines' crossing, split into the quarters [x < 0 ∧ y < 0, x ≥ 0 ∧ y < 0,
+/// x < 0 ∧ y ≥ 0, x ≥ 0 ∧ y ≥ 0]; the parts sum to π r². A disk that a line
+/// cuts is shared by area, not given whole to the quarter of its centre
+/// (with 50 disks per quarter one disk is 2 % of φ_q).
+pub(crate) fn disk_quarters(cx: f64, cy: f64, r: f64) -> [f64; 4] {
+    let full = PI * r * r;
+    // area with y < v (centre frame): r² (π − acos(v/r)) + v √(r² − v²)
+    let below = |v: f64| {
+        if v <= -r {
+            0.0
+        } else if v >= r {
+            full
+        } else {
+            r * r * (PI - (v / r).acos()) + v * (r * r - v * v).sqrt()
+        }
+    };
+    let (u, v) = (-cx, -cy);
+    let left = below(u);
+    let low = below(v);
+    let q00 = if u <= -r || v <= -r {
+        0.0
+    } else if u >= r {
+        low
+    } else if v >= r {
+        left
+    } else {
+        // ∫_{−r}^{u} max(0, min(v, h) + h) dx, h = √(r² − x²), with
+        // x = −r cos θ; midpoint rule (error ≈ 1e-6 of π r²)
+        let (n, end) = (512, (-u / r).acos());
+        let dt = end / n as f64;
+        (0..n)
+            .map(|k| {
+                let th = (k as f64 + 0.5) * dt;
+                let h = r * th.sin();
+                (v.min(h) + h).max(0.0) * h
+            })
+            .sum::<f64>()
+            * dt
+    };
+    let q10 = low - q00;
+    let q01 = left - q00;
+    [q00, q10, q01, full - q00 - q10 - q01]
 }
 
 /// (min, max, mean, population std) of r.

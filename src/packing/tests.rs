@@ -398,3 +398,31 @@ fn from_points_validation() {
         E::Coincident { i: 0, j: 2, .. }
     ));
 }
+
+/// Quarter φ shares a cut disk by area: a disk on the crossing gives a
+/// quarter to each quarter, one on a line halves, and the parts always sum
+/// to π r² (the disk–half-plane formula checked against symmetry).
+#[test]
+fn disk_quarters_split_by_area() {
+    use super::stats::disk_quarters;
+    let r = 2.0;
+    let full = std::f64::consts::PI * r * r;
+    let c = disk_quarters(0.0, 0.0, r);
+    for q in c {
+        assert!((q / full - 0.25).abs() < 1e-6, "{c:?}");
+    }
+    let h = disk_quarters(0.7, 5.0, r);
+    assert!(h[0] == 0.0 && h[1] == 0.0);
+    assert!(h[2] > 0.0 && h[3] > h[2]);
+    assert!(((h[2] + h[3]) / full - 1.0).abs() < 1e-12);
+    let sym = disk_quarters(0.0, -5.0, r);
+    assert!((sym[0] / full - 0.5).abs() < 1e-12 && (sym[1] / full - 0.5).abs() < 1e-12);
+    // off-centre on both lines: parts positive, sum exact, mirror symmetric
+    let a = disk_quarters(0.5, -0.8, r);
+    let b = disk_quarters(-0.5, -0.8, r);
+    assert!(a.iter().all(|&q| q > 0.0));
+    assert!((a.iter().sum::<f64>() / full - 1.0).abs() < 1e-12);
+    assert!((a[0] - b[1]).abs() < 1e-5 * full && (a[2] - b[3]).abs() < 1e-5 * full);
+    // far inside one quarter: whole disk there
+    assert_eq!(disk_quarters(3.0, 3.0, r), [0.0, 0.0, 0.0, full]);
+}
