@@ -3,7 +3,10 @@
 name: default
 params:
   E: 30.0e9
-  nu: 0.3
+  # The calibration's ν is the ν of the tests that use its α: α is an energy
+  # ratio for one material (a test with another E, ν, stiffness formula or
+  # section than its fit is refused).
+  nu: 0.22
   pressure: 1.0e6
 stages:
   # Random single-size packings at φ = 1 in the paper's 10 × 10 cm sample,
@@ -31,22 +34,36 @@ stages:
     inputs: {packing: hex, alpha_fit: alpha}
     with: {E: "${E}", nu: "${nu}", pressure: "${pressure}", bottom: roller, alpha_law: paper}
   # A small version of the paper's compression specimen (5 × 10 cm,
-  # φ = 0.895, radii uniform), loaded to post-peak with calibrated stiffness.
+  # φ = 0.895, radii uniform), loaded quasi-statically to post-peak with
+  # calibrated stiffness. Its grading (polydispersity) and N_c lie outside
+  # the α law's validated range, so its α is its own exact L_p/L_e under the
+  # test's platen (cached dynamic elastic_run and fem_reference instances of
+  # this specimen; docs/method.md, section 1.4).
   cpack:
     uses: packing
     with: {method: random, distribution: uniform, r_min: 0.6e-3, r_max: 1.1e-3, packing_fraction: 0.895, width: 0.05, height: 0.1, seed: 3}
   compression:
     uses: compression_test
     inputs: {packing: cpack, alpha_fit: alpha}
-    with: {E: "${E}", nu: 0.22, platen_velocity: 0.05, snapshot_strains: [0.0002]}
+    with: {E: "${E}", nu: "${nu}", snapshot_strains: [0.0002]}
   fracture:
     uses: fracture_statistics
     inputs: {compression: compression}
     with: {state: end}
+  # The model of the G_f calibration: the same specimen and α, loaded fast
+  # (platen at 0.05 m/s from rest, the paper-era set-up; its summary warns
+  # that it is not quasi-static). With the brittle bond law G_f acts only
+  # through the kinetic correction, and A_f(G_f) is flat within noise below
+  # about 1 J/m² (docs/method.md, section 3.3): the quasi-static model gives
+  # no sign change at all for this twin, the fast one a noise crossing.
+  gf_model:
+    uses: compression_test
+    inputs: {packing: cpack, alpha_fit: alpha}
+    with: {E: "${E}", nu: "${nu}", platen_velocity: 0.05, ramp_time: 0.0}
   # G_f by inverse analysis against data/experiment_curve.csv, a synthetic
-  # "experiment" made by this very model at G_f = 0.5 J/m² (a twin
-  # experiment; data/make_experiment_curve.sh regenerates it).
+  # "experiment" made by gf_model at G_f = 0.5 J/m² (a twin experiment;
+  # data/make_experiment_curve.sh regenerates it).
   gf:
     uses: gf_calibration
-    inputs: {template: compression}
+    inputs: {template: gf_model}
     with: {curve: ../data/experiment_curve.csv, x_unit: "1", y_unit: Pa, final_strain: 3.9e-4, gf_low: 0.1, gf_high: 2.0}

@@ -61,16 +61,32 @@ stages:
   alpha:
     uses: alpha_fit
     inputs: {elastic: [el1, el2, el3, el4, el5], fem: fem}
+  # The calibration for the compression test. The paper calibrates at
+  # ν = 0.3 (section 2) but tests at ν = 0.22 (section 5); α is an energy
+  # ratio for one material (eq 6's Ks depends on ν, L_e on 1 − ν²), so the
+  # test takes α from a fit at its own ν: case 3's six arrangements again,
+  # with their FEM reference, at ν = 0.22.
+  fem_c:
+    uses: fem_reference
+    with: {E: "${E}", nu: 0.22, pressure: "${pressure}", width: "${W}", height: "${H}", bottom: roller, triangles: 91612}
+  el3_c: {uses: elastic_run, inputs: {packing: case3}, with: {E: "${E}", nu: 0.22, pressure: "${pressure}", bottom: roller}}
+  alpha_c:
+    uses: alpha_fit
+    inputs: {elastic: el3_c, fem: fem_c}
+    with: {verify: false}
   # Section 5: the uniaxial compression test. 10 cm × 5 cm, r uniform
   # 0.228–0.422 mm at φ = 0.895 (≈ 13 100 particles), ρ 2500, E 30 GPa,
-  # ν 0.22, σ_t = c = 3 MPa, φ = 30°, calibrated stiffness from the α fit.
+  # ν 0.22, σ_t = c = 3 MPa, φ = 30°, calibrated stiffness (the specimen's
+  # grading and φ lie outside alpha_c's validated range, so its α is its own
+  # exact L_p/L_e under the test's platen load), quasi-static loading (the
+  # default platen speed and ramp; the paper's loading rate is not given).
   cpack:
     uses: packing
     with: {method: random, distribution: uniform, r_min: 0.228e-3, r_max: 0.422e-3, packing_fraction: 0.895, width: 0.05, height: 0.1, seed: 5}
   compression:
     uses: compression_test
-    inputs: {packing: cpack, alpha_fit: alpha}
-    with: {E: "${E}", nu: 0.22, density: 2500.0, tensile_strength: 3.0e6, cohesion: 3.0e6, friction_angle: 30.0, platen_velocity: 0.05, stop_drop: 0.7}
+    inputs: {packing: cpack, alpha_fit: alpha_c}
+    with: {E: "${E}", nu: 0.22, density: 2500.0, tensile_strength: 3.0e6, cohesion: 3.0e6, friction_angle: 30.0, stop_drop: 0.7}
   # The fracture field after the peak. The paper's P1 is at 258 µε past a
   # peak near 200 µε; this model peaks later (≈ 470 µε), so the state is the
   # end of the run (stress dropped to 70 % of the peak).

@@ -1,5 +1,5 @@
 name: compression_test
-version: 1
+version: 2
 doc: >-
   Uniaxial compression of the bonded-particle specimen to post-peak (paper
   section 5, NOTES sections 2 and 4): explicit DEM, bonds breaking in tension
@@ -22,11 +22,11 @@ params:
   fracture_energy: {type: float, unit: J/m², min: 0, optional: true, doc: "G_f of the fracture-energy correction (eqs 9–11); null = the plain linear brittle model"}
   unbreakable: {type: bool, default: false, doc: "bonds never break (elastic scene: contact search is skipped)"}
   local_damping: {type: float, default: 0.7, min: 0, max: 1, exclusive_max: true, doc: "PFC-style local non-viscous damping coefficient (dimensionless)"}
-  viscous_damping: {type: float, default: 0.0, min: 0, doc: "viscous damping ratio of the bond contact (dimensionless)"}
+  viscous_damping: {type: float, default: 0.0, min: 0, unit: 1/s, doc: "mass-proportional viscous damping rate β (force −β m v on every particle, 1/s; 0 = none)"}
   safety: {type: float, default: 0.5, min: 0, exclusive_min: true, max: 1, exclusive_max: true, doc: "time step = safety × critical step (dimensionless)"}
   mass_scaling: {type: float, default: 1.0, min: 1, doc: "mass and inertia scaling factor (dimensionless, 1 = none); reported"}
-  platen_velocity: {type: float, unit: m/s, default: 0.05, min: 0, exclusive_min: true, doc: "downward velocity of the top platen (quasi-static when the loading time is many wave transit times)"}
-  ramp_time: {type: float, unit: s, default: 0.0, min: 0, doc: "the platen accelerates linearly to its velocity over this time"}
+  platen_velocity: {type: float, unit: m/s, default: 0.0025, min: 0, exclusive_min: true, doc: "downward velocity of the top platen; the default is quasi-static: halving it changes the loading modulus by < 0.05 % and the peak stress by 1.5 % (1 916 disks) and 0.4 % (13 097 disks) (docs/method.md section 4.2)"}
+  ramp_time: {type: float, unit: s, min: 0, optional: true, doc: "the platen accelerates linearly to its velocity over this time; null = 10 P-wave transit times H/√(E/ρ_eff); 0 = sudden start (an impact)"}
   stop_drop: {type: float, default: 0.7, min: 0, exclusive_min: true, max: 1, exclusive_max: true, doc: "stop when the stress has fallen to this fraction of the peak (dimensionless)"}
   max_strain: {type: float, default: 0.01, min: 0, exclusive_min: true, doc: axial strain limit (dimensionless)}
   max_steps: {type: int, min: 1, default: 10000000, doc: time-step limit}
@@ -39,7 +39,7 @@ inputs:
 outputs:
   series:
     doc: one row per output interval
-    columns: {step: i64, time: "f64, s", axial_strain: f64, axial_stress: "f64, Pa (compressive positive)", fracture_degree: f64, fracture_degree_tension: f64, fracture_degree_shear: f64, platen_displacement: "f64, m", boundary_force: "f64, N", external_work: "f64, J/m", elastic: "f64, J/m", kinetic: "f64, J/m", damping: "f64, J/m", fracture: "f64, J/m", friction: "f64, J/m", unpaid_debt: "f64, J/m", closure: "f64: ledger closure error (relative)"}
+    columns: {step: i64, time: "f64, s", axial_strain: f64, axial_stress: "f64, Pa (compressive positive)", fracture_degree: f64, fracture_degree_tension: f64, fracture_degree_shear: f64, lateral_strain: "f64 (side particles, expansion positive)", platen_displacement: "f64, m", boundary_force: "f64, N", external_work: "f64, J/m", elastic: "f64, J/m", kinetic: "f64, J/m", damping: "f64, J/m", fracture: "f64, J/m", friction: "f64, J/m", unpaid_debt: "f64, J/m", closure: "f64: ledger closure error (relative)"}
   breaks:
     doc: one row per broken bond
     columns: {bond: u32, i: u32, j: u32, step: i64, time: "f64, s", axial_strain: f64, mode: "string: tension | shear", xc: "f64, m", yc: "f64, m", nx: f64, ny: f64, area: "f64, m²", sigma: "f64, Pa", tau: "f64, Pa", energy_released: "f64, J"}
@@ -52,10 +52,18 @@ outputs:
   snapshot_2: {format: vtk, optional: true, doc: third snapshot (VTK)}
   snapshot_3: {format: vtk, optional: true, doc: fourth snapshot (VTK)}
 summary:
-  youngs_modulus: secant modulus at 50 % of the peak stress, Pa
+  youngs_modulus: "loading modulus, Pa: least-squares slope of axial stress against axial strain over the elastic window (after the ramp and two transit times, up to half the peak stress)"
+  target_modulus: "what the α calibration aims at under its plane convention, Pa: E/(1−ν²) for plane strain, E for plane stress"
+  modulus_error: youngs_modulus / target_modulus − 1
+  poisson_ratio: "the model's in-plane Poisson's ratio: slope of lateral (side particles) against axial strain over the elastic window"
+  target_poisson_ratio: "ν/(1−ν) (plane strain) or ν (plane stress); energy equivalence calibrates E only, so this is reported, not fitted"
+  alpha_source: "parameter | default | law | exact_fit | exact_specimen (alpha_detail says which law or instances)"
+  secant_modulus: secant modulus at 50 % of the peak stress, Pa
+  dynamic_overstress: "ρ c v · min(1, T/t_ramp) / peak_stress: inertial overstress estimate (quasi-static below 0.01)"
+  kinetic_energy_ratio: largest kinetic / external energy in the elastic window
   peak_stress: Pa
   peak_strain: axial strain at the peak
   fracture_degree: D at the end of the run
-  ledger_closure: "|W_ext − (elastic + kinetic + damping + fracture + friction + debt)| / W_ext at the end"
+  ledger_closure: "(W_ext − (elastic + kinetic + damping + fracture + friction)) / W_ext at the end; fracture includes the kinetic energy the correction removed, the unpaid debt is reported apart and is not part of the balance"
   steps: time steps run
   bond_steps_per_s: bond updates per second of the time-stepping loop

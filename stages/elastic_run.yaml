@@ -1,5 +1,5 @@
 name: elastic_run
-version: 1
+version: 2
 doc: >-
   Bonded spring network of a packing under the FEM reference's load (NOTES
   section 1): 3 DOF per disk, eq 1/5/6 stiffness times α, floppy parts
@@ -37,4 +37,5 @@ summary:
   coordination_number: the packing's N_c
   effective_modulus: "σ H / δ_top, Pa"
   alpha: α used
+  alpha_source: "parameter | default | law | exact_fit | exact_specimen (alpha_detail says which law or instances)"
   residual: "‖Ku − f‖/‖f‖"

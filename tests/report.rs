@@ -15,7 +15,7 @@ const SMALL: &str = r#"
 name: small_report
 params:
   E: 30.0e9
-  nu: 0.3
+  nu: 0.22
   pressure: 1.0e6
 stages:
   pack:
@@ -38,7 +38,7 @@ stages:
   compression:
     uses: compression_test
     inputs: {packing: cpack, alpha_fit: alpha}
-    with: {E: "${E}", nu: 0.22, platen_velocity: 0.05}
+    with: {E: "${E}", nu: "${nu}"}
   fracture:
     uses: fracture_statistics
     inputs: {compression: compression}
@@ -107,6 +107,7 @@ fn report_figures_table_and_incremental_reruns() {
 
     // Every figure the pipeline has stages for, as PNG and SVG.
     let figs = [
+        ("calibration_check", "target E"),
         ("fig2_strain_energy", "mean neighbour number"),
         ("fig3_calibration", "after calibration"),
         ("fig4_alpha", "correction factor"),
@@ -129,8 +130,23 @@ fn report_figures_table_and_incremental_reruns() {
     let md = std::fs::read_to_string(d.join("out/REPORT.md")).unwrap();
     println!("{md}");
     assert!(md.contains("pipeline `small_report`"));
+    // σ²(1−ν²)A/(2E) at ν = 0.22: 0.158600 J/m.
     let fem = lead_number(&row_value(&md, "FEM energy L_e, specimen"));
-    assert!((fem - 0.1517).abs() < 0.003, "FEM energy {fem}");
+    assert!((fem - 0.1586).abs() < 0.0002, "FEM energy {fem}");
+    // The calibration check comes first: the compression test's model
+    // modulus against E/(1−ν²).
+    let check = md.find("## Calibration check").expect("calibration check");
+    assert!(check < md.find("## Paper versus bpmcal").unwrap());
+    let row = md
+        .lines()
+        .find(|l| l.starts_with("| `compression` |"))
+        .expect("calibration check row");
+    let cells: Vec<&str> = row.split(" | ").collect();
+    assert!(cells[1].contains("exact_specimen"), "{row}");
+    assert_eq!(lead_number(cells[3]), 31.53, "{row}");
+    let err = lead_number(cells[5]);
+    assert!(err.abs() < 1.0, "modulus error {err} %: {row}");
+    assert!(cells[8].starts_with("yes"), "quasi-static: {row}");
     for q in [
         "fit L_p = a·N_c^−b: a",
         "fit exponent b",

@@ -20,11 +20,15 @@ stages:
   comp:
     uses: compression_test
     inputs: {packing: cpack}
-    with: {alpha: 1.2, nu: 0.22, platen_velocity: 0.05}
+    with: {alpha: 1.2, nu: 0.22, platen_velocity: 0.05, ramp_time: 0.0}
   el:
     uses: elastic_run
     inputs: {packing: cpack}
     with: {alpha: 1.2, nu: 0.22, bottom: roller, load: platen}
+  qs:
+    uses: compression_test
+    inputs: {packing: cpack}
+    with: {alpha: 1.2, nu: 0.22, max_strain: 1.0e-4}
   ub:
     uses: compression_test
     inputs: {packing: cpack}
@@ -147,7 +151,13 @@ fn runs_to_post_peak_with_a_closed_ledger() {
     // The peak is tracked every step, the series every output interval.
     let ps = num(c, "peak_stress");
     assert!(ps >= peak && ps < 1.05 * peak, "peak {ps} vs series {peak}");
-    let interval = r.series[1][0] - r.series[0][0];
+    // Rows are equally spaced in steps; in strain they are closer during
+    // the platen's ramp, so take the widest spacing.
+    let interval = r
+        .series
+        .windows(2)
+        .map(|w| w[1][0] - w[0][0])
+        .fold(0.0f64, f64::max);
     assert!(
         (num(c, "peak_strain") - r.series[peak_i][0]).abs() <= 2.0 * interval,
         "peak strain {} vs series {}",
@@ -178,9 +188,9 @@ fn runs_to_post_peak_with_a_closed_ledger() {
     let e_half = a[0] + (b[0] - a[0]) * (half - a[1]) / (b[1] - a[1]);
     let secant = half / e_half;
     assert!(
-        (num(c, "youngs_modulus") / secant - 1.0).abs() < 0.02,
-        "youngs_modulus {} vs series secant {secant}",
-        num(c, "youngs_modulus")
+        (num(c, "secant_modulus") / secant - 1.0).abs() < 0.02,
+        "secant_modulus {} vs series secant {secant}",
+        num(c, "secant_modulus")
     );
 }
 
@@ -202,7 +212,9 @@ fn one_and_two_threads_give_identical_artifacts() {
 #[test]
 fn measured_modulus_matches_the_static_elastic_solve() {
     let r = runs();
-    let c = stage(&r.one, "comp");
+    // The default loading is quasi-static: the loading modulus of a
+    // breakable specimen is the static one within 1 %.
+    let c = stage(&r.one, "qs");
     let el = stage(&r.one, "el");
     let (em, es) = (num(c, "youngs_modulus"), num(el, "effective_modulus"));
     assert_eq!(num(c, "alpha"), num(el, "alpha"));
@@ -211,9 +223,14 @@ fn measured_modulus_matches_the_static_elastic_solve() {
         100.0 * (em / es - 1.0)
     );
     assert!(
-        (em / es - 1.0).abs() < 0.03,
+        (em / es - 1.0).abs() < 0.01,
         "compression {em} vs static {es}"
     );
+    assert!(c["summary"].get("warning").is_none(), "{}", c["summary"]);
+    // The fast platen (0.05 m/s from rest, as the G_f twin's model) is flagged.
+    let fast = stage(&r.one, "comp");
+    let w = fast["summary"]["warning"].as_str().unwrap_or("");
+    assert!(w.starts_with("not quasi-static"), "{}", fast["summary"]);
 }
 
 #[test]

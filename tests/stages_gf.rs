@@ -7,6 +7,11 @@
 //! section) A_f(G_f) to strain 5e-4 is flat within its noise for G_f ≲ 0.7
 //! (measured 1492, 1497, 1478, 1439, 1471, 1450, 1452, 1487 J/m³ for G_f =
 //! 0.05 … 0.7) and rises clearly above it (1552, 1760, 1971 at 1.0, 1.5, 2.0).
+//!
+//! The truth and the template load fast (platen at 0.05 m/s from rest): with
+//! the brittle bond law G_f acts only through the kinetic-energy correction,
+//! and under the default quasi-static loading A_f(G_f) has no usable trend
+//! over this range (docs/method.md, section 3.3).
 
 mod common;
 use common::*;
@@ -72,7 +77,7 @@ fn twin() -> &'static Twin {
         write(
             d,
             "truth.yaml",
-            &format!("stages:\n{PACK}  truth:\n    uses: compression_test\n    inputs: {{packing: cpack}}\n    with: {{alpha: 1.2, nu: 0.22, fracture_energy: {G_STAR}, stop_drop: 1.0e-6, max_strain: 5.2e-4}}\n"),
+            &format!("stages:\n{PACK}  truth:\n    uses: compression_test\n    inputs: {{packing: cpack}}\n    with: {{alpha: 1.2, nu: 0.22, platen_velocity: 0.05, ramp_time: 0.0, fracture_energy: {G_STAR}, stop_drop: 1.0e-6, max_strain: 5.2e-4}}\n"),
         );
         let t = run_json(d, "truth.yaml", &[]);
         let series = stage(&t, "truth")["outputs"]["series"]
@@ -87,7 +92,7 @@ fn twin() -> &'static Twin {
         write(
             d,
             "gf.yaml",
-            &format!("stages:\n{PACK}  tmpl:\n    uses: compression_test\n    inputs: {{packing: cpack}}\n    with: {{alpha: 1.2, nu: 0.22, max_strain: 1.0e-4}}\n  gf:\n    uses: gf_calibration\n    inputs: {{template: tmpl}}\n    with: {{curve: curve.csv, x_unit: \"1\", y_unit: Pa, final_strain: 5.0e-4, gf_low: 0.4, gf_high: 2.4, gf_tolerance: 0.05, f_tolerance: 1.0e-9}}\n"),
+            &format!("stages:\n{PACK}  tmpl:\n    uses: compression_test\n    inputs: {{packing: cpack}}\n    with: {{alpha: 1.2, nu: 0.22, platen_velocity: 0.05, ramp_time: 0.0, max_strain: 1.0e-4}}\n  gf:\n    uses: gf_calibration\n    inputs: {{template: tmpl}}\n    with: {{curve: curve.csv, x_unit: \"1\", y_unit: Pa, final_strain: 5.0e-4, gf_low: 0.4, gf_high: 2.4, gf_tolerance: 0.05, f_tolerance: 1.0e-9}}\n"),
         );
         let first = run_json(d, "gf.yaml", &[]);
         let second = run_json(d, "gf.yaml", &["--set", "gf.gf_tolerance=0.01"]);

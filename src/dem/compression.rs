@@ -8,14 +8,69 @@ use super::{check, DemError, EngineParams};
 use crate::model::Specimen;
 use std::time::Instant;
 
+/// Default platen speed (m/s). With the default ramp and local damping 0.7,
+/// halving it (to 0.00125 m/s) changes the loading modulus by < 0.05 % and
+/// the peak stress by 1.5 % (default pipeline's 1 916-disk specimen) and
+/// 0.4 % (the paper's 13 097-disk specimen); at 0.005 m/s halving still
+/// moved the peak by 3.0 % and 4.6 % (docs/method.md, section 4.2).
+pub const DEFAULT_PLATEN_VELOCITY: f64 = 0.0025;
+
+/// Default ramp length in P-wave transit times H/√(E/ρ_eff).
+pub const DEFAULT_RAMP_TRANSITS: f64 = 10.0;
+
+/// The part of the loading curve the elastic constants are measured on:
+/// after the ramp plus two transit times (the start-up transient), up to
+/// half the peak stress before the peak (the whole run when nothing broke).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ElasticWindow {
+    pub strain_from: f64,
+    pub strain_to: f64,
+    pub rows: usize,
+}
+
+/// Least-squares slope of y against x.
+fn slope(p: &[(f64, f64)]) -> f64 {
+    if p.len() < 2 {
+        return f64::NAN;
+    }
+    let m = p.len() as f64;
+    let (sx, sy) = p.iter().fold((0.0, 0.0), |a, q| (a.0 + q.0, a.1 + q.1));
+    let (mx, my) = (sx / m, sy / m);
+    let (sxy, sxx) = p.iter().fold((0.0, 0.0), |a, q| {
+        (a.0 + (q.0 - mx) * (q.1 - my), a.1 + (q.0 - mx) * (q.0 - mx))
+    });
+    sxy / sxx
+}
+
+/// The left and right side particles: within one mean radius of the
+/// specimen's extreme left (right) disk edges.
+fn side_sets(spec: &Specimen) -> (Vec<usize>, Vec<usize>) {
+    let n = spec.len();
+    let rbar = spec.mean_radius();
+    let xmin = (0..n)
+        .map(|p| spec.x[p] - spec.r[p])
+        .fold(f64::INFINITY, f64::min);
+    let xmax = (0..n)
+        .map(|p| spec.x[p] + spec.r[p])
+        .fold(f64::NEG_INFINITY, f64::max);
+    let left = (0..n)
+        .filter(|&p| spec.x[p] - spec.r[p] <= xmin + rbar)
+        .collect();
+    let right = (0..n)
+        .filter(|&p| spec.x[p] + spec.r[p] >= xmax - rbar)
+        .collect();
+    (left, right)
+}
+
 /// Compression-test parameters.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CompressionParams {
     pub engine: EngineParams,
     /// Platen speed v (m/s, > 0, downward).
     pub platen_velocity: f64,
-    /// Linear velocity ramp from 0 to v over this time (s); 0 = sudden start.
-    pub ramp_time: f64,
+    /// Linear velocity ramp from 0 to v over this time (s); 0 = sudden
+    /// start; `None` = [`DEFAULT_RAMP_TRANSITS`] P-wave transit times.
+    pub ramp_time: Option<f64>,
     /// Stop when, after a break has occurred, the stress falls below
     /// `stop_drop × peak` past the peak (in (0, 1)).
     pub stop_drop: f64,
@@ -33,8 +88,8 @@ impl Default for CompressionParams {
     fn default() -> Self {
         CompressionParams {
             engine: EngineParams::default(),
-            platen_velocity: 0.05,
-            ramp_time: 0.0,
+            platen_velocity: DEFAULT_PLATEN_VELOCITY,
+            ramp_time: None,
             stop_drop: 0.7,
             max_strain: 0.01,
             max_steps: 10_000_000,
@@ -55,6 +110,9 @@ pub struct SeriesRow {
     pub d_total: f64,
     pub d_tension: f64,
     pub d_shear: f64,
+    /// Lateral strain (expansion positive): the change of the mean distance
+    /// between the left and right side particles over its initial value.
+    pub lateral_strain: f64,
     /// Platen displacement (m, downward positive).
     pub platen_displacement: f64,
     /// Σ Fy on the top particles per metre of thickness (N/m).
@@ -90,8 +148,16 @@ pub enum StopReason {
 /// Summary numbers.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CompressionSummary {
-    /// Secant modulus at 50 % of peak stress (Pa).
+    /// Loading modulus (Pa): least-squares slope of axial stress against
+    /// axial strain over the elastic window (see [`ElasticWindow`]).
     pub youngs_modulus: f64,
+    /// Least-squares slope of lateral against axial strain over the same
+    /// window (the model's in-plane Poisson's ratio).
+    pub poisson_ratio: f64,
+    /// The elastic window the two were measured over.
+    pub elastic_window: ElasticWindow,
+    /// Secant modulus at 50 % of peak stress (Pa).
+    pub secant_modulus: f64,
     /// Least-squares slope of stress vs strain over 20–60 % of peak, pre-peak (Pa).
     pub tangent_modulus: f64,
     pub peak_stress: f64,
@@ -108,6 +174,15 @@ pub struct CompressionSummary {
     pub dt_critical: f64,
     pub dt: f64,
     pub mass_scaling: f64,
+    /// The ramp time used (s).
+    pub ramp_time: f64,
+    /// Inertial overstress estimate relative to the peak stress:
+    /// ρ_eff c v · min(1, T/t_ramp) / σ_peak, with c = √(E/ρ_eff) and T the
+    /// transit time (the stress needed to accelerate the specimen to the
+    /// platen speed over the ramp; ρ c v for a sudden start).
+    pub dynamic_overstress: f64,
+    /// Largest kinetic over external energy in the elastic window.
+    pub kinetic_energy_ratio: f64,
     /// Time to the peak (s) and its ratio to the P-wave transit time H/√(E/ρ_eff).
     pub loading_time: f64,
     pub wave_transit_time: f64,
@@ -146,13 +221,14 @@ pub fn run_compression(
         v > 0.0 && v.is_finite(),
         "must be positive (downward) and finite",
     )?;
-    let rt = params.ramp_time;
-    check(
-        "ramp_time",
-        rt,
-        rt >= 0.0 && rt.is_finite(),
-        "must be >= 0 and finite",
-    )?;
+    if let Some(rt) = params.ramp_time {
+        check(
+            "ramp_time",
+            rt,
+            rt >= 0.0 && rt.is_finite(),
+            "must be >= 0 and finite",
+        )?;
+    }
     let sd = params.stop_drop;
     check("stop_drop", sd, sd > 0.0 && sd < 1.0, "must lie in (0, 1)")?;
     let ms = params.max_strain;
@@ -203,7 +279,12 @@ pub fn run_compression(
     let dt = eng.dt;
     let mat = params.engine.material;
     let rho_eff = mat.density * params.engine.time_step.mass_scaling;
-    let transit = h / (mat.youngs_modulus / rho_eff).sqrt();
+    let wave_speed = (mat.youngs_modulus / rho_eff).sqrt();
+    let transit = h / wave_speed;
+    let rt = params.ramp_time.unwrap_or(DEFAULT_RAMP_TRANSITS * transit);
+    let (left, right) = side_sets(spec);
+    let mean_x = |set: &[usize]| set.iter().map(|&p| spec.x[p]).sum::<f64>() / set.len() as f64;
+    let gauge_width = mean_x(&right) - mean_x(&left);
 
     let mut series = Vec::new();
     let mut snapshots = Vec::new();
@@ -252,6 +333,9 @@ pub fn run_compression(
         if measure {
             let l = eng.ledger();
             closure_max = closure_max.max(l.closure.abs());
+            let mean_ux =
+                |set: &[usize]| set.iter().map(|&p| eng.u[p][0]).sum::<f64>() / set.len() as f64;
+            let lateral_strain = (mean_ux(&right) - mean_ux(&left)) / gauge_width;
             series.push(SeriesRow {
                 step: eng.step - 1,
                 time: eng.time - dt,
@@ -260,6 +344,7 @@ pub fn run_compression(
                 d_total: (area_t + area_s) / a_total,
                 d_tension: area_t / a_total,
                 d_shear: area_s / a_total,
+                lateral_strain,
                 platen_displacement: disp,
                 boundary_force: eng.group_fy[2] / t,
                 ledger: l,
@@ -284,12 +369,56 @@ pub fn run_compression(
     }
     let wall = start.elapsed().as_secs_f64();
     progress(1.0);
-    // moduli
+    // Elastic constants over the elastic window.
+    let broke = !eng.breaks.is_empty();
+    let window = |t0: f64| -> Vec<&SeriesRow> {
+        series
+            .iter()
+            .filter(|r| {
+                r.time >= t0
+                    && r.axial_strain <= peak_strain
+                    && (!broke || r.axial_stress <= 0.5 * peak)
+            })
+            .collect()
+    };
+    let mut win = window(rt + 2.0 * transit);
+    if win.len() < 3 {
+        win = window(rt);
+    }
+    let youngs = slope(
+        &win.iter()
+            .map(|r| (r.axial_strain, r.axial_stress))
+            .collect::<Vec<_>>(),
+    );
+    let poisson = slope(
+        &win.iter()
+            .map(|r| (r.axial_strain, r.lateral_strain))
+            .collect::<Vec<_>>(),
+    );
+    let elastic_window = ElasticWindow {
+        strain_from: win.first().map_or(f64::NAN, |r| r.axial_strain),
+        strain_to: win.last().map_or(f64::NAN, |r| r.axial_strain),
+        rows: win.len(),
+    };
+    let kinetic_ratio = win
+        .iter()
+        .filter(|r| r.ledger.external_work > 0.0)
+        .map(|r| r.ledger.kinetic / r.ledger.external_work)
+        .fold(0.0f64, f64::max);
+    let overstress = rho_eff
+        * wave_speed
+        * v
+        * if rt > 0.0 {
+            (transit / rt).min(1.0)
+        } else {
+            1.0
+        }
+        / peak;
     let pre: Vec<&SeriesRow> = series
         .iter()
         .filter(|r| r.axial_strain <= peak_strain)
         .collect();
-    let youngs = pre
+    let secant = pre
         .windows(2)
         .find(|p| p[0].axial_stress < 0.5 * peak && p[1].axial_stress >= 0.5 * peak)
         .map(|p| {
@@ -300,25 +429,18 @@ pub fn run_compression(
             0.5 * peak / e50
         })
         .unwrap_or(f64::NAN);
-    let win: Vec<(f64, f64)> = pre
-        .iter()
-        .filter(|r| r.axial_stress >= 0.2 * peak && r.axial_stress <= 0.6 * peak)
-        .map(|r| (r.axial_strain, r.axial_stress))
-        .collect();
-    let tangent = if win.len() >= 2 {
-        let m = win.len() as f64;
-        let (sx, sy) = win.iter().fold((0.0, 0.0), |a, p| (a.0 + p.0, a.1 + p.1));
-        let (mx, my) = (sx / m, sy / m);
-        let (sxy, sxx) = win.iter().fold((0.0, 0.0), |a, p| {
-            (a.0 + (p.0 - mx) * (p.1 - my), a.1 + (p.0 - mx) * (p.0 - mx))
-        });
-        sxy / sxx
-    } else {
-        f64::NAN
-    };
+    let tangent = slope(
+        &pre.iter()
+            .filter(|r| r.axial_stress >= 0.2 * peak && r.axial_stress <= 0.6 * peak)
+            .map(|r| (r.axial_strain, r.axial_stress))
+            .collect::<Vec<_>>(),
+    );
     let last = series.last().copied();
     let summary = CompressionSummary {
         youngs_modulus: youngs,
+        poisson_ratio: poisson,
+        elastic_window,
+        secant_modulus: secant,
         tangent_modulus: tangent,
         peak_stress: peak,
         peak_strain,
@@ -332,6 +454,9 @@ pub fn run_compression(
         dt_critical: eng.dt_crit,
         dt,
         mass_scaling: params.engine.time_step.mass_scaling,
+        ramp_time: rt,
+        dynamic_overstress: overstress,
+        kinetic_energy_ratio: kinetic_ratio,
         loading_time: peak_time,
         wave_transit_time: transit,
         loading_over_transit: peak_time / transit,

@@ -406,7 +406,7 @@ fn hex_compression_modulus_matches_closed_form() {
             ..EngineParams::default()
         },
         platen_velocity: 0.005,
-        ramp_time: 1e-4,
+        ramp_time: Some(1e-4),
         max_strain: 1e-4,
         output_interval: 20,
         ..CompressionParams::default()
@@ -418,16 +418,27 @@ fn hex_compression_modulus_matches_closed_form() {
     let want = hex_modulus(kn, ks, e.thickness);
     let gauge = (ny - 1) as f64 * 3f64.sqrt() * r / spec.height * nx as f64 / (nx as f64 - 0.5);
     let tan = s.tangent_modulus * gauge;
-    let sec = s.youngs_modulus * gauge;
-    let (et, es) = ((tan - want) / want, (sec - want) / want);
+    let sec = s.secant_modulus * gauge;
+    let load = s.youngs_modulus * gauge;
+    let (et, es, el) = (
+        (tan - want) / want,
+        (sec - want) / want,
+        (load - want) / want,
+    );
+    // ν* = (kn − ks)/(3kn + ks) of the infinite lattice.
+    let nu_want = (kn - ks) / (3.0 * kn + ks);
+    let en = s.poisson_ratio / nu_want - 1.0;
     eprintln!(
-        "hex modulus: E* {want:.4e}, tangent {tan:.4e} ({et:+.3e}), secant {sec:.4e} ({es:+.3e}); \
+        "hex modulus: E* {want:.4e}, tangent {tan:.4e} ({et:+.3e}), secant {sec:.4e} ({es:+.3e}), \
+         loading {load:.4e} ({el:+.3e}); ν {:.4} vs ν* {nu_want:.4} ({en:+.3e}); \
          steps {}, dt {:.3e} (crit {:.3e}), loading/transit {:.1}, search ran {}",
-        s.steps, s.dt, s.dt_critical, s.loading_over_transit, s.contact_search_ran
+        s.poisson_ratio, s.steps, s.dt, s.dt_critical, s.loading_over_transit, s.contact_search_ran
     );
     assert!(!s.contact_search_ran && s.contact_rebuilds == 0);
     assert!(et.abs() < 0.015, "tangent error {et}");
     assert!(es.abs() < 0.015, "secant error {es}");
+    assert!(el.abs() < 0.015, "loading modulus error {el}");
+    assert!(en.abs() < 0.05, "Poisson's ratio error {en}");
     // elastic run: the ledger closes tightly (no breakage)
     assert!(
         s.ledger_closure.abs() < 1e-3,

@@ -447,6 +447,21 @@ impl<'a> Engine<'a> {
                 ))
             })?;
         }
+        // Checks against the planned upstream instances.
+        for (k, inst) in plan.instances.iter().enumerate() {
+            let decl = self
+                .catalogue
+                .get(&inst.uses)
+                .expect("spec checked stage types");
+            if let Some(imp) = crate::stages::implementation(decl) {
+                imp.validate_plan(plan, k).map_err(|e| {
+                    EngineError::BadInput(format!(
+                        "{}: stage `{}`: {e}",
+                        plan.file, plan.stages[inst.stage].name
+                    ))
+                })?;
+            }
+        }
         // Which instances the targets need.
         let needed = needed_set(plan, &opts.targets).map_err(EngineError::BadInput)?;
         let _lock = if opts.dry_run {

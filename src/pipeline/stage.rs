@@ -219,6 +219,15 @@ pub fn typed_params<T: DeserializeOwned>(
 pub trait Stage: Sync {
     /// Cross-parameter checks run before anything executes (exit 2).
     fn validate(&self, params: &serde_json::Map<String, Json>) -> Result<(), StageError>;
+    /// Checks against the planned upstream instances (e.g. that an α fit
+    /// was made with this stage's material), run before anything executes.
+    fn validate_plan(
+        &self,
+        _plan: &crate::pipeline::spec::Plan,
+        _inst: usize,
+    ) -> Result<(), StageError> {
+        Ok(())
+    }
     /// Compute the outputs and return the summary.
     fn run(&self, ctx: &StageContext) -> Result<serde_json::Map<String, Json>, StageError>;
 }

@@ -465,6 +465,84 @@ fn per_packing(p: &Packings) -> Vec<Vec<String>> {
         .collect()
 }
 
+/// "Does the calibration calibrate": for every compression instance, the
+/// modulus the calibrated model measures against the target of its
+/// calibration, and the model's Poisson's ratio beside ν's in-plane value.
+fn calibration_check(ctx: &Ctx, s: &mut String) {
+    s.push_str("## Calibration check\n\n");
+    let all = ctx.all_of("compression_test");
+    if all.is_empty() {
+        let _ = writeln!(s, "{NOT_IN} (no `compression_test` stage).\n");
+        return;
+    }
+    let gpa = |v: Option<f64>| v.map(|x| num(x * 1e-9, 4)).unwrap_or_else(|| "–".into());
+    let rows: Vec<Vec<String>> = all
+        .iter()
+        .map(|&i| {
+            let r = &ctx.reports[i];
+            if !matches!(ctx.classify(i), Found::Ok(_)) {
+                return vec![
+                    format!("`{}`", r.instance),
+                    format!("no result: {}", r.reason.as_deref().unwrap_or("not run")),
+                ];
+            }
+            let n = |k: &str| ctx.num(i, k);
+            vec![
+                format!("`{}`", r.instance),
+                format!(
+                    "{} ({})",
+                    n("alpha").map(|a| num(a, 4)).unwrap_or_else(|| "–".into()),
+                    ctx.text(i, "alpha_source").unwrap_or_default()
+                ),
+                ctx.text(i, "calibration_plane").unwrap_or_default(),
+                gpa(n("target_modulus")),
+                gpa(n("youngs_modulus")),
+                n("modulus_error").map(pct).unwrap_or_else(|| "–".into()),
+                n("target_poisson_ratio")
+                    .map(|v| num(v, 3))
+                    .unwrap_or_else(|| "–".into()),
+                n("poisson_ratio")
+                    .map(|v| num(v, 3))
+                    .unwrap_or_else(|| "–".into()),
+                match ctx.text(i, "warning") {
+                    Some(w) => w,
+                    None => format!(
+                        "yes (overstress {}, K/W {})",
+                        n("dynamic_overstress")
+                            .map(pct)
+                            .unwrap_or_else(|| "–".into()),
+                        n("kinetic_energy_ratio")
+                            .map(pct)
+                            .unwrap_or_else(|| "–".into())
+                    ),
+                },
+                src_summary(
+                    ctx,
+                    i,
+                    &["youngs_modulus", "target_modulus", "modulus_error"],
+                ),
+            ]
+        })
+        .collect();
+    table(
+        s,
+        &[
+            "compression instance",
+            "α (source)",
+            "calibration",
+            "target E (GPa)",
+            "model E (GPa)",
+            "modulus error",
+            "target in-plane ν",
+            "model ν",
+            "quasi-static",
+            "source",
+        ],
+        &rows,
+    );
+    s.push_str("The target modulus is what the α calibration makes the specimen's strain energy equal to: E/(1−ν²) for a plane-strain calibration (a laterally free specimen under uniaxial in-plane stress), E for plane stress. The model's E is the slope of axial stress against axial strain over the elastic window of the compression test (after the platen ramp, up to half the peak stress). Energy equivalence calibrates E only: the model's in-plane Poisson's ratio is measured from the side particles and reported beside ν/(1−ν), not fitted (docs/method.md, sections 1.4 and 4.2).\n\n");
+}
+
 pub(crate) fn report(ctx: &Ctx, figs: &[Fig]) -> String {
     let mut s = String::new();
     let plan = ctx.plan;
@@ -479,6 +557,8 @@ pub(crate) fn report(ctx: &Ctx, figs: &[Fig]) -> String {
         plan.file,
         ctx.store.root.display()
     );
+
+    calibration_check(ctx, &mut s);
 
     s.push_str("## Paper versus bpmcal\n\n");
     let rows: Vec<Vec<String>> = comparison_rows(ctx)

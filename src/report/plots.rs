@@ -80,6 +80,13 @@ pub(crate) fn render_all(ctx: &Ctx, files: &mut Vec<PathBuf>) -> Vec<Fig> {
         });
     };
     push(
+        "calibration_check",
+        "Calibration check: the elastic part of the stress–strain curve against the target modulus",
+        ctx.compression(),
+        "compression_test",
+        &|i| calibration_fig(ctx, i),
+    );
+    push(
         "fig2_strain_energy",
         "Fig. 2: particle strain energy against mean neighbour number",
         ctx.alpha(),
@@ -355,6 +362,67 @@ fn fig4(ctx: &Ctx, i: usize) -> Result<String, String> {
     .map_err(fe)?;
     Ok(format!(
         "α of every packing (`alpha_exact`), the fitted α(N_c) = alpha_c·N_c^−b, the paper's 60.5·N_c^−2.54 (dashed) and α = 1. Data: `packings` and summary of `{}`.",
+        ctx.reports[i].instance
+    ))
+}
+
+/// The elastic part of the loading curve (to twice the elastic window's
+/// end) with the target line σ = E_target ε and the measured slope.
+fn calibration_fig(ctx: &Ctx, i: usize) -> Result<String, String> {
+    let (t, path) = ctx.table(i, "series")?;
+    let e = |e: crate::artifact::TableError| e.to_string();
+    let eps = t.f64s(&path, "axial_strain").map_err(e)?;
+    let sig = t.f64s(&path, "axial_stress").map_err(e)?;
+    let target = f(ctx, i, "target_modulus")?;
+    let model = f(ctx, i, "youngs_modulus")?;
+    let window = ctx
+        .summary(i)
+        .get("elastic_window")
+        .and_then(|w| w.as_array())
+        .and_then(|w| Some((w.first()?.as_f64()?, w.get(1)?.as_f64()?)))
+        .ok_or_else(|| "no elastic_window in the summary".to_string())?;
+    let end = 2.0 * window.1;
+    let curve: Vec<(f64, f64)> = (0..eps.len())
+        .filter(|&k| eps[k] <= end)
+        .map(|k| (eps[k] * 1e6, sig[k] * 1e-6))
+        .collect();
+    let line = |m: f64| vec![(0.0, 0.0), (end * 1e6, m * end * 1e-6)];
+    let series = vec![
+        Series::new("model: axial stress σ", curve, Style::line(PALETTE[0])),
+        Series::new(
+            format!("target E = {:.2} GPa", target * 1e-9),
+            line(target),
+            thin(Rgb::BLACK, Draw::Dashed),
+        ),
+        Series::new(
+            format!(
+                "measured slope {:.2} GPa ({:+.2} %)",
+                model * 1e-9,
+                100.0 * (model / target - 1.0)
+            ),
+            line(model),
+            thin(Rgb::RED, Draw::Dashed),
+        ),
+        Series::new(
+            "elastic window",
+            vec![
+                (window.0 * 1e6, window.0 * model * 1e-6),
+                (window.1 * 1e6, window.1 * model * 1e-6),
+            ],
+            Style::points(PALETTE[2], crate::figures::Marker::Diamond),
+        ),
+    ];
+    line_chart(
+        &ctx.out_dir.join("calibration_check"),
+        "Calibrated model against the target modulus",
+        "axial strain ε (µε)",
+        "axial stress σ (MPa, compression positive)",
+        &series,
+        None,
+    )
+    .map_err(fe)?;
+    Ok(format!(
+        "The calibrated model's loading curve up to twice the end of its elastic window, the target slope E/(1−ν²) of the calibration and the measured slope (the elastic window's ends marked). Data: `series` of `{}` ({path}).",
         ctx.reports[i].instance
     ))
 }

@@ -10,6 +10,8 @@ use crate::artifact::{Column, Table};
 use crate::elastic::alpha::{self, Candidate, Descriptors, FittedLaw, CANDIDATES};
 use crate::pipeline::stage::{typed_params, InputRef, Stage, StageContext, StageError};
 
+use super::alpha_source::AlphaKind;
+
 /// The paper's published values (section 2).
 pub const PAPER_A: f64 = 9.13;
 pub const PAPER_B: f64 = 2.54;
@@ -65,21 +67,24 @@ fn case_of(id: &str) -> String {
     id.split('[').next().unwrap_or(id).to_string()
 }
 
-/// α for a packing from a finished α fit (used by elastic_run and
-/// compression_test): the chosen law at the packing's descriptors, or the
-/// packing's own exact α_i when it lies outside the law's validated range
-/// (and was part of the fit) — the summary says which.
-pub fn alpha_from_fit(
+/// α for a packing from a finished α fit, when the fit itself answers: the
+/// chosen law at the packing's descriptors inside the law's validated range,
+/// or the packing's own exact α_i when it was part of the fit and the using
+/// stage loads it as the fit did (`same_boundary`). `None`: the specimen's
+/// own exact α must be computed (see [`super::alpha_source`]).
+pub fn alpha_from_law(
     fit: &InputRef,
     law: &str,
     packing: &InputRef,
-) -> Result<(f64, String), StageError> {
+    same_boundary: bool,
+) -> Result<Option<(f64, AlphaKind, String)>, StageError> {
     let s = &fit.summary;
     let d = descriptors(&packing.summary);
     let exact = s
         .get("exact_alpha")
         .and_then(|m| m.get(&packing.key))
-        .and_then(Json::as_f64);
+        .and_then(Json::as_f64)
+        .filter(|_| same_boundary);
     let range = |k: &str| {
         s.get("validated_range")
             .and_then(|r| r.get(k))
@@ -93,34 +98,20 @@ pub fn alpha_from_fit(
             x >= lo - tol && x <= hi + tol
         })
     };
+    let from_fit = |a: f64, why: &str| {
+        Some((
+            a,
+            AlphaKind::ExactFromFit,
+            format!("exact α_i of this packing from the α fit ({why})"),
+        ))
+    };
     if law == "exact" {
-        return exact
-            .map(|a| (a, "exact α_i of this packing (alpha_fit)".to_string()))
-            .ok_or_else(|| {
-                StageError::bad(format!(
-                    "alpha_law exact: packing `{}` was not part of the α fit `{}`",
-                    packing.id, fit.id
-                ))
-            });
+        return Ok(exact.and_then(|a| from_fit(a, "alpha_law exact")));
     }
     let in_range =
         inside("coordination_number", d.nc) && inside("polydispersity", d.polydispersity);
     if !in_range {
-        if let Some(a) = exact {
-            return Ok((
-                a,
-                format!("exact α_i: packing outside the {law} law's validated range"),
-            ));
-        }
-        return exact_alpha_inline(fit, packing).map(|a| {
-            (
-                a,
-                format!(
-                    "exact α_i = L_p/L_e from one static solve: packing outside the {law} law's validated range (N_c {:.3})",
-                    d.nc
-                ),
-            )
-        });
+        return Ok(exact.and_then(|a| from_fit(a, "outside the law's validated range")));
     }
     let key = if law == "paper" {
         "paper_law"
@@ -131,29 +122,18 @@ pub fn alpha_from_fit(
         .get(key)
         .and_then(law_from_json)
         .ok_or_else(|| StageError::failed(format!("α fit `{}` has no `{key}`", fit.id)))?;
-    Ok((
+    Ok(Some((
         l.alpha(&d),
-        format!("{} law of alpha_fit", l.candidate.name()),
-    ))
-}
-
-/// α_i = L_p(α = 1)/L_e of a packing, solved with the fit's own elastic
-/// set-up (the fallback outside a law's validated range).
-fn exact_alpha_inline(fit: &InputRef, packing: &InputRef) -> Result<f64, StageError> {
-    let params = fit
-        .summary
-        .get("elastic_params")
-        .and_then(Json::as_object)
-        .ok_or_else(|| {
-            StageError::failed(format!("α fit `{}` records no elastic parameters", fit.id))
-        })?;
-    let mut params = params.clone();
-    params.insert("alpha".into(), json!(1.0));
-    let ep: super::elastic_run::ElasticStageParams = typed_params("elastic_run", &params)?;
-    let spec = super::packing::load_specimen(packing)?;
-    let r = crate::elastic::run(&spec, &ep.to_params(1.0)?)
-        .map_err(|e| StageError::failed(format!("exact α of packing `{}`: {e}", packing.id)))?;
-    Ok(r.strain_energy / f(&fit.summary, "energy_fem"))
+        AlphaKind::Law,
+        format!(
+            "{} law of the α fit at N_c {:.3} (validated N_c range {})",
+            l.candidate.name(),
+            d.nc,
+            range("coordination_number")
+                .map(|r| Json::Array(r).to_string())
+                .unwrap_or_default()
+        ),
+    )))
 }
 
 impl Stage for AlphaFitStage {
@@ -196,6 +176,25 @@ impl Stage for AlphaFitStage {
                             r.id
                         )));
                     }
+                }
+            }
+        }
+        // One fit, one material: every run shares E, ν, stiffness formula,
+        // section and boundary conditions with the first.
+        for r in &runs[1..] {
+            super::alpha_source::check_material(
+                &runs[0].params,
+                &r.params,
+                "`elastic`",
+                "another elastic run",
+            )?;
+            for k in ["load", "bottom", "pressure"] {
+                if r.params.get(k) != runs[0].params.get(k) {
+                    return Err(StageError::bad(format!(
+                        "input `elastic`: `{k}` differs between the elastic runs ({} and {}): one α fit takes runs under one load",
+                        runs[0].params.get(k).map(Json::to_string).unwrap_or_default(),
+                        r.params.get(k).map(Json::to_string).unwrap_or_default()
+                    )));
                 }
             }
         }

@@ -11,9 +11,11 @@ use crate::dem::{
     self, CompressionParams, ContactParams, Damping, EngineParams, Material, TimeStep,
 };
 use crate::model::Specimen;
+use crate::pipeline::spec::Plan;
 use crate::pipeline::stage::{typed_params, Stage, StageContext, StageError};
 
-use super::elastic_run::{parse_section, parse_stiffness, resolve_alpha};
+use super::alpha_source::{self, AlphaRequest, PLATEN_ROLLER};
+use super::elastic_run::{parse_section, parse_stiffness};
 use super::packing::load_specimen;
 
 #[derive(Debug, Clone, Deserialize)]
@@ -50,8 +52,8 @@ pub struct CompressionStageParams {
     pub mass_scaling: f64,
     /// m/s, downward
     pub platen_velocity: f64,
-    /// s
-    pub ramp_time: f64,
+    /// s; `None`: 10 P-wave transit times
+    pub ramp_time: Option<f64>,
     pub stop_drop: f64,
     pub max_strain: f64,
     pub max_steps: u64,
@@ -107,6 +109,50 @@ impl CompressionStageParams {
 }
 
 pub struct CompressionTestStage;
+
+/// Thresholds of the quasi-static check (docs/method.md, section 4.2).
+const MIN_LOADING_OVER_TRANSIT: f64 = 10.0;
+const MAX_DYNAMIC_OVERSTRESS: f64 = 0.01;
+const MAX_KINETIC_ENERGY_RATIO: f64 = 0.01;
+
+/// Why a run is not quasi-static, if it is not: loaded in fewer than 10
+/// wave transit times, an inertial overstress above 1 % of the peak, or more
+/// than 1 % of the boundary work in kinetic energy while the elastic
+/// constants were measured.
+pub fn quasi_static_warning(sm: &dem::CompressionSummary) -> Option<String> {
+    let mut why = Vec::new();
+    if sm.loading_over_transit < MIN_LOADING_OVER_TRANSIT {
+        why.push(format!(
+            "loading time is {:.1} wave transit times (< {MIN_LOADING_OVER_TRANSIT})",
+            sm.loading_over_transit
+        ));
+    }
+    if sm.dynamic_overstress > MAX_DYNAMIC_OVERSTRESS {
+        why.push(format!(
+            "inertial overstress {:.1} % of the peak (> {} %)",
+            100.0 * sm.dynamic_overstress,
+            100.0 * MAX_DYNAMIC_OVERSTRESS
+        ));
+    }
+    if sm.kinetic_energy_ratio > MAX_KINETIC_ENERGY_RATIO {
+        why.push(format!(
+            "kinetic energy {:.1} % of the boundary work in the elastic window (> {} %)",
+            100.0 * sm.kinetic_energy_ratio,
+            100.0 * MAX_KINETIC_ENERGY_RATIO
+        ));
+    }
+    (!why.is_empty()).then(|| {
+        format!(
+            "not quasi-static: {}; lower platen_velocity or lengthen ramp_time{}",
+            why.join(", "),
+            if sm.mass_scaling > 1.0 {
+                " or mass_scaling"
+            } else {
+                ""
+            }
+        )
+    })
+}
 
 fn dem_error(e: dem::DemError) -> StageError {
     let msg = e.to_string();
@@ -174,12 +220,22 @@ impl Stage for CompressionTestStage {
             .map_err(dem_error)
     }
 
+    fn validate_plan(&self, plan: &Plan, inst: usize) -> Result<(), StageError> {
+        alpha_source::check_plan(plan, inst)
+    }
+
     fn run(&self, ctx: &StageContext) -> Result<Map<String, Json>, StageError> {
         let p: CompressionStageParams = ctx.typed()?;
         let pin = ctx.input("packing")?;
         let spec = load_specimen(pin)?;
-        let (alpha, alpha_source) =
-            resolve_alpha(p.alpha, &p.alpha_law, ctx.input_opt("alpha_fit"), pin)?;
+        let req = AlphaRequest {
+            alpha: p.alpha,
+            law: &p.alpha_law,
+            params: ctx.params,
+            boundary: PLATEN_ROLLER,
+        };
+        let a = alpha_source::resolve(ctx, &req, ctx.input_opt("alpha_fit"), pin)?;
+        let alpha = a.value;
         let cp = p.to_params(alpha)?;
         let mut last = 0u64;
         let mut progress = |f: f64| {
@@ -205,6 +261,7 @@ impl Stage for CompressionTestStage {
                 .with("fracture_degree", col(&|x| x.d_total))
                 .with("fracture_degree_tension", col(&|x| x.d_tension))
                 .with("fracture_degree_shear", col(&|x| x.d_shear))
+                .with("lateral_strain", col(&|x| x.lateral_strain))
                 .with("platen_displacement", col(&|x| x.platen_displacement))
                 .with("boundary_force", col(&|x| x.boundary_force))
                 .with("external_work", col(&|x| x.ledger.external_work))
@@ -303,7 +360,24 @@ impl Stage for CompressionTestStage {
         let section = parse_section(&p.section, p.slab_thickness);
         let reference_area = crate::fracture::reference_area(&spec, section);
         let mut m = Map::new();
+        // The model's elastic constants, measured as a lab measures them,
+        // against what the calibration aims at (docs/method.md, section 4.2).
+        let target_modulus = a.plane.uniaxial_modulus(p.E, p.nu);
+        let target_poisson = a.plane.in_plane_poisson(p.nu);
         m.insert("youngs_modulus".into(), json!(sm.youngs_modulus));
+        m.insert("target_modulus".into(), json!(target_modulus));
+        m.insert(
+            "modulus_error".into(),
+            json!(sm.youngs_modulus / target_modulus - 1.0),
+        );
+        m.insert("poisson_ratio".into(), json!(sm.poisson_ratio));
+        m.insert("target_poisson_ratio".into(), json!(target_poisson));
+        m.insert(
+            "elastic_window".into(),
+            json!([sm.elastic_window.strain_from, sm.elastic_window.strain_to]),
+        );
+        m.insert("elastic_window_rows".into(), json!(sm.elastic_window.rows));
+        m.insert("secant_modulus".into(), json!(sm.secant_modulus));
         m.insert("tangent_modulus".into(), json!(sm.tangent_modulus));
         m.insert("peak_stress".into(), json!(sm.peak_stress));
         m.insert("peak_strain".into(), json!(sm.peak_strain));
@@ -329,17 +403,14 @@ impl Stage for CompressionTestStage {
             "loading_over_transit".into(),
             json!(sm.loading_over_transit),
         );
-        // A run loaded in fewer than ~10 wave transit times (fast platen, or
-        // mass scaling) is not quasi-static: say so beside the numbers.
-        if sm.loading_over_transit < 10.0 {
-            m.insert(
-                "warning".into(),
-                json!(format!(
-                    "not quasi-static: loading time is {:.1} wave transit times (< 10); lower platen_velocity{}",
-                    sm.loading_over_transit,
-                    if sm.mass_scaling > 1.0 { " or mass_scaling" } else { "" }
-                )),
-            );
+        m.insert("ramp_time".into(), json!(sm.ramp_time));
+        m.insert("dynamic_overstress".into(), json!(sm.dynamic_overstress));
+        m.insert(
+            "kinetic_energy_ratio".into(),
+            json!(sm.kinetic_energy_ratio),
+        );
+        if let Some(w) = quasi_static_warning(sm) {
+            m.insert("warning".into(), json!(w));
         }
         m.insert("bond_steps_per_s".into(), json!(sm.bond_steps_per_s));
         m.insert("loop_wall_s".into(), json!(sm.wall_time_s));
@@ -354,8 +425,7 @@ impl Stage for CompressionTestStage {
         m.insert("contact_rebuilds".into(), json!(sm.contact_rebuilds));
         m.insert("breaks".into(), json!(sm.breaks));
         m.insert("stop_reason".into(), json!(format!("{:?}", sm.stop_reason)));
-        m.insert("alpha".into(), json!(alpha));
-        m.insert("alpha_source".into(), json!(alpha_source));
+        a.insert_summary(&mut m);
         m.insert("reference_area".into(), json!(reference_area));
         m.insert("section".into(), json!(p.section));
         m.insert("width".into(), json!(spec.width));

@@ -6,9 +6,10 @@ use serde_json::{json, Map, Value as Json};
 use crate::artifact::{Column, Table};
 use crate::elastic::{self, Bottom, ElasticParams, Load, Solver};
 use crate::model::{Section, Stiffness};
-use crate::pipeline::stage::{typed_params, InputRef, Stage, StageContext, StageError};
+use crate::pipeline::spec::Plan;
+use crate::pipeline::stage::{typed_params, Stage, StageContext, StageError};
 
-use super::alpha_fit::alpha_from_fit;
+use super::alpha_source::{self, AlphaRequest, TestBoundary};
 use super::packing::load_specimen;
 
 #[derive(Debug, Clone, Deserialize)]
@@ -113,22 +114,6 @@ const PACKING_KEYS: &[&str] = &[
 
 pub struct ElasticRunStage;
 
-/// α for this run: explicit, else from the α fit at this packing, else 1.
-pub fn resolve_alpha(
-    alpha: Option<f64>,
-    law: &str,
-    fit: Option<&InputRef>,
-    packing: &InputRef,
-) -> Result<(f64, String), StageError> {
-    if let Some(a) = alpha {
-        return Ok((a, "parameter".into()));
-    }
-    match fit {
-        Some(f) => alpha_from_fit(f, law, packing),
-        None => Ok((1.0, "default (no alpha_fit input)".into())),
-    }
-}
-
 impl Stage for ElasticRunStage {
     fn validate(&self, params: &Map<String, Json>) -> Result<(), StageError> {
         let p: ElasticStageParams = typed_params("elastic_run", params)?;
@@ -137,12 +122,25 @@ impl Stage for ElasticRunStage {
             .map_err(|e| StageError::bad(e.to_string()))
     }
 
+    fn validate_plan(&self, plan: &Plan, inst: usize) -> Result<(), StageError> {
+        alpha_source::check_plan(plan, inst)
+    }
+
     fn run(&self, ctx: &StageContext) -> Result<Map<String, Json>, StageError> {
         let p: ElasticStageParams = ctx.typed()?;
         let pin = ctx.input("packing")?;
         let spec = load_specimen(pin)?;
-        let (alpha, alpha_source) =
-            resolve_alpha(p.alpha, &p.alpha_law, ctx.input_opt("alpha_fit"), pin)?;
+        let req = AlphaRequest {
+            alpha: p.alpha,
+            law: &p.alpha_law,
+            params: ctx.params,
+            boundary: TestBoundary {
+                load: &p.load,
+                bottom: &p.bottom,
+            },
+        };
+        let a = alpha_source::resolve(ctx, &req, ctx.input_opt("alpha_fit"), pin)?;
+        let alpha = a.value;
         let ep = p.to_params(alpha)?;
         ctx.progress(0, 1, "solving");
         let r = elastic::run(&spec, &ep).map_err(|e| match e {
@@ -192,8 +190,7 @@ impl Stage for ElasticRunStage {
         m.insert("solver".into(), json!(r.solver));
         m.insert("steps".into(), json!(r.steps));
         m.insert("thickness".into(), json!(r.thickness));
-        m.insert("alpha".into(), json!(alpha));
-        m.insert("alpha_source".into(), json!(alpha_source));
+        a.insert_summary(&mut m);
         m.insert("bottom".into(), json!(p.bottom));
         m.insert("load".into(), json!(p.load));
         let pc = &r.pruning;

@@ -3,6 +3,7 @@
 //! (parameters, units, outputs) are in `stages/*.yaml`.
 
 pub mod alpha_fit;
+pub mod alpha_source;
 pub mod command;
 pub mod compression_test;
 pub mod elastic_run;
@@ -44,6 +45,13 @@ impl Stage for Wrap {
         p: &serde_json::Map<String, serde_json::Value>,
     ) -> Result<(), crate::pipeline::stage::StageError> {
         self.0.validate(p)
+    }
+    fn validate_plan(
+        &self,
+        plan: &crate::pipeline::spec::Plan,
+        inst: usize,
+    ) -> Result<(), crate::pipeline::stage::StageError> {
+        self.0.validate_plan(plan, inst)
     }
     fn run(
         &self,
