@@ -88,8 +88,9 @@ stages:
     inputs: {packing: cpack, alpha_fit: alpha_c}
     with: {E: "${E}", nu: 0.22, density: 2500.0, tensile_strength: 3.0e6, cohesion: 3.0e6, friction_angle: 30.0, stop_drop: 0.7}
   # The fracture field after the peak. The paper's P1 is at 258 µε past a
-  # peak near 200 µε; this model peaks later (≈ 470 µε), so the state is the
-  # end of the run (stress dropped to 70 % of the peak).
+  # peak near 200 µε; under quasi-static loading this model peaks earlier
+  # (≈ 115 µε at 3.6 MPa), so the state is the end of the run (stress
+  # dropped to 70 % of the peak).
   fracture:
     uses: fracture_statistics
     inputs: {compression: compression}
