@@ -1,13 +1,17 @@
 name: gf_calibration
-version: 2
+version: 3
 doc: >-
-  Fracture energy G_f by inverse analysis (paper section 4, NOTES section 3):
-  f(G_f) = A_1 − A_f, the work of the experiment's boundary force minus the
-  model's, both integrated (trapezoid rule) to the same final strain; a sign
-  change is bracketed (the range's ends, then interior points, then widening
-  the range), then bisection or the
-  Illinois method. Every evaluation is a dynamic compression_test instance
-  (the template's parameters with fracture_energy = G_f), cached by its key.
+  Fracture energy G_f by inverse analysis (paper section 4; docs/method.md,
+  section 3): f(G_f) = A_1 − A_f, the work of the experiment's boundary force
+  minus the model's, both integrated (trapezoid rule) to the same final
+  strain, which must lie past every candidate's peak. A_f is the mean over an
+  ensemble of re-seeded packings. A_f is first sampled over the range: when
+  its trend does not exceed the realisation noise by identifiability_factor
+  the stage refuses (exit 1) and says what to change; otherwise the sign
+  change between samples is refined by bisection or the Illinois method and
+  G_f is reported with its standard deviation. Every run is a dynamic
+  compression_test or tension_test instance (the template's parameters with
+  fracture_energy = G_f), cached by its key.
 params:
   curve: {type: path, example: data/experiment_curve.csv, doc: "the experimental curve, CSV (header row) or Parquet; imported by content hash"}
   curve_kind: {type: enum, values: [stress_strain, force_displacement], default: stress_strain, doc: "what the curve's two columns hold"}
@@ -17,31 +21,39 @@ params:
   y_unit: {type: enum, values: [Pa, kPa, MPa, N, kN], example: Pa, doc: "unit of the y column: Pa, kPa, MPa (stress) or N, kN (force)"}
   curve_thickness: {type: float, unit: m, min: 0, exclusive_min: true, optional: true, doc: "out-of-plane thickness of the experiment (force_displacement: σ = F / (W t))"}
   final_strain: {type: float, min: 0, exclusive_min: true, doc: "both works are integrated to this axial strain (dimensionless); must not exceed the curve's end", example: 0.0001}
-  gf_low: {type: float, unit: J/m², min: 0, default: 10.0, doc: lower end of the initial G_f range}
-  gf_high: {type: float, unit: J/m², min: 0, exclusive_min: true, default: 200.0, doc: upper end of the initial G_f range}
-  scan: {type: int, min: 0, default: 6, doc: "interior points (geometrically spaced) tried when f has the same sign at gf_low and gf_high, before the range is widened: A_f(G_f) is noisy where breakage is chaotic"}
-  expand: {type: int, min: 0, default: 2, doc: "times the range may be doubled outward to find a sign change"}
-  method: {type: enum, values: [bisection, illinois], default: bisection, doc: "bisection (the paper's), or the Illinois variant of regula falsi (fewer runs)"}
-  gf_tolerance: {type: float, min: 0, exclusive_min: true, default: 0.01, doc: "stop when the bracket is narrower than this fraction of G_f (dimensionless)"}
-  f_tolerance: {type: float, min: 0, exclusive_min: true, default: 0.001, doc: "…or when |f| < this fraction of A_1 (dimensionless)"}
-  max_evaluations: {type: int, min: 2, default: 20, doc: cap on fracture runs}
-  noise_seed_offset: {type: int, min: 0, default: 1, doc: "the noise of f is measured by repeat runs at the root on the packing with its seed shifted by k × this (0: skip)"}
-  noise_repeats: {type: int, min: 0, default: 2, doc: "repeat runs for the noise of f; f_noise is the standard deviation of f over the root run and the repeats"}
+  gf_low: {type: float, unit: J/m², min: 0, default: 10.0, doc: lower end of the G_f range}
+  gf_high: {type: float, unit: J/m², min: 0, exclusive_min: true, default: 200.0, doc: upper end of the G_f range}
+  samples: {type: int, min: 2, max: 50, default: 5, doc: "G_f points (geometrically spaced, both ends included) at which A_f is sampled before root finding"}
+  packings: {type: int, min: 1, max: 64, default: 3, doc: "ensemble size: A_f is the mean over the template's packing and packings − 1 copies re-seeded by seed_offset"}
+  seed_offset: {type: int, min: 1, default: 1000, doc: "seed shift between ensemble members (the template's packing must be random)"}
+  identifiability_factor: {type: float, min: 0, exclusive_min: true, default: 3.0, doc: "the change of A_f over the range must exceed this many standard deviations of one packing's A_f, else the stage refuses (dimensionless)"}
+  method: {type: enum, values: [bisection, illinois], default: illinois, doc: "refinement inside the bracketing samples: bisection (the paper's) or the Illinois variant of regula falsi (fewer runs)"}
+  gf_tolerance: {type: float, min: 0, exclusive_min: true, default: 0.02, doc: "stop when the bracket is narrower than this fraction of G_f (dimensionless)"}
+  f_tolerance: {type: float, min: 0, exclusive_min: true, default: 0.002, doc: "…or when |f| < this fraction of A_1 (dimensionless)"}
+  max_evaluations: {type: int, min: 2, max: 200, default: 16, doc: "cap on G_f evaluations, samples included (each is `packings` runs)"}
 inputs:
-  template: {stage: [compression_test], doc: "the model: its packing, α fit and parameters are reused with fracture_energy = G_f, run to final_strain"}
+  template: {stage: [compression_test, tension_test], doc: "the model: its packing (re-seeded for the ensemble), α fit and parameters are reused with fracture_energy = G_f, run to final_strain"}
 outputs:
   history:
-    doc: one row per evaluation, in order
-    columns: {iteration: u32, gf: "f64, J/m²", a_model: "f64, J/m³ (work density)", f: "f64, J/m³", wall_s: "f64, s", cached: bool, role: "string: bracket | iterate | noise"}
+    doc: one row per G_f evaluation, in order
+    columns: {iteration: u32, gf: "f64, J/m²", a_model: "f64, J/m³ (work density, ensemble mean)", a_std: "f64, J/m³ (standard deviation over the ensemble)", f: "f64, J/m³", role: "string: sample | iterate"}
+  ensemble:
+    doc: A_f of every ensemble member at every evaluated G_f
+    columns: {gf: "f64, J/m²", packing: "u32 (0 = the template's packing)", a_model: "f64, J/m³"}
   model_curve:
-    doc: the model's stress–strain curve at the root
+    doc: the model's stress–strain curve (template packing) at the evaluation nearest the root
     columns: {axial_strain: f64, axial_stress: "f64, Pa"}
   experiment_curve:
     doc: the imported experimental curve, converted to strain and stress
     columns: {axial_strain: f64, axial_stress: "f64, Pa"}
 summary:
-  gf: "the root G_f, J/m²"
-  evaluations: fracture runs used (cached ones included)
-  f_at_root: "f(G_f) at the root, J/m³"
+  gf: "the root G_f (linear interpolation of f in the final bracket), J/m²"
+  gf_std: "one standard deviation of the estimate, J/m²: f_noise over the slope of A_f between the bracketing samples"
+  identifiable: "true (the stage refuses otherwise)"
+  evaluations: G_f evaluations (samples included)
+  dem_runs: evaluations × packings
+  f_noise: "noise of f, J/m³: one packing's realisation scatter of A_f (the experiment is one specimen) combined with the ensemble mean's standard error"
+  trend_over_noise: "change of A_f over the range over the realisation noise"
   bracket_low: "G_f of the final bracket's lower end, J/m²"
   bracket_high: "G_f of the final bracket's upper end, J/m²"
+  f_at_root: "f at the evaluation nearest the root, J/m³"

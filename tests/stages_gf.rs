@@ -1,17 +1,8 @@
-//! G_f calibration stage through the real CLI (issue 7): the twin experiment
-//! (a curve made by a compression run at a known G_f* is inverted back), a
-//! rerun with only the tolerance tightened running only new evaluations, and
-//! bad input → exit 2.
-//!
-//! G_f* = 1.5 J/m², not 0.5: on this 1916-disk specimen (α = 1.2, paper
-//! section) A_f(G_f) to strain 5e-4 is flat within its noise for G_f ≲ 0.7
-//! (measured 1492, 1497, 1478, 1439, 1471, 1450, 1452, 1487 J/m³ for G_f =
-//! 0.05 … 0.7) and rises clearly above it (1552, 1760, 1971 at 1.0, 1.5, 2.0).
-//!
-//! The truth and the template load fast (platen at 0.05 m/s from rest): with
-//! the brittle bond law G_f acts only through the kinetic-energy correction,
-//! and under the default quasi-static loading A_f(G_f) has no usable trend
-//! over this range (docs/method.md, section 3.3).
+//! G_f calibration through the real CLI (docs/method.md, section 3): twin
+//! experiments whose "experiment" comes from another packing than the model,
+//! with the softening bond law, for a tension and a compression template;
+//! the refusal of the brittle law's saturated range; a final strain before the
+//! peak refused; a rerun that runs nothing; bad input → exit 2.
 
 mod common;
 use common::*;
@@ -20,9 +11,12 @@ use serde_json::Value;
 use std::path::Path;
 use std::sync::OnceLock;
 
-const G_STAR: f64 = 1.5;
+const G_STAR: f64 = 20.0;
 
-const PACK: &str = "  cpack:\n    uses: packing\n    with: {method: random, distribution: uniform, r_min: 0.6e-3, r_max: 1.1e-3, packing_fraction: 0.895, width: 0.05, height: 0.1, seed: 3}\n";
+/// A 5 × 5 cm specimen (≈ 950 disks); `seed` picks the packing.
+fn pack(name: &str, seed: u64) -> String {
+    format!("  {name}:\n    uses: packing\n    with: {{method: random, distribution: uniform, r_min: 0.6e-3, r_max: 1.1e-3, packing_fraction: 0.895, width: 0.05, height: 0.05, seed: {seed}}}\n")
+}
 
 /// `bpmcal export` without the `#` provenance lines.
 fn export(dir: &Path, file: &str, cols: Option<&str>) -> String {
@@ -39,159 +33,194 @@ fn export(dir: &Path, file: &str, cols: Option<&str>) -> String {
         .collect()
 }
 
-/// History rows: (gf, a_model, f, cached, role).
-fn history(text: &str) -> Vec<(f64, f64, f64, bool, String)> {
-    let mut lines = text.lines();
-    assert_eq!(
-        lines.next().unwrap(),
-        "iteration,gf,a_model,f,wall_s,cached,role"
+struct Twin {
+    doc: Value,
+    rerun: Value,
+    history: String,
+}
+
+/// The "experiment": `test` (tension_test or compression_test) on packing
+/// seed 99 at G_f* with the softening law; the model: the same test on seed
+/// 7, calibrated on an ensemble of 3 packings (seeds 7, 1007, 2007).
+fn twin(test: &str, load: &str, final_strain: f64, lo: f64, hi: f64) -> Twin {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    write(
+        d,
+        "truth.yaml",
+        &format!(
+            "stages:\n{}  truth:\n    uses: {test}\n    inputs: {{packing: tpack}}\n    with: {{alpha: 1.6, nu: 0.22, bond_law: softening, fracture_energy: {G_STAR}, {load}, stop_drop: 1.0e-6, max_strain: {}}}\n",
+            pack("tpack", 99),
+            final_strain * 1.05
+        ),
     );
-    lines
+    let t = run_json(d, "truth.yaml", &[]);
+    let series = stage(&t, "truth")["outputs"]["series"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let csv = export(d, &series, Some("axial_strain,axial_stress"));
+    write(
+        d,
+        "curve.csv",
+        &csv.replacen("axial_strain,axial_stress", "strain,stress", 1),
+    );
+    write(
+        d,
+        "gf.yaml",
+        &format!(
+            "stages:\n{}  tmpl:\n    uses: {test}\n    inputs: {{packing: mpack}}\n    with: {{alpha: 1.6, nu: 0.22, bond_law: softening, fracture_energy: 1.0, {load}}}\n  gf:\n    uses: gf_calibration\n    inputs: {{template: tmpl}}\n    with: {{curve: curve.csv, x_unit: \"1\", y_unit: Pa, final_strain: {final_strain}, gf_low: {lo}, gf_high: {hi}, samples: 5, packings: 3}}\n",
+            pack("mpack", 7)
+        ),
+    );
+    let doc = run_json(d, "gf.yaml", &[]);
+    let rerun = run_json(d, "gf.yaml", &[]);
+    let history = export(
+        d,
+        stage(&doc, "gf")["outputs"]["history"].as_str().unwrap(),
+        None,
+    );
+    Twin {
+        doc,
+        rerun,
+        history,
+    }
+}
+
+fn tension() -> &'static Twin {
+    static T: OnceLock<Twin> = OnceLock::new();
+    T.get_or_init(|| twin("tension_test", "platen_velocity: 0.01", 1.4e-3, 2.0, 100.0))
+}
+
+fn compression() -> &'static Twin {
+    static T: OnceLock<Twin> = OnceLock::new();
+    T.get_or_init(|| {
+        twin(
+            "compression_test",
+            "platen_velocity: 0.02",
+            6.0e-4,
+            5.0,
+            60.0,
+        )
+    })
+}
+
+fn check_twin(label: &str, t: &Twin) {
+    let g = stage(&t.doc, "gf");
+    let (gf, sd) = (num(g, "gf"), num(g, "gf_std"));
+    eprintln!(
+        "{label} twin: G_f {gf:.3} ± {sd:.3} J/m² (G_f* {G_STAR}; error {:+.2} %, {:.2} σ), {} evaluations, {} DEM runs, trend/noise {:.1}, f_noise {:.3e} J/m³, A_1 {:.4e} J/m³",
+        100.0 * (gf / G_STAR - 1.0),
+        (gf - G_STAR).abs() / sd,
+        num(g, "evaluations"),
+        num(g, "dem_runs"),
+        num(g, "trend_over_noise"),
+        num(g, "f_noise"),
+        num(g, "a_1")
+    );
+    assert_eq!(g["summary"]["identifiable"], true);
+    assert!(
+        (gf - G_STAR).abs() <= 2.0 * sd,
+        "{label}: G_f {gf} vs G_f* {G_STAR} beyond 2σ = {}",
+        2.0 * sd
+    );
+    assert!(sd <= 0.1 * gf, "{label}: σ {sd} above 10 % of G_f {gf}");
+    assert!(num(g, "bracket_low") <= gf && gf <= num(g, "bracket_high"));
+    assert_eq!(num(g, "dem_runs"), 3.0 * num(g, "evaluations"));
+}
+
+#[test]
+fn tension_twin_from_another_packing_recovers_gf_within_two_sigma() {
+    check_twin("tension", tension());
+}
+
+#[test]
+fn compression_twin_from_another_packing_recovers_gf_within_two_sigma() {
+    check_twin("compression", compression());
+}
+
+#[test]
+fn softening_af_is_monotone_in_gf_from_2_to_100_ensemble_averaged() {
+    let t = tension();
+    let mut rows: Vec<(f64, f64, String)> = t
+        .history
+        .lines()
+        .skip(1)
         .map(|l| {
             let c: Vec<&str> = l.split(',').collect();
             (
                 c[1].parse().unwrap(),
                 c[2].parse().unwrap(),
-                c[3].parse().unwrap(),
-                c[5] == "true",
-                c[6].to_string(),
+                c[5].to_string(),
             )
         })
-        .collect()
-}
-
-struct Twin {
-    first: Value,
-    second: Value,
-    history_first: String,
-    history_second: String,
-}
-
-fn twin() -> &'static Twin {
-    static TWIN: OnceLock<Twin> = OnceLock::new();
-    TWIN.get_or_init(|| {
-        let dir = tempfile::tempdir().unwrap();
-        let d = dir.path();
-        // The "experiment": the model itself at G_f*, a bit past the peak
-        // (peak near strain 2e-4).
-        write(
-            d,
-            "truth.yaml",
-            &format!("stages:\n{PACK}  truth:\n    uses: compression_test\n    inputs: {{packing: cpack}}\n    with: {{alpha: 1.2, nu: 0.22, platen_velocity: 0.05, ramp_time: 0.0, fracture_energy: {G_STAR}, stop_drop: 1.0e-6, max_strain: 5.2e-4}}\n"),
-        );
-        let t = run_json(d, "truth.yaml", &[]);
-        let series = stage(&t, "truth")["outputs"]["series"]
-            .as_str()
-            .unwrap()
-            .to_string();
-        let csv = export(d, &series, Some("axial_strain,axial_stress"));
-        let csv = csv.replacen("axial_strain,axial_stress", "strain,stress", 1);
-        write(d, "curve.csv", &csv);
-        // The template has no fracture_energy; the range does not put G_f* on
-        // a bisection node.
-        write(
-            d,
-            "gf.yaml",
-            &format!("stages:\n{PACK}  tmpl:\n    uses: compression_test\n    inputs: {{packing: cpack}}\n    with: {{alpha: 1.2, nu: 0.22, platen_velocity: 0.05, ramp_time: 0.0, max_strain: 1.0e-4}}\n  gf:\n    uses: gf_calibration\n    inputs: {{template: tmpl}}\n    with: {{curve: curve.csv, x_unit: \"1\", y_unit: Pa, final_strain: 5.0e-4, gf_low: 0.4, gf_high: 2.4, gf_tolerance: 0.05, f_tolerance: 1.0e-9}}\n"),
-        );
-        let first = run_json(d, "gf.yaml", &[]);
-        let second = run_json(d, "gf.yaml", &["--set", "gf.gf_tolerance=0.01"]);
-        let h = |doc: &Value| {
-            export(
-                d,
-                stage(doc, "gf")["outputs"]["history"].as_str().unwrap(),
-                None,
-            )
-        };
-        Twin {
-            history_first: h(&first),
-            history_second: h(&second),
-            first,
-            second,
-        }
-    })
-}
-
-#[test]
-fn twin_experiment_recovers_the_fracture_energy() {
-    let t = twin();
-    for (doc, hist) in [(&t.first, &t.history_first), (&t.second, &t.history_second)] {
-        let g = stage(doc, "gf");
-        for key in [
-            "gf",
-            "evaluations",
-            "f_at_root",
-            "bracket_low",
-            "bracket_high",
-        ] {
-            assert!(
-                g["summary"][key].is_number(),
-                "`{key}` missing: {}",
-                g["summary"]
-            );
-        }
-        let gf = num(g, "gf");
-        let f_noise = num(g, "f_noise");
-        assert!(num(g, "bracket_low") <= gf && gf <= num(g, "bracket_high"));
-        let fb = g["summary"]["final_bracket"].as_array().unwrap();
-        assert!(fb[0].as_f64().unwrap() <= gf && gf <= fb[1].as_f64().unwrap());
-        // The root's residual is below the measured noise of f.
+        .filter(|r| r.2 == "sample")
+        .collect();
+    rows.sort_by(|a, b| a.0.total_cmp(&b.0));
+    assert_eq!(rows.len(), 5);
+    assert_eq!((rows[0].0, rows[4].0), (2.0, 100.0));
+    for w in rows.windows(2) {
         assert!(
-            num(g, "f_at_root").abs() <= f_noise,
-            "f {} vs noise {f_noise}",
-            num(g, "f_at_root")
-        );
-        // G_f* within 2 %, or within the noise of f mapped to G_f through
-        // the mean slope of A_f over the bracket.
-        let h = history(hist);
-        let b: Vec<_> = h.iter().filter(|r| r.4 == "bracket").collect();
-        let slope = (b[1].1 - b[0].1) / (b[1].0 - b[0].0);
-        assert!(slope > 0.0, "A_f rises with G_f over the bracket");
-        let err = (gf - G_STAR).abs();
-        let noise_gf = f_noise / slope;
-        eprintln!(
-            "gf {gf} (error {:.2} %), f_noise {f_noise} J/m³ → ±{noise_gf:.3} J/m², evaluations {}",
-            100.0 * err / G_STAR,
-            num(g, "evaluations")
-        );
-        assert!(
-            err <= 0.02 * G_STAR || err <= noise_gf,
-            "G_f {gf} vs G_f* {G_STAR}: error {err}, noise ±{noise_gf}"
+            w[1].1 > w[0].1,
+            "A_f({}) = {} not above A_f({}) = {}",
+            w[1].0,
+            w[1].1,
+            w[0].0,
+            w[0].1
         );
     }
 }
 
 #[test]
-fn tighter_tolerance_runs_only_new_evaluations() {
-    let t = twin();
-    let (a, b) = (stage(&t.first, "gf"), stage(&t.second, "gf"));
-    let (n1, n2) = (num(a, "evaluations"), num(b, "evaluations"));
-    assert_eq!(num(a, "evaluations_run"), n1, "a cold run runs everything");
-    assert!(
-        n2 > n1,
-        "the tighter tolerance needs more evaluations ({n1} → {n2})"
+fn a_rerun_runs_nothing() {
+    let t = tension();
+    assert_eq!(count(&t.rerun, "ran"), 0, "{}", t.rerun);
+    assert_eq!(stage(&t.rerun, "gf")["key"], stage(&t.doc, "gf")["key"]);
+}
+
+#[test]
+fn brittle_law_in_its_saturated_range_is_refused_as_not_identifiable() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    // Any curve: the refusal comes before A_1 is compared.
+    write(
+        d,
+        "c.csv",
+        "strain,stress\n0,0\n2e-4,3e6\n4e-4,1e6\n6e-4,0\n",
     );
-    assert_eq!(num(b, "evaluations_cached"), n1);
-    assert_eq!(num(b, "evaluations_run"), n2 - n1);
-    let (h1, h2) = (history(&t.history_first), history(&t.history_second));
-    let n1 = n1 as usize;
-    for (x, y) in h1[..n1].iter().zip(&h2[..n1]) {
-        assert_eq!((x.0, x.1, x.2), (y.0, y.1, y.2), "same path, same values");
-        assert!(y.3, "G_f = {} was rerun", y.0);
+    write(
+        d,
+        "p.yaml",
+        &format!(
+            "stages:\n{}  tmpl:\n    uses: tension_test\n    inputs: {{packing: mpack}}\n    with: {{alpha: 1.6, nu: 0.22, platen_velocity: 0.01}}\n  gf:\n    uses: gf_calibration\n    inputs: {{template: tmpl}}\n    with: {{curve: c.csv, x_unit: \"1\", y_unit: Pa, final_strain: 3.0e-4, gf_low: 10.0, gf_high: 100.0, samples: 2, packings: 2}}\n",
+            pack("mpack", 7)
+        ),
+    );
+    let o = bpmcal(d, &["run", "p.yaml"]);
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{e}");
+    for needle in ["not identifiable", "identifiability_factor", "softening"] {
+        assert!(e.contains(needle), "stderr lacks `{needle}`: {e}");
     }
-    assert!(h2[n1..n2 as usize].iter().all(|r| !r.3));
 }
 
 #[test]
-fn bracket_keys_are_the_final_bracket_as_declared() {
-    // stages/gf_calibration.yaml: bracket_low / bracket_high are "G_f of the
-    // final bracket's lower / upper end".
-    let g = stage(&twin().first, "gf");
-    let fb = g["summary"]["final_bracket"].as_array().unwrap();
-    assert_eq!(
-        (num(g, "bracket_low"), num(g, "bracket_high")),
-        (fb[0].as_f64().unwrap(), fb[1].as_f64().unwrap()),
-        "bracket_low/high are the initial (expanded) range, not the final bracket"
+fn final_strain_before_the_models_peak_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    write(d, "c.csv", "strain,stress\n0,0\n1e-5,3e5\n2e-5,6e5\n");
+    write(
+        d,
+        "p.yaml",
+        &format!(
+            "stages:\n{}  tmpl:\n    uses: tension_test\n    inputs: {{packing: mpack}}\n    with: {{alpha: 1.6, nu: 0.22, bond_law: softening, fracture_energy: 1.0, platen_velocity: 0.01}}\n  gf:\n    uses: gf_calibration\n    inputs: {{template: tmpl}}\n    with: {{curve: c.csv, x_unit: \"1\", y_unit: Pa, final_strain: 2.0e-5, gf_low: 10.0, gf_high: 20.0, samples: 2, packings: 1}}\n",
+            pack("mpack", 7)
+        ),
+    );
+    expect_exit_2(
+        d,
+        "final strain before the peak",
+        &["`final_strain`", "peak"],
     );
 }
 
@@ -237,5 +266,13 @@ fn bad_inputs_exit_2_naming_the_problem() {
         ok,
         "{curve: c.csv, y_unit: Pa, final_strain: 1.0e-4}",
         &["`x_unit`"],
+    );
+    bad(ok, &w(", packings: 0"), &["`packings`"]);
+    bad(ok, &w(", samples: 30, max_evaluations: 10"), &["`samples`"]);
+    // The ensemble re-seeds the template's packing: a lattice cannot be.
+    bad(
+        ok,
+        &w(", packings: 2"),
+        &["`packings`", "not a random packing"],
     );
 }

@@ -62,10 +62,35 @@ fn side_sets(spec: &Specimen) -> (Vec<usize>, Vec<usize>) {
     (left, right)
 }
 
-/// Compression-test parameters.
+/// Which way the top platen moves.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum LoadDirection {
+    /// Uniaxial compression: the platen moves down; stress and strain are
+    /// compression positive.
+    #[default]
+    Compression,
+    /// Direct tension: the end rows are glued to the platens and the top one
+    /// moves up; stress and strain are tension positive.
+    Tension,
+}
+
+impl LoadDirection {
+    /// +1 for compression, −1 for tension: the sign that makes the reported
+    /// stress and strain positive in the loading direction.
+    fn sign(self) -> f64 {
+        match self {
+            LoadDirection::Compression => 1.0,
+            LoadDirection::Tension => -1.0,
+        }
+    }
+}
+
+/// Compression- (or tension-) test parameters.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CompressionParams {
     pub engine: EngineParams,
+    /// Compression (default) or direct tension.
+    pub direction: LoadDirection,
     /// Platen speed v (m/s, > 0, downward).
     pub platen_velocity: f64,
     /// Linear velocity ramp from 0 to v over this time (s); 0 = sudden
@@ -88,6 +113,7 @@ impl Default for CompressionParams {
     fn default() -> Self {
         CompressionParams {
             engine: EngineParams::default(),
+            direction: LoadDirection::Compression,
             platen_velocity: DEFAULT_PLATEN_VELOCITY,
             ramp_time: None,
             stop_drop: 0.7,
@@ -105,7 +131,8 @@ pub struct SeriesRow {
     pub step: u64,
     pub time: f64,
     pub axial_strain: f64,
-    /// Compression positive (Pa).
+    /// Positive in the loading direction (Pa): compressive in compression,
+    /// tensile in tension.
     pub axial_stress: f64,
     pub d_total: f64,
     pub d_tension: f64,
@@ -279,6 +306,7 @@ pub fn run_compression(
     let dt = eng.dt;
     let mat = params.engine.material;
     let rho_eff = mat.density * params.engine.time_step.mass_scaling;
+    let sign = params.direction.sign();
     let wave_speed = (mat.youngs_modulus / rho_eff).sqrt();
     let transit = h / wave_speed;
     let rt = params.ramp_time.unwrap_or(DEFAULT_RAMP_TRANSITS * transit);
@@ -313,7 +341,7 @@ pub fn run_compression(
         let tm = eng.time + 0.5 * dt;
         let vel = if rt > 0.0 { v * (tm / rt).min(1.0) } else { v };
         for &p in &top {
-            eng.prescribed[p][1] = -vel;
+            eng.prescribed[p][1] = -sign * vel;
         }
         let measure = finishing || eng.step.is_multiple_of(params.output_interval);
         eng.step(measure)?;
@@ -324,7 +352,7 @@ pub fn run_compression(
             }
         }
         nbreak_seen = eng.breaks.len();
-        let stress = eng.group_fy[2] / (w * t);
+        let stress = sign * eng.group_fy[2] / (w * t);
         if stress > peak {
             peak = stress;
             peak_strain = strain;
@@ -346,7 +374,7 @@ pub fn run_compression(
                 d_shear: area_s / a_total,
                 lateral_strain,
                 platen_displacement: disp,
-                boundary_force: eng.group_fy[2] / t,
+                boundary_force: sign * eng.group_fy[2] / t,
                 ledger: l,
             });
             let f = (strain / ms).min(1.0);
@@ -390,11 +418,14 @@ pub fn run_compression(
             .map(|r| (r.axial_strain, r.axial_stress))
             .collect::<Vec<_>>(),
     );
-    let poisson = slope(
-        &win.iter()
-            .map(|r| (r.axial_strain, r.lateral_strain))
-            .collect::<Vec<_>>(),
-    );
+    // ν = −ε_lateral/ε_axial with both signed: lateral expansion under
+    // compression, contraction under tension.
+    let poisson = sign
+        * slope(
+            &win.iter()
+                .map(|r| (r.axial_strain, r.lateral_strain))
+                .collect::<Vec<_>>(),
+        );
     let elastic_window = ElasticWindow {
         strain_from: win.first().map_or(f64::NAN, |r| r.axial_strain),
         strain_to: win.last().map_or(f64::NAN, |r| r.axial_strain),

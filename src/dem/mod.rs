@@ -38,8 +38,8 @@ pub mod engine;
 mod tests;
 
 pub use compression::{
-    run_compression, CompressionParams, CompressionResult, CompressionSummary, SeriesRow, Snapshot,
-    StopReason,
+    run_compression, CompressionParams, CompressionResult, CompressionSummary, LoadDirection,
+    SeriesRow, Snapshot, StopReason,
 };
 pub use contact::Contact;
 pub use correction::{rescale_group, CorrectionOutcome};

@@ -25,6 +25,7 @@ pub const EMBEDDED: &[(&str, &str)] = &[
     declaration!("alpha_fit"),
     declaration!("gf_calibration"),
     declaration!("compression_test"),
+    declaration!("tension_test"),
     declaration!("fracture_statistics"),
 ];
 

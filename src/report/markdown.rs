@@ -286,6 +286,7 @@ fn comparison_rows(ctx: &Ctx) -> Vec<Row> {
         "– (method only)",
         &[
             "gf",
+            "gf_std",
             "f_noise",
             "bracket_low",
             "bracket_high",
@@ -294,6 +295,12 @@ fn comparison_rows(ctx: &Ctx) -> Vec<Row> {
         |i| {
             let g = n(i, "gf")?;
             let mut s = format!("{} J/m²", num(g, 4));
+            if let Some(sd) = n(i, "gf_std") {
+                let _ = write!(s, " ± {} (1σ)", num(sd, 2));
+            }
+            if let Some(runs) = n(i, "dem_runs") {
+                let _ = write!(s, ", {runs:.0} DEM runs");
+            }
             if let Some(z) = n(i, "f_noise") {
                 let _ = write!(s, ", noise of f {} J/m³", num(z, 3));
                 if let Some(a1) = n(i, "a_1") {

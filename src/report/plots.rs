@@ -129,6 +129,13 @@ pub(crate) fn render_all(ctx: &Ctx, files: &mut Vec<PathBuf>) -> Vec<Fig> {
         &|i| gf_root(ctx, i),
     );
     push(
+        "gf_af_curve",
+        "G_f calibration: A_f against G_f with the realisation noise",
+        ctx.gf(),
+        "gf_calibration",
+        &|i| gf_af_curve(ctx, i),
+    );
+    push(
         "gf_curves",
         "G_f calibration: model at the root against the experiment",
         ctx.gf(),
@@ -576,7 +583,8 @@ fn gf_root(ctx: &Ctx, i: usize) -> Result<String, String> {
     // bracket_low/bracket_high are the final, narrow bracket.
     let initial = ctx.reports[i]
         .summary
-        .get("initial_bracket")
+        .get("sample_bracket")
+        .or_else(|| ctx.reports[i].summary.get("initial_bracket"))
         .and_then(|v| v.as_array())
         .and_then(|a| Some((a.first()?.as_f64()?, a.get(1)?.as_f64()?)));
     let bracket = initial.or(
@@ -601,6 +609,69 @@ fn gf_root(ctx: &Ctx, i: usize) -> Result<String, String> {
     .map_err(fe)?;
     Ok(format!(
         "Every evaluation of f(G_f) (work density of the experiment minus the model's, both to the same final strain), the sign-change bracket, the numbered iterates and the root. Data: `history` of `{}`.",
+        ctx.reports[i].instance
+    ))
+}
+
+/// A_f (ensemble mean) against G_f, its band ± one packing's standard
+/// deviation, every ensemble member, the experiment's A_1 and the root.
+fn gf_af_curve(ctx: &Ctx, i: usize) -> Result<String, String> {
+    let (t, path) = ctx.table(i, "history")?;
+    let e = |e: crate::artifact::TableError| e.to_string();
+    let gf = t.f64s(&path, "gf").map_err(e)?;
+    let a = t.f64s(&path, "a_model").map_err(e)?;
+    let mut k: Vec<usize> = (0..gf.len()).collect();
+    k.sort_by(|&x, &y| gf[x].total_cmp(&gf[y]));
+    let noise = ctx.num(i, "a_noise").unwrap_or(0.0);
+    let pts =
+        |off: f64| -> Vec<(f64, f64)> { k.iter().map(|&j| (gf[j], a[j] + off * noise)).collect() };
+    let mut series = vec![
+        Series::new("A_f, ensemble mean", pts(0.0), Style::line(PALETTE[0])),
+        Series::new(
+            "± one packing's σ_A",
+            pts(1.0),
+            thin(PALETTE[0], Draw::Dashed),
+        ),
+        Series::new("", pts(-1.0), thin(PALETTE[0], Draw::Dashed)),
+    ];
+    if let Ok((m, mpath)) = ctx.table(i, "ensemble") {
+        let g = m.f64s(&mpath, "gf").map_err(e)?;
+        let am = m.f64s(&mpath, "a_model").map_err(e)?;
+        series.push(Series::new(
+            "single packings",
+            g.iter().copied().zip(am.iter().copied()).collect(),
+            Style::points(PALETTE[1], crate::figures::Marker::Circle),
+        ));
+    }
+    let (lo, hi) = (
+        gf.iter().copied().fold(f64::INFINITY, f64::min),
+        gf.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+    );
+    if let Some(a1) = ctx.num(i, "a_1") {
+        series.push(Series::new(
+            format!("experiment A_1 = {a1:.4e} J/m³"),
+            vec![(lo, a1), (hi, a1)],
+            thin(Rgb::BLACK, Draw::Dashed),
+        ));
+        if let (Some(g), Some(s)) = (ctx.num(i, "gf"), ctx.num(i, "gf_std")) {
+            series.push(Series::new(
+                format!("G_f = {g:.3} ± {s:.2} J/m² (1σ)"),
+                vec![(g - s, a1), (g, a1), (g + s, a1)],
+                Style::points(Rgb::RED, crate::figures::Marker::Diamond),
+            ));
+        }
+    }
+    line_chart(
+        &ctx.out_dir.join("gf_af_curve"),
+        "Model work A_f against G_f",
+        "fracture energy G_f (J/m²)",
+        "boundary work density A_f (J/m³)",
+        &series,
+        None,
+    )
+    .map_err(fe)?;
+    Ok(format!(
+        "The model's boundary work to final_strain, mean over the ensemble of packings, with ± one packing's standard deviation (the realisation noise that decides identifiability), every member, the experiment's A_1 and the root with its 1σ. Data: `history` and `ensemble` of `{}`.",
         ctx.reports[i].instance
     ))
 }

@@ -1,5 +1,7 @@
-//! `compression_test` stage: adapts [`crate::dem`] to artifacts (time
-//! series, break events, snapshots, VTK files).
+//! `compression_test` and `tension_test` stages: adapt [`crate::dem`]'s
+//! uniaxial driver to artifacts (time series, break events, snapshots, VTK
+//! files). The two share their parameters and outputs; they differ in the
+//! platen's direction (docs/method.md, section 4).
 
 use std::fmt::Write as _;
 
@@ -8,7 +10,8 @@ use serde_json::{json, Map, Value as Json};
 
 use crate::artifact::{Column, Table};
 use crate::dem::{
-    self, CompressionParams, ContactParams, Damping, EngineParams, Material, TimeStep,
+    self, CompressionParams, ContactParams, Damping, EngineParams, LoadDirection, Material,
+    TimeStep,
 };
 use crate::model::Specimen;
 use crate::pipeline::spec::Plan;
@@ -64,6 +67,14 @@ pub struct CompressionStageParams {
 
 impl CompressionStageParams {
     pub fn to_params(&self, alpha: f64) -> Result<CompressionParams, StageError> {
+        self.to_test_params(alpha, LoadDirection::Compression)
+    }
+
+    pub fn to_test_params(
+        &self,
+        alpha: f64,
+        direction: LoadDirection,
+    ) -> Result<CompressionParams, StageError> {
         let (st, coh) = if self.unbreakable {
             (f64::INFINITY, f64::INFINITY)
         } else {
@@ -97,6 +108,7 @@ impl CompressionStageParams {
         };
         Ok(CompressionParams {
             engine,
+            direction,
             platen_velocity: self.platen_velocity,
             ramp_time: self.ramp_time,
             stop_drop: self.stop_drop,
@@ -211,13 +223,20 @@ pub fn vtk_snapshot(spec: &Specimen, s: &dem::Snapshot) -> String {
     t
 }
 
+/// The tension test: the compression test's model pulled apart.
+pub struct TensionTestStage;
+
+fn validate_test(stage: &str, params: &Map<String, Json>) -> Result<(), StageError> {
+    let p: CompressionStageParams = typed_params(stage, params)?;
+    p.to_params(p.alpha.unwrap_or(1.0))?
+        .engine
+        .validate()
+        .map_err(dem_error)
+}
+
 impl Stage for CompressionTestStage {
     fn validate(&self, params: &Map<String, Json>) -> Result<(), StageError> {
-        let p: CompressionStageParams = typed_params("compression_test", params)?;
-        p.to_params(p.alpha.unwrap_or(1.0))?
-            .engine
-            .validate()
-            .map_err(dem_error)
+        validate_test("compression_test", params)
     }
 
     fn validate_plan(&self, plan: &Plan, inst: usize) -> Result<(), StageError> {
@@ -225,6 +244,27 @@ impl Stage for CompressionTestStage {
     }
 
     fn run(&self, ctx: &StageContext) -> Result<Map<String, Json>, StageError> {
+        run_test(ctx, LoadDirection::Compression)
+    }
+}
+
+impl Stage for TensionTestStage {
+    fn validate(&self, params: &Map<String, Json>) -> Result<(), StageError> {
+        validate_test("tension_test", params)
+    }
+
+    fn validate_plan(&self, plan: &Plan, inst: usize) -> Result<(), StageError> {
+        alpha_source::check_plan(plan, inst)
+    }
+
+    fn run(&self, ctx: &StageContext) -> Result<Map<String, Json>, StageError> {
+        run_test(ctx, LoadDirection::Tension)
+    }
+}
+
+/// Run the uniaxial test in `direction` and write its artifacts.
+fn run_test(ctx: &StageContext, direction: LoadDirection) -> Result<Map<String, Json>, StageError> {
+    {
         let p: CompressionStageParams = ctx.typed()?;
         let pin = ctx.input("packing")?;
         let spec = load_specimen(pin)?;
@@ -236,7 +276,7 @@ impl Stage for CompressionTestStage {
         };
         let a = alpha_source::resolve(ctx, &req, ctx.input_opt("alpha_fit"), pin)?;
         let alpha = a.value;
-        let cp = p.to_params(alpha)?;
+        let cp = p.to_test_params(alpha, direction)?;
         let mut last = 0u64;
         let mut progress = |f: f64| {
             let k = (f * 1000.0) as u64;

@@ -1,6 +1,10 @@
 //! `gf_calibration` stage: G_f as the root of f(G_f) = A_1 − A_f (paper
-//! section 4, NOTES section 3), every evaluation a cached dynamic
-//! `compression_test` instance.
+//! section 4; docs/method.md, section 3), every A_f the mean over an ensemble
+//! of re-seeded packings, every run a cached dynamic `compression_test` or
+//! `tension_test` instance. Before any root is sought, A_f is sampled over
+//! the range and the stage refuses (exit 1) when its trend does not exceed
+//! the realisation noise: a root of a flat, noisy A_f is a noise crossing,
+//! not a fracture energy.
 
 use std::collections::BTreeMap;
 
@@ -26,15 +30,35 @@ pub struct GfParams {
     pub gf_low: f64,
     /// J/m²
     pub gf_high: f64,
-    pub expand: usize,
-    /// Interior points tried when the range's ends do not bracket a root.
-    pub scan: usize,
-    pub method: String,
+    /// G_f points sampled over [gf_low, gf_high] before root finding.
+    pub samples: usize,
+    /// Ensemble size: the template's packing and `packings − 1` re-seeded ones.
+    pub packings: usize,
+    /// Seed shift between ensemble members.
+    pub seed_offset: u64,
+    /// The trend of A_f over the range must exceed this many noise levels.
+    pub identifiability_factor: f64,
+    pub method: Method,
     pub gf_tolerance: f64,
     pub f_tolerance: f64,
     pub max_evaluations: usize,
-    pub noise_seed_offset: u64,
-    pub noise_repeats: usize,
+}
+
+/// Root-finding method inside the bracket.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Method {
+    Bisection,
+    Illinois,
+}
+
+impl Method {
+    fn name(self) -> &'static str {
+        match self {
+            Method::Bisection => "bisection",
+            Method::Illinois => "illinois",
+        }
+    }
 }
 
 /// Work density ∫σ dε (J/m³) of a curve up to `end` by the trapezoid rule,
@@ -153,61 +177,167 @@ pub fn read_curve(
     Ok((strain, stress))
 }
 
+/// One G_f evaluation: A_f over the ensemble.
 struct Eval {
     gf: f64,
-    a_model: f64,
-    f: f64,
-    wall_s: f64,
-    cached: bool,
+    /// A_f per ensemble member (J/m³).
+    a: Vec<f64>,
     role: &'static str,
+    /// The first member's curve (the template's own packing).
     curve: (Vec<f64>, Vec<f64>),
+}
+
+impl Eval {
+    fn mean(&self) -> f64 {
+        self.a.iter().sum::<f64>() / self.a.len() as f64
+    }
+    /// Sample variance over the ensemble (0 for one member).
+    fn var(&self) -> f64 {
+        let n = self.a.len();
+        if n < 2 {
+            return 0.0;
+        }
+        let m = self.mean();
+        self.a.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1) as f64
+    }
+}
+
+/// `n` points from `lo` to `hi` inclusive, geometric when `lo > 0`.
+pub fn sample_points(lo: f64, hi: f64, n: usize) -> Vec<f64> {
+    let n = n.max(2);
+    (0..n)
+        .map(|k| {
+            let t = k as f64 / (n - 1) as f64;
+            if lo > 0.0 {
+                lo * (hi / lo).powf(t)
+            } else {
+                lo + (hi - lo) * t
+            }
+        })
+        .collect()
+}
+
+/// Identifiability of G_f from the sampled A_f: the trend across the range
+/// (A_f at the upper end minus the lower end, ensemble means) against the
+/// realisation noise (the pooled standard deviation of one packing's A_f).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Identifiability {
+    pub trend: f64,
+    pub noise: f64,
+    pub ratio: f64,
+    pub identifiable: bool,
+}
+
+pub fn identifiability(means: &[f64], variances: &[f64], factor: f64) -> Identifiability {
+    let trend = means.last().copied().unwrap_or(0.0) - means.first().copied().unwrap_or(0.0);
+    let noise = (variances.iter().sum::<f64>() / variances.len().max(1) as f64).sqrt();
+    let ratio = trend.abs() / noise.max(f64::MIN_POSITIVE);
+    Identifiability {
+        trend,
+        noise,
+        ratio,
+        identifiable: ratio >= factor,
+    }
+}
+
+/// The first pair of adjacent samples between which f = A_1 − A_f changes
+/// sign (or is zero).
+pub fn bracket(gf: &[f64], f: &[f64]) -> Option<(usize, usize)> {
+    (1..gf.len())
+        .find_map(|k| (f[k - 1] == 0.0 || f[k - 1].signum() != f[k].signum()).then_some((k - 1, k)))
 }
 
 pub struct GfCalibrationStage;
 
-impl GfCalibrationStage {
-    #[allow(clippy::too_many_arguments)]
-    fn evaluate(
-        &self,
-        ctx: &StageContext,
-        template: &InputRef,
-        inputs: &BTreeMap<String, Vec<InputRef>>,
-        gf: f64,
-        final_strain: f64,
-        a1: f64,
-        role: &'static str,
-    ) -> Result<Eval, StageError> {
-        let mut params = template.params.clone();
+/// What stays fixed while G_f varies.
+struct Problem<'a> {
+    ctx: &'a StageContext<'a>,
+    template: &'a InputRef,
+    /// Inputs of each ensemble member (the template's, packing replaced).
+    members: Vec<BTreeMap<String, Vec<InputRef>>>,
+    final_strain: f64,
+    a1: f64,
+}
+
+impl Problem<'_> {
+    /// A_f at `gf` over the ensemble: one cached dynamic run per member.
+    fn evaluate(&self, gf: f64, role: &'static str) -> Result<Eval, StageError> {
+        let mut params = self.template.params.clone();
         params.insert("fracture_energy".into(), json!(gf));
         params.insert("stop_drop".into(), json!(1e-6));
-        params.insert("max_strain".into(), json!(final_strain));
+        params.insert("max_strain".into(), json!(self.final_strain));
         params.insert("unbreakable".into(), json!(false));
-        let t0 = std::time::Instant::now();
-        let (r, ran) = ctx.run_dynamic("compression_test", params, inputs.clone())?;
-        let series = r.table("series")?;
-        let e: Vec<f64> = series
-            .f64s("series", "axial_strain")?
-            .into_iter()
-            .map(f64::abs)
-            .collect();
-        let s: Vec<f64> = series.f64s("series", "axial_stress")?;
-        let reached = e.last().copied().unwrap_or(0.0);
-        if reached + 1e-12 < final_strain * (1.0 - 1e-6) {
-            return Err(StageError::failed(format!(
-                "the model run at G_f = {gf} stopped at strain {reached} before final_strain {final_strain}"
+        let mut a = Vec::with_capacity(self.members.len());
+        let mut curve = (Vec::new(), Vec::new());
+        for (k, inputs) in self.members.iter().enumerate() {
+            let (r, _) =
+                self.ctx
+                    .run_dynamic(&self.template.stage, params.clone(), inputs.clone())?;
+            let series = r.table("series")?;
+            let e: Vec<f64> = series
+                .f64s("series", "axial_strain")?
+                .into_iter()
+                .map(f64::abs)
+                .collect();
+            let s: Vec<f64> = series.f64s("series", "axial_stress")?;
+            let reached = e.last().copied().unwrap_or(0.0);
+            if reached + 1e-12 < self.final_strain * (1.0 - 1e-6) {
+                return Err(StageError::failed(format!(
+                    "the model run at G_f = {gf} stopped at strain {reached} before final_strain {}",
+                    self.final_strain
+                )));
+            }
+            // A_f must be integrated past the model's peak.
+            let peak = r.summary_f64("peak_strain").unwrap_or(f64::NAN);
+            let last_stress = s.last().copied().unwrap_or(0.0);
+            let peak_stress = r.summary_f64("peak_stress").unwrap_or(f64::NAN);
+            if !(peak < self.final_strain && last_stress < 0.98 * peak_stress) {
+                return Err(StageError::bad(format!(
+                    "parameter `final_strain` = {} does not lie past the model's peak at G_f = {gf} \
+                     (peak {peak_stress:.4e} Pa at strain {peak:.4e}, stress at final_strain {last_stress:.4e} Pa): \
+                     A_1 and A_f must include the post-peak work of every candidate; raise final_strain \
+                     (and extend the experimental curve) or lower gf_high",
+                    self.final_strain
+                )));
+            }
+            a.push(work_to(&e, &s, self.final_strain));
+            if k == 0 {
+                curve = (e, s);
+            }
+        }
+        Ok(Eval { gf, a, role, curve })
+    }
+}
+
+/// The ensemble: the template's packing and `n − 1` re-seeded copies.
+fn ensemble(
+    ctx: &StageContext,
+    template_inputs: &BTreeMap<String, Vec<InputRef>>,
+    n: usize,
+    seed_offset: u64,
+) -> Result<Vec<BTreeMap<String, Vec<InputRef>>>, StageError> {
+    let pk = template_inputs
+        .get("packing")
+        .and_then(|v| v.first())
+        .cloned()
+        .ok_or_else(|| StageError::failed("the template has no packing input"))?;
+    let mut out = vec![template_inputs.clone()];
+    for k in 1..n as u64 {
+        let mut pp = pk.params.clone();
+        if pp.get("method").and_then(Json::as_str) != Some("random") {
+            return Err(StageError::bad(format!(
+                "parameter `packings` = {n}: the ensemble re-seeds the template's packing, but `{}` is not a random packing",
+                pk.id
             )));
         }
-        let a_model = work_to(&e, &s, final_strain);
-        Ok(Eval {
-            gf,
-            a_model,
-            f: a1 - a_model,
-            wall_s: t0.elapsed().as_secs_f64(),
-            cached: !ran,
-            role,
-            curve: (e, s),
-        })
+        let seed = pp.get("seed").and_then(Json::as_u64).unwrap_or(1) + k * seed_offset;
+        pp.insert("seed".into(), json!(seed));
+        let (pk2, _) = ctx.run_dynamic("packing", pp, BTreeMap::new())?;
+        let mut m = template_inputs.clone();
+        m.insert("packing".into(), vec![pk2]);
+        out.push(m);
     }
+    Ok(out)
 }
 
 impl Stage for GfCalibrationStage {
@@ -217,6 +347,12 @@ impl Stage for GfCalibrationStage {
             return Err(StageError::bad(format!(
                 "the G_f range is empty or inverted: gf_low = {} must be below gf_high = {}",
                 p.gf_low, p.gf_high
+            )));
+        }
+        if p.samples > p.max_evaluations {
+            return Err(StageError::bad(format!(
+                "`samples` = {} exceeds `max_evaluations` = {}",
+                p.samples, p.max_evaluations
             )));
         }
         Ok(())
@@ -238,8 +374,16 @@ impl Stage for GfCalibrationStage {
                 .collect::<Result<Vec<_>, _>>()?;
             inputs.insert(name.clone(), refs);
         }
+        let problem = Problem {
+            ctx,
+            template,
+            members: ensemble(ctx, &inputs, p.packings, p.seed_offset)?,
+            final_strain: p.final_strain,
+            a1,
+        };
+        let total = p.max_evaluations as u64;
         let mut evals: Vec<Eval> = Vec::new();
-        let run = |gf: f64, role: &'static str, evals: &mut Vec<Eval>| -> Result<f64, StageError> {
+        let mut run = |gf: f64, role: &'static str| -> Result<(f64, f64), StageError> {
             if evals.len() >= p.max_evaluations {
                 return Err(StageError::failed(format!(
                     "no convergence within max_evaluations = {}",
@@ -248,122 +392,126 @@ impl Stage for GfCalibrationStage {
             }
             ctx.progress(
                 evals.len() as u64,
-                p.max_evaluations as u64,
-                &format!("G_f = {gf:.4}"),
+                total,
+                &format!("G_f = {gf:.4} ({role})"),
             );
-            let e = self.evaluate(ctx, template, &inputs, gf, p.final_strain, a1, role)?;
-            let f = e.f;
+            let e = problem.evaluate(gf, role)?;
+            let out = (problem.a1 - e.mean(), e.var());
             evals.push(e);
-            Ok(f)
+            Ok(out)
         };
-        // Bracket a sign change: the ends, then `scan` interior points
-        // (geometric spacing: G_f > 0; linear from a zero lower end), then
-        // doubling the range outward. A_f(G_f) is noisy where breakage is
-        // chaotic, so f can dip across zero between two ends of one sign.
-        let same_sign = |a: f64, b: f64| a.signum() == b.signum() && a != 0.0 && b != 0.0;
-        let (mut lo, mut hi) = (p.gf_low, p.gf_high);
-        let mut flo = run(lo, "bracket", &mut evals)?;
-        let mut fhi = run(hi, "bracket", &mut evals)?;
-        if same_sign(flo, fhi) && p.scan > 0 {
-            let mut prev = (lo, flo);
-            for k in 1..=p.scan {
-                let t = k as f64 / (p.scan + 1) as f64;
-                let g = if lo > 0.0 {
-                    lo * (hi / lo).powf(t)
-                } else {
-                    lo + (hi - lo) * t
-                };
-                let fg = run(g, "scan", &mut evals)?;
-                if !same_sign(prev.1, fg) {
-                    (lo, flo, hi, fhi) = (prev.0, prev.1, g, fg);
-                    break;
-                }
-                prev = (g, fg);
-            }
+
+        // 1. Sample A_f over the range and decide whether it identifies G_f.
+        let grid = sample_points(p.gf_low, p.gf_high, p.samples);
+        let mut fs = Vec::new();
+        let mut vars = Vec::new();
+        for &g in &grid {
+            let (f, v) = run(g, "sample")?;
+            fs.push(f);
+            vars.push(v);
         }
-        let mut k = 0;
-        while same_sign(flo, fhi) {
-            if k >= p.expand {
-                let seen: Vec<String> = evals
-                    .iter()
-                    .map(|e| format!("f({:.4}) = {:.6e}", e.gf, e.f))
-                    .collect();
-                return Err(StageError::failed(format!(
-                    "no sign change of f = A_1 − A_f in G_f ∈ [{lo}, {hi}] after {} interior points and {} expansions (A_1 = {a1:.6e} J/m³); values seen: {}; widen gf_low/gf_high, raise `scan`, or check that the model can reach the experiment's work",
-                    p.scan,
-                    p.expand,
-                    seen.join(", ")
-                )));
-            }
-            // Double the range outward (geometrically: G_f > 0).
-            lo *= 0.5;
-            hi *= 2.0;
-            flo = run(lo, "bracket", &mut evals)?;
-            fhi = run(hi, "bracket", &mut evals)?;
-            k += 1;
+        let means: Vec<f64> = fs.iter().map(|f| a1 - f).collect();
+        let id = identifiability(&means, &vars, p.identifiability_factor);
+        if !id.identifiable {
+            let seen: Vec<String> = grid
+                .iter()
+                .zip(&means)
+                .map(|(g, a)| format!("A_f({g:.4}) = {a:.5e}"))
+                .collect();
+            return Err(StageError::failed(format!(
+                "G_f is not identifiable from this test: A_f changes by {:.4e} J/m³ over G_f ∈ [{}, {}] \
+                 but one packing's A_f scatters by {:.4e} J/m³ (ratio {:.2} < identifiability_factor {}; \
+                 ensemble of {} packings; {}). Change what conditions the inversion: a tension_test \
+                 template (one crack carries the work), bond_law softening (G_f in the force law), a \
+                 larger final_strain past the peak, a larger specimen or more packings, or another G_f range",
+                id.trend,
+                p.gf_low,
+                p.gf_high,
+                id.noise,
+                id.ratio,
+                p.identifiability_factor,
+                p.packings,
+                seen.join(", ")
+            )));
         }
-        let initial_bracket = (lo, hi);
-        // Safeguarded root finding.
+        // 2. Bracket between adjacent samples.
+        let (ka, kb) = bracket(&grid, &fs).ok_or_else(|| {
+            let lo = means.iter().cloned().fold(f64::INFINITY, f64::min);
+            let hi = means.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+            StageError::failed(format!(
+                "the experiment's work A_1 = {a1:.5e} J/m³ lies outside the model's A_f range [{lo:.5e}, {hi:.5e}] J/m³ \
+                 over G_f ∈ [{}, {}]: widen gf_low/gf_high, or check the curve's units and final_strain",
+                p.gf_low, p.gf_high
+            ))
+        })?;
+        let sample_slope = (means[kb] - means[ka]) / (grid[kb] - grid[ka]);
+        let (mut lo, mut flo, mut hi, mut fhi) = (grid[ka], fs[ka], grid[kb], fs[kb]);
+        // 3. Safeguarded root finding on the ensemble mean.
         let mut side = 0i32;
-        let mut root = if flo.abs() < fhi.abs() {
-            (lo, flo)
-        } else {
-            (hi, fhi)
-        };
         loop {
-            if (hi - lo) <= p.gf_tolerance * root.0.abs().max(1e-12)
-                || root.1.abs() <= p.f_tolerance * a1.abs()
-            {
+            let width_ok = (hi - lo) <= p.gf_tolerance * 0.5 * (lo + hi).abs().max(1e-12);
+            let f_ok = flo.abs().min(fhi.abs()) <= p.f_tolerance * a1.abs();
+            if width_ok || f_ok || flo == 0.0 || fhi == 0.0 {
                 break;
             }
-            let mid = if p.method == "illinois" {
-                let m = (lo * fhi - hi * flo) / (fhi - flo);
-                if m.is_finite() && m > lo && m < hi {
-                    m
-                } else {
-                    0.5 * (lo + hi)
+            let mid = match p.method {
+                Method::Illinois => {
+                    let m = (lo * fhi - hi * flo) / (fhi - flo);
+                    if m.is_finite() && m > lo && m < hi {
+                        m
+                    } else {
+                        0.5 * (lo + hi)
+                    }
                 }
-            } else {
-                0.5 * (lo + hi)
+                Method::Bisection => 0.5 * (lo + hi),
             };
-            let fm = run(mid, "iterate", &mut evals)?;
-            root = (mid, fm);
-            if fm == 0.0 {
-                lo = mid;
-                hi = mid;
-                break;
-            }
+            let (fm, _) = run(mid, "iterate")?;
             if fm.signum() == flo.signum() {
                 lo = mid;
                 flo = fm;
-                if side == -1 && p.method == "illinois" {
+                if side == -1 && p.method == Method::Illinois {
                     fhi *= 0.5;
                 }
                 side = -1;
             } else {
                 hi = mid;
                 fhi = fm;
-                if side == 1 && p.method == "illinois" {
+                if side == 1 && p.method == Method::Illinois {
                     flo *= 0.5;
                 }
                 side = 1;
             }
         }
-        let iterations = evals.len();
-        // The root: of the final bracket's ends (both evaluated), the one
-        // with the smaller |f| (Illinois' halved f values are not used here).
-        if let Some(e) = evals
+        // The root: linear interpolation of the (true, not halved) f
+        // between the final bracket's ends.
+        let f_of = |g: f64| {
+            evals
+                .iter()
+                .find(|e| e.gf == g)
+                .map(|e| a1 - e.mean())
+                .unwrap_or(f64::NAN)
+        };
+        let (fl, fh) = (f_of(lo), f_of(hi));
+        let gf = if fl == fh {
+            0.5 * (lo + hi)
+        } else {
+            lo + (hi - lo) * fl / (fl - fh)
+        };
+        let gf = gf.clamp(lo, hi);
+        // 4. Uncertainty: the experiment is one specimen, so its own
+        // realisation scatter (σ, the pooled spread of one packing's A_f)
+        // counts in full; the ensemble mean adds σ/√n.
+        let n = p.packings as f64;
+        let f_noise = id.noise * (1.0 + 1.0 / n).sqrt();
+        let gf_std = f_noise / sample_slope.abs();
+        let nearest = evals
             .iter()
-            .filter(|e| e.gf == lo || e.gf == hi)
-            .min_by(|a, b| a.f.abs().total_cmp(&b.f.abs()))
-        {
-            root = (e.gf, e.f);
-        }
-        // Monotonicity of A_f over the evaluated G_f.
-        let mut pts: Vec<(f64, f64)> = evals.iter().map(|e| (e.gf, e.a_model)).collect();
-        pts.sort_by(|a, b| a.0.total_cmp(&b.0));
-        let inc = pts.windows(2).all(|w| w[1].1 >= w[0].1);
-        let dec = pts.windows(2).all(|w| w[1].1 <= w[0].1);
+            .min_by(|a, b| (a.gf - gf).abs().total_cmp(&(b.gf - gf).abs()))
+            .expect("at least the samples");
+
+        // Monotonicity of the sampled A_f (ensemble means).
+        let inc = means.windows(2).all(|w| w[1] >= w[0]);
+        let dec = means.windows(2).all(|w| w[1] <= w[0]);
         let monotone = if inc {
             "increasing"
         } else if dec {
@@ -371,95 +519,130 @@ impl Stage for GfCalibrationStage {
         } else {
             "not monotone"
         };
-        // Noise of f: one more run at the root on the packing with another seed.
-        // Noise of f: repeats at the root on packings with shifted seeds;
-        // f_noise is the standard deviation of f over the root run and the
-        // repeats (one sample per packing).
-        let mut f_noise = Json::Null;
-        if p.noise_seed_offset > 0 && p.noise_repeats > 0 {
-            if let Some(pk) = inputs.get("packing").and_then(|v| v.first()).cloned() {
-                let mut fs = vec![root.1];
-                for k in 1..=p.noise_repeats as u64 {
-                    let mut pp = pk.params.clone();
-                    let seed = pp.get("seed").and_then(Json::as_u64).unwrap_or(1)
-                        + k * p.noise_seed_offset;
-                    pp.insert("seed".into(), json!(seed));
-                    let (pk2, _) = ctx.run_dynamic("packing", pp, BTreeMap::new())?;
-                    let mut in2 = inputs.clone();
-                    in2.insert("packing".into(), vec![pk2]);
-                    let e =
-                        self.evaluate(ctx, template, &in2, root.0, p.final_strain, a1, "noise")?;
-                    fs.push(e.f);
-                    evals.push(e);
-                }
-                let mean = fs.iter().sum::<f64>() / fs.len() as f64;
-                let var =
-                    fs.iter().map(|f| (f - mean).powi(2)).sum::<f64>() / (fs.len() - 1) as f64;
-                f_noise = json!(var.sqrt());
-            }
-        }
-        let best = evals[..iterations].iter().find(|e| e.gf == root.0).unwrap();
-        ctx.write_table(
-            "history",
-            &Table::new()
-                .with("iteration", Column::U32((0..evals.len() as u32).collect()))
-                .with("gf", Column::F64(evals.iter().map(|e| e.gf).collect()))
-                .with(
-                    "a_model",
-                    Column::F64(evals.iter().map(|e| e.a_model).collect()),
-                )
-                .with("f", Column::F64(evals.iter().map(|e| e.f).collect()))
-                .with(
-                    "wall_s",
-                    Column::F64(evals.iter().map(|e| e.wall_s).collect()),
-                )
-                .with(
-                    "cached",
-                    Column::Bool(evals.iter().map(|e| e.cached).collect()),
-                )
-                .with(
-                    "role",
-                    Column::Str(evals.iter().map(|e| e.role.to_string()).collect()),
-                ),
-        )?;
-        ctx.write_table(
-            "model_curve",
-            &Table::new()
-                .with("axial_strain", Column::F64(best.curve.0.clone()))
-                .with("axial_stress", Column::F64(best.curve.1.clone())),
-        )?;
-        ctx.write_table(
-            "experiment_curve",
-            &Table::new()
-                .with("axial_strain", Column::F64(xs.clone()))
-                .with("axial_stress", Column::F64(ys.clone())),
-        )?;
+        write_tables(ctx, &evals, a1, p.packings, nearest, &xs, &ys)?;
+        let dem_runs = evals.len() * p.packings;
         let mut m = Map::new();
-        m.insert("gf".into(), json!(root.0));
-        m.insert("evaluations".into(), json!(iterations));
-        m.insert(
-            "evaluations_run".into(),
-            json!(evals[..iterations].iter().filter(|e| !e.cached).count()),
-        );
-        m.insert(
-            "evaluations_cached".into(),
-            json!(evals[..iterations].iter().filter(|e| e.cached).count()),
-        );
-        m.insert("f_at_root".into(), json!(root.1));
-        m.insert("f_at_root_relative".into(), json!(root.1 / a1));
+        m.insert("gf".into(), json!(gf));
+        m.insert("gf_std".into(), json!(gf_std));
+        m.insert("identifiable".into(), json!(true));
+        m.insert("evaluations".into(), json!(evals.len()));
+        m.insert("dem_runs".into(), json!(dem_runs));
+        m.insert("packings".into(), json!(p.packings));
+        m.insert("f_noise".into(), json!(f_noise));
+        m.insert("a_noise".into(), json!(id.noise));
+        m.insert("a_trend".into(), json!(id.trend));
+        m.insert("trend_over_noise".into(), json!(id.ratio));
+        m.insert("slope".into(), json!(sample_slope));
         m.insert("bracket_low".into(), json!(lo));
         m.insert("bracket_high".into(), json!(hi));
-        m.insert(
-            "initial_bracket".into(),
-            json!([initial_bracket.0, initial_bracket.1]),
-        );
         m.insert("final_bracket".into(), json!([lo, hi]));
+        m.insert("sample_bracket".into(), json!([grid[ka], grid[kb]]));
+        m.insert("f_at_root".into(), json!(f_of(nearest.gf)));
         m.insert("a_1".into(), json!(a1));
-        m.insert("a_model_at_root".into(), json!(best.a_model));
-        m.insert("method".into(), json!(p.method));
+        m.insert("a_model_at_root".into(), json!(nearest.mean()));
+        m.insert("method".into(), json!(p.method.name()));
         m.insert("monotonicity".into(), json!(monotone));
-        m.insert("f_noise".into(), f_noise);
-        m.insert("integration".into(), json!("trapezoid rule on the recorded series, linear interpolation at final_strain; work per unit volume ∫σ dε"));
+        m.insert("template_stage".into(), json!(template.stage));
+        m.insert("integration".into(), json!("trapezoid rule on the recorded series, linear interpolation at final_strain; work per unit volume ∫σ dε; A_f = mean over the ensemble"));
         Ok(m)
+    }
+}
+
+fn write_tables(
+    ctx: &StageContext,
+    evals: &[Eval],
+    a1: f64,
+    packings: usize,
+    root: &Eval,
+    xs: &[f64],
+    ys: &[f64],
+) -> Result<(), StageError> {
+    ctx.write_table(
+        "history",
+        &Table::new()
+            .with("iteration", Column::U32((0..evals.len() as u32).collect()))
+            .with("gf", Column::F64(evals.iter().map(|e| e.gf).collect()))
+            .with(
+                "a_model",
+                Column::F64(evals.iter().map(Eval::mean).collect()),
+            )
+            .with(
+                "a_std",
+                Column::F64(evals.iter().map(|e| e.var().sqrt()).collect()),
+            )
+            .with(
+                "f",
+                Column::F64(evals.iter().map(|e| a1 - e.mean()).collect()),
+            )
+            .with(
+                "role",
+                Column::Str(evals.iter().map(|e| e.role.to_string()).collect()),
+            ),
+    )?;
+    let rows = evals.len() * packings;
+    let mut gf = Vec::with_capacity(rows);
+    let mut member = Vec::with_capacity(rows);
+    let mut a = Vec::with_capacity(rows);
+    for e in evals {
+        for (k, v) in e.a.iter().enumerate() {
+            gf.push(e.gf);
+            member.push(k as u32);
+            a.push(*v);
+        }
+    }
+    ctx.write_table(
+        "ensemble",
+        &Table::new()
+            .with("gf", Column::F64(gf))
+            .with("packing", Column::U32(member))
+            .with("a_model", Column::F64(a)),
+    )?;
+    ctx.write_table(
+        "model_curve",
+        &Table::new()
+            .with("axial_strain", Column::F64(root.curve.0.clone()))
+            .with("axial_stress", Column::F64(root.curve.1.clone())),
+    )?;
+    ctx.write_table(
+        "experiment_curve",
+        &Table::new()
+            .with("axial_strain", Column::F64(xs.to_vec()))
+            .with("axial_stress", Column::F64(ys.to_vec())),
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn samples_are_geometric_and_include_both_ends() {
+        let g = sample_points(1.0, 100.0, 5);
+        assert_eq!(g.len(), 5);
+        assert!((g[0] - 1.0).abs() < 1e-12 && (g[4] - 100.0).abs() < 1e-9);
+        assert!((g[2] - 10.0).abs() < 1e-9);
+        let z = sample_points(0.0, 4.0, 3);
+        assert_eq!(z, vec![0.0, 2.0, 4.0]);
+    }
+
+    #[test]
+    fn a_flat_noisy_curve_is_not_identifiable() {
+        // The brittle law's saturated range: 1319 ± 7 at both ends.
+        let flat = identifiability(&[1319.0, 1322.0, 1318.0], &[49.0, 49.0, 49.0], 3.0);
+        assert!(!flat.identifiable);
+        assert!((flat.noise - 7.0).abs() < 1e-12);
+        let rising = identifiability(&[1986.0, 3000.0, 4631.0], &[300.0f64.powi(2); 3], 3.0);
+        assert!(rising.identifiable, "{rising:?}");
+        assert!((rising.ratio - 2645.0 / 300.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn bracket_finds_the_first_sign_change() {
+        assert_eq!(
+            bracket(&[1.0, 2.0, 3.0, 4.0], &[3.0, 1.0, -1.0, -2.0]),
+            Some((1, 2))
+        );
+        assert_eq!(bracket(&[1.0, 2.0], &[1.0, 2.0]), None);
+        assert_eq!(bracket(&[1.0, 2.0], &[0.0, 2.0]), Some((0, 1)));
     }
 }

@@ -22,6 +22,7 @@ pub fn builtin(name: &str) -> Option<&'static dyn Stage> {
         "elastic_run" => Some(&elastic_run::ElasticRunStage),
         "alpha_fit" => Some(&alpha_fit::AlphaFitStage),
         "compression_test" => Some(&compression_test::CompressionTestStage),
+        "tension_test" => Some(&compression_test::TensionTestStage),
         "fracture_statistics" => Some(&fracture_statistics::FractureStatisticsStage),
         "gf_calibration" => Some(&gf_calibration::GfCalibrationStage),
         _ => None,

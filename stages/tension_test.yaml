@@ -1,0 +1,71 @@
+name: tension_test
+version: 1
+doc: >-
+  Direct tension of the bonded-particle specimen to post-peak
+  (docs/method.md, section 4): the compression test's model and parameters
+  with the end rows glued to the platens and the top platen moving up; one
+  crack dominates the boundary work, so A_f ≈ elastic energy + G_f × the
+  ligament area and the G_f inversion is well conditioned. Stress and strain
+  are tension positive.
+params:
+  density: {type: float, unit: kg/m³, default: 2500.0, min: 0, exclusive_min: true, doc: particle density ρ}
+  E: {type: float, unit: Pa, default: 30.0e9, min: 0, exclusive_min: true, doc: Young's modulus of the material}
+  nu: {type: float, default: 0.22, min: -1, exclusive_min: true, max: 0.5, exclusive_max: true, doc: "Poisson's ratio (dimensionless; the paper's compression test uses 0.22)"}
+  stiffness: {type: enum, values: [eq1, eq5, eq6, explicit], default: eq6, doc: contact stiffness formula}
+  kn: {type: float, unit: N/m, min: 0, exclusive_min: true, optional: true, doc: normal stiffness (stiffness explicit)}
+  ks: {type: float, unit: N/m, min: 0, optional: true, doc: shear stiffness (stiffness explicit)}
+  section: {type: enum, values: [paper, slab], default: paper, doc: "paper: a_c = π r_s², t = 2 r̄; slab: a_c = 2 r_s t"}
+  slab_thickness: {type: float, unit: m, default: 1.0, min: 0, exclusive_min: true, doc: slab thickness t (section slab)}
+  alpha: {type: float, min: 0, exclusive_min: true, optional: true, doc: "energy correction α (dimensionless); null: from the alpha_fit input at this packing, else 1"}
+  alpha_law: {type: enum, values: [best, paper, exact], default: best, doc: which law of the alpha_fit input gives α}
+  tensile_strength: {type: float, unit: Pa, default: 3.0e6, min: 0, exclusive_min: true, doc: "bond tensile strength σ_t (normal force / a_c)"}
+  cohesion: {type: float, unit: Pa, default: 3.0e6, min: 0, exclusive_min: true, doc: "bond cohesion c of the Mohr–Coulomb criterion |τ| > c + σ_n tan φ"}
+  friction_angle: {type: float, unit: deg, default: 30.0, min: 0, max: 90, exclusive_max: true, doc: "friction angle φ (Mohr–Coulomb, and Coulomb friction μ = tan φ after breakage)"}
+  fracture_energy: {type: float, unit: J/m², min: 0, optional: true, doc: "G_f of the fracture-energy correction (eqs 9–11); null = the plain linear brittle model"}
+  unbreakable: {type: bool, default: false, doc: "bonds never break (elastic scene: contact search is skipped)"}
+  local_damping: {type: float, default: 0.7, min: 0, max: 1, exclusive_max: true, doc: "PFC-style local non-viscous damping coefficient (dimensionless)"}
+  viscous_damping: {type: float, default: 0.0, min: 0, unit: 1/s, doc: "mass-proportional viscous damping rate β (force −β m v on every particle, 1/s; 0 = none)"}
+  safety: {type: float, default: 0.5, min: 0, exclusive_min: true, max: 1, exclusive_max: true, doc: "time step = safety × critical step (dimensionless)"}
+  mass_scaling: {type: float, default: 1.0, min: 1, doc: "mass and inertia scaling factor (dimensionless, 1 = none); reported"}
+  platen_velocity: {type: float, unit: m/s, default: 0.0025, min: 0, exclusive_min: true, doc: "downward velocity of the top platen; the default is quasi-static: halving it changes the loading modulus by < 0.05 % and the peak stress by 1.5 % (1 916 disks) and 0.4 % (13 097 disks) (docs/method.md section 4.2)"}
+  ramp_time: {type: float, unit: s, min: 0, optional: true, doc: "the platen accelerates linearly to its velocity over this time; null = 10 P-wave transit times H/√(E/ρ_eff); 0 = sudden start (an impact)"}
+  stop_drop: {type: float, default: 0.7, min: 0, exclusive_min: true, max: 1, exclusive_max: true, doc: "stop when the stress has fallen to this fraction of the peak (dimensionless)"}
+  max_strain: {type: float, default: 0.01, min: 0, exclusive_min: true, doc: axial strain limit (dimensionless)}
+  max_steps: {type: int, min: 1, default: 10000000, doc: time-step limit}
+  output_interval: {type: int, min: 1, default: 100, doc: "steps between time-series rows (and ledger checks)"}
+  snapshot_strains: {type: float_list, default: [], min: 0, doc: "axial strains at which particle snapshots (Parquet and VTK) are taken (at most 4 VTK files)"}
+  debt_interval: {type: int, min: 1, default: 10, doc: "energy debts of the fracture-energy correction (NOTES section 2) are paid from the group's kinetic energy every this many steps; paying every step acts as strong local damping at cracks (peak 32.7 vs 15.2 MPa on a small test)"}
+inputs:
+  packing: {stage: [packing], doc: the specimen (its top and bottom rows are glued to the platens)}
+  alpha_fit: {stage: [alpha_fit], optional: true, doc: "a calibration whose α law gives α at this packing"}
+outputs:
+  series:
+    doc: one row per output interval
+    columns: {step: i64, time: "f64, s", axial_strain: f64, axial_stress: "f64, Pa (tensile positive)", fracture_degree: f64, fracture_degree_tension: f64, fracture_degree_shear: f64, lateral_strain: "f64 (side particles, expansion positive)", platen_displacement: "f64, m", boundary_force: "f64, N", external_work: "f64, J/m", elastic: "f64, J/m", kinetic: "f64, J/m", damping: "f64, J/m", fracture: "f64, J/m", friction: "f64, J/m", unpaid_debt: "f64, J/m", closure: "f64: ledger closure error (relative)"}
+  breaks:
+    doc: one row per broken bond
+    columns: {bond: u32, i: u32, j: u32, step: i64, time: "f64, s", axial_strain: f64, mode: "string: tension | shear", xc: "f64, m", yc: "f64, m", nx: f64, ny: f64, area: "f64, m²", sigma: "f64, Pa", tau: "f64, Pa", energy_released: "f64, J"}
+  snapshots:
+    optional: true
+    doc: particle states at the requested strains
+    columns: {snapshot: u32, requested_strain: f64, axial_strain: f64, id: u32, x: "f64, m", y: "f64, m", ux: "f64, m", uy: "f64, m", vx: "f64, m/s", vy: "f64, m/s", theta: "f64, rad"}
+  snapshot_0: {format: vtk, optional: true, doc: "first snapshot as a VTK polydata file (particles as points with radius, bonds as lines with a broken flag)"}
+  snapshot_1: {format: vtk, optional: true, doc: second snapshot (VTK)}
+  snapshot_2: {format: vtk, optional: true, doc: third snapshot (VTK)}
+  snapshot_3: {format: vtk, optional: true, doc: fourth snapshot (VTK)}
+summary:
+  youngs_modulus: "loading modulus, Pa: least-squares slope of axial stress against axial strain over the elastic window (after the ramp and two transit times, up to half the peak stress)"
+  target_modulus: "what the α calibration aims at under its plane convention, Pa: E/(1−ν²) for plane strain, E for plane stress"
+  modulus_error: youngs_modulus / target_modulus − 1
+  poisson_ratio: "the model's in-plane Poisson's ratio: slope of lateral (side particles) against axial strain over the elastic window"
+  target_poisson_ratio: "ν/(1−ν) (plane strain) or ν (plane stress); energy equivalence calibrates E only, so this is reported, not fitted"
+  alpha_source: "parameter | default | law | exact_fit | exact_specimen (alpha_detail says which law or instances)"
+  secant_modulus: secant modulus at 50 % of the peak stress, Pa
+  dynamic_overstress: "ρ c v · min(1, T/t_ramp) / peak_stress: inertial overstress estimate (quasi-static below 0.01)"
+  kinetic_energy_ratio: largest kinetic / external energy in the elastic window
+  peak_stress: Pa
+  peak_strain: axial strain at the peak
+  fracture_degree: D at the end of the run
+  ledger_closure: "(W_ext − (elastic + kinetic + damping + fracture + friction)) / W_ext at the end; fracture includes the kinetic energy the correction removed, the unpaid debt is reported apart and is not part of the balance"
+  steps: time steps run
+  bond_steps_per_s: bond updates per second of the time-stepping loop
