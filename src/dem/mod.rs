@@ -25,6 +25,12 @@
 //! corrections are sequential in list / bond order. Results are bit-identical
 //! for any rayon thread count.
 //!
+//! Bond laws ([`BondLaw`]): `Brittle` (default) deletes a bond the step its
+//! strength envelope is reached, optionally followed by the paper's kinetic
+//! fracture-energy correction; `Softening` (method section 2.4) lets a bond
+//! that reaches the envelope soften under an energy-norm damage law until it
+//! has dissipated a_c G_f, then turns it into a contact (no kinetic correction).
+//!
 //! Modules: [`engine`] (integrator, breakage, ledger), [`contact`] (cell grid,
 //! Verlet list, frictional contacts), [`correction`] (eqs 9–11 group
 //! rescaling), [`compression`] (the uniaxial test driver).
@@ -87,6 +93,18 @@ fn check(name: &'static str, value: f64, ok: bool, reason: &'static str) -> Resu
     }
 }
 
+/// How a bond fails once its strength envelope is reached.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum BondLaw {
+    /// The bond is deleted the step its strength envelope is exceeded; with a
+    /// `fracture_energy` the paper's kinetic correction follows (method section 2.2).
+    #[default]
+    Brittle,
+    /// Energy-norm damage from the envelope until a_c G_f is dissipated, then
+    /// the bond becomes a contact (method section 2.4); needs `fracture_energy` > 0.
+    Softening,
+}
+
 /// Material and bond parameters (paper section 5 defaults).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Material {
@@ -108,8 +126,12 @@ pub struct Material {
     pub cohesion: f64,
     /// Friction angle φ (degrees, [0, 90)); μ = tan φ for contacts.
     pub friction_angle_deg: f64,
-    /// Fracture energy G_f (J/m²); `None` = plain linear brittle bonds (no correction).
+    /// Fracture energy G_f (J/m²). Brittle law: `None` = plain linear brittle
+    /// bonds (no correction), `Some` = the kinetic correction; softening law:
+    /// the energy a bond dissipates per unit area (required, > 0).
     pub fracture_energy: Option<f64>,
+    /// Bond failure law (default brittle).
+    pub bond_law: BondLaw,
 }
 
 impl Default for Material {
@@ -125,6 +147,7 @@ impl Default for Material {
             cohesion: 3e6,
             friction_angle_deg: 30.0,
             fracture_energy: None,
+            bond_law: BondLaw::Brittle,
         }
     }
 }
@@ -187,6 +210,15 @@ impl Material {
                 g,
                 g >= 0.0 && g.is_finite(),
                 "must be >= 0 and finite",
+            )?;
+        }
+        if self.bond_law == BondLaw::Softening {
+            let g = self.fracture_energy.unwrap_or(f64::NAN);
+            check(
+                "fracture_energy",
+                g,
+                g > 0.0 && g.is_finite(),
+                "the softening bond law needs a fracture energy > 0",
             )?;
         }
         if let Section::Slab { thickness } = self.section {
