@@ -80,6 +80,7 @@ impl CompressionStageParams {
             cohesion: coh,
             friction_angle_deg: self.friction_angle,
             fracture_energy: self.fracture_energy,
+            bond_law: crate::dem::BondLaw::Brittle,
         };
         let engine = EngineParams {
             material,
