@@ -50,20 +50,20 @@ stages:
     uses: fracture_statistics
     inputs: {compression: compression}
     with: {state: end}
-  # The model of the G_f calibration: the same specimen and α, loaded fast
-  # (platen at 0.05 m/s from rest, the paper-era set-up; its summary warns
-  # that it is not quasi-static). With the brittle bond law G_f acts only
-  # through the kinetic correction, and A_f(G_f) is flat within noise below
-  # about 1 J/m² (docs/method.md, section 3.3): the quasi-static model gives
-  # no sign change at all for this twin, the fast one a noise crossing.
-  gf_model:
-    uses: compression_test
-    inputs: {packing: cpack, alpha_fit: alpha}
-    with: {E: "${E}", nu: "${nu}", platen_velocity: 0.05, ramp_time: 0.0}
-  # G_f by inverse analysis against data/experiment_curve.csv, a synthetic
-  # "experiment" made by gf_model at G_f = 0.5 J/m² (a twin experiment;
+  # G_f by inverse analysis (docs/method.md, section 3): direct tension of a
+  # 5 × 5 cm specimen with the softening bond law (G_f in the force law), A_f
+  # the mean over three packings (this one and two re-seeded), against
+  # data/experiment_curve.csv: a synthetic "experiment" made by the same
+  # model on another packing (seed 99) at G_f* = 20 J/m² (a twin experiment;
   # data/make_experiment_curve.sh regenerates it).
+  tpack:
+    uses: packing
+    with: {method: random, distribution: uniform, r_min: 0.6e-3, r_max: 1.1e-3, packing_fraction: 0.895, width: 0.05, height: 0.05, seed: 7}
+  gf_model:
+    uses: tension_test
+    inputs: {packing: tpack, alpha_fit: alpha}
+    with: {E: "${E}", nu: "${nu}", bond_law: softening, fracture_energy: 20.0, platen_velocity: 0.01}
   gf:
     uses: gf_calibration
     inputs: {template: gf_model}
-    with: {curve: ../data/experiment_curve.csv, x_unit: "1", y_unit: Pa, final_strain: 3.9e-4, gf_low: 0.1, gf_high: 2.0}
+    with: {curve: ../data/experiment_curve.csv, x_unit: "1", y_unit: Pa, final_strain: 1.2e-3, gf_low: 5.0, gf_high: 80.0, samples: 4, packings: 3}

@@ -21,7 +21,8 @@ params:
   tensile_strength: {type: float, unit: Pa, default: 3.0e6, min: 0, exclusive_min: true, doc: "bond tensile strength σ_t (normal force / a_c)"}
   cohesion: {type: float, unit: Pa, default: 3.0e6, min: 0, exclusive_min: true, doc: "bond cohesion c of the Mohr–Coulomb criterion |τ| > c + σ_n tan φ"}
   friction_angle: {type: float, unit: deg, default: 30.0, min: 0, max: 90, exclusive_max: true, doc: "friction angle φ (Mohr–Coulomb, and Coulomb friction μ = tan φ after breakage)"}
-  fracture_energy: {type: float, unit: J/m², min: 0, optional: true, doc: "G_f of the fracture-energy correction (eqs 9–11); null = the plain linear brittle model"}
+  fracture_energy: {type: float, unit: J/m², min: 0, optional: true, doc: "G_f (J/m²): of the kinetic correction (eqs 9–11) with bond_law brittle (null = the plain linear brittle model), of the force law with bond_law softening (required)"}
+  bond_law: {type: enum, values: [brittle, softening], default: brittle, doc: "brittle: the paper's linear bond, deleted at the strength envelope (with fracture_energy: the kinetic correction of eqs 9–11); softening: linear to the envelope, then softening to zero force so that each bond dissipates a_c·G_f (fracture_energy required; docs/method.md section 2.4)"}
   unbreakable: {type: bool, default: false, doc: "bonds never break (elastic scene: contact search is skipped)"}
   local_damping: {type: float, default: 0.7, min: 0, max: 1, exclusive_max: true, doc: "PFC-style local non-viscous damping coefficient (dimensionless)"}
   viscous_damping: {type: float, default: 0.0, min: 0, unit: 1/s, doc: "mass-proportional viscous damping rate β (force −β m v on every particle, 1/s; 0 = none)"}

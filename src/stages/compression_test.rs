@@ -48,6 +48,7 @@ pub struct CompressionStageParams {
     pub friction_angle: f64,
     /// J/m²
     pub fracture_energy: Option<f64>,
+    pub bond_law: BondLawParam,
     pub unbreakable: bool,
     pub local_damping: f64,
     pub viscous_damping: f64,
@@ -91,7 +92,10 @@ impl CompressionStageParams {
             cohesion: coh,
             friction_angle_deg: self.friction_angle,
             fracture_energy: self.fracture_energy,
-            bond_law: crate::dem::BondLaw::Brittle,
+            bond_law: match self.bond_law {
+                BondLawParam::Brittle => dem::BondLaw::Brittle,
+                BondLawParam::Softening => dem::BondLaw::Softening,
+            },
         };
         let engine = EngineParams {
             material,
@@ -119,6 +123,18 @@ impl CompressionStageParams {
             snapshot_strains: self.snapshot_strains.clone(),
         })
     }
+}
+
+/// The `bond_law` parameter (docs/method.md, sections 2.2 and 2.4).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum BondLawParam {
+    /// The paper's linear brittle bond, with the kinetic correction when
+    /// `fracture_energy` is given.
+    Brittle,
+    /// Linear to the strength envelope, then softening so that the bond
+    /// dissipates a_c·G_f.
+    Softening,
 }
 
 pub struct CompressionTestStage;
