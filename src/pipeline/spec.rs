@@ -150,7 +150,7 @@ pub fn locate(
         t.starts_with(k) && t[k.len()..].trim_start().starts_with(':')
     };
     let Some(stage) = stage else {
-        if let Some(k) = key {
+        if let Some(k) = key.filter(|k| !k.is_empty()) {
             for (n, l) in lines.iter().enumerate() {
                 if let Some(p) = l.find(&format!("{k}:")) {
                     return (Some(n + 1), Some(p + 1));
@@ -177,7 +177,8 @@ pub fn locate(
     let Some((s, ind)) = start else {
         return (None, None);
     };
-    let Some(key) = key else {
+    // An empty key matches everywhere and finds nothing: the stage itself.
+    let Some(key) = key.filter(|k| !k.is_empty()) else {
         return (Some(s + 1), Some(ind + 1));
     };
     for (n, l) in lines.iter().enumerate().skip(s + 1) {
@@ -342,6 +343,13 @@ pub fn parse(
     let mut stage_over: HashMap<(String, String), Json> = HashMap::new();
     for (k, v) in overrides {
         match k.split_once('.') {
+            Some((s, p)) if s.is_empty() || p.is_empty() => {
+                return Err(cx.err(
+                    None,
+                    None,
+                    format!("--set {k}=...: empty stage or parameter name (expected STAGE.PARAM=VALUE)"),
+                ))
+            }
             Some((s, p)) => {
                 stage_over.insert((s.to_string(), p.to_string()), v.clone());
             }
@@ -706,6 +714,13 @@ fn resolve_params(
 ) -> Result<serde_json::Map<String, Json>, SpecError> {
     let mut out = serde_json::Map::new();
     for (k, v) in &given {
+        if k.is_empty() {
+            return Err(cx.err(
+                Some(stage),
+                Some("with"),
+                "empty parameter name under `with:` (expected a parameter of the stage type)",
+            ));
+        }
         let Some(pd) = decl.param(k) else {
             let known: Vec<&str> = decl.params.iter().map(|(n, _)| n.as_str()).collect();
             return Err(cx.err(
