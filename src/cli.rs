@@ -232,7 +232,7 @@ pub fn load_plan(path: Option<&Path>, set: &[String], catalogue: &Catalogue) -> 
 }
 
 fn open_store(flag: Option<&Path>) -> Result<Store, Exit> {
-    let root = Store::default_root(flag);
+    let root = Store::default_root(flag).map_err(|e| bad(e.to_string()))?;
     Store::open(&root).map_err(|e| bad(format!("store {}: {e}", root.display())))
 }
 
@@ -578,7 +578,7 @@ pub fn main_with(cli: Cli) -> Result<(), Exit> {
         }
         Command::Verify { store, json } => {
             let store = open_store(store.as_deref())?;
-            let ms = store.manifests().map_err(|e| failed(e.to_string()))?;
+            let (ms, untrusted) = store.scan_manifests().map_err(|e| failed(e.to_string()))?;
             let mut bad_rows = Vec::new();
             let mut n = 0;
             for m in &ms {
@@ -587,13 +587,24 @@ pub fn main_with(cli: Cli) -> Result<(), Exit> {
                 }
                 n += m.outputs.len();
             }
+            let bad_manifests: Vec<Json> = untrusted
+                .iter()
+                .map(|b| json!({"manifest": b.path.display().to_string(), "problem": b.problem}))
+                .collect();
             if json {
                 println!(
                     "{}",
-                    serde_json::to_string_pretty(&json!({"artifacts": n, "corrupt": bad_rows}))
+                    serde_json::to_string_pretty(&json!({"artifacts": n, "manifests": ms.len(), "corrupt": bad_rows, "corrupt_manifests": bad_manifests}))
                         .unwrap()
                 );
             } else {
+                for b in &bad_manifests {
+                    println!(
+                        "CORRUPT MANIFEST {}: {}",
+                        b["manifest"].as_str().unwrap(),
+                        b["problem"].as_str().unwrap()
+                    );
+                }
                 for b in &bad_rows {
                     println!(
                         "CORRUPT {} ({}) output `{}`: {}",
@@ -604,16 +615,19 @@ pub fn main_with(cli: Cli) -> Result<(), Exit> {
                     );
                 }
                 println!(
-                    "verified {n} artifacts of {} instances: {} corrupt",
+                    "verified {} manifests and {n} artifacts of {} instances: {} corrupt manifests, {} corrupt artifacts",
+                    ms.len() + bad_manifests.len(),
                     ms.len(),
+                    bad_manifests.len(),
                     bad_rows.len()
                 );
             }
-            if bad_rows.is_empty() {
+            if bad_rows.is_empty() && bad_manifests.is_empty() {
                 Ok(())
             } else {
                 Err(failed(format!(
-                    "{} corrupt artifact(s); `bpmcal run` recomputes them",
+                    "{} corrupt manifest(s), {} corrupt artifact(s); `bpmcal run` recomputes them",
+                    bad_manifests.len(),
                     bad_rows.len()
                 )))
             }
@@ -698,11 +712,26 @@ pub fn main_with(cli: Cli) -> Result<(), Exit> {
             Ok(())
         }
         Command::Gc { store } => {
-            let store = open_store(store.as_deref())?;
+            let root = Store::default_root(store.as_deref()).map_err(|e| bad(e.to_string()))?;
+            // Never creates a store, and checks the layout before taking the
+            // lock (which creates LOCK).
+            let store = Store::open_existing(&root).map_err(|e| bad(e.to_string()))?;
+            store.check_layout().map_err(|e| bad(e.to_string()))?;
             let _lock = store.lock(false).map_err(|e| failed(e.to_string()))?;
-            let (n, bytes, tmp) = store.gc().map_err(|e| failed(e.to_string()))?;
+            let r = store.gc().map_err(|e| match e {
+                crate::pipeline::store::StoreError::Layout { .. } => bad(e.to_string()),
+                other => failed(other.to_string()),
+            })?;
+            for b in &r.untrusted {
+                eprintln!(
+                    "bpmcal: warning: {}: {} (kept every object it mentions)",
+                    b.path.display(),
+                    b.problem
+                );
+            }
             println!(
-                "removed {n} unreferenced artifacts ({bytes} bytes) and {tmp} scratch directories"
+                "removed {} unreferenced artifacts ({} bytes) and {} scratch directories",
+                r.objects, r.bytes, r.scratch
             );
             Ok(())
         }

@@ -1,5 +1,5 @@
 name: gf_calibration
-version: 2
+version: 3
 doc: >-
   Fracture energy G_f by inverse analysis (paper section 4, NOTES section 3):
   f(G_f) = A_1 − A_f, the work of the experiment's boundary force minus the
@@ -31,8 +31,8 @@ inputs:
   template: {stage: [compression_test], doc: "the model: its packing, α fit and parameters are reused with fracture_energy = G_f, run to final_strain"}
 outputs:
   history:
-    doc: one row per evaluation, in order
-    columns: {iteration: u32, gf: "f64, J/m²", a_model: "f64, J/m³ (work density)", f: "f64, J/m³", wall_s: "f64, s", cached: bool, role: "string: bracket | iterate | noise"}
+    doc: "one row per evaluation, in order (each evaluation's wall time and whether it was found cached are run facts, not data: the manifest's telemetry `evaluation_wall_s` / `evaluation_cached`, one entry per row)"
+    columns: {iteration: u32, gf: "f64, J/m²", a_model: "f64, J/m³ (work density)", f: "f64, J/m³", role: "string: bracket | iterate | noise"}
   model_curve:
     doc: the model's stress–strain curve at the root
     columns: {axial_strain: f64, axial_stress: "f64, Pa"}

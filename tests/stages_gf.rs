@@ -34,25 +34,30 @@ fn export(dir: &Path, file: &str, cols: Option<&str>) -> String {
         .collect()
 }
 
-/// History rows: (gf, a_model, f, cached, role).
-fn history(text: &str) -> Vec<(f64, f64, f64, bool, String)> {
+/// History rows: (gf, a_model, f, cached, role). Whether an evaluation was
+/// found cached is a run fact: the instance's telemetry, one entry per row.
+fn history(text: &str, doc: &Value) -> Vec<(f64, f64, f64, bool, String)> {
     let mut lines = text.lines();
-    assert_eq!(
-        lines.next().unwrap(),
-        "iteration,gf,a_model,f,wall_s,cached,role"
-    );
-    lines
-        .map(|l| {
+    assert_eq!(lines.next().unwrap(), "iteration,gf,a_model,f,role");
+    let cached = stage(doc, "gf")["telemetry"]["evaluation_cached"]
+        .as_array()
+        .expect("telemetry lists evaluation_cached")
+        .clone();
+    let rows: Vec<_> = lines
+        .enumerate()
+        .map(|(k, l)| {
             let c: Vec<&str> = l.split(',').collect();
             (
                 c[1].parse().unwrap(),
                 c[2].parse().unwrap(),
                 c[3].parse().unwrap(),
-                c[5] == "true",
-                c[6].to_string(),
+                cached[k].as_bool().unwrap(),
+                c[4].to_string(),
             )
         })
-        .collect()
+        .collect();
+    assert_eq!(rows.len(), cached.len(), "one telemetry entry per row");
+    rows
 }
 
 struct Twin {
@@ -138,7 +143,7 @@ fn twin_experiment_recovers_the_fracture_energy() {
         );
         // G_f* within 2 %, or within the noise of f mapped to G_f through
         // the mean slope of A_f over the bracket.
-        let h = history(hist);
+        let h = history(hist, doc);
         let b: Vec<_> = h.iter().filter(|r| r.4 == "bracket").collect();
         let slope = (b[1].1 - b[0].1) / (b[1].0 - b[0].0);
         assert!(slope > 0.0, "A_f rises with G_f over the bracket");
@@ -168,7 +173,10 @@ fn tighter_tolerance_runs_only_new_evaluations() {
     );
     assert_eq!(num(b, "evaluations_cached"), n1);
     assert_eq!(num(b, "evaluations_run"), n2 - n1);
-    let (h1, h2) = (history(&t.history_first), history(&t.history_second));
+    let (h1, h2) = (
+        history(&t.history_first, &t.first),
+        history(&t.history_second, &t.second),
+    );
     let n1 = n1 as usize;
     for (x, y) in h1[..n1].iter().zip(&h2[..n1]) {
         assert_eq!((x.0, x.1, x.2), (y.0, y.1, y.2), "same path, same values");

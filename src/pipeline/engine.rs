@@ -48,6 +48,9 @@ pub struct InstanceReport {
     pub reason: Option<String>,
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub dynamic: Vec<String>,
+    /// The manifest's telemetry (run facts such as times; never data).
+    #[serde(skip_serializing_if = "serde_json::Map::is_empty")]
+    pub telemetry: serde_json::Map<String, Json>,
     /// The sbatch script a SLURM run would submit (dry run only).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub script: Option<String>,
@@ -174,6 +177,8 @@ pub struct Engine<'a> {
     pub base_dir: std::path::PathBuf,
     ui: ProgressUi,
     threads_total: usize,
+    /// Move untrusted manifests aside (only while holding the store lock).
+    repair: std::sync::atomic::AtomicBool,
 }
 
 impl<'a> Engine<'a> {
@@ -190,6 +195,7 @@ impl<'a> Engine<'a> {
             base_dir: std::path::PathBuf::from("."),
             ui: ProgressUi::new(show_progress),
             threads_total: default_threads(),
+            repair: std::sync::atomic::AtomicBool::new(true),
         }
     }
 
@@ -265,6 +271,20 @@ impl<'a> Engine<'a> {
                 }
             }
             Ok(None) => Ok(None),
+            Err(StoreError::Manifest { message, .. }) => {
+                // Never trusted, never left in the way: moved aside and the
+                // instance recomputed.
+                if !self.repair.load(std::sync::atomic::Ordering::Relaxed) {
+                    return Err(format!("its manifest cannot be trusted: {message}"));
+                }
+                let moved = match self.store.quarantine(key) {
+                    Ok(q) => format!("moved to {}", q.display()),
+                    Err(e) => format!("could not be moved aside: {e}"),
+                };
+                Err(format!(
+                    "its manifest cannot be trusted: {message} ({moved})"
+                ))
+            }
             Err(e) => Err(e.to_string()),
         }
     }
@@ -350,6 +370,7 @@ impl<'a> Engine<'a> {
             base_dir: &self.base_dir,
             children: Mutex::new(Vec::new()),
             threads,
+            telemetry: Mutex::new(serde_json::Map::new()),
         };
         let started = now_utc();
         let t0 = Instant::now();
@@ -357,7 +378,20 @@ impl<'a> Engine<'a> {
             .num_threads(threads.max(1))
             .build()
             .map_err(|e| StageError::failed(format!("thread pool: {e}")))?;
-        let result = pool.install(|| imp.run(&ctx));
+        // A panicking stage is that instance's failure, never the run's.
+        let result = pool
+            .install(|| {
+                std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                    inject_panic(uses);
+                    imp.run(&ctx)
+                }))
+            })
+            .unwrap_or_else(|payload| {
+                Err(StageError::failed(format!(
+                    "stage `{id}` ({uses}) panicked: {}",
+                    panic_message(payload.as_ref())
+                )))
+            });
         let wall_s = t0.elapsed().as_secs_f64();
         self.ui.finish_stage(id);
         let summary = match result {
@@ -414,12 +448,20 @@ impl<'a> Engine<'a> {
             input_keys,
             outputs,
             summary,
-            children: ctx.children.into_inner().unwrap(),
+            children: ctx
+                .children
+                .into_inner()
+                .unwrap_or_else(std::sync::PoisonError::into_inner),
             bpmcal_version: env!("CARGO_PKG_VERSION").to_string(),
             started,
             finished: now_utc(),
             wall_s,
             ran_on,
+            telemetry: ctx
+                .telemetry
+                .into_inner()
+                .unwrap_or_else(std::sync::PoisonError::into_inner),
+            manifest_hash: String::new(),
         };
         self.store
             .write_manifest(&m)
@@ -449,6 +491,8 @@ impl<'a> Engine<'a> {
         }
         // Which instances the targets need.
         let needed = needed_set(plan, &opts.targets).map_err(EngineError::BadInput)?;
+        self.repair
+            .store(!opts.dry_run, std::sync::atomic::Ordering::Relaxed);
         let _lock = if opts.dry_run {
             None
         } else {
@@ -492,14 +536,40 @@ impl<'a> Engine<'a> {
                     .unwrap_or_default(),
                 reason,
                 dynamic: m.map(|m| m.children.clone()).unwrap_or_default(),
+                telemetry: m.map(|m| m.telemetry.clone()).unwrap_or_default(),
                 script: None,
             }
         };
 
+        // Record an instance's outcome and wake the other workers.
+        let settle = |i: usize, slot: Slot, report: InstanceReport| {
+            *relock(&reports[i]) = Some(report);
+            let mut st = relock(&state);
+            st.0[i] = slot;
+            st.1 -= 1;
+            self.ui.tick();
+            cv.notify_all();
+        };
+        let fail = |i: usize| {
+            settle(
+                i,
+                Slot::Failed,
+                mk(
+                    i,
+                    Status::Failed,
+                    None,
+                    Some(format!(
+                        "failed: instance `{}` panicked",
+                        plan.instances[i].id
+                    )),
+                    None,
+                ),
+            )
+        };
         let worker = || loop {
             // Pick the first pending instance whose inputs are settled.
             let (i, inputs, hashes, keys, running) = {
-                let mut st = state.lock().unwrap();
+                let mut st = relock(&state);
                 loop {
                     if st
                         .0
@@ -530,7 +600,9 @@ impl<'a> Engine<'a> {
                         break;
                     }
                     let Some(i) = pick else {
-                        st = cv.wait(st).unwrap();
+                        st = cv
+                            .wait(st)
+                            .unwrap_or_else(std::sync::PoisonError::into_inner);
                         continue;
                     };
                     let ups: Vec<usize> = plan.instances[i]
@@ -541,7 +613,7 @@ impl<'a> Engine<'a> {
                         .collect();
                     if !needed[i] {
                         st.0[i] = Slot::Unknown;
-                        *reports[i].lock().unwrap() = Some(mk(
+                        *relock(&reports[i]) = Some(mk(
                             i,
                             Status::Skipped,
                             None,
@@ -553,7 +625,7 @@ impl<'a> Engine<'a> {
                     }
                     if let Some(&u) = ups.iter().find(|&&u| matches!(st.0[u], Slot::Failed)) {
                         st.0[i] = Slot::Failed;
-                        *reports[i].lock().unwrap() = Some(mk(
+                        *relock(&reports[i]) = Some(mk(
                             i,
                             Status::Failed,
                             None,
@@ -569,7 +641,7 @@ impl<'a> Engine<'a> {
                             .iter()
                             .find(|&&u| matches!(st.0[u], Slot::Unknown))
                             .unwrap();
-                        *reports[i].lock().unwrap() = Some(mk(
+                        *relock(&reports[i]) = Some(mk(
                             i,
                             Status::WouldRun,
                             None,
@@ -590,116 +662,143 @@ impl<'a> Engine<'a> {
                     break (i, inputs, hashes, keys, running);
                 }
             };
-            let inst = &plan.instances[i];
-            let decl = self.catalogue.get(&inst.uses).unwrap();
-            let mut hashes = hashes;
-            if let Err(e) = add_source_files(&self.base_dir, decl, &inst.params, &mut hashes) {
-                *reports[i].lock().unwrap() = Some(mk(
-                    i,
-                    Status::Failed,
-                    None,
-                    Some(format!("bad input: {e}")),
-                    None,
-                ));
-                let mut st = state.lock().unwrap();
-                st.0[i] = Slot::Failed;
-                st.1 -= 1;
-                self.ui.tick();
-                cv.notify_all();
-                continue;
-            }
-            let key = instance_key(&inst.uses, decl.version, &inst.params, &hashes);
-            let (slot, report) = match self.cached(&key) {
-                Ok(Some(m)) => {
-                    let _ = self.store.set_last_key(&self.pipeline, &inst.id, &key);
-                    let r = mk(i, Status::Cached, Some(key.clone()), None, Some(&m));
-                    (Slot::Done(Box::new(m)), r)
+            // Whatever happens below, the instance settles: a panic is
+            // caught and reported as its failure, and the guard settles it
+            // even if something escapes, so no worker waits for ever.
+            let guard = Settle {
+                i,
+                armed: true,
+                fail: &fail,
+            };
+            let process = || {
+                let inst = &plan.instances[i];
+                let decl = self.catalogue.get(&inst.uses).unwrap();
+                let mut hashes = hashes;
+                if let Err(e) = add_source_files(&self.base_dir, decl, &inst.params, &mut hashes) {
+                    return (
+                        Slot::Failed,
+                        mk(
+                            i,
+                            Status::Failed,
+                            None,
+                            Some(format!("bad input: {e}")),
+                            None,
+                        ),
+                    );
                 }
-                cached => {
-                    let reason = match cached {
-                        Err(why) => format!("cached result unusable: {why}"),
-                        _ => self.stale_reason(&inst.id, &inst.params, &hashes, decl.version),
-                    };
-                    let threads = (self.threads_total / running.min(jobs).max(1)).max(1);
-                    let stage_exec = &plan.stages[inst.stage].executor;
-                    if opts.dry_run {
-                        let mut r = mk(i, Status::WouldRun, Some(key.clone()), Some(reason), None);
-                        if let Executor::Slurm(so) = &opts.executor {
-                            let so = so.with_overrides(stage_exec);
-                            r.script = Some(super::slurm::sbatch_script(
-                                &self.store.root,
-                                &key,
-                                &inst.id,
-                                &so,
-                            ));
-                        }
-                        (Slot::Unknown, r)
-                    } else {
-                        let result = match &opts.executor {
-                            Executor::Local => self.execute(
-                                &inst.id,
-                                &inst.uses,
-                                &inst.params,
-                                inputs,
-                                &hashes,
-                                keys,
-                                &key,
-                                threads,
-                            ),
-                            Executor::Slurm(so) => {
-                                let job = self.job_spec(
+                let key = instance_key(&inst.uses, decl.version, &inst.params, &hashes);
+                match self.cached(&key) {
+                    Ok(Some(m)) => {
+                        let _ = self.store.set_last_key(&self.pipeline, &inst.id, &key);
+                        let r = mk(i, Status::Cached, Some(key.clone()), None, Some(&m));
+                        (Slot::Done(Box::new(m)), r)
+                    }
+                    cached => {
+                        let reason = match cached {
+                            Err(why) => format!("cached result unusable: {why}"),
+                            _ => self.stale_reason(&inst.id, &inst.params, &hashes, decl.version),
+                        };
+                        let threads = (self.threads_total / running.min(jobs).max(1)).max(1);
+                        let stage_exec = &plan.stages[inst.stage].executor;
+                        if opts.dry_run {
+                            let mut r =
+                                mk(i, Status::WouldRun, Some(key.clone()), Some(reason), None);
+                            if let Executor::Slurm(so) = &opts.executor {
+                                let so = so.with_overrides(stage_exec);
+                                r.script = Some(super::slurm::sbatch_script(
+                                    &self.store.root,
+                                    &key,
+                                    &inst.id,
+                                    &so,
+                                ));
+                            }
+                            (Slot::Unknown, r)
+                        } else {
+                            let result = match &opts.executor {
+                                Executor::Local => self.execute(
                                     &inst.id,
                                     &inst.uses,
                                     &inst.params,
-                                    &inputs,
+                                    inputs,
                                     &hashes,
-                                    &keys,
+                                    keys,
                                     &key,
                                     threads,
-                                );
-                                let so = so.with_overrides(stage_exec);
-                                super::slurm::run_job(self.store, &job, &so).and_then(|()| {
-                                    self.store
-                                        .read_manifest(&key)
-                                        .map_err(|e| StageError::failed(e.to_string()))?
-                                        .ok_or_else(|| StageError::failed(format!("SLURM job for `{}` finished without publishing its manifest", inst.id)))
-                                })
-                            }
-                        };
-                        match result {
-                            Ok(m) => {
-                                let _ = self.store.set_last_key(&self.pipeline, &inst.id, &key);
-                                let r =
-                                    mk(i, Status::Ran, Some(key.clone()), Some(reason), Some(&m));
-                                (Slot::Done(Box::new(m)), r)
-                            }
-                            Err(e) => {
-                                let kind = if matches!(e, StageError::BadInput(_)) {
-                                    "bad input"
-                                } else {
-                                    "failed"
-                                };
-                                (
-                                    Slot::Failed,
-                                    mk(
+                                ),
+                                Executor::Slurm(so) => {
+                                    let job = self.job_spec(
+                                        &inst.id,
+                                        &inst.uses,
+                                        &inst.params,
+                                        &inputs,
+                                        &hashes,
+                                        &keys,
+                                        &key,
+                                        threads,
+                                    );
+                                    let so = so.with_overrides(stage_exec);
+                                    super::slurm::run_job(self.store, &job, &so).and_then(|()| {
+                                        self.store
+                                            .read_manifest(&key)
+                                            .map_err(|e| StageError::failed(e.to_string()))?
+                                            .ok_or_else(|| StageError::failed(format!("SLURM job for `{}` finished without publishing its manifest", inst.id)))
+                                    })
+                                }
+                            };
+                            match result {
+                                Ok(m) => {
+                                    let _ = self.store.set_last_key(&self.pipeline, &inst.id, &key);
+                                    let r = mk(
                                         i,
-                                        Status::Failed,
+                                        Status::Ran,
                                         Some(key.clone()),
-                                        Some(format!("{kind}: {e}")),
-                                        None,
-                                    ),
-                                )
+                                        Some(reason),
+                                        Some(&m),
+                                    );
+                                    (Slot::Done(Box::new(m)), r)
+                                }
+                                Err(e) => {
+                                    let kind = if matches!(e, StageError::BadInput(_)) {
+                                        "bad input"
+                                    } else {
+                                        "failed"
+                                    };
+                                    (
+                                        Slot::Failed,
+                                        mk(
+                                            i,
+                                            Status::Failed,
+                                            Some(key.clone()),
+                                            Some(format!("{kind}: {e}")),
+                                            None,
+                                        ),
+                                    )
+                                }
                             }
                         }
                     }
                 }
             };
-            *reports[i].lock().unwrap() = Some(report);
-            let mut st = state.lock().unwrap();
-            st.0[i] = slot;
-            st.1 -= 1;
-            self.ui.tick();
-            cv.notify_all();
+            let (slot, report) = std::panic::catch_unwind(std::panic::AssertUnwindSafe(process))
+                .unwrap_or_else(|payload| {
+                    (
+                        Slot::Failed,
+                        mk(
+                            i,
+                            Status::Failed,
+                            None,
+                            Some(format!(
+                                "failed: instance `{}` panicked: {}",
+                                plan.instances[i].id,
+                                panic_message(payload.as_ref())
+                            )),
+                            None,
+                        ),
+                    )
+                });
+            let mut guard = guard;
+            guard.armed = false;
+            settle(i, slot, report);
         };
         std::thread::scope(|s| {
             for _ in 0..jobs {
@@ -709,7 +808,11 @@ impl<'a> Engine<'a> {
         self.ui.clear();
         let stages = reports
             .into_iter()
-            .map(|r| r.into_inner().unwrap().expect("every instance reported"))
+            .map(|r| {
+                r.into_inner()
+                    .unwrap_or_else(std::sync::PoisonError::into_inner)
+                    .expect("every instance reported")
+            })
             .collect();
         Ok(RunReport {
             pipeline: plan.name.clone(),
@@ -883,6 +986,50 @@ impl DynamicRunner for Engine<'_> {
         let id = format!("{uses}@{}", &key[..12]);
         let m = self.execute(&id, uses, &params, inputs, &hashes, keys, &key, threads)?;
         Ok((self.input_ref("dynamic", &m, None), true))
+    }
+}
+
+/// A mutex's guard even when a panicking thread poisoned it (the engine's
+/// state stays consistent: every update is a single assignment).
+fn relock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
+/// Settles instance `i` as failed if dropped while armed (a panic that
+/// escaped the worker), so no other worker waits for it for ever.
+struct Settle<'s> {
+    i: usize,
+    armed: bool,
+    fail: &'s (dyn Fn(usize) + Sync),
+}
+
+impl Drop for Settle<'_> {
+    fn drop(&mut self) {
+        if self.armed {
+            (self.fail)(self.i);
+        }
+    }
+}
+
+/// Fault injection for the tests of panic containment: with
+/// `BPMCAL_INJECT_PANIC=STAGE_TYPE`, every instance of that stage type
+/// panics where its stage would run.
+pub const INJECT_PANIC_ENV: &str = "BPMCAL_INJECT_PANIC";
+
+fn inject_panic(uses: &str) {
+    if std::env::var_os(INJECT_PANIC_ENV).is_some_and(|v| v == uses) {
+        panic!("{INJECT_PANIC_ENV}={uses}: injected panic");
+    }
+}
+
+/// The text of a panic's payload.
+pub fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
+    if let Some(s) = payload.downcast_ref::<&str>() {
+        (*s).to_string()
+    } else if let Some(s) = payload.downcast_ref::<String>() {
+        s.clone()
+    } else {
+        "(no message)".into()
     }
 }
 

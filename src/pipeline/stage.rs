@@ -109,6 +109,10 @@ pub struct StageContext<'a> {
     pub children: std::sync::Mutex<Vec<String>>,
     /// Threads the stage may use (its rayon pool's size).
     pub threads: usize,
+    /// What the stage measured about this run (times, cache hits of its
+    /// dynamic instances): recorded in the manifest only, never in an
+    /// artifact or the summary, which must be a pure function of the key.
+    pub telemetry: std::sync::Mutex<serde_json::Map<String, Json>>,
 }
 
 impl StageContext<'_> {
@@ -182,6 +186,14 @@ impl StageContext<'_> {
     /// Path where a renderer may write output `name` (e.g. a figure).
     pub fn output_path(&self, name: &str, format: &str) -> PathBuf {
         self.out_dir.join(format!("{name}.{format}"))
+    }
+
+    /// Record run-dependent information (see [`StageContext::telemetry`]).
+    pub fn record_telemetry(&self, key: &str, value: Json) {
+        self.telemetry
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+            .insert(key.to_string(), value);
     }
 
     pub fn progress(&self, done: u64, total: u64, msg: &str) {

@@ -31,8 +31,12 @@ pub enum StoreError {
     },
     #[error("{path}: corrupt manifest: {message}")]
     Manifest { path: String, message: String },
-    #[error("the store {path} is locked by another bpmcal run; wait for it to finish (or rerun with --wait)")]
+    #[error("the store {path} is locked by another bpmcal run; wait for it to finish (bpmcal waits for the lock unless --no-wait is given)")]
     Locked { path: String },
+    #[error("{path}: not a bpmcal store layout this version recognises, so nothing was removed:\n  {}", problems.join("\n  "))]
+    Layout { path: String, problems: Vec<String> },
+    #[error("{0}")]
+    Config(String),
 }
 
 pub fn io(path: &Path) -> impl FnOnce(std::io::Error) -> StoreError + '_ {
@@ -79,6 +83,80 @@ pub struct Manifest {
     /// Where it ran (host, executor, job id): never part of the artifacts.
     #[serde(default)]
     pub ran_on: serde_json::Map<String, Json>,
+    /// What a stage measured about its own run (times, how many dynamic
+    /// instances were found cached): depends on the run, never on the key,
+    /// so it lives here and never in an artifact or the summary.
+    #[serde(default, skip_serializing_if = "serde_json::Map::is_empty")]
+    pub telemetry: serde_json::Map<String, Json>,
+    /// blake3 of this manifest's canonical JSON with this field empty:
+    /// a manifest whose contents do not match it is never trusted.
+    #[serde(default)]
+    pub manifest_hash: String,
+}
+
+const MANIFEST_DOMAIN: &str = "bpmcal-manifest/1\n";
+
+/// Largest manifest (or `last/` record) read; anything bigger is corrupt.
+const MANIFEST_MAX_BYTES: u64 = 64 << 20;
+
+impl Manifest {
+    /// The hash `manifest_hash` must hold.
+    pub fn digest(&self) -> String {
+        let mut v = serde_json::to_value(self).expect("manifest serialises");
+        v["manifest_hash"] = Json::String(String::new());
+        let mut h = blake3::Hasher::new();
+        h.update(MANIFEST_DOMAIN.as_bytes());
+        h.update(super::key::canonical(&v).as_bytes());
+        h.finalize().to_hex().to_string()
+    }
+
+    /// Everything that must hold for a manifest read from `instances/KEY.json`
+    /// to be trusted: its own hash, its key, the key its recipe gives, and
+    /// object names that stay inside `objects/`.
+    fn check(&self, key: &str) -> Result<(), String> {
+        if self.manifest_hash.is_empty() {
+            return Err(
+                "it records no manifest hash (written by an older bpmcal, or edited)".into(),
+            );
+        }
+        let d = self.digest();
+        if d != self.manifest_hash {
+            return Err(format!(
+                "its contents do not match its recorded hash {} (edited or corrupt; they hash to {d})",
+                self.manifest_hash
+            ));
+        }
+        if self.key != key {
+            return Err(format!(
+                "it records key {} but is stored under key {key} (copied over another instance's manifest?)",
+                self.key
+            ));
+        }
+        let recipe =
+            super::key::instance_key(&self.stage, self.version, &self.params, &self.inputs);
+        if recipe != self.key {
+            return Err(format!(
+                "its stage, version, parameters and inputs give key {recipe}, not its recorded key {}",
+                self.key
+            ));
+        }
+        for (name, o) in &self.outputs {
+            if !is_hex_hash(&o.hash) || !is_hex_hash(&o.content) {
+                return Err(format!("output `{name}`: malformed hash"));
+            }
+            if o.format.is_empty() || !o.format.bytes().all(|b| b.is_ascii_alphanumeric()) {
+                return Err(format!("output `{name}`: malformed format {:?}", o.format));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A 64-digit lowercase hex string (a blake3 hash, a key).
+pub fn is_hex_hash(s: &str) -> bool {
+    s.len() == 64
+        && s.bytes()
+            .all(|b| b.is_ascii_digit() || (b'a'..=b'f').contains(&b))
 }
 
 pub struct Store {
@@ -93,25 +171,116 @@ pub fn hash_file(path: &Path) -> Result<String, StoreError> {
     Ok(h.finalize().to_hex().to_string())
 }
 
-/// Write `bytes` to `path` atomically: temporary file in the same
-/// directory, fsync, rename.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), StoreError> {
-    let dir = path.parent().unwrap_or(Path::new("."));
-    fs::create_dir_all(dir).map_err(io(dir))?;
-    let tmp = dir.join(format!(
-        ".{}.tmp-{}",
-        path.file_name()
-            .map(|s| s.to_string_lossy().into_owned())
-            .unwrap_or_default(),
-        std::process::id()
-    ));
-    {
-        let mut f = fs::File::create(&tmp).map_err(io(&tmp))?;
-        f.write_all(bytes).map_err(io(&tmp))?;
-        f.sync_all().map_err(io(&tmp))?;
+/// The bytes of a regular file no bigger than `max` (never through a
+/// symlink, never from a device or a FIFO, which could block for ever).
+fn read_small(path: &Path, max: u64) -> std::io::Result<Vec<u8>> {
+    let md = fs::symlink_metadata(path)?;
+    if !md.file_type().is_file() {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::InvalidData,
+            "not a regular file",
+        ));
     }
-    fs::rename(&tmp, path).map_err(io(path))?;
-    Ok(())
+    if md.len() > max {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::InvalidData,
+            format!(
+                "{} bytes, more than the {max} a store record may have",
+                md.len()
+            ),
+        ));
+    }
+    fs::read(path)
+}
+
+/// A name nobody can predict: 128 bits from the OS (mixed with the pid,
+/// the time and a counter, so it stays unique even without /dev/urandom).
+pub fn random_name() -> String {
+    use std::io::Read;
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static N: AtomicU64 = AtomicU64::new(0);
+    let mut seed = [0u8; 32];
+    if let Ok(mut f) = fs::File::open("/dev/urandom") {
+        let _ = f.read_exact(&mut seed);
+    }
+    let mut h = blake3::Hasher::new();
+    h.update(&seed);
+    h.update(&std::process::id().to_le_bytes());
+    h.update(&N.fetch_add(1, Ordering::Relaxed).to_le_bytes());
+    let t = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_nanos())
+        .unwrap_or(0);
+    h.update(&t.to_le_bytes());
+    h.finalize().to_hex()[..32].to_string()
+}
+
+/// Create a file that did not exist (`O_EXCL`: never opens an existing file
+/// or follows a planted symlink) under a random name in `dir`, write
+/// `bytes`, fsync. Returns its path.
+fn write_exclusive(dir: &Path, prefix: &str, bytes: &[u8]) -> Result<PathBuf, StoreError> {
+    let mut last = None;
+    for _ in 0..8 {
+        let tmp = dir.join(format!(".{prefix}.tmp-{}", random_name()));
+        match fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(&tmp)
+        {
+            Ok(mut f) => {
+                let r = f.write_all(bytes).and_then(|()| f.sync_all());
+                if let Err(e) = r {
+                    let _ = fs::remove_file(&tmp);
+                    return Err(io(&tmp)(e));
+                }
+                return Ok(tmp);
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => last = Some(e),
+            Err(e) => return Err(io(&tmp)(e)),
+        }
+    }
+    Err(io(dir)(last.unwrap_or_else(|| {
+        std::io::Error::other("no fresh temporary name")
+    })))
+}
+
+fn file_label(path: &Path) -> String {
+    path.file_name()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default()
+}
+
+/// Write `bytes` to `path` atomically: a temporary file created exclusively
+/// under a random name in the same directory, fsync, rename.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), StoreError> {
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    fs::create_dir_all(dir).map_err(io(dir))?;
+    let tmp = write_exclusive(dir, &file_label(path), bytes)?;
+    fs::rename(&tmp, path).map_err(|e| {
+        let _ = fs::remove_file(&tmp);
+        io(path)(e)
+    })
+}
+
+/// Top-level entries of a store.
+const LAYOUT: [&str; 7] = [
+    "LOCK",
+    "objects",
+    "instances",
+    "tmp",
+    "last",
+    "jobs",
+    "quarantine",
+];
+
+/// A manifest that could not be trusted (verify and gc name it and go on).
+#[derive(Debug, Clone)]
+pub struct BadManifest {
+    pub path: PathBuf,
+    pub problem: String,
 }
 
 impl Store {
@@ -126,15 +295,42 @@ impl Store {
         })
     }
 
+    /// Open an existing store without creating anything (for `gc`).
+    pub fn open_existing(root: &Path) -> Result<Self, StoreError> {
+        let md = fs::metadata(root).map_err(io(root))?;
+        let inst = root.join("instances");
+        if !md.is_dir() || !inst.is_dir() {
+            return Err(StoreError::Layout {
+                path: root.display().to_string(),
+                problems: vec!["it has no `instances/` directory: not a bpmcal store".into()],
+            });
+        }
+        Ok(Store {
+            root: root.to_path_buf(),
+        })
+    }
+
     /// The store directory: `--store`, else `$BPMCAL_STORE`, else `.bpmcal`.
-    pub fn default_root(flag: Option<&Path>) -> PathBuf {
+    /// An empty `BPMCAL_STORE` is refused (it would make the working
+    /// directory the store).
+    pub fn default_root(flag: Option<&Path>) -> Result<PathBuf, StoreError> {
         if let Some(p) = flag {
-            return p.to_path_buf();
+            if p.as_os_str().is_empty() {
+                return Err(StoreError::Config(
+                    "--store: empty path (give the store directory)".into(),
+                ));
+            }
+            return Ok(p.to_path_buf());
         }
         if let Some(p) = std::env::var_os(STORE_ENV) {
-            return PathBuf::from(p);
+            if p.is_empty() {
+                return Err(StoreError::Config(format!(
+                    "{STORE_ENV} is set but empty; set it to the store directory or unset it (default .bpmcal)"
+                )));
+            }
+            return Ok(PathBuf::from(p));
         }
-        PathBuf::from(".bpmcal")
+        Ok(PathBuf::from(".bpmcal"))
     }
 
     /// Take the store's exclusive lock. The OS releases it when the process
@@ -164,9 +360,10 @@ impl Store {
     }
 
     pub fn object_path(&self, hash: &str, format: &str) -> PathBuf {
+        let sub = hash.get(..2).unwrap_or("__");
         self.root
             .join("objects")
-            .join(&hash[..2])
+            .join(sub)
             .join(format!("{hash}.{format}"))
     }
 
@@ -174,35 +371,75 @@ impl Store {
         self.root.join("instances").join(format!("{key}.json"))
     }
 
-    /// A fresh scratch directory.
+    /// Write `bytes` to `path` (inside the store) atomically, through a
+    /// temporary file created exclusively in the store's own `tmp/`. When
+    /// `tmp/` is on another file system, the temporary goes next to `path`.
+    pub fn write_atomic(&self, path: &Path, bytes: &[u8]) -> Result<(), StoreError> {
+        let dir = path.parent().unwrap_or(&self.root);
+        fs::create_dir_all(dir).map_err(io(dir))?;
+        let tmpdir = self.root.join("tmp");
+        fs::create_dir_all(&tmpdir).map_err(io(&tmpdir))?;
+        let tmp = write_exclusive(&tmpdir, &file_label(path), bytes)?;
+        match fs::rename(&tmp, path) {
+            Ok(()) => Ok(()),
+            Err(e) if e.kind() == std::io::ErrorKind::CrossesDevices => {
+                let _ = fs::remove_file(&tmp);
+                write_atomic(path, bytes)
+            }
+            Err(e) => {
+                let _ = fs::remove_file(&tmp);
+                Err(io(path)(e))
+            }
+        }
+    }
+
+    /// A fresh scratch directory, created exclusively under a random name.
     pub fn scratch(&self, key: &str) -> Result<PathBuf, StoreError> {
-        let d = self.root.join("tmp").join(format!(
-            "{}-{}-{}",
-            &key[..16.min(key.len())],
-            std::process::id(),
-            unique()
-        ));
-        fs::create_dir_all(&d).map_err(io(&d))?;
-        Ok(d)
+        let t = self.root.join("tmp");
+        fs::create_dir_all(&t).map_err(io(&t))?;
+        let prefix = key.get(..16).unwrap_or("instance");
+        let mut last = None;
+        for _ in 0..8 {
+            let d = t.join(format!("{prefix}-{}", random_name()));
+            match fs::create_dir(&d) {
+                Ok(()) => return Ok(d),
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => last = Some(e),
+                Err(e) => return Err(io(&d)(e)),
+            }
+        }
+        Err(io(&t)(last.unwrap_or_else(|| {
+            std::io::Error::other("no fresh scratch name")
+        })))
     }
 
     /// Move a finished file into `objects/` under its hash.
     pub fn publish_object(&self, file: &Path, format: &str) -> Result<OutputRecord, StoreError> {
         let hash = hash_file(file)?;
         let side = PathBuf::from(format!("{}.content", file.display()));
-        let content = match fs::read_to_string(&side) {
-            Ok(c) => c.trim().to_string(),
+        let content = match read_small(&side, 1024) {
+            Ok(c) => String::from_utf8_lossy(&c).trim().to_string(),
             Err(_) => hash.clone(),
         };
         let bytes = fs::metadata(file).map_err(io(file))?.len();
         let dest = self.object_path(&hash, format);
         let dir = dest.parent().unwrap();
         fs::create_dir_all(dir).map_err(io(dir))?;
-        let ok = dest.exists() && hash_file(&dest).map(|h| h == hash).unwrap_or(false);
+        let ok = fs::symlink_metadata(&dest).is_ok_and(|m| m.file_type().is_file())
+            && hash_file(&dest).map(|h| h == hash).unwrap_or(false);
         if ok {
             fs::remove_file(file).map_err(io(file))?;
         } else {
-            fs::rename(file, &dest).map_err(io(&dest))?;
+            match fs::rename(file, &dest) {
+                Ok(()) => {}
+                Err(e) if e.kind() == std::io::ErrorKind::CrossesDevices => {
+                    // Scratch on another file system: copy next to the
+                    // object, then rename.
+                    let data = fs::read(file).map_err(io(file))?;
+                    write_atomic(&dest, &data)?;
+                    let _ = fs::remove_file(file);
+                }
+                Err(e) => return Err(io(&dest)(e)),
+            }
         }
         Ok(OutputRecord {
             hash,
@@ -212,23 +449,46 @@ impl Store {
         })
     }
 
+    /// The manifest of `key`, checked: `Ok(None)` when there is none, an
+    /// error naming what is wrong when it cannot be trusted.
     pub fn read_manifest(&self, key: &str) -> Result<Option<Manifest>, StoreError> {
         let p = self.manifest_path(key);
-        match fs::read(&p) {
-            Ok(b) => serde_json::from_slice(&b)
-                .map(Some)
-                .map_err(|e| StoreError::Manifest {
-                    path: p.display().to_string(),
-                    message: e.to_string(),
-                }),
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
-            Err(e) => Err(io(&p)(e)),
+        let bad = |message: String| StoreError::Manifest {
+            path: p.display().to_string(),
+            message,
+        };
+        if !is_hex_hash(key) {
+            return Err(bad(format!("{key:?} is not an instance key")));
         }
+        let b = match read_small(&p, MANIFEST_MAX_BYTES) {
+            Ok(b) => b,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+            Err(e) if e.kind() == std::io::ErrorKind::InvalidData => {
+                return Err(bad(e.to_string()))
+            }
+            Err(e) => return Err(io(&p)(e)),
+        };
+        let m: Manifest = serde_json::from_slice(&b).map_err(|e| bad(e.to_string()))?;
+        m.check(key).map_err(bad)?;
+        Ok(Some(m))
+    }
+
+    /// Move an untrusted manifest out of `instances/` into `quarantine/`
+    /// (kept for inspection; the instance is recomputed). Returns where.
+    pub fn quarantine(&self, key: &str) -> Result<PathBuf, StoreError> {
+        let q = self.root.join("quarantine");
+        fs::create_dir_all(&q).map_err(io(&q))?;
+        let from = self.manifest_path(key);
+        let to = q.join(format!("{key}.json.{}", random_name()));
+        fs::rename(&from, &to).map_err(io(&from))?;
+        Ok(to)
     }
 
     pub fn write_manifest(&self, m: &Manifest) -> Result<(), StoreError> {
-        let bytes = serde_json::to_vec_pretty(m).expect("manifest serialises");
-        write_atomic(&self.manifest_path(&m.key), &bytes)
+        let mut m = m.clone();
+        m.manifest_hash = m.digest();
+        let bytes = serde_json::to_vec_pretty(&m).expect("manifest serialises");
+        self.write_atomic(&self.manifest_path(&m.key), &bytes)
     }
 
     /// Do all outputs of `m` exist with the recorded bytes?
@@ -236,6 +496,21 @@ impl Store {
         let mut bad = Vec::new();
         for (name, o) in &m.outputs {
             let p = self.object_path(&o.hash, &o.format);
+            let regular = fs::symlink_metadata(&p).map(|md| md.file_type().is_file());
+            match regular {
+                Ok(false) => {
+                    bad.push((
+                        name.clone(),
+                        format!("{} is not a regular file", p.display()),
+                    ));
+                    continue;
+                }
+                Err(_) => {
+                    bad.push((name.clone(), format!("{} is missing", p.display())));
+                    continue;
+                }
+                Ok(true) => {}
+            }
             match hash_file(&p) {
                 Ok(h) if h == o.hash => {}
                 Ok(_) => bad.push((
@@ -245,15 +520,19 @@ impl Store {
                         p.display()
                     ),
                 )),
-                Err(_) => bad.push((name.clone(), format!("{} is missing", p.display()))),
+                Err(_) => bad.push((name.clone(), format!("{} is unreadable", p.display()))),
             }
         }
         bad
     }
 
-    pub fn manifests(&self) -> Result<Vec<Manifest>, StoreError> {
+    /// Every trusted manifest, and every entry of `instances/` that is not
+    /// one (stray files, corrupt or edited manifests), named with its
+    /// problem. Only an unreadable `instances/` directory is an error.
+    pub fn scan_manifests(&self) -> Result<(Vec<Manifest>, Vec<BadManifest>), StoreError> {
         let d = self.root.join("instances");
         let mut out = Vec::new();
+        let mut bad = Vec::new();
         let mut entries: Vec<_> = fs::read_dir(&d)
             .map_err(io(&d))?
             .filter_map(|e| e.ok())
@@ -261,17 +540,44 @@ impl Store {
         entries.sort_by_key(|e| e.file_name());
         for e in entries {
             let name = e.file_name().to_string_lossy().into_owned();
-            if let Some(key) = name.strip_suffix(".json") {
-                if let Some(m) = self.read_manifest(key)? {
-                    out.push(m);
-                }
+            let path = e.path();
+            let Some(key) = name.strip_suffix(".json").filter(|k| is_hex_hash(k)) else {
+                bad.push(BadManifest {
+                    path,
+                    problem: "stray entry (manifests are named KEY.json)".into(),
+                });
+                continue;
+            };
+            match self.read_manifest(key) {
+                Ok(Some(m)) => out.push(m),
+                Ok(None) => {}
+                Err(err) => bad.push(BadManifest {
+                    path,
+                    problem: match err {
+                        StoreError::Manifest { message, .. } => message,
+                        other => other.to_string(),
+                    },
+                }),
             }
         }
-        Ok(out)
+        Ok((out, bad))
+    }
+
+    /// Every trusted manifest (untrusted entries are left out).
+    pub fn manifests(&self) -> Result<Vec<Manifest>, StoreError> {
+        Ok(self.scan_manifests()?.0)
     }
 
     fn last_path(&self, pipeline: &str, id: &str) -> PathBuf {
-        let safe = |s: &str| s.replace(['/', '\\', '[', ']'], "_");
+        // One path component each, never `.` or `..`.
+        let safe = |s: &str| {
+            let t = s.replace(['/', '\\', '[', ']', '\0'], "_");
+            if t.is_empty() || t.starts_with('.') {
+                format!("_{t}")
+            } else {
+                t
+            }
+        };
         self.root
             .join("last")
             .join(safe(pipeline))
@@ -280,58 +586,195 @@ impl Store {
 
     /// Key last recorded for an instance id of a pipeline.
     pub fn last_key(&self, pipeline: &str, id: &str) -> Option<String> {
-        fs::read_to_string(self.last_path(pipeline, id))
+        read_small(&self.last_path(pipeline, id), 4096)
             .ok()
-            .map(|s| s.trim().to_string())
+            .map(|b| String::from_utf8_lossy(&b).trim().to_string())
+            .filter(|k| is_hex_hash(k))
     }
 
     pub fn set_last_key(&self, pipeline: &str, id: &str, key: &str) -> Result<(), StoreError> {
-        let p = self.last_path(pipeline, id);
-        if fs::read_to_string(&p).ok().as_deref().map(str::trim) == Some(key) {
+        if self.last_key(pipeline, id).as_deref() == Some(key) {
             return Ok(());
         }
-        write_atomic(&p, key.as_bytes())
+        let p = self.last_path(pipeline, id);
+        self.write_atomic(&p, key.as_bytes())
+    }
+
+    /// Everything `gc` would touch, checked before anything is removed: the
+    /// store's own directories are real directories (not symlinks), every
+    /// top-level entry is one the store makes, `objects/` holds only
+    /// two-hex-digit directories of regular files named by their hash.
+    pub fn check_layout(&self) -> Result<(), StoreError> {
+        let mut problems = Vec::new();
+        let kind = |p: &Path| fs::symlink_metadata(p).map(|m| m.file_type());
+        match fs::read_dir(&self.root) {
+            Ok(rd) => {
+                for e in rd.flatten() {
+                    let name = e.file_name().to_string_lossy().into_owned();
+                    if !LAYOUT.contains(&name.as_str()) {
+                        problems.push(format!("unexpected entry `{name}` at the top level"));
+                    }
+                }
+            }
+            Err(e) => problems.push(format!("cannot list the store: {e}")),
+        }
+        for sub in ["objects", "instances", "tmp", "last", "jobs", "quarantine"] {
+            let p = self.root.join(sub);
+            match kind(&p) {
+                Ok(t) if t.is_dir() => {}
+                Ok(t) if t.is_symlink() => problems.push(format!(
+                    "`{sub}` is a symlink (gc never follows a symlink out of the store)"
+                )),
+                Ok(_) => problems.push(format!("`{sub}` is not a directory")),
+                Err(_) if matches!(sub, "jobs" | "quarantine" | "tmp" | "last") => {}
+                Err(e) => problems.push(format!("`{sub}`: {e}")),
+            }
+        }
+        if let Ok(t) = kind(&self.root.join("LOCK")) {
+            if !t.is_file() {
+                problems.push("`LOCK` is not a regular file".into());
+            }
+        }
+        let objs = self.root.join("objects");
+        if kind(&objs).is_ok_and(|t| t.is_dir()) {
+            match fs::read_dir(&objs) {
+                Ok(rd) => {
+                    for sub in rd.flatten() {
+                        let name = sub.file_name().to_string_lossy().into_owned();
+                        let t = sub.file_type();
+                        let hex2 = name.len() == 2
+                            && name
+                                .bytes()
+                                .all(|b| b.is_ascii_digit() || (b'a'..=b'f').contains(&b));
+                        match t {
+                            Ok(t) if t.is_symlink() => {
+                                problems.push(format!("`objects/{name}` is a symlink"));
+                                continue;
+                            }
+                            Ok(t) if t.is_dir() && hex2 => {}
+                            _ => {
+                                problems.push(format!(
+                                    "`objects/{name}` is not a two-hex-digit directory"
+                                ));
+                                continue;
+                            }
+                        }
+                        match fs::read_dir(sub.path()) {
+                            Ok(files) => {
+                                for f in files.flatten() {
+                                    let fname = f.file_name().to_string_lossy().into_owned();
+                                    let regular = f.file_type().is_ok_and(|t| t.is_file());
+                                    let named = fname.split_once('.').is_some_and(|(h, _)| {
+                                        is_hex_hash(h) && h.starts_with(&name)
+                                    });
+                                    if !regular {
+                                        problems.push(format!(
+                                            "`objects/{name}/{fname}` is not a regular file"
+                                        ));
+                                    } else if !named {
+                                        problems.push(format!(
+                                            "`objects/{name}/{fname}` is not named HASH.FORMAT"
+                                        ));
+                                    }
+                                }
+                            }
+                            Err(e) => problems.push(format!("`objects/{name}`: {e}")),
+                        }
+                    }
+                }
+                Err(e) => problems.push(format!("`objects`: {e}")),
+            }
+        }
+        if problems.is_empty() {
+            Ok(())
+        } else {
+            Err(StoreError::Layout {
+                path: self.root.display().to_string(),
+                problems,
+            })
+        }
     }
 
     /// Remove scratch directories and objects no manifest refers to.
-    /// Returns (objects removed, bytes freed, scratch dirs removed).
-    pub fn gc(&self) -> Result<(usize, u64, usize), StoreError> {
+    /// Refuses (removing nothing) a store whose layout it does not
+    /// recognise; never follows a symlink; keeps every object an untrusted
+    /// manifest mentions. Returns (objects removed, bytes freed, scratch
+    /// entries removed, untrusted manifests).
+    pub fn gc(&self) -> Result<GcReport, StoreError> {
+        self.check_layout()?;
+        let (good, bad) = self.scan_manifests()?;
         let mut live = std::collections::HashSet::new();
-        for m in self.manifests()? {
+        for m in &good {
             for o in m.outputs.values() {
                 live.insert(o.hash.clone());
             }
         }
-        let (mut n, mut bytes, mut tmp) = (0, 0, 0);
+        // Objects named in a manifest that cannot be trusted are kept (the
+        // manifest may be repaired or inspected).
+        let mentioned: Vec<String> = bad
+            .iter()
+            .filter_map(|b| read_small(&b.path, MANIFEST_MAX_BYTES).ok())
+            .map(|b| String::from_utf8_lossy(&b).into_owned())
+            .collect();
+        let mut r = GcReport {
+            untrusted: bad,
+            ..GcReport::default()
+        };
         let objs = self.root.join("objects");
+        let real_dir = |p: &Path| fs::symlink_metadata(p).is_ok_and(|m| m.file_type().is_dir());
         for sub in fs::read_dir(&objs).map_err(io(&objs))?.flatten() {
-            for f in fs::read_dir(sub.path()).map_err(io(&sub.path()))?.flatten() {
+            let sp = sub.path();
+            if !real_dir(&sp) {
+                continue;
+            }
+            for f in fs::read_dir(&sp).map_err(io(&sp))?.flatten() {
+                let fp = f.path();
+                let Ok(md) = fs::symlink_metadata(&fp) else {
+                    continue;
+                };
+                if !md.file_type().is_file() {
+                    continue;
+                }
                 let name = f.file_name().to_string_lossy().into_owned();
                 let hash = name.split('.').next().unwrap_or_default().to_string();
-                if !live.contains(&hash) {
-                    bytes += f.metadata().map(|m| m.len()).unwrap_or(0);
-                    fs::remove_file(f.path()).map_err(io(&f.path()))?;
-                    n += 1;
+                if live.contains(&hash) || mentioned.iter().any(|t| t.contains(&hash)) {
+                    continue;
                 }
+                fs::remove_file(&fp).map_err(io(&fp))?;
+                r.objects += 1;
+                r.bytes += md.len();
             }
         }
         let t = self.root.join("tmp");
-        for d in fs::read_dir(&t).map_err(io(&t))?.flatten() {
-            let _ = fs::remove_dir_all(d.path());
-            tmp += 1;
+        if real_dir(&t) {
+            for d in fs::read_dir(&t).map_err(io(&t))?.flatten() {
+                let p = d.path();
+                let Ok(md) = fs::symlink_metadata(&p) else {
+                    continue;
+                };
+                // remove_dir_all does not follow symlinks inside the tree;
+                // a symlink itself is unlinked, never followed.
+                let res = if md.file_type().is_dir() {
+                    fs::remove_dir_all(&p)
+                } else {
+                    fs::remove_file(&p)
+                };
+                if res.is_ok() {
+                    r.scratch += 1;
+                }
+            }
         }
-        Ok((n, bytes, tmp))
+        Ok(r)
     }
 }
 
-fn unique() -> u64 {
-    use std::sync::atomic::{AtomicU64, Ordering};
-    static N: AtomicU64 = AtomicU64::new(0);
-    let t = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_nanos() as u64)
-        .unwrap_or(0);
-    t ^ (N.fetch_add(1, Ordering::Relaxed) << 48)
+/// What `gc` did.
+#[derive(Debug, Default)]
+pub struct GcReport {
+    pub objects: usize,
+    pub bytes: u64,
+    pub scratch: usize,
+    pub untrusted: Vec<BadManifest>,
 }
 
 /// RFC 3339 UTC time stamp (manifests only; never in artifacts).

@@ -399,6 +399,16 @@ impl Stage for GfCalibrationStage {
             }
         }
         let best = evals[..iterations].iter().find(|e| e.gf == root.0).unwrap();
+        // Times and cache hits depend on the run and the store's history,
+        // not on the key: the manifest's telemetry, one entry per history row.
+        ctx.record_telemetry(
+            "evaluation_wall_s",
+            json!(evals.iter().map(|e| e.wall_s).collect::<Vec<_>>()),
+        );
+        ctx.record_telemetry(
+            "evaluation_cached",
+            json!(evals.iter().map(|e| e.cached).collect::<Vec<_>>()),
+        );
         ctx.write_table(
             "history",
             &Table::new()
@@ -409,14 +419,6 @@ impl Stage for GfCalibrationStage {
                     Column::F64(evals.iter().map(|e| e.a_model).collect()),
                 )
                 .with("f", Column::F64(evals.iter().map(|e| e.f).collect()))
-                .with(
-                    "wall_s",
-                    Column::F64(evals.iter().map(|e| e.wall_s).collect()),
-                )
-                .with(
-                    "cached",
-                    Column::Bool(evals.iter().map(|e| e.cached).collect()),
-                )
                 .with(
                     "role",
                     Column::Str(evals.iter().map(|e| e.role.to_string()).collect()),

@@ -1,0 +1,489 @@
+//! Store integrity and hostile input: `gc` never deletes outside the store,
+//! manifests are checked before they are trusted, panics are contained per
+//! instance, bad parameter names and sizes are exit 2, never a hang.
+
+mod common;
+use common::*;
+
+use std::os::unix::fs::symlink;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+const SMALL: &str = r#"
+stages:
+  hex:
+    uses: packing
+    with: {method: lattice, lattice: hex, nx: 10, ny: 11, radius: 1.0e-3, tol: 1.0e-6}
+  sq:
+    uses: packing
+    with: {method: lattice, lattice: square, nx: 8, ny: 8, radius: 1.0e-3}
+"#;
+
+/// bpmcal with a deadline: a hang is a test failure, not a stuck suite.
+fn bpmcal_within(dir: &Path, args: &[&str], env: &[(&str, &str)], secs: u64) -> Output {
+    let mut c = Command::new(bin());
+    c.args(args)
+        .current_dir(dir)
+        .env_remove("BPMCAL_STORE")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped());
+    for (k, v) in env {
+        c.env(k, v);
+    }
+    let mut child = c.spawn().expect("bpmcal starts");
+    let t0 = Instant::now();
+    loop {
+        if child.try_wait().unwrap().is_some() {
+            return child.wait_with_output().unwrap();
+        }
+        if t0.elapsed() > Duration::from_secs(secs) {
+            let _ = child.kill();
+            let o = child.wait_with_output().unwrap();
+            panic!(
+                "bpmcal {args:?} still running after {secs} s (hang)\nstderr: {}",
+                stderr(&o)
+            );
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// A directory outside the store with files a careless gc would delete.
+fn bystander(root: &Path) -> PathBuf {
+    let d = root.join("precious");
+    std::fs::create_dir_all(d.join("sub")).unwrap();
+    std::fs::write(d.join("thesis.tex"), "do not delete").unwrap();
+    std::fs::write(d.join("sub/data.csv"), "1,2,3").unwrap();
+    d
+}
+
+fn bystander_intact(d: &Path) {
+    assert_eq!(
+        std::fs::read_to_string(d.join("thesis.tex")).unwrap(),
+        "do not delete"
+    );
+    assert_eq!(
+        std::fs::read_to_string(d.join("sub/data.csv")).unwrap(),
+        "1,2,3"
+    );
+}
+
+fn small_store() -> tempfile::TempDir {
+    let dir = tempfile::tempdir().unwrap();
+    write(dir.path(), "p.yaml", SMALL);
+    run_json(dir.path(), "p.yaml", &[]);
+    dir
+}
+
+fn manifests(store: &Path) -> Vec<PathBuf> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(store.join("instances"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn gc_never_follows_a_symlinked_tmp_out_of_the_store() {
+    let dir = small_store();
+    let outside = bystander(dir.path());
+    let tmp = dir.path().join(".bpmcal/tmp");
+    std::fs::remove_dir_all(&tmp).unwrap();
+    symlink(&outside, &tmp).unwrap();
+    let o = bpmcal_within(dir.path(), &["gc"], &[], 60);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("`tmp` is a symlink"), "{}", stderr(&o));
+    bystander_intact(&outside);
+}
+
+#[test]
+fn gc_never_follows_a_symlinked_objects_subdirectory() {
+    let dir = small_store();
+    let outside = bystander(dir.path());
+    // A file named like an unreferenced object in the user's directory.
+    let fake = format!("{}.parquet", "ab".repeat(32));
+    std::fs::write(outside.join(&fake), "mine").unwrap();
+    let objs = dir.path().join(".bpmcal/objects");
+    let link = objs.join("ab");
+    let _ = std::fs::remove_dir_all(&link);
+    symlink(&outside, &link).unwrap();
+    let before = std::fs::read_dir(&objs).unwrap().count();
+    let o = bpmcal_within(dir.path(), &["gc"], &[], 60);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("`objects/ab` is a symlink"),
+        "{}",
+        stderr(&o)
+    );
+    bystander_intact(&outside);
+    assert_eq!(
+        std::fs::read_to_string(outside.join(&fake)).unwrap(),
+        "mine"
+    );
+    let after = std::fs::read_dir(&objs).unwrap().count();
+    assert_eq!(before, after);
+}
+
+#[test]
+fn gc_refuses_symlinked_object_files_and_unlinks_symlinks_in_tmp_without_following() {
+    let dir = small_store();
+    let outside = bystander(dir.path());
+    let store = dir.path().join(".bpmcal");
+    // A symlink in tmp/ is removed as a link; its target stays.
+    symlink(&outside, store.join("tmp/planted")).unwrap();
+    let o = bpmcal_within(dir.path(), &["gc"], &[], 60);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(std::fs::symlink_metadata(store.join("tmp/planted")).is_err());
+    bystander_intact(&outside);
+    // An object file that is a symlink is not a layout gc knows: refused.
+    let sub = store.join("objects/cd");
+    std::fs::create_dir_all(&sub).unwrap();
+    let obj = sub.join(format!("{}.parquet", "cd".repeat(32)));
+    symlink(outside.join("thesis.tex"), &obj).unwrap();
+    let o = bpmcal_within(dir.path(), &["gc"], &[], 60);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("is not a regular file"),
+        "{}",
+        stderr(&o)
+    );
+    bystander_intact(&outside);
+    // Every instance is still served from the store.
+    let again = run_json(dir.path(), "p.yaml", &[]);
+    assert_eq!(count(&again, "cached"), 2);
+}
+
+#[test]
+fn gc_refuses_a_directory_that_is_not_a_store() {
+    let dir = tempfile::tempdir().unwrap();
+    let home = bystander(dir.path());
+    std::fs::create_dir_all(home.join("tmp/keep")).unwrap();
+    std::fs::create_dir_all(home.join("instances")).unwrap();
+    let o = bpmcal_within(
+        dir.path(),
+        &["gc", "--store", home.to_str().unwrap()],
+        &[],
+        60,
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("unexpected entry"), "{}", stderr(&o));
+    assert!(
+        home.join("tmp/keep").is_dir(),
+        "gc removed a user directory"
+    );
+    assert!(!home.join("LOCK").exists(), "gc wrote into a non-store");
+    bystander_intact(&home);
+    // A directory without instances/ is no store at all; nothing is created.
+    let empty = dir.path().join("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    let o = bpmcal_within(
+        dir.path(),
+        &["gc", "--store", empty.to_str().unwrap()],
+        &[],
+        60,
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert_eq!(std::fs::read_dir(&empty).unwrap().count(), 0);
+}
+
+#[test]
+fn gc_still_removes_unreferenced_objects_and_scratch() {
+    let dir = small_store();
+    let store = dir.path().join(".bpmcal");
+    let sub = store.join("objects/ee");
+    std::fs::create_dir_all(&sub).unwrap();
+    let dead = sub.join(format!("{}.parquet", "ee".repeat(32)));
+    std::fs::write(&dead, "unreferenced").unwrap();
+    std::fs::create_dir_all(store.join("tmp/leftover/inner")).unwrap();
+    let o = bpmcal_within(dir.path(), &["gc"], &[], 60);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(!dead.exists());
+    assert!(!store.join("tmp/leftover").exists());
+    assert!(
+        stdout(&o).contains("removed 1 unreferenced artifacts"),
+        "{}",
+        stdout(&o)
+    );
+    let again = run_json(dir.path(), "p.yaml", &[]);
+    assert_eq!(count(&again, "cached"), 2);
+}
+
+#[test]
+fn edited_manifest_summary_is_named_by_verify_and_recomputed_by_run() {
+    let dir = small_store();
+    let store = dir.path().join(".bpmcal");
+    let first = run_json(dir.path(), "p.yaml", &[]);
+    let key = stage(&first, "hex")["key"].as_str().unwrap().to_string();
+    let p = store.join(format!("instances/{key}.json"));
+    let text = std::fs::read_to_string(&p).unwrap();
+    let particles = stage(&first, "hex")["summary"]["particles"]
+        .as_u64()
+        .unwrap();
+    let edited = text.replacen(
+        &format!("\"particles\": {particles}"),
+        &format!("\"particles\": {}", particles + 1),
+        1,
+    );
+    assert_ne!(edited, text, "the summary holds `particles`");
+    std::fs::write(&p, edited).unwrap();
+    let v = bpmcal_within(dir.path(), &["verify"], &[], 60);
+    assert_eq!(v.status.code(), Some(1));
+    assert!(
+        stdout(&v).contains(&format!("CORRUPT MANIFEST {}", p.display()))
+            || stdout(&v).contains(&format!("{key}.json")),
+        "{}",
+        stdout(&v)
+    );
+    assert!(
+        stdout(&v).contains("do not match its recorded hash"),
+        "{}",
+        stdout(&v)
+    );
+    let again = run_json(dir.path(), "p.yaml", &[]);
+    assert_eq!(stage(&again, "hex")["status"], "ran");
+    assert_eq!(
+        stage(&again, "hex")["summary"]["particles"].as_u64(),
+        Some(particles),
+        "the edited value is never served"
+    );
+    assert!(
+        stage(&again, "hex")["reason"]
+            .as_str()
+            .unwrap()
+            .contains("quarantine"),
+        "{}",
+        stage(&again, "hex")["reason"]
+    );
+    assert_eq!(
+        std::fs::read_dir(store.join("quarantine")).unwrap().count(),
+        1
+    );
+    assert!(bpmcal_within(dir.path(), &["verify"], &[], 60)
+        .status
+        .success());
+}
+
+#[test]
+fn manifest_copied_over_another_keys_file_is_not_accepted() {
+    let dir = small_store();
+    let store = dir.path().join(".bpmcal");
+    let first = run_json(dir.path(), "p.yaml", &[]);
+    let hex = stage(&first, "hex")["key"].as_str().unwrap().to_string();
+    let sq = stage(&first, "sq")["key"].as_str().unwrap().to_string();
+    std::fs::copy(
+        store.join(format!("instances/{sq}.json")),
+        store.join(format!("instances/{hex}.json")),
+    )
+    .unwrap();
+    let v = bpmcal_within(dir.path(), &["verify"], &[], 60);
+    assert_eq!(v.status.code(), Some(1));
+    assert!(stdout(&v).contains("stored under key"), "{}", stdout(&v));
+    let again = run_json(dir.path(), "p.yaml", &[]);
+    assert_eq!(stage(&again, "hex")["status"], "ran");
+    assert_eq!(stage(&again, "sq")["status"], "cached");
+    // The hex packing's own outputs again, not the square one's.
+    assert_ne!(
+        stage(&again, "hex")["outputs"]["particles"],
+        stage(&again, "sq")["outputs"]["particles"]
+    );
+}
+
+#[test]
+fn stray_or_corrupt_instance_files_do_not_make_verify_or_gc_fail_outright() {
+    let dir = small_store();
+    let store = dir.path().join(".bpmcal");
+    let ms = manifests(&store);
+    assert_eq!(ms.len(), 2);
+    // One stray file, one truncated manifest, one directory named like one.
+    std::fs::write(store.join("instances/notes.json"), "{ not json").unwrap();
+    let truncated = std::fs::read(&ms[0]).unwrap();
+    std::fs::write(&ms[0], &truncated[..truncated.len() / 2]).unwrap();
+    std::fs::create_dir_all(store.join(format!("instances/{}.json", "0".repeat(64)))).unwrap();
+    let v = bpmcal_within(dir.path(), &["verify"], &[], 60);
+    assert_eq!(v.status.code(), Some(1), "{}", stderr(&v));
+    let out = stdout(&v);
+    assert_eq!(out.matches("CORRUPT MANIFEST").count(), 3, "{out}");
+    assert!(out.contains("notes.json"), "{out}");
+    assert!(
+        out.contains("1 corrupt manifests") || out.contains("3 corrupt manifests"),
+        "{out}"
+    );
+    // gc goes on and keeps the objects the truncated manifest names.
+    let objects_before = count_objects(&store);
+    let g = bpmcal_within(dir.path(), &["gc"], &[], 60);
+    assert!(g.status.success(), "{}", stderr(&g));
+    assert!(
+        stderr(&g).contains("kept every object it mentions"),
+        "{}",
+        stderr(&g)
+    );
+    assert_eq!(count_objects(&store), objects_before);
+    // run repairs the corrupt one.
+    let again = run_json(dir.path(), "p.yaml", &[]);
+    assert_eq!(count(&again, "ran") + count(&again, "cached"), 2);
+    assert_eq!(count(&again, "ran"), 1);
+}
+
+fn count_objects(store: &Path) -> usize {
+    std::fs::read_dir(store.join("objects"))
+        .unwrap()
+        .map(|d| std::fs::read_dir(d.unwrap().path()).unwrap().count())
+        .sum()
+}
+
+const PANICKY: &str = r#"
+stages:
+  hex:
+    uses: packing
+    with: {method: lattice, lattice: hex, nx: 10, ny: 11, radius: 1.0e-3, tol: 1.0e-6}
+  fem:
+    uses: fem_reference
+    with: {bottom: roller, cells: 4}
+  sq:
+    uses: packing
+    with: {method: lattice, lattice: square, nx: 8, ny: 8, radius: 1.0e-3}
+"#;
+
+#[test]
+fn panicking_stage_fails_its_instance_exits_1_and_releases_the_lock() {
+    for jobs in ["1", "2"] {
+        let dir = tempfile::tempdir().unwrap();
+        write(dir.path(), "p.yaml", PANICKY);
+        let o = bpmcal_within(
+            dir.path(),
+            &["run", "p.yaml", "--json", "--jobs", jobs],
+            &[("BPMCAL_INJECT_PANIC", "fem_reference")],
+            120,
+        );
+        let e = stderr(&o);
+        assert_eq!(o.status.code(), Some(1), "--jobs {jobs}: {e}");
+        assert!(
+            e.contains("stage `fem` (fem_reference) failed") && e.contains("panicked"),
+            "--jobs {jobs}: the failure names the instance: {e}"
+        );
+        let doc: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        assert_eq!(stage(&doc, "fem")["status"], "failed");
+        assert_eq!(stage(&doc, "hex")["status"], "ran", "others still run");
+        assert_eq!(stage(&doc, "sq")["status"], "ran");
+        // The lock is free: a run that refuses to wait gets it.
+        let o = bpmcal_within(dir.path(), &["run", "p.yaml", "--no-wait"], &[], 120);
+        assert!(o.status.success(), "--jobs {jobs}: {}", stderr(&o));
+        // Nothing half-written from the panicked instance is left behind.
+        assert_eq!(
+            std::fs::read_dir(dir.path().join(".bpmcal/tmp"))
+                .unwrap()
+                .count(),
+            0
+        );
+    }
+}
+
+#[test]
+fn empty_parameter_name_is_exit_2_not_an_infinite_loop() {
+    let dir = tempfile::tempdir().unwrap();
+    write(dir.path(), "p.yaml", SMALL);
+    for set in ["hex.=5", ".nx=5", "="] {
+        let o = bpmcal_within(dir.path(), &["run", "p.yaml", "--set", set], &[], 30);
+        assert_eq!(o.status.code(), Some(2), "--set {set}: {}", stderr(&o));
+        assert!(stderr(&o).contains("p.yaml"), "{}", stderr(&o));
+    }
+    write(
+        dir.path(),
+        "q.yaml",
+        "stages:\n  hex:\n    uses: packing\n    with: {\"\": 1, method: lattice, nx: 4, ny: 4, radius: 1.0e-3}\n",
+    );
+    let o = bpmcal_within(dir.path(), &["run", "q.yaml"], &[], 30);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("empty parameter name"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(stderr(&o).contains("q.yaml:4"), "{}", stderr(&o));
+}
+
+#[test]
+fn empty_bpmcal_store_is_refused_not_the_working_directory() {
+    let dir = tempfile::tempdir().unwrap();
+    write(dir.path(), "p.yaml", SMALL);
+    for args in [&["run", "p.yaml"][..], &["gc"][..], &["verify"][..]] {
+        let o = bpmcal_within(dir.path(), args, &[("BPMCAL_STORE", "")], 30);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains("BPMCAL_STORE"), "{}", stderr(&o));
+    }
+    let entries: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(entries, vec![std::ffi::OsString::from("p.yaml")]);
+}
+
+#[test]
+fn a_pipeline_named_dotdot_stays_inside_last() {
+    let dir = tempfile::tempdir().unwrap();
+    write(dir.path(), "p.yaml", &format!("name: \"..\"\n{SMALL}"));
+    run_json(dir.path(), "p.yaml", &[]);
+    let store = dir.path().join(".bpmcal");
+    assert!(
+        !store.join("hex.json").exists(),
+        "last/.. escaped into the store root"
+    );
+    assert!(!dir.path().join("hex.json").exists());
+    let last: Vec<_> = std::fs::read_dir(store.join("last"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(last.len(), 1);
+    assert!(!last[0].starts_with('.'), "{last:?}");
+    // gc accepts the store it made.
+    assert!(bpmcal_within(dir.path(), &["gc"], &[], 30).status.success());
+}
+
+#[test]
+fn lock_message_names_only_flags_that_exist() {
+    let dir = small_store();
+    let lock = std::fs::OpenOptions::new()
+        .write(true)
+        .open(dir.path().join(".bpmcal/LOCK"))
+        .unwrap();
+    lock.lock().unwrap();
+    let o = bpmcal_within(dir.path(), &["run", "p.yaml", "--no-wait"], &[], 30);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(e.contains("locked by another bpmcal run"), "{e}");
+    assert!(!e.contains("--wait)") && !e.contains("with --wait"), "{e}");
+    // Every `--flag` the message names is one `run` accepts.
+    let help = stdout(&bpmcal(dir.path(), &["run", "--help"]));
+    for w in e.split(|c: char| c.is_whitespace() || c == '(' || c == ')' || c == ',') {
+        if let Some(flag) = w.strip_prefix("--") {
+            assert!(
+                help.contains(&format!("--{flag}")),
+                "--{flag} is not a flag: {e}"
+            );
+        }
+    }
+    drop(lock);
+}
+
+#[test]
+fn a_diverging_compression_test_fails_its_instance_and_never_hangs() {
+    // The DEM goes non-finite at this platen speed; whether it is caught as
+    // a panic or reported as an error, it is this instance's failure.
+    let dir = tempfile::tempdir().unwrap();
+    write(
+        dir.path(),
+        "p.yaml",
+        "stages:\n  p:\n    uses: packing\n    with: {method: lattice, nx: 10, ny: 21, radius: 1.0e-3, tol: 1.0e-6}\n  c:\n    uses: compression_test\n    inputs: {packing: p}\n    with: {alpha: 1.0, max_strain: 1.0e-3, platen_velocity: 1.0e50}\n",
+    );
+    for jobs in ["1", "2"] {
+        let o = bpmcal_within(dir.path(), &["run", "p.yaml", "--jobs", jobs], &[], 120);
+        assert_eq!(o.status.code(), Some(1), "--jobs {jobs}: {}", stderr(&o));
+        assert!(
+            stderr(&o).contains("stage `c` (compression_test) failed"),
+            "{}",
+            stderr(&o)
+        );
+    }
+}
