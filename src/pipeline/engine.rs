@@ -67,6 +67,12 @@ impl RunReport {
     pub fn count(&self, s: Status) -> usize {
         self.stages.iter().filter(|r| r.status == s).count()
     }
+    /// The instance of this run's plan with `key`: how a report names an
+    /// artifact's rows (which record keys, never the stage names of
+    /// whichever pipeline first produced them) in the current pipeline.
+    pub fn instance_with_key(&self, key: &str) -> Option<&InstanceReport> {
+        self.stages.iter().find(|r| r.key.as_deref() == Some(key))
+    }
     pub fn first_failure(&self) -> Option<&InstanceReport> {
         self.stages.iter().find(|r| {
             r.status == Status::Failed
