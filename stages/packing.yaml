@@ -1,5 +1,5 @@
 name: packing
-version: 3
+version: 4
 doc: >-
   Disk packing of a W × H specimen (random dense, hexagonal or square
   lattice, or imported), its bonds d ≤ (r_i + r_j)(1 + tol) and the mean

@@ -38,16 +38,18 @@ fn check_dims(nx: usize, ny: usize, min_nx: usize) -> Result<(), PackingError> {
     Ok(())
 }
 
-/// Hexagonal lattice of `ny` rows (NOTES section 1 geometry), bonds with
-/// tolerance `tol` (use a small positive tol, e.g. 1e-6: the lattice
-/// distances are 2r only to rounding). Needs nx ≥ 2 when ny ≥ 2 (odd rows
-/// hold nx − 1 disks).
+/// Hexagonal lattice of `ny` rows (NOTES section 1 geometry). Every
+/// touching pair is bonded (by construction, not by computed distance), and
+/// any further pair within tolerance `tol`. Needs nx ≥ 2 when ny ≥ 2 (odd
+/// rows hold nx − 1 disks).
 pub fn hexagonal(nx: usize, ny: usize, radius: f64, tol: f64) -> Result<Specimen, PackingError> {
     check_positive("radius", radius)?;
     check_tol(tol)?;
     check_dims(nx, ny, if ny > 1 { 2 } else { 1 })?;
     let dy = 3f64.sqrt() * radius;
-    let (mut x, mut y) = (Vec::new(), Vec::new());
+    let (mut x, mut y, mut row) = (Vec::new(), Vec::new(), Vec::new());
+    // First id of each row.
+    let mut start = Vec::with_capacity(ny + 1);
     for j in 0..ny {
         let yj = radius + j as f64 * dy;
         let (count, x0) = if j % 2 == 0 {
@@ -55,15 +57,64 @@ pub fn hexagonal(nx: usize, ny: usize, radius: f64, tol: f64) -> Result<Specimen
         } else {
             (nx - 1, 2.0 * radius)
         };
+        start.push(x.len());
         for i in 0..count {
             x.push(x0 + 2.0 * radius * i as f64);
             y.push(yj);
+            row.push(j);
+        }
+    }
+    start.push(x.len());
+    // The touching pairs by construction: right neighbour in the row, and
+    // the two neighbours in the row above (an even row's disk i touches the
+    // odd row's i − 1 and i; an odd row's disk i touches the even row's i
+    // and i + 1).
+    let mut touching = Vec::new();
+    for j in 0..ny {
+        let (a, b) = (start[j], start[j + 1]);
+        for k in a..b {
+            let i = k - a;
+            if k + 1 < b {
+                touching.push([k as u32, (k + 1) as u32]);
+            }
+            if j + 1 < ny {
+                let up = start[j + 1];
+                let up_len = start[j + 2] - up;
+                let cands: [Option<usize>; 2] = if j % 2 == 0 {
+                    [i.checked_sub(1), Some(i)]
+                } else {
+                    [Some(i), Some(i + 1)]
+                };
+                for c in cands.into_iter().flatten() {
+                    if c < up_len {
+                        touching.push([k as u32, (up + c) as u32]);
+                    }
+                }
+            }
         }
     }
     let r = vec![radius; x.len()];
     let width = 2.0 * radius * nx as f64;
     let height = 2.0 * radius + (ny - 1) as f64 * dy;
-    Ok(build_specimen(width, height, x, y, r, tol))
+    let mut s = build_specimen(width, height, x, y, r, tol);
+    with_lattice_topology(&mut s, touching, &row, ny);
+    Ok(s)
+}
+
+/// Touching disks of a lattice bond and its first and last rows are its
+/// edges whatever the rounding of their coordinates (at `tol` = 0 a
+/// computed distance of 2r(1 + 1e-16) would otherwise lose the bond).
+/// Bonds `tol` finds beyond the touching pairs are kept.
+fn with_lattice_topology(s: &mut Specimen, touching: Vec<[u32; 2]>, row: &[usize], ny: usize) {
+    let mut bonds = std::mem::take(&mut s.bonds);
+    bonds.extend(touching);
+    bonds.sort_unstable();
+    bonds.dedup();
+    s.bonds = bonds;
+    for (k, &j) in row.iter().enumerate() {
+        s.bottom[k] = s.bottom[k] || j == 0;
+        s.top[k] = s.top[k] || j + 1 == ny;
+    }
 }
 
 /// Square lattice nx × ny at (r + 2ri, r + 2rj), W = 2 r nx, H = 2 r ny.
@@ -72,19 +123,31 @@ pub fn square(nx: usize, ny: usize, radius: f64, tol: f64) -> Result<Specimen, P
     check_tol(tol)?;
     check_dims(nx, ny, 1)?;
     let (mut x, mut y) = (Vec::with_capacity(nx * ny), Vec::with_capacity(nx * ny));
+    let mut row = Vec::with_capacity(nx * ny);
+    let mut touching = Vec::new();
     for j in 0..ny {
         for i in 0..nx {
+            let k = (j * nx + i) as u32;
             x.push(radius + 2.0 * radius * i as f64);
             y.push(radius + 2.0 * radius * j as f64);
+            row.push(j);
+            if i + 1 < nx {
+                touching.push([k, k + 1]);
+            }
+            if j + 1 < ny {
+                touching.push([k, k + nx as u32]);
+            }
         }
     }
     let r = vec![radius; x.len()];
-    Ok(build_specimen(
+    let mut s = build_specimen(
         2.0 * radius * nx as f64,
         2.0 * radius * ny as f64,
         x,
         y,
         r,
         tol,
-    ))
+    );
+    with_lattice_topology(&mut s, touching, &row, ny);
+    Ok(s)
 }
