@@ -6,12 +6,12 @@ doc: >-
   pruned, static sparse solve (or dynamic relaxation); particle strain
   energy L_p (eq 2).
 params:
-  E: {type: float, unit: Pa, default: 30.0e9, min: 0, exclusive_min: true, doc: Young's modulus of the material}
+  E: {type: float, unit: Pa, default: 30.0e9, min: 0, exclusive_min: true, max: 1.0e15, doc: Young's modulus of the material}
   nu: {type: float, default: 0.3, min: -1, exclusive_min: true, max: 0.5, exclusive_max: true, doc: "Poisson's ratio (dimensionless); gives G = E/(2(1+ν)) for Ks"}
   pressure: {type: float, unit: Pa, default: 1.0e6, doc: "top pressure σ, compressive positive (total force σ W t)"}
   stiffness: {type: enum, values: [eq1, eq5, eq6, explicit], default: eq6, doc: "contact stiffness formula: eq 1 (uniform), eq 5 (as printed), eq 6 (polydisperse), or explicit kn/ks"}
-  kn: {type: float, unit: N/m, min: 0, exclusive_min: true, optional: true, doc: normal stiffness (stiffness explicit)}
-  ks: {type: float, unit: N/m, min: 0, optional: true, doc: shear stiffness (stiffness explicit)}
+  kn: {type: float, unit: N/m, min: 0, exclusive_min: true, max: 1.0e20, optional: true, doc: normal stiffness (stiffness explicit)}
+  ks: {type: float, unit: N/m, min: 0, max: 1.0e20, optional: true, doc: shear stiffness (stiffness explicit)}
   section: {type: enum, values: [paper, slab], default: paper, doc: "paper: a_c = π r_s², t = 2 r̄; slab: a_c = 2 r_s t"}
   slab_thickness: {type: float, unit: m, default: 1.0, min: 0, exclusive_min: true, doc: slab thickness t (section slab)}
   alpha: {type: float, min: 0, exclusive_min: true, optional: true, doc: "energy correction α (dimensionless, eq 4); null: from the alpha_fit input at this packing, else 1"}

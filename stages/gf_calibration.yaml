@@ -19,14 +19,14 @@ params:
   final_strain: {type: float, min: 0, exclusive_min: true, doc: "both works are integrated to this axial strain (dimensionless); must not exceed the curve's end", example: 0.0001}
   gf_low: {type: float, unit: J/m², min: 0, default: 10.0, doc: lower end of the initial G_f range}
   gf_high: {type: float, unit: J/m², min: 0, exclusive_min: true, default: 200.0, doc: upper end of the initial G_f range}
-  scan: {type: int, min: 0, default: 6, doc: "interior points (geometrically spaced) tried when f has the same sign at gf_low and gf_high, before the range is widened: A_f(G_f) is noisy where breakage is chaotic"}
-  expand: {type: int, min: 0, default: 2, doc: "times the range may be doubled outward to find a sign change"}
+  scan: {type: int, min: 0, max: 1000, default: 6, doc: "interior points (geometrically spaced) tried when f has the same sign at gf_low and gf_high, before the range is widened: A_f(G_f) is noisy where breakage is chaotic"}
+  expand: {type: int, min: 0, max: 60, default: 2, doc: "times the range may be doubled outward to find a sign change"}
   method: {type: enum, values: [bisection, illinois], default: bisection, doc: "bisection (the paper's), or the Illinois variant of regula falsi (fewer runs)"}
   gf_tolerance: {type: float, min: 0, exclusive_min: true, default: 0.01, doc: "stop when the bracket is narrower than this fraction of G_f (dimensionless)"}
   f_tolerance: {type: float, min: 0, exclusive_min: true, default: 0.001, doc: "…or when |f| < this fraction of A_1 (dimensionless)"}
-  max_evaluations: {type: int, min: 2, default: 20, doc: cap on fracture runs}
+  max_evaluations: {type: int, min: 2, max: 10000, default: 20, doc: cap on fracture runs}
   noise_seed_offset: {type: int, min: 0, default: 1, doc: "the noise of f is measured by repeat runs at the root on the packing with its seed shifted by k × this (0: skip)"}
-  noise_repeats: {type: int, min: 0, default: 2, doc: "repeat runs for the noise of f; f_noise is the standard deviation of f over the root run and the repeats"}
+  noise_repeats: {type: int, min: 0, max: 1000, default: 2, doc: "repeat runs for the noise of f; f_noise is the standard deviation of f over the root run and the repeats"}
 inputs:
   template: {stage: [compression_test], doc: "the model: its packing, α fit and parameters are reused with fracture_energy = G_f, run to final_strain"}
 outputs:

@@ -1053,6 +1053,28 @@ fn add_source_files(
         }
         if let Some(Json::String(p)) = params.get(name) {
             let full = base.join(p);
+            // Only a regular file of bounded size: a device (/dev/zero), a
+            // FIFO or a directory would hang or fail the hash and the read.
+            let md = std::fs::metadata(&full).map_err(|e| {
+                format!(
+                    "parameter `{name}`: cannot read {p} (resolved to {}): {e}",
+                    full.display()
+                )
+            })?;
+            if !md.is_file() {
+                return Err(format!(
+                    "parameter `{name}`: {p} (resolved to {}) is not a regular file",
+                    full.display()
+                ));
+            }
+            let cap = super::limits::input_bytes_limit()?;
+            if md.len() > cap {
+                return Err(format!(
+                    "parameter `{name}`: {p} is {} bytes, more than the {cap} an input file may have (set {} to raise it)",
+                    md.len(),
+                    super::limits::INPUT_BYTES_ENV
+                ));
+            }
             let h = super::store::hash_file(&full).map_err(|e| {
                 format!(
                     "parameter `{name}`: cannot read {p} (resolved to {}): {e}",

@@ -4,6 +4,7 @@
 pub mod catalogue;
 pub mod engine;
 pub mod key;
+pub mod limits;
 pub mod lineage;
 pub mod progress;
 pub mod slurm;

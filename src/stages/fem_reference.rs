@@ -81,6 +81,33 @@ impl FemStageParams {
 
 pub struct FemReferenceStage;
 
+/// Memory per triangle of the solve (mesh, sparse stiffness, nested-
+/// dissection Cholesky factor, the Richardson meshes): measured ≈ 1.3 KB
+/// (T3) and ≈ 6.2 KB (T6) at 4·10⁵ triangles; the factor's fill grows like
+/// n log n, hence the log factor beyond that size.
+fn check_mesh_memory(p: &FemStageParams) -> Result<(), StageError> {
+    let per_cell = if p.pattern == "crisscross" { 4.0 } else { 2.0 };
+    let (what, n) = match p.cells {
+        Some(c) => {
+            let c = c as f64;
+            let (long, short) = (p.width.max(p.height), p.width.min(p.height));
+            let other = (c * short / long).ceil().max(1.0);
+            (
+                format!("`cells` = {c} ({} triangles)", per_cell * c * other),
+                per_cell * c * other,
+            )
+        }
+        None => (format!("`triangles` = {}", p.triangles), p.triangles as f64),
+    };
+    let base = if p.elements == "quadratic" {
+        7000.0
+    } else {
+        1500.0
+    };
+    let fill = (n.max(2.0).log2() / 4e5f64.log2()).max(1.0);
+    crate::pipeline::limits::check_memory(&what, n, base * fill).map_err(StageError::bad)
+}
+
 fn region_name(r: fem::Region) -> String {
     match r {
         fem::Region::Sample => "sample",
@@ -95,7 +122,8 @@ impl Stage for FemReferenceStage {
         let p: FemStageParams = typed_params("fem_reference", params)?;
         p.to_fem()
             .validate()
-            .map_err(|e| StageError::bad(e.to_string()))
+            .map_err(|e| StageError::bad(e.to_string()))?;
+        check_mesh_memory(&p)
     }
 
     fn run(&self, ctx: &StageContext) -> Result<Map<String, Json>, StageError> {

@@ -33,7 +33,21 @@ impl Stage for FractureStatisticsStage {
                 "parameter `strain` is required with state strain",
             ));
         }
-        Ok(())
+        // The fD grid (a few floats per cell, plus the per-bond cell index
+        // pass) and the D(ε) table, before either is allocated.
+        let cells = p.grid_nx as f64 * p.grid_ny as f64;
+        crate::pipeline::limits::check_memory(
+            &format!("`grid_nx` × `grid_ny` = {} × {}", p.grid_nx, p.grid_ny),
+            cells,
+            96.0,
+        )
+        .map_err(StageError::bad)?;
+        crate::pipeline::limits::check_memory(
+            &format!("`series_points` = {}", p.series_points),
+            p.series_points as f64,
+            64.0,
+        )
+        .map_err(StageError::bad)
     }
 
     fn run(&self, ctx: &StageContext) -> Result<Map<String, Json>, StageError> {

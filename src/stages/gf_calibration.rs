@@ -219,6 +219,16 @@ impl Stage for GfCalibrationStage {
                 p.gf_low, p.gf_high
             )));
         }
+        // Every evaluation is a compression run in the store: the scan can
+        // never need more runs than max_evaluations allows.
+        if p.scan + 2 > p.max_evaluations {
+            return Err(StageError::bad(format!(
+                "parameter `scan` = {} needs {} evaluations (two ends and the interior points), more than `max_evaluations` = {}",
+                p.scan,
+                p.scan + 2,
+                p.max_evaluations
+            )));
+        }
         Ok(())
     }
 

@@ -139,6 +139,21 @@ pub fn read_points(path: &str) -> Result<Points, StageError> {
     Ok((col("x")?, col("y")?, col("r")?))
 }
 
+/// A header field as a column name: kept when it looks like one (short,
+/// letters, digits, `_`, `-`, `.`, spaces), else `column N`, so that no
+/// error ever quotes arbitrary file contents.
+fn plain_name(k: usize, s: &str) -> String {
+    let plain = !s.is_empty()
+        && s.len() <= 64
+        && s.chars()
+            .all(|c| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.' | ' '));
+    if plain {
+        s.to_string()
+    } else {
+        format!("column {}", k + 1)
+    }
+}
+
 /// A numeric CSV with a header row.
 pub fn read_csv(path: &str) -> Result<Table, StageError> {
     let text =
@@ -150,7 +165,8 @@ pub fn read_csv(path: &str) -> Result<Table, StageError> {
         .next()
         .ok_or_else(|| StageError::bad(format!("{path}: empty file (a header row is required)")))?
         .split(',')
-        .map(|s| s.trim().to_string())
+        .enumerate()
+        .map(|(k, s)| plain_name(k, s.trim()))
         .collect();
     let mut cols: Vec<Vec<f64>> = vec![Vec::new(); header.len()];
     for (n, l) in lines.enumerate() {
@@ -164,12 +180,14 @@ pub fn read_csv(path: &str) -> Result<Table, StageError> {
             )));
         }
         for (k, v) in f.iter().enumerate() {
+            // The field itself is never quoted: the file may not be the
+            // user's, and an error message must not disclose it.
             let x: f64 = v.trim().parse().map_err(|_| {
                 StageError::bad(format!(
-                    "{path}: row {}, column `{}`: {:?} is not a number",
+                    "{path}: row {}, column `{}`: not a number ({} characters; a decimal number is expected)",
                     n + 2,
                     header[k],
-                    v.trim()
+                    v.trim().chars().count()
                 ))
             })?;
             cols[k].push(x);
@@ -210,6 +228,7 @@ impl PackingStage {
                 })?;
                 let full = base.join(f);
                 let (x, y, r) = read_points(&full.display().to_string())?;
+                check_imported(f, &r, p.width, p.height)?;
                 packing::from_points(x, y, r, p.width, p.height, p.tol)
                     .map_err(|e| StageError::bad(format!("{f}: {e}")))?
             }
@@ -227,14 +246,96 @@ impl PackingStage {
     }
 }
 
+/// Memory per disk of a packing (particles and bonds tables, relaxation
+/// state, Verlet lists and cell grid; measured ≈ 1.1 KB at 2·10⁵ disks).
+const BYTES_PER_DISK: f64 = 1200.0;
+
+/// Lengths are metres of a laboratory specimen: between 1 nm and 1 km, so
+/// that squares, products and quotients of them stay normal floats.
+pub const LENGTH_RANGE: (f64, f64) = (1e-9, 1e3);
+
+fn check_length(name: &str, x: f64) -> Result<(), StageError> {
+    let (lo, hi) = LENGTH_RANGE;
+    // r_std may be 0 (equal disks).
+    if name == "r_std" && x == 0.0 {
+        return Ok(());
+    }
+    if !(lo..=hi).contains(&x) {
+        return Err(StageError::bad(format!(
+            "parameter `{name}` = {x:e} m: expected a length between {lo:e} m and {hi:e} m"
+        )));
+    }
+    Ok(())
+}
+
+/// Largest packing fraction of an imported packing (that of the generator).
+const MAX_IMPORT_FRACTION: f64 = 1.2;
+
+/// Imported radii are lengths of a laboratory specimen (at least 1 nm, at
+/// most the specimen's larger side) and cover at most φ = 1.2 of it: a file
+/// in the wrong units or with stacked disks is refused, not packed.
+/// Non-finite and non-positive values are left to the import's own checks.
+fn check_imported(file: &str, r: &[f64], width: f64, height: f64) -> Result<(), StageError> {
+    let (lo, hi) = (LENGTH_RANGE.0, width.max(height));
+    let mut area = 0.0;
+    for (k, &rk) in r.iter().enumerate() {
+        if !(rk.is_finite() && rk > 0.0) {
+            return Ok(());
+        }
+        if !(lo..=hi).contains(&rk) {
+            return Err(StageError::bad(format!(
+                "{file}: particle {k}: r = {rk:e} m is outside [{lo:e}, {hi:e}] m (at least 1 nm, at most the specimen's larger side)"
+            )));
+        }
+        area += std::f64::consts::PI * rk * rk;
+    }
+    let phi = area / (width * height);
+    if phi > MAX_IMPORT_FRACTION {
+        return Err(StageError::bad(format!(
+            "{file}: the imported disks cover φ = Σπr²/(W·H) = {phi:.4} of the {width} × {height} m specimen, more than the {MAX_IMPORT_FRACTION} a packing may have (radii in the wrong units, or disks stacked on each other?)"
+        )));
+    }
+    Ok(())
+}
+
+fn check_disks(what: &str, n: f64) -> Result<(), StageError> {
+    let n = crate::pipeline::limits::finite_count(n);
+    if n > u32::MAX as f64 {
+        return Err(StageError::bad(format!(
+            "{what}: {n:e} disks, more than the {} particle ids a packing can hold",
+            u32::MAX
+        )));
+    }
+    crate::pipeline::limits::check_memory(what, n, BYTES_PER_DISK).map_err(StageError::bad)
+}
+
 impl Stage for PackingStage {
     fn validate(&self, params: &Map<String, Json>) -> Result<(), StageError> {
         let p: PackingParams = typed_params("packing", params)?;
+        // The geometry must be representable before anything is derived
+        // from it (a radius of 1e308 squares to infinity, a subnormal one
+        // divides to infinity).
+        for (name, v) in [
+            ("radius", p.radius),
+            ("r_min", p.r_min),
+            ("r_max", p.r_max),
+            ("r_mean", p.r_mean),
+            ("r_std", p.r_std),
+            ("width", Some(p.width)),
+            ("height", Some(p.height)),
+            ("slab_thickness", Some(p.slab_thickness)),
+        ] {
+            if let Some(x) = v {
+                check_length(name, x)?;
+            }
+        }
         match p.method.as_str() {
             "lattice" => {
                 need(p.nx, "nx", "with method lattice")?;
                 need(p.ny, "ny", "with method lattice")?;
                 need(p.radius, "radius", "with method lattice")?;
+                let (nx, ny) = (p.nx.unwrap_or(1) as f64, p.ny.unwrap_or(1) as f64);
+                check_disks(&format!("a {nx} × {ny} lattice (`nx` × `ny`)"), nx * ny)?;
             }
             "file" => {
                 p.file.as_deref().ok_or_else(|| {
@@ -245,7 +346,16 @@ impl Stage for PackingStage {
                 let d = p.distribution()?;
                 d.validate().map_err(bad)?;
                 let size = p.size()?;
-                packing::radius::particle_count(&d, size, p.width, p.height).map_err(bad)?;
+                let n =
+                    packing::radius::particle_count(&d, size, p.width, p.height).map_err(bad)?;
+                let what = match size {
+                    Size::Fraction(_) => format!(
+                        "`packing_fraction` in a {} × {} m box (derives {n} disks)",
+                        p.width, p.height
+                    ),
+                    _ => format!("`count` = {n} disks"),
+                };
+                check_disks(&what, n as f64)?;
                 let (_, rmax) = d.bounds();
                 if let Size::Count(_) = size {
                     if 2.0 * rmax > p.width.min(p.height) {
