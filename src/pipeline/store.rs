@@ -219,9 +219,22 @@ pub fn random_name() -> String {
 /// or follows a planted symlink) under a random name in `dir`, write
 /// `bytes`, fsync. Returns its path.
 fn write_exclusive(dir: &Path, prefix: &str, bytes: &[u8]) -> Result<PathBuf, StoreError> {
+    write_exclusive_named(
+        dir,
+        std::iter::repeat_with(|| format!(".{prefix}.tmp-{}", random_name())),
+        bytes,
+    )
+}
+
+/// [`write_exclusive`] with the candidate names given (the first 8 tried).
+fn write_exclusive_named(
+    dir: &Path,
+    names: impl Iterator<Item = String>,
+    bytes: &[u8],
+) -> Result<PathBuf, StoreError> {
     let mut last = None;
-    for _ in 0..8 {
-        let tmp = dir.join(format!(".{prefix}.tmp-{}", random_name()));
+    for name in names.take(8) {
+        let tmp = dir.join(name);
         match fs::OpenOptions::new()
             .write(true)
             .create_new(true)
@@ -805,4 +818,94 @@ fn civil_from_days(z: i64) -> (i64, u32, u32) {
     let d = (doy - (153 * mp + 2) / 5 + 1) as u32;
     let m = if mp < 10 { mp + 3 } else { mp - 9 } as u32;
     (if m <= 2 { y + 1 } else { y }, m, d)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn temp_files_never_follow_a_planted_symlink() {
+        let d = tempfile::tempdir().unwrap();
+        let victim = d.path().join("victim");
+        fs::write(&victim, "someone else's file").unwrap();
+        let dir = d.path().join("store-tmp");
+        fs::create_dir(&dir).unwrap();
+        std::os::unix::fs::symlink(&victim, dir.join("planted")).unwrap();
+        let names = ["planted".to_string(), "fresh".to_string()].into_iter();
+        let p = write_exclusive_named(&dir, names, b"ours").unwrap();
+        assert_eq!(p, dir.join("fresh"));
+        assert_eq!(fs::read(&p).unwrap(), b"ours");
+        assert_eq!(fs::read_to_string(&victim).unwrap(), "someone else's file");
+        // Only planted names: refused, nothing written through them.
+        let e = write_exclusive_named(&dir, std::iter::repeat("planted".to_string()), b"x");
+        assert!(e.is_err());
+        assert_eq!(fs::read_to_string(&victim).unwrap(), "someone else's file");
+    }
+
+    #[test]
+    fn temp_names_are_unpredictable_and_unique() {
+        let names: std::collections::HashSet<String> = (0..1000).map(|_| random_name()).collect();
+        assert_eq!(names.len(), 1000);
+        assert!(names
+            .iter()
+            .all(|n| n.len() == 32 && n.bytes().all(|b| b.is_ascii_hexdigit())));
+        assert!(!names.contains(&std::process::id().to_string()));
+    }
+
+    #[test]
+    fn store_writes_go_through_its_own_tmp_and_leave_nothing_behind() {
+        let d = tempfile::tempdir().unwrap();
+        let s = Store::open(d.path()).unwrap();
+        let target = d.path().join("last/p/x.json");
+        s.write_atomic(&target, b"k1").unwrap();
+        s.write_atomic(&target, b"k2").unwrap();
+        assert_eq!(fs::read(&target).unwrap(), b"k2");
+        assert_eq!(fs::read_dir(d.path().join("tmp")).unwrap().count(), 0);
+        assert_eq!(fs::read_dir(d.path().join("last/p")).unwrap().count(), 1);
+        // A scratch directory is new, never an existing one.
+        let a = s.scratch(&"a".repeat(64)).unwrap();
+        let b = s.scratch(&"a".repeat(64)).unwrap();
+        assert_ne!(a, b);
+    }
+
+    #[test]
+    fn a_manifest_is_trusted_only_when_its_hash_key_and_recipe_agree() {
+        let d = tempfile::tempdir().unwrap();
+        let s = Store::open(d.path()).unwrap();
+        let params = serde_json::Map::new();
+        let inputs = std::collections::BTreeMap::new();
+        let key = super::super::key::instance_key("packing", 1, &params, &inputs);
+        let m = Manifest {
+            key: key.clone(),
+            stage: "packing".into(),
+            version: 1,
+            instance: "p".into(),
+            pipeline: "t".into(),
+            params,
+            inputs,
+            input_keys: Default::default(),
+            outputs: Default::default(),
+            summary: Default::default(),
+            children: vec![],
+            bpmcal_version: "0".into(),
+            started: now_utc(),
+            finished: now_utc(),
+            wall_s: 0.5,
+            ran_on: Default::default(),
+            telemetry: Default::default(),
+            manifest_hash: String::new(),
+        };
+        s.write_manifest(&m).unwrap();
+        assert!(s.read_manifest(&key).unwrap().is_some());
+        // Another version under the same key: the recipe disagrees.
+        let mut other = m.clone();
+        other.version = 2;
+        other.manifest_hash = other.digest();
+        fs::write(s.manifest_path(&key), serde_json::to_vec(&other).unwrap()).unwrap();
+        let e = s.read_manifest(&key).unwrap_err().to_string();
+        assert!(e.contains("give key"), "{e}");
+        // A path that is not a key is never read.
+        assert!(s.read_manifest("../../etc/passwd").is_err());
+    }
 }
