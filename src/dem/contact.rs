@@ -34,13 +34,30 @@ pub fn grid_pairs(x: &[f64], y: &[f64], r: &[f64], reach: f64) -> Vec<(u32, u32)
         x1 = x1.max(x[k]);
         y1 = y1.max(y[k]);
     }
-    let nx = (((x1 - x0) / cell) as usize + 1).min(1 << 15);
-    let ny = (((y1 - y0) / cell) as usize + 1).min(1 << 15);
-    let cell_of = |k: usize| -> (usize, usize) {
-        let cx = (((x[k] - x0) / cell) as usize).min(nx - 1);
-        let cy = (((y[k] - y0) / cell) as usize).min(ny - 1);
-        (cx, cy)
+    // Cells along a side, at least 1 and at most 2^15, whatever the state:
+    // a diverged run (coordinates astronomically far apart, infinite or NaN)
+    // must give a degenerate grid, never an out-of-range index; the engine
+    // reports the non-finite state itself.
+    let cells = |span: f64| -> usize {
+        let c = span / cell;
+        if c.is_finite() && c >= 0.0 {
+            (c as usize).saturating_add(1).min(1 << 15)
+        } else {
+            1
+        }
     };
+    let (nx, ny) = (cells(x1 - x0), cells(y1 - y0));
+    let index = |v: f64, n: usize| -> usize {
+        let c = v / cell;
+        if c.is_finite() && c >= 0.0 {
+            (c as usize).min(n - 1)
+        } else if c > 0.0 {
+            n - 1
+        } else {
+            0
+        }
+    };
+    let cell_of = |k: usize| -> (usize, usize) { (index(x[k] - x0, nx), index(y[k] - y0, ny)) };
     // counting sort of particles into cells
     let mut start = vec![0u32; nx * ny + 1];
     for k in 0..n {
@@ -174,4 +191,35 @@ pub fn contact_energy(c: &Contact, d: f64) -> f64 {
         } else {
             0.0
         }
+}
+
+#[cfg(test)]
+mod grid_tests {
+    use super::grid_pairs;
+
+    #[test]
+    fn grid_pairs_never_indexes_out_of_range_on_a_diverged_state() {
+        let r = vec![1e-3; 4];
+        for (x, y) in [
+            (vec![0.0, f64::INFINITY, 1e-3, 2e-3], vec![0.0; 4]),
+            (
+                vec![0.0, f64::NAN, 1e-3, 2e-3],
+                vec![0.0, 1.0, f64::NAN, 0.0],
+            ),
+            (
+                vec![-1e308, 1e308, 0.0, 1e-3],
+                vec![1e308, -1e308, 0.0, 0.0],
+            ),
+            (
+                vec![f64::NEG_INFINITY, f64::INFINITY, 0.0, 1e-3],
+                vec![0.0; 4],
+            ),
+        ] {
+            let pairs = grid_pairs(&x, &y, &r, 1e-4);
+            assert!(pairs.iter().all(|&(i, j)| i < j && (j as usize) < x.len()));
+        }
+        // A sane state still finds its touching pair.
+        let pairs = grid_pairs(&[0.0, 2e-3], &[0.0, 0.0], &[1e-3, 1e-3], 1e-4);
+        assert_eq!(pairs, vec![(0, 1)]);
+    }
 }
