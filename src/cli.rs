@@ -37,6 +37,9 @@ pub enum DagFormat {
 #[derive(Subcommand, Debug)]
 pub enum Command {
     /// Run a pipeline (the embedded default when PIPELINE is omitted).
+    #[command(
+        after_help = "Environment: BPMCAL_STORE (the store, default .bpmcal), BPMCAL_MEMORY_LIMIT (memory a run may plan for, e.g. 512G; default the physical memory), BPMCAL_MAX_INPUT_BYTES (largest file a path parameter may name, default 4G), RAYON_NUM_THREADS (threads)."
+    )]
     Run {
         pipeline: Option<PathBuf>,
         /// Override a parameter: STAGE.PARAM=VALUE or SHARED=VALUE (repeatable).
