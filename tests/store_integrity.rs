@@ -484,3 +484,31 @@ fn a_compression_test_at_an_absurd_platen_speed_never_panics_or_hangs() {
         assert!(matches!(o.status.code(), Some(0..=2)), "--jobs {jobs}: {e}");
     }
 }
+
+#[test]
+fn a_store_whose_tmp_is_on_another_file_system_runs_and_verifies() {
+    use std::os::unix::fs::MetadataExt;
+    let dir = tempfile::tempdir().unwrap();
+    let Ok(scratch) = tempfile::tempdir_in("/dev/shm") else {
+        eprintln!("skipped: no /dev/shm");
+        return;
+    };
+    let dev = |p: &Path| std::fs::metadata(p).unwrap().dev();
+    if dev(dir.path()) == dev(scratch.path()) {
+        eprintln!("skipped: /dev/shm is on the test directory's file system");
+        return;
+    }
+    let store = dir.path().join(".bpmcal");
+    std::fs::create_dir_all(&store).unwrap();
+    symlink(scratch.path(), store.join("tmp")).unwrap();
+    write(dir.path(), "p.yaml", SMALL);
+    let first = run_json(dir.path(), "p.yaml", &[]);
+    assert_eq!(count(&first, "ran"), 2);
+    assert!(bpmcal_within(dir.path(), &["verify"], &[], 60)
+        .status
+        .success());
+    let again = run_json(dir.path(), "p.yaml", &[]);
+    assert_eq!(count(&again, "cached"), 2);
+    // Nothing left behind in the scratch file system.
+    assert_eq!(std::fs::read_dir(scratch.path()).unwrap().count(), 0);
+}
