@@ -1,5 +1,5 @@
 name: alpha_fit
-version: 1
+version: 2
 doc: >-
   α = L_p / L_e against the mean neighbour number N_c over every elastic run
   of a sweep (paper section 2, eq 8): power law L_p = a N_c^-b (log-space and
@@ -17,7 +17,7 @@ inputs:
 outputs:
   packings:
     doc: one row per packing
-    columns: {instance: string, case: string, particles: "u32", packing_fraction: f64, coordination_number: f64, coordination_number_bulk: f64, polydispersity: f64, boundary_fraction: f64, strain_energy: "f64, J/m (α = 1)", alpha_exact: "f64: L_p/L_e", alpha_paper_law: f64, alpha_best_law: f64, calibrated_ratio_paper: "f64: L_p/L_e rerun with the paper's law", calibrated_ratio_best: "f64: L_p/L_e rerun with the best law", loo_deviation_best: "f64: held-out L_p/L_e − 1, best law", in_subset: bool}
+    columns: {instance: "string: packing@ and the first 12 hex digits of its key (the report shows the current pipeline's instance name)", case: "string: method/distribution or method/lattice (the report groups by the current pipeline's stage)", packing_key: string, particles: "u32", packing_fraction: f64, coordination_number: f64, coordination_number_bulk: f64, polydispersity: f64, boundary_fraction: f64, strain_energy: "f64, J/m (α = 1)", alpha_exact: "f64: L_p/L_e", alpha_paper_law: f64, alpha_best_law: f64, calibrated_ratio_paper: "f64: L_p/L_e rerun with the paper's law", calibrated_ratio_best: "f64: L_p/L_e rerun with the best law", loo_deviation_best: "f64: held-out L_p/L_e − 1, best law", in_subset: bool}
   candidates:
     doc: leave-one-out comparison of the candidate laws
     columns: {law: string, worst: "f64: max |L_p/L_e − 1| held out", median: f64, coefficients: string}

@@ -1,5 +1,5 @@
 name: elastic_run
-version: 2
+version: 3
 doc: >-
   Bonded spring network of a packing under the FEM reference's load (NOTES
   section 1): 3 DOF per disk, eq 1/5/6 stiffness times α, floppy parts

@@ -240,7 +240,6 @@ fn same_key_same_bytes_whichever_pipeline_ran_first() {
 }
 
 #[test]
-#[ignore = "needs the alpha_fit / elastic_run side: labels derived from keys, not stage names"]
 fn alpha_fit_and_elastic_bytes_do_not_name_the_producing_pipeline() {
     let d = differences(&|st, what| names_leak(st, what));
     assert!(

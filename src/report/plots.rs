@@ -163,9 +163,21 @@ impl Packings {
     pub fn read(ctx: &Ctx, i: usize) -> Result<Packings, String> {
         let (t, path) = ctx.table(i, "packings")?;
         let e = |e: crate::artifact::TableError| e.to_string();
+        // The artifact names packings by content; the current pipeline's
+        // instance and stage names are found by key.
+        let mut instance = t.strs(&path, "instance").map_err(e)?;
+        let mut case = t.strs(&path, "case").map_err(e)?;
+        if let Ok(keys) = t.strs(&path, "packing_key") {
+            for (k, key) in keys.iter().enumerate() {
+                if let Some(r) = ctx.reports.iter().find(|r| r.key.as_deref() == Some(key)) {
+                    instance[k] = r.instance.clone();
+                    case[k] = r.name.clone();
+                }
+            }
+        }
         Ok(Packings {
-            instance: t.strs(&path, "instance").map_err(e)?,
-            case: t.strs(&path, "case").map_err(e)?,
+            instance,
+            case,
             particles: t.f64s(&path, "particles").map_err(e)?,
             nc: t.f64s(&path, "coordination_number").map_err(e)?,
             lp: t.f64s(&path, "strain_energy").map_err(e)?,

@@ -62,9 +62,27 @@ fn law_from_json(v: &Json) -> Option<FittedLaw> {
     Some(FittedLaw { candidate, coef })
 }
 
-/// The case of a packing instance id: `case2[3]` -> `case2`.
-fn case_of(id: &str) -> String {
-    id.split('[').next().unwrap_or(id).to_string()
+/// The key of the packing behind an elastic run (its own key when it has
+/// no packing input).
+fn packing_key(r: &InputRef) -> String {
+    r.input_keys
+        .get("packing")
+        .and_then(|v| v.first())
+        .cloned()
+        .unwrap_or_else(|| r.key.clone())
+}
+
+/// A label of a packing derived from its content (method and radius
+/// distribution or lattice): the stage names of the pipeline that produced
+/// it are not part of the key, so they must not be part of the bytes. The
+/// report regroups rows by the current pipeline's stage names.
+fn content_case(r: &InputRef) -> String {
+    r.summary
+        .get("packing_kind")
+        .or_else(|| r.summary.get("packing_method"))
+        .and_then(Json::as_str)
+        .unwrap_or("packing")
+        .to_string()
 }
 
 /// α for a packing from a finished α fit, when the fit itself answers: the
@@ -272,30 +290,14 @@ impl Stage for AlphaFitStage {
                     "instance",
                     Column::Str(
                         runs.iter()
-                            .map(|r| {
-                                r.summary
-                                    .get("packing_instance")
-                                    .and_then(Json::as_str)
-                                    .unwrap_or(&r.id)
-                                    .to_string()
-                            })
+                            .map(|r| format!("packing@{}", &packing_key(r)[..12]))
                             .collect(),
                     ),
                 )
+                .with("case", Column::Str(runs.iter().map(content_case).collect()))
                 .with(
-                    "case",
-                    Column::Str(
-                        runs.iter()
-                            .map(|r| {
-                                case_of(
-                                    r.summary
-                                        .get("packing_instance")
-                                        .and_then(Json::as_str)
-                                        .unwrap_or(&r.id),
-                                )
-                            })
-                            .collect(),
-                    ),
+                    "packing_key",
+                    Column::Str(runs.iter().map(packing_key).collect()),
                 )
                 .with(
                     "particles",

@@ -214,7 +214,12 @@ impl Stage for ElasticRunStage {
             "packing_method".into(),
             pin.params.get("method").cloned().unwrap_or(Json::Null),
         );
-        m.insert("packing_instance".into(), json!(pin.id));
+        // Content, not the producing pipeline's instance name: the same key
+        // must give the same bytes whichever pipeline ran it first.
+        m.insert(
+            "packing_instance".into(),
+            json!(format!("packing@{}", &pin.key[..12.min(pin.key.len())])),
+        );
         m.insert("packing_key".into(), json!(pin.key));
         Ok(m)
     }
