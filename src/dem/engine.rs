@@ -1,5 +1,6 @@
 //! The explicit integrator: bond pass (parallel, per-bond forces into a bond
-//! array, break detection), break handling (sequential, bond order), contact
+//! array, break detection; with the softening law also the per-bond damage
+//! state, updated in place, and its dissipation), break handling (sequential, bond order), contact
 //! pass (sequential), particle pass (parallel gather over a CSR adjacency in
 //! fixed order, damping, leapfrog kick + drift), fracture-energy correction
 //! and energy ledger. Results are bit-identical for any thread count: every
@@ -7,7 +8,7 @@
 
 use super::contact::{contact_energy, contact_forces, grid_pairs, Contact};
 use super::correction::rescale_group;
-use super::{ContactSearch, DemError, EngineParams};
+use super::{BondLaw, ContactSearch, DemError, EngineParams};
 use crate::model::{shear_modulus, Specimen};
 use rayon::prelude::*;
 use std::f64::consts::PI;
@@ -71,13 +72,173 @@ pub struct BreakEvent {
     pub sigma: f64,
     /// Shear stress |Fs| / a_c at break (Pa).
     pub tau: f64,
-    /// Spring energy ½ kn un² + ½ ks us² (J/m, eq 10 with the shear term).
+    /// Spring energy ½ kn un² + ½ ks us² (J/m, eq 10 with the shear term); for a
+    /// fully softened bond only its undamaged compressive part ½ kn ⟨un⟩₋²
+    /// (σ is from that part, τ = 0, `mode` is the mode at onset).
     pub e_spring: f64,
     /// Energy actually deleted (J/m): e_spring minus what the new compressive
     /// contact keeps (equal to e_spring for a tensile break).
     pub e_released: f64,
-    /// Residual L_r = a_c G_f − e_released (J/m) when the correction is on.
+    /// Residual L_r = a_c G_f − e_released (J/m) when the correction is on
+    /// (brittle law with a fracture energy; `None` with the softening law).
     pub residual: Option<f64>,
+}
+
+/// Per-bond state of the softening bond law (method section 2.4).
+///
+/// With undamaged trial forces f_n = kn un, f_s = ks us (un tension positive)
+/// the damageable deformation has the energy norm
+/// `e² = kn ⟨un⟩₊² + ks us²`; compressive normal deformation is never damaged.
+/// Onset is the brittle strength check (tension f_n > σ_t a_c, else
+/// Mohr–Coulomb |f_s| > c a_c − f_n tan φ); there `e0 = e`,
+/// `E_el = ½ e0²` and `κ_f = a_c G_f / E_el` are frozen. κ_f ≤ 1 (the bond
+/// holds more than a_c G_f at the envelope: snap-back) breaks brittle. After
+/// onset `κ = max e/e0` over the history and the secant factor is
+///
+/// ```text
+/// 1 − D = (κ_f − κ) / ((κ_f − 1) κ)      (κ < κ_f),
+/// f_n = (1 − D) kn un  (un > 0),   f_n = kn un  (un ≤ 0),   f_s = (1 − D) ks us;
+/// ```
+///
+/// unloading and reloading follow the damaged secant (D only grows); at κ = κ_f
+/// the bond is fully softened and becomes a contact. Along a proportional path
+/// the force falls linearly with the opening from the peak to zero at
+/// `κ_f e0`, the work to full softening is `κ_f E_el = a_c G_f`, and in pure
+/// tension the opening at zero force is `u_f = 2 G_f / σ_t`.
+///
+/// Dissipation: the energy balance reads `dW = dU + ½ e² dD`, and D grows only
+/// while e is at its historical maximum `κ e0`, so the dissipation to full
+/// softening is `∫ ½ κ² e0² dD(κ) = κ_f E_el = a_c G_f` on any path, mode
+/// changes included. A step books `½ (D_new − D_old) B(ε_old, ε_new)`,
+/// `B = kn ⟨un⟩₊,old ⟨un⟩₊,new + ks us,old us,new`: the work − ΔU of the
+/// trapezoid rule that the leapfrog ledger integrates, which telescopes to
+/// a_c G_f exactly on a proportional path whatever the increment (½ ΔD e²
+/// at the current deformation, its limit, overestimates it by O(Δκ)).
+///
+/// Non-proportional loading: D is driven by the energy norm alone with e0 and
+/// κ_f frozen at onset, so G_f does not depend on the mode mix and the
+/// strength envelope is not checked again after onset. A bond that reaches
+/// the envelope in one mode and is then loaded in another still dissipates
+/// a_c G_f, but its peak force and its opening at zero force in the new mode
+/// are set by the onset energy, not by σ_t or c of that mode: the
+/// traction–separation curve is the calibrated one only while the mode mix
+/// stays as at onset. Mohr–Coulomb friction at a compressive onset enters e0
+/// (and so E_el) but is softened with the cohesion; the contact that follows
+/// full softening starts from zero shear force.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SoftState {
+    /// a_c G_f (J, whole thickness).
+    pub ac_gf: f64,
+    /// Energy norm e at onset (√J); 0 before onset.
+    pub e0: f64,
+    /// κ = max e/e0 (≥ 1 while softening; 0 before onset and once broken).
+    pub kappa: f64,
+    /// κ_f = a_c G_f / E_el, frozen at onset.
+    pub kappa_f: f64,
+    /// Secant factor 1 − D.
+    pub secant: f64,
+    /// ⟨un⟩₊ and us at the last evaluation (for the step's dissipation).
+    pub un_last: f64,
+    pub us_last: f64,
+    /// Mode at onset.
+    pub mode: BreakMode,
+}
+
+impl SoftState {
+    pub(crate) fn new(ac_gf: f64) -> SoftState {
+        SoftState {
+            ac_gf,
+            e0: 0.0,
+            kappa: 0.0,
+            kappa_f: 0.0,
+            secant: 1.0,
+            un_last: 0.0,
+            us_last: 0.0,
+            mode: BreakMode::Tension,
+        }
+    }
+}
+
+/// What one evaluation of the softening law did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum SoftEvent {
+    /// Elastic before onset, or softening / unloading / reloading after it.
+    None,
+    /// The envelope was reached and the bond started to soften.
+    Onset,
+    /// The envelope was reached with κ_f ≤ 1: break brittle.
+    SnapBack,
+    /// κ reached κ_f: fully softened, break.
+    Softened,
+}
+
+/// The softening bond law ([`SoftState`], method section 2.4) for one bond at
+/// the deformation (un, us): updates the state and returns the forces
+/// (f_n, f_s) (zero on a break), the energy dissipated since the last
+/// evaluation (J) and what happened.
+#[inline(always)]
+pub(crate) fn softening_force(
+    b: &BondRt,
+    s: &mut SoftState,
+    un: f64,
+    us: f64,
+    tan_phi: f64,
+) -> (f64, f64, f64, SoftEvent) {
+    let up = un.max(0.0);
+    if s.kappa == 0.0 {
+        let f_n = b.kn * un;
+        let f_s = b.ks * us;
+        // the brittle envelope (a tensile f_n above σ_t a_c fails the first
+        // test, so capping it at σ_t a_c in the second would change nothing)
+        if f_n > b.fn_max || f_s.abs() > b.coh - f_n * tan_phi {
+            let e2 = b.kn * up * up + b.ks * us * us;
+            let kappa_f = s.ac_gf / (0.5 * e2);
+            if kappa_f <= 1.0 {
+                return (0.0, 0.0, 0.0, SoftEvent::SnapBack);
+            }
+            s.e0 = e2.sqrt();
+            s.kappa = 1.0;
+            s.kappa_f = kappa_f;
+            s.secant = 1.0;
+            s.un_last = up;
+            s.us_last = us;
+            s.mode = if f_n > b.fn_max {
+                BreakMode::Tension
+            } else {
+                BreakMode::Shear
+            };
+            return (f_n, f_s, 0.0, SoftEvent::Onset);
+        }
+        return (f_n, f_s, 0.0, SoftEvent::None);
+    }
+    let e2 = b.kn * up * up + b.ks * us * us;
+    let reach = s.kappa * s.e0;
+    let mut diss = 0.0;
+    if e2 > reach * reach {
+        let kappa = e2.sqrt() / s.e0;
+        let kf = s.kappa_f;
+        let secant = if kappa < kf {
+            (kf - kappa) / ((kf - 1.0) * kappa)
+        } else {
+            0.0
+        };
+        diss = 0.5 * (s.secant - secant) * (b.kn * s.un_last * up + b.ks * s.us_last * us);
+        s.kappa = kappa;
+        s.secant = secant;
+        if kappa >= kf {
+            s.un_last = up;
+            s.us_last = us;
+            return (0.0, 0.0, diss, SoftEvent::Softened);
+        }
+    }
+    s.un_last = up;
+    s.us_last = us;
+    let f_n = if un > 0.0 {
+        s.secant * b.kn * un
+    } else {
+        b.kn * un
+    };
+    (f_n, s.secant * b.ks * us, diss, SoftEvent::None)
 }
 
 /// Energy ledger (J per metre of thickness, cumulative from step 0).
@@ -101,6 +262,8 @@ pub struct Ledger {
     pub fracture_released: f64,
     /// Net kinetic energy removed by the correction (incl. paid debt).
     pub fracture_correction: f64,
+    /// Energy dissipated by softening bonds (softening law, method section 2.4).
+    pub fracture_softening: f64,
     pub friction: f64,
     /// Correction energy still owed (not part of the balance).
     pub unpaid_debt: f64,
@@ -110,7 +273,7 @@ pub struct Ledger {
 
 impl Ledger {
     pub fn fracture(&self) -> f64 {
-        self.fracture_released + self.fracture_correction
+        self.fracture_released + self.fracture_correction + self.fracture_softening
     }
     pub fn elastic(&self) -> f64 {
         self.elastic_bonds + self.elastic_contacts
@@ -172,6 +335,8 @@ pub struct Engine {
     pub bond_d0: Vec<f64>,
     bond_k0: Vec<[f64; 2]>,
     pub bond_broken: Vec<bool>,
+    /// Softening-law state per bond (empty with the brittle law).
+    pub soft: Vec<SoftState>,
     csr_off: Vec<u32>,
     csr_ent: Vec<u32>,
     /// Section thickness t (m).
@@ -193,6 +358,11 @@ pub struct Engine {
     pub strain_tag: f64,
     pub contact_search: bool,
     pub rebuilds: usize,
+    /// Softening law: bonds that reached the envelope with a_c G_f ≤ E_el
+    /// (snap-back) and broke brittle.
+    pub snap_back_bonds: usize,
+    /// Softening law: bonds that entered softening.
+    pub softening_bonds: usize,
     /// Σ over steps of intact bonds (for bond-steps/s).
     pub bond_steps: u64,
     pub intact: usize,
@@ -221,6 +391,7 @@ pub struct Engine {
     friction: f64,
     frac_rel: f64,
     frac_corr: f64,
+    frac_soft: f64,
     ledger: Ledger,
 }
 
@@ -371,7 +542,18 @@ impl Engine {
                 r: spec.r[p],
             })
             .collect();
-        let keep_history = mat.fracture_energy.is_some();
+        // the softening law applies no kinetic correction
+        let softening = mat.bond_law == BondLaw::Softening;
+        let keep_history = mat.fracture_energy.is_some() && !softening;
+        let soft = if softening {
+            let gf = mat.fracture_energy.unwrap_or(0.0);
+            bond_area
+                .iter()
+                .map(|&ac| SoftState::new(ac * gf))
+                .collect()
+        } else {
+            Vec::new()
+        };
         Ok(Engine {
             n,
             x0: spec.x.clone(),
@@ -389,6 +571,7 @@ impl Engine {
             bond_d0,
             bond_k0,
             bond_broken: vec![false; nb],
+            soft,
             csr_off: deg,
             csr_ent: ent,
             thickness: t,
@@ -405,6 +588,8 @@ impl Engine {
             strain_tag: 0.0,
             contact_search,
             rebuilds: 0,
+            snap_back_bonds: 0,
+            softening_bonds: 0,
             bond_steps: 0,
             intact: nb,
             group_fy: [0.0; 3],
@@ -425,6 +610,7 @@ impl Engine {
             friction: 0.0,
             frac_rel: 0.0,
             frac_corr: 0.0,
+            frac_soft: 0.0,
             ledger: Ledger::default(),
         })
     }
@@ -450,9 +636,16 @@ impl Engine {
         let u = &self.u;
         self.bonds
             .iter()
-            .map(|b| {
+            .enumerate()
+            .map(|(k, b)| {
                 let (un, us) = bond_strain(b, u);
-                0.5 * b.kn * un * un + 0.5 * b.ks * us * us
+                match self.soft.get(k) {
+                    Some(s) if s.kappa > 0.0 => {
+                        let (up, uc) = (un.max(0.0), un.min(0.0));
+                        0.5 * (s.secant * (b.kn * up * up + b.ks * us * us) + b.kn * uc * uc)
+                    }
+                    _ => 0.5 * b.kn * un * un + 0.5 * b.ks * us * us,
+                }
             })
             .sum()
     }
@@ -606,24 +799,47 @@ impl Engine {
         let t0 = Instant::now();
         // ---- bond pass (parallel, fixed chunks) ----
         let u = &self.u;
-        let parts: Vec<(f64, Vec<u32>)> = self
-            .bf
-            .par_chunks_mut(BOND_CHUNK)
-            .zip(self.bonds.par_chunks(BOND_CHUNK))
-            .enumerate()
-            .map(|(c, (out, bonds))| {
-                if measure {
-                    bond_chunk::<true>(bonds, out, u, tan_phi, c * BOND_CHUNK)
-                } else {
-                    bond_chunk::<false>(bonds, out, u, tan_phi, c * BOND_CHUNK)
-                }
-            })
-            .collect();
         let mut e_bonds = 0.0;
         let mut broken = Vec::new();
-        for (e, b) in parts {
-            e_bonds += e;
-            broken.extend(b);
+        if self.soft.is_empty() {
+            let parts: Vec<(f64, Vec<u32>)> = self
+                .bf
+                .par_chunks_mut(BOND_CHUNK)
+                .zip(self.bonds.par_chunks(BOND_CHUNK))
+                .enumerate()
+                .map(|(c, (out, bonds))| {
+                    if measure {
+                        bond_chunk::<true>(bonds, out, u, tan_phi, c * BOND_CHUNK)
+                    } else {
+                        bond_chunk::<false>(bonds, out, u, tan_phi, c * BOND_CHUNK)
+                    }
+                })
+                .collect();
+            for (e, b) in parts {
+                e_bonds += e;
+                broken.extend(b);
+            }
+        } else {
+            let parts: Vec<SoftChunk> = self
+                .bf
+                .par_chunks_mut(BOND_CHUNK)
+                .zip(self.bonds.par_chunks(BOND_CHUNK))
+                .zip(self.soft.par_chunks_mut(BOND_CHUNK))
+                .enumerate()
+                .map(|(c, ((out, bonds), soft))| {
+                    if measure {
+                        soft_chunk::<true>(bonds, soft, out, u, tan_phi, c * BOND_CHUNK)
+                    } else {
+                        soft_chunk::<false>(bonds, soft, out, u, tan_phi, c * BOND_CHUNK)
+                    }
+                })
+                .collect();
+            for p in parts {
+                e_bonds += p.energy;
+                self.frac_soft += p.dissipated;
+                self.softening_bonds += p.onsets;
+                broken.extend(p.broken);
+            }
         }
         self.bond_steps += self.intact as u64;
         let t1 = Instant::now();
@@ -760,6 +976,7 @@ impl Engine {
                 damping: self.damp * it,
                 fracture_released: self.frac_rel * it,
                 fracture_correction: self.frac_corr * it,
+                fracture_softening: self.frac_soft * it,
                 friction: self.friction * it,
                 unpaid_debt: self.debts.iter().map(|d| d.remaining).sum::<f64>() * it,
                 closure: 0.0,
@@ -786,17 +1003,45 @@ impl Engine {
         Ok(())
     }
 
-    /// Break bond b now; returns L_r when the correction is on.
+    /// Break bond b now; returns L_r when the correction is on. With the
+    /// softening law a fully softened bond keeps only its compressive normal
+    /// spring (mode from onset, σ from that spring, τ = 0), and a bond that
+    /// never softened is a snap-back; neither gets the kinetic correction.
     fn break_bond(&mut self, b: usize) -> Option<f64> {
         let bd = self.bonds[b];
         let (un, us) = bond_strain(&bd, &self.u);
-        let (f_n, f_s) = (bd.kn * un, bd.ks * us);
-        let mode = if f_n > bd.fn_max {
-            BreakMode::Tension
-        } else {
-            BreakMode::Shear
+        let softened = match self.soft.get_mut(b) {
+            Some(s) if s.kappa > 0.0 => {
+                let mode = s.mode;
+                s.kappa = 0.0;
+                Some(mode)
+            }
+            Some(_) => {
+                self.snap_back_bonds += 1;
+                None
+            }
+            None => None,
         };
-        let e_spring = 0.5 * bd.kn * un * un + 0.5 * bd.ks * us * us;
+        let (f_n, f_s, mode, e_spring) = match softened {
+            Some(mode) => {
+                let uc = un.min(0.0);
+                (bd.kn * uc, 0.0, mode, 0.5 * bd.kn * uc * uc)
+            }
+            None => {
+                let (f_n, f_s) = (bd.kn * un, bd.ks * us);
+                let mode = if f_n > bd.fn_max {
+                    BreakMode::Tension
+                } else {
+                    BreakMode::Shear
+                };
+                (
+                    f_n,
+                    f_s,
+                    mode,
+                    0.5 * bd.kn * un * un + 0.5 * bd.ks * us * us,
+                )
+            }
+        };
         let (i, j) = (bd.i as usize, bd.j as usize);
         let (pi, pj) = (self.position(i), self.position(j));
         let (dx, dy) = (pj[0] - pi[0], pj[1] - pi[1]);
@@ -815,11 +1060,14 @@ impl Engine {
         let e_rel = e_spring - kept;
         self.frac_rel += e_rel;
         let ac = self.bond_area[b];
-        let residual = self
-            .params
-            .material
-            .fracture_energy
-            .map(|gf| ac * gf - e_rel);
+        let residual = if self.soft.is_empty() {
+            self.params
+                .material
+                .fracture_energy
+                .map(|gf| ac * gf - e_rel)
+        } else {
+            None
+        };
         let it = 1.0 / self.thickness;
         let off = bd.ri + 0.5 * (d - bd.ri - bd.rj);
         self.breaks.push(BreakEvent {
@@ -1039,4 +1287,59 @@ fn bond_chunk<const E: bool>(
         *o = [f_n * b.nx - f_s * b.ny, f_n * b.ny + f_s * b.nx, f_s];
     }
     (energy, broken)
+}
+
+/// Partial sums of one chunk of the softening-law bond pass.
+struct SoftChunk {
+    energy: f64,
+    dissipated: f64,
+    onsets: usize,
+    broken: Vec<u32>,
+}
+
+/// [`bond_chunk`] with the softening law ([`softening_force`]): the bond
+/// states of the chunk are updated in place (each bond is independent);
+/// snap-back and fully softened bonds are returned in bond order.
+#[inline(never)]
+fn soft_chunk<const E: bool>(
+    bonds: &[BondRt],
+    soft: &mut [SoftState],
+    out: &mut [[f64; 3]],
+    u: &[[f64; 3]],
+    tan_phi: f64,
+    base: usize,
+) -> SoftChunk {
+    let mut energy = 0.0;
+    let mut dissipated = 0.0;
+    let mut onsets = 0;
+    let mut broken = Vec::new();
+    for (k, ((b, s), o)) in bonds
+        .iter()
+        .zip(soft.iter_mut())
+        .zip(out.iter_mut())
+        .enumerate()
+    {
+        let (un, us) = bond_strain(b, u);
+        let (f_n, f_s, diss, ev) = softening_force(b, s, un, us, tan_phi);
+        dissipated += diss;
+        match ev {
+            SoftEvent::SnapBack | SoftEvent::Softened => {
+                broken.push((base + k) as u32);
+                *o = [0.0; 3];
+                continue;
+            }
+            SoftEvent::Onset => onsets += 1,
+            SoftEvent::None => {}
+        }
+        if E {
+            energy += 0.5 * (f_n * un + f_s * us);
+        }
+        *o = [f_n * b.nx - f_s * b.ny, f_n * b.ny + f_s * b.nx, f_s];
+    }
+    SoftChunk {
+        energy,
+        dissipated,
+        onsets,
+        broken,
+    }
 }

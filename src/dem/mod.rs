@@ -49,7 +49,7 @@ pub use compression::{
 };
 pub use contact::Contact;
 pub use correction::{rescale_group, CorrectionOutcome};
-pub use engine::{BreakEvent, BreakMode, Engine, Ledger, FIX_T, FIX_X, FIX_Y};
+pub use engine::{BreakEvent, BreakMode, Engine, Ledger, SoftState, FIX_T, FIX_X, FIX_Y};
 
 use crate::model::{Section, Stiffness};
 
