@@ -549,3 +549,379 @@ fn ledger_exact_for_damped_elastic_network() {
     let e4 = Engine::new(&spec, &q).unwrap();
     assert!((e4.dt_crit / e.dt_crit - 2.0).abs() < 1e-12);
 }
+
+// ---- the softening bond law (method section 2.4) ----
+
+use super::engine::{softening_force, BondRt, SoftEvent};
+
+fn softening(gf: f64) -> Material {
+    Material {
+        fracture_energy: Some(gf),
+        bond_law: BondLaw::Softening,
+        ..Material::default()
+    }
+}
+
+/// Drive the pure law along `path` (un, us) from a fresh state; returns the
+/// trapezoid work Σ ½ (F_k + F_{k+1})·Δu, the booked dissipation, the events
+/// and the forces along the path (up to and including the break, force 0).
+#[allow(clippy::type_complexity)]
+fn drive_law(
+    b: &BondRt,
+    ac_gf: f64,
+    tan_phi: f64,
+    path: impl Iterator<Item = (f64, f64)>,
+) -> (
+    f64,
+    f64,
+    Vec<SoftEvent>,
+    Vec<(f64, f64, f64, f64)>,
+    SoftState,
+) {
+    let mut s = SoftState::new(ac_gf);
+    let (mut work, mut diss) = (0.0, 0.0);
+    let mut evs = Vec::new();
+    let mut rows: Vec<(f64, f64, f64, f64)> = Vec::new();
+    for (un, us) in path {
+        let (f_n, f_s, d, ev) = softening_force(b, &mut s, un, us, tan_phi);
+        if let Some(&(un0, us0, fn0, fs0)) = rows.last() {
+            work += 0.5 * (fn0 + f_n) * (un - un0) + 0.5 * (fs0 + f_s) * (us - us0);
+        }
+        diss += d;
+        rows.push((un, us, f_n, f_s));
+        if ev != SoftEvent::None {
+            evs.push(ev);
+        }
+        if matches!(ev, SoftEvent::Softened | SoftEvent::SnapBack) {
+            break;
+        }
+    }
+    (work, diss, evs, rows, s)
+}
+
+/// Particle 1 of a pair (particle 0 fixed) moved at constant velocity `vel`
+/// from `u_start` with every DOF prescribed until its bond breaks.
+fn pull_pair(mat: Material, u_start: [f64; 3], vel: [f64; 3]) -> Engine {
+    let mut e = pair_engine(mat);
+    e.u[1] = u_start;
+    e.prescribe(1, FIX_X | FIX_Y | FIX_T, vel);
+    while e.breaks.is_empty() {
+        e.step(e.step.is_multiple_of(1000)).unwrap();
+        assert!(e.step < 2_000_000, "no break");
+    }
+    // the ledger at the break step
+    e.step(true).unwrap();
+    e
+}
+
+#[test]
+fn softening_bond_dissipates_ac_gf_in_pure_tension() {
+    let gf = 5.0;
+    let mat = softening(gf);
+    let e = pair_engine(mat);
+    let (b, ac, tan_phi) = (e.bonds[0], e.bond_area[0], e.tan_phi);
+    let ac_gf = ac * gf;
+    let u_t = b.fn_max / b.kn;
+    let u_f = 2.0 * gf / mat.tensile_strength;
+    // the pure law: elastic to just past the envelope, then fine increments
+    // with an unload–reload cycle (into compression) halfway
+    let du = 1e-4 * u_t;
+    let u_on = u_t * (1.0 + 1e-9);
+    let mid = 0.5 * (u_on + u_f);
+    let mut path = vec![(0.0, 0.0), (0.5 * u_t, 0.0), (u_on, 0.0)];
+    let mut x = u_on;
+    while x < mid {
+        x += du;
+        path.push((x, 0.0));
+    }
+    let turn = x;
+    while x > -u_t {
+        x -= du;
+        path.push((x, 0.0));
+    }
+    while x < turn {
+        x += du;
+        path.push((x, 0.0));
+    }
+    while x < 1.1 * u_f {
+        x += du;
+        path.push((x, 0.0));
+    }
+    let (work, diss, evs, rows, s) = drive_law(&b, ac_gf, tan_phi, path.into_iter());
+    assert_eq!(evs, vec![SoftEvent::Onset, SoftEvent::Softened]);
+    assert_eq!(s.mode, BreakMode::Tension);
+    let (ew, ed) = (work / ac_gf - 1.0, diss / ac_gf - 1.0);
+    // zero-force opening κ_f u0 = 2 a_c G_f / F_peak with F_peak = σ_t a_c (1 + 1e-9)
+    let f_peak = b.kn * u_on;
+    let u_zero = 2.0 * ac_gf / f_peak;
+    let u_break = rows.last().unwrap().0;
+    eprintln!(
+        "pure law, tension: κ_f {:.3}, work/(a_c G_f) − 1 = {ew:.2e}, dissipation/(a_c G_f) − 1 = {ed:.2e}, \
+         zero-force opening/(2 G_f/σ_t) − 1 = {:.2e}, break at {:.2e} u_f past it",
+        s.kappa_f,
+        u_zero / u_f - 1.0,
+        (u_break - u_zero) / u_f
+    );
+    assert!(s.kappa_f > 2.0, "κ_f {}", s.kappa_f);
+    assert!(
+        ew.abs() < 1e-6 && ed.abs() < 1e-6,
+        "work {ew:e} dissipation {ed:e}"
+    );
+    assert!((u_zero / u_f - 1.0).abs() < 1e-8);
+    assert!(u_break >= u_zero && u_break - u_zero <= du * (1.0 + 1e-9));
+    // linear softening on the envelope, the damaged secant on unloading, the
+    // undamaged spring in compression; no dissipation off the envelope
+    let mut umax = 0.0f64;
+    let mut sec = 1.0;
+    for &(un, _, f_n, _) in &rows[..rows.len() - 1] {
+        if un > umax {
+            umax = un;
+            if un > u_on {
+                let want = f_peak * (u_zero - un) / (u_zero - u_on);
+                assert!(
+                    (f_n - want).abs() < 1e-9 * f_peak,
+                    "un {un:e}: {f_n} vs {want}"
+                );
+                sec = f_n / (b.kn * un);
+            }
+        } else if un > 0.0 {
+            assert!(
+                (f_n - sec * b.kn * un).abs() < 1e-9 * f_peak,
+                "unloading {un:e}"
+            );
+        } else {
+            assert_eq!(f_n, b.kn * un);
+        }
+    }
+
+    // the engine: quasi-static prescribed opening, the ledger's softening term
+    let v_dt = (u_f - u_t) / 500_000.0;
+    let dt = e.dt;
+    let eng = pull_pair(mat, [0.999 * u_t, 0.0, 0.0], [v_dt / dt, 0.0, 0.0]);
+    let l = eng.ledger();
+    let want = ac_gf / eng.thickness;
+    let err = l.fracture_softening / want - 1.0;
+    let ev = eng.breaks[0];
+    eprintln!(
+        "engine, tension: fracture_softening {:.6e} J/m vs a_c G_f/t {want:.6e} ({err:+.2e}), \
+         released {:.2e}, closure {:.2e}, opening at break/u_f − 1 = {:.2e}, steps {}",
+        l.fracture_softening,
+        l.fracture_released,
+        l.closure,
+        eng.u[1][0] / u_f - 1.0,
+        ev.step
+    );
+    assert!(err.abs() < 1e-6, "dissipation error {err:e}");
+    assert!(l.fracture_released.abs() < 1e-12 * want);
+    assert!((l.fracture() - l.fracture_softening).abs() < 1e-12 * want);
+    assert!(l.closure.abs() < 1e-9, "closure {:e}", l.closure);
+    assert_eq!((eng.softening_bonds, eng.snap_back_bonds), (1, 0));
+    assert_eq!(eng.breaks.len(), 1);
+    assert_eq!(ev.mode, BreakMode::Tension);
+    assert_eq!(ev.residual, None);
+    assert_eq!((ev.sigma, ev.tau, ev.e_spring), (0.0, 0.0, 0.0));
+    assert!(eng.bond_broken[0] && eng.intact == 0);
+    assert!((eng.u[1][0] / u_f - 1.0).abs() < 1e-4);
+}
+
+#[test]
+fn softening_bond_dissipates_ac_gf_in_pure_shear() {
+    let gf = 5.0;
+    let mat = softening(gf);
+    let e = pair_engine(mat);
+    let (b, ac, tan_phi) = (e.bonds[0], e.bond_area[0], e.tan_phi);
+    let ac_gf = ac * gf;
+    let u_c = b.coh / b.ks;
+    let u_f = 2.0 * gf / mat.cohesion;
+    let du = 1e-4 * u_c;
+    // pure shear (un = 0), both signs of us
+    for sign in [1.0, -1.0] {
+        let u_on = u_c * (1.0 + 1e-9);
+        let n = ((1.1 * u_f - u_on) / du) as usize;
+        let path = [(0.0, 0.0), (0.0, sign * u_on)]
+            .into_iter()
+            .chain((1..=n).map(|k| (0.0, sign * (u_on + k as f64 * du))));
+        let (work, diss, evs, rows, s) = drive_law(&b, ac_gf, tan_phi, path);
+        assert_eq!(evs, vec![SoftEvent::Onset, SoftEvent::Softened]);
+        assert_eq!(s.mode, BreakMode::Shear);
+        assert!(rows.iter().all(|r| r.2 == 0.0));
+        let (ew, ed) = (work / ac_gf - 1.0, diss / ac_gf - 1.0);
+        let u_zero = 2.0 * ac_gf / (b.ks * u_on);
+        eprintln!(
+            "pure law, shear {sign:+}: κ_f {:.3}, work/(a_c G_f) − 1 = {ew:.2e}, dissipation/(a_c G_f) − 1 = {ed:.2e}, \
+             zero-force slip/(2 G_f/c) − 1 = {:.2e}",
+            s.kappa_f,
+            u_zero / u_f - 1.0
+        );
+        assert!(
+            ew.abs() < 1e-6 && ed.abs() < 1e-6,
+            "work {ew:e} dissipation {ed:e}"
+        );
+        assert!((u_zero / u_f - 1.0).abs() < 1e-8);
+    }
+    // shear under a held compression: the normal force stays kn un, friction
+    // raises the onset (and E_el), the dissipation is still a_c G_f
+    let sig_n = 4e6;
+    let un = -sig_n * ac / b.kn;
+    let u_mc = (b.coh - b.kn * un * tan_phi) / b.ks;
+    let n = (2.0 * ac_gf / (b.ks * u_mc) / du * 1.1) as usize;
+    let path =
+        std::iter::once((un, 0.0)).chain((0..=n).map(|k| (un, 0.999 * u_mc + k as f64 * du)));
+    let (_, diss, evs, rows, s) = drive_law(&b, ac_gf, tan_phi, path);
+    assert_eq!(evs, vec![SoftEvent::Onset, SoftEvent::Softened]);
+    assert_eq!(s.mode, BreakMode::Shear);
+    assert!(rows[..rows.len() - 1].iter().all(|r| r.2 == b.kn * un));
+    let ed = diss / ac_gf - 1.0;
+    eprintln!(
+        "pure law, shear at σ_n = 4 MPa: κ_f {:.3}, dissipation − 1 = {ed:.2e}",
+        s.kappa_f
+    );
+    assert!(ed.abs() < 1e-6, "dissipation {ed:e}");
+
+    // the engine: quasi-static prescribed slip with rotations held
+    let v_dt = (u_f - u_c) / 500_000.0;
+    let dt = e.dt;
+    let eng = pull_pair(mat, [0.0, 0.999 * u_c, 0.0], [0.0, v_dt / dt, 0.0]);
+    let l = eng.ledger();
+    let want = ac_gf / eng.thickness;
+    let err = l.fracture_softening / want - 1.0;
+    let ev = eng.breaks[0];
+    eprintln!(
+        "engine, shear: fracture_softening {:.6e} J/m vs a_c G_f/t {want:.6e} ({err:+.2e}), \
+         closure {:.2e}, slip at break/u_f − 1 = {:.2e}, steps {}",
+        l.fracture_softening,
+        l.closure,
+        eng.u[1][1] / u_f - 1.0,
+        ev.step
+    );
+    assert!(err.abs() < 1e-6, "dissipation error {err:e}");
+    assert!(l.closure.abs() < 1e-9, "closure {:e}", l.closure);
+    assert_eq!((eng.softening_bonds, eng.snap_back_bonds), (1, 0));
+    assert_eq!(ev.mode, BreakMode::Shear);
+    assert_eq!(ev.residual, None);
+    assert!((eng.u[1][1] / u_f - 1.0).abs() < 1e-4);
+}
+
+#[test]
+fn bond_below_snap_back_falls_back_to_brittle_and_is_counted() {
+    let probe = pair_engine(Material::default());
+    let (b, ac) = (probe.bonds[0], probe.bond_area[0]);
+    let u_t = b.fn_max / b.kn;
+    // G_f at which a_c G_f equals E_el at the tensile limit
+    let gf_snap = 0.5 * b.fn_max * u_t / ac;
+    let v = 1e-6;
+    let start = [0.999 * u_t, 0.0, 0.0];
+    let brittle = pull_pair(Material::default(), start, [v, 0.0, 0.0]);
+    let snap = pull_pair(softening(0.5 * gf_snap), start, [v, 0.0, 0.0]);
+    let (eb, es) = (brittle.breaks[0], snap.breaks[0]);
+    eprintln!(
+        "snap-back: G_f {:.3} J/m² (limit {gf_snap:.3}): break step {} (brittle {}), released {:.4e} J/m",
+        0.5 * gf_snap,
+        es.step,
+        eb.step,
+        es.e_released
+    );
+    assert_eq!((snap.snap_back_bonds, snap.softening_bonds), (1, 0));
+    assert_eq!(es, eb);
+    assert_eq!(snap.ledger().fracture_softening, 0.0);
+    assert_eq!(
+        snap.ledger().fracture_released.to_bits(),
+        brittle.ledger().fracture_released.to_bits()
+    );
+    // above the limit the same bond softens instead
+    let soft = pull_pair(softening(2.0 * gf_snap), start, [v * 10.0, 0.0, 0.0]);
+    assert_eq!((soft.snap_back_bonds, soft.softening_bonds), (0, 1));
+    assert!(soft.breaks[0].step > 2 * eb.step);
+}
+
+#[test]
+fn softening_law_requires_positive_fracture_energy() {
+    for gf in [None, Some(0.0), Some(-1.0), Some(f64::INFINITY)] {
+        let m = Material {
+            fracture_energy: gf,
+            bond_law: BondLaw::Softening,
+            ..Material::default()
+        };
+        match m.validate() {
+            Err(DemError::InvalidParameter { name, .. }) => assert_eq!(name, "fracture_energy"),
+            other => panic!("G_f {gf:?}: {other:?}"),
+        }
+    }
+    assert!(softening(1e-3).validate().is_ok());
+    assert_eq!(Material::default().bond_law, BondLaw::Brittle);
+}
+
+fn softening_failure_params(gf: f64) -> CompressionParams {
+    CompressionParams {
+        engine: EngineParams {
+            material: softening(gf),
+            ..EngineParams::default()
+        },
+        platen_velocity: 0.01,
+        ramp_time: None,
+        max_strain: 1e-2,
+        output_interval: 10,
+        ..CompressionParams::default()
+    }
+}
+
+#[test]
+fn ledger_closes_through_softening_and_failure() {
+    let spec = hex(12, 21, 0.5e-3, 0.05, 0.03);
+    let res = run_compression(&spec, &softening_failure_params(1.0), &mut |_| {}).unwrap();
+    let s = res.summary;
+    let l = res.series.last().unwrap().ledger;
+    let worst = res
+        .series
+        .iter()
+        .map(|r| r.ledger.closure.abs())
+        .fold(0.0, f64::max);
+    eprintln!(
+        "softening compression: stop {:?} steps {} peak {:.3e} Pa at {:.3e}, breaks {}, closure last {:.2e} max {:.2e}, \
+         W {:.3e} U {:.3e} K {:.3e} damp {:.3e} frac {:.3e} (softening {:.3e}, released {:.3e}) fric {:.3e}",
+        s.stop_reason, s.steps, s.peak_stress, s.peak_strain, s.breaks, s.ledger_closure, worst,
+        l.external_work, l.elastic(), l.kinetic, l.damping, l.fracture(), l.fracture_softening,
+        l.fracture_released, l.friction
+    );
+    assert_eq!(s.stop_reason, StopReason::PostPeakDrop);
+    assert!(s.breaks > 10);
+    assert!(l.fracture_softening > 0.0 && l.fracture_correction == 0.0);
+    assert!(worst < 0.01, "closure {worst}");
+}
+
+#[test]
+fn softening_is_bit_identical_across_thread_counts() {
+    // > BOND_CHUNK bonds and > PART_CHUNK particles: several chunks per pass
+    let spec = hex(30, 41, 0.5e-3, 0.05, 0.03);
+    assert!(spec.bonds.len() > 3 * 1024 && spec.len() > 2 * 512);
+    let mut p = softening_failure_params(1.0);
+    p.max_strain = 1.5e-3;
+    p.output_interval = 50;
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| run_compression(&spec, &p, &mut |_| {}).unwrap())
+    };
+    let (a, b) = (run(1), run(2));
+    let l = a.series.last().unwrap().ledger;
+    eprintln!(
+        "softening determinism: {} rows, {} breaks, fracture_softening {:.3e}",
+        a.series.len(),
+        a.breaks.len(),
+        l.fracture_softening
+    );
+    assert!(l.fracture_softening > 0.0);
+    assert_eq!(a.series.len(), b.series.len());
+    assert_eq!(a.breaks, b.breaks);
+    for (x, y) in a.series.iter().zip(&b.series) {
+        assert_eq!(x.axial_stress.to_bits(), y.axial_stress.to_bits());
+        assert_eq!(x.ledger.kinetic.to_bits(), y.ledger.kinetic.to_bits());
+        assert_eq!(
+            x.ledger.fracture_softening.to_bits(),
+            y.ledger.fracture_softening.to_bits()
+        );
+        assert_eq!(x.ledger.closure.to_bits(), y.ledger.closure.to_bits());
+    }
+}
