@@ -925,3 +925,47 @@ fn softening_is_bit_identical_across_thread_counts() {
         assert_eq!(x.ledger.closure.to_bits(), y.ledger.closure.to_bits());
     }
 }
+
+/// Non-proportional loading (method section 2.4): onset in tension, then the
+/// opening is held and the bond sheared to full softening. Damage grows only
+/// on the energy-norm loading surface, so the dissipation is still a_c G_f;
+/// the peak shear force is set by the onset energy, not by c a_c.
+#[test]
+fn softening_dissipation_is_ac_gf_on_a_mode_changing_path() {
+    let gf = 5.0;
+    let e = pair_engine(softening(gf));
+    let (b, ac, tan_phi) = (e.bonds[0], e.bond_area[0], e.tan_phi);
+    let ac_gf = ac * gf;
+    let u_t = b.fn_max / b.kn;
+    let du = 1e-4 * u_t;
+    let u_on = u_t * (1.0 + 1e-9);
+    let u_hold = 3.0 * u_t;
+    let mut path = vec![(0.0, 0.0), (u_on, 0.0)];
+    let mut x = u_on;
+    while x < u_hold {
+        x += du;
+        path.push((x, 0.0));
+    }
+    // full softening at e = κ_f e0 = 2 a_c G_f / e0
+    let e0 = b.kn.sqrt() * u_on;
+    let e_f = 2.0 * ac_gf / e0;
+    let us_f = ((e_f * e_f - b.kn * x * x) / b.ks).sqrt();
+    let n = (1.1 * us_f / du) as usize;
+    path.extend((1..=n).map(|k| (x, k as f64 * du)));
+    let (work, diss, evs, rows, s) = drive_law(&b, ac_gf, tan_phi, path.into_iter());
+    assert_eq!(evs, vec![SoftEvent::Onset, SoftEvent::Softened]);
+    assert_eq!(s.mode, BreakMode::Tension);
+    let fs_peak = rows.iter().map(|r| r.3).fold(0.0, f64::max);
+    let (ew, ed) = (work / ac_gf - 1.0, diss / ac_gf - 1.0);
+    eprintln!(
+        "tension → shear: work/(a_c G_f) − 1 = {ew:.2e}, dissipation/(a_c G_f) − 1 = {ed:.2e}, \
+         peak shear force / (c a_c) = {:.3}",
+        fs_peak / b.coh
+    );
+    assert!(
+        ew.abs() < 1e-6 && ed.abs() < 1e-6,
+        "work {ew:e} dissipation {ed:e}"
+    );
+    assert!((work - diss).abs() < 1e-9 * ac_gf);
+    assert!(fs_peak < 0.9 * b.coh);
+}
