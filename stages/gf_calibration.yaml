@@ -24,7 +24,7 @@ params:
   gf_low: {type: float, unit: J/m², min: 0, default: 10.0, doc: lower end of the G_f range}
   gf_high: {type: float, unit: J/m², min: 0, exclusive_min: true, default: 200.0, doc: upper end of the G_f range}
   samples: {type: int, min: 2, max: 50, default: 5, doc: "G_f points (geometrically spaced, both ends included) at which A_f is sampled before root finding"}
-  packings: {type: int, min: 1, max: 64, default: 3, doc: "ensemble size: A_f is the mean over the template's packing and packings − 1 copies re-seeded by seed_offset"}
+  packings: {type: int, min: 2, max: 64, default: 3, doc: "ensemble size (at least 2: the realisation noise is measured from the ensemble): A_f is the mean over the template's packing and packings − 1 copies re-seeded by seed_offset"}
   seed_offset: {type: int, min: 1, default: 1000, doc: "seed shift between ensemble members (the template's packing must be random)"}
   identifiability_factor: {type: float, min: 0, exclusive_min: true, default: 3.0, doc: "the change of A_f over the range must exceed this many standard deviations of one packing's A_f, else the stage refuses (dimensionless)"}
   method: {type: enum, values: [bisection, illinois], default: illinois, doc: "refinement inside the bracketing samples: bisection (the paper's) or the Illinois variant of regula falsi (fewer runs)"}

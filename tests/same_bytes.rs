@@ -40,14 +40,17 @@ stages:
     uses: fracture_statistics
     inputs: {compression: comp}
     with: {state: end}
+  gp:
+    uses: packing
+    with: {method: random, distribution: uniform, r_min: 0.8e-3, r_max: 1.2e-3, packing_fraction: 0.9, width: 0.03, height: 0.03, seed: 5}
   tmpl:
-    uses: compression_test
-    inputs: {packing: cp}
-    with: {alpha: 1.2, nu: 0.22, max_strain: 1.0e-4}
+    uses: tension_test
+    inputs: {packing: gp}
+    with: {alpha: 1.2, nu: 0.22, bond_law: softening, fracture_energy: 1.0, platen_velocity: 0.01}
   gf:
     uses: gf_calibration
     inputs: {template: tmpl}
-    with: {curve: curve.csv, x_unit: "1", y_unit: Pa, final_strain: 1.5e-3, gf_low: 0.3, gf_high: 3.0, gf_tolerance: 0.2, noise_repeats: 0}
+    with: {curve: curve.csv, x_unit: "1", y_unit: Pa, final_strain: 3.0e-4, gf_low: 2.0, gf_high: 20.0, samples: 3, packings: 2, gf_tolerance: 0.2}
 "#;
 
 /// The same instances under other names and in another order; its G_f fit
@@ -81,23 +84,27 @@ stages:
     uses: fracture_statistics
     inputs: {compression: squeeze}
     with: {state: end}
+  grains:
+    uses: packing
+    with: {method: random, distribution: uniform, r_min: 0.8e-3, r_max: 1.2e-3, packing_fraction: 0.9, width: 0.03, height: 0.03, seed: 5}
   template:
-    uses: compression_test
-    inputs: {packing: lattice}
-    with: {alpha: 1.2, nu: 0.22, max_strain: 1.0e-4}
+    uses: tension_test
+    inputs: {packing: grains}
+    with: {alpha: 1.2, nu: 0.22, bond_law: softening, fracture_energy: 1.0, platen_velocity: 0.01}
   energy:
     uses: gf_calibration
     inputs: {template: template}
-    with: {curve: curve.csv, x_unit: "1", y_unit: Pa, final_strain: 1.5e-3, gf_low: 0.3, gf_high: 3.0, gf_tolerance: 0.05, noise_repeats: 0}
+    with: {curve: curve.csv, x_unit: "1", y_unit: Pa, final_strain: 3.0e-4, gf_low: 2.0, gf_high: 20.0, samples: 3, packings: 2, gf_tolerance: 0.05}
 "#;
 
-/// A synthetic experiment: the model itself at G_f = 1, past the peak.
+/// A synthetic experiment: the tension model on another packing at G_f = 8,
+/// past the peak.
 fn curve() -> String {
     let dir = tempfile::tempdir().unwrap();
     write(
         dir.path(),
         "t.yaml",
-        "stages:\n  cp:\n    uses: packing\n    with: {method: lattice, nx: 10, ny: 21, radius: 1.0e-3, tol: 1.0e-6}\n  truth:\n    uses: compression_test\n    inputs: {packing: cp}\n    with: {alpha: 1.2, nu: 0.22, fracture_energy: 1.0, stop_drop: 1.0e-6, max_strain: 3.0e-3}\n",
+        "stages:\n  cp:\n    uses: packing\n    with: {method: random, distribution: uniform, r_min: 0.8e-3, r_max: 1.2e-3, packing_fraction: 0.9, width: 0.03, height: 0.03, seed: 77}\n  truth:\n    uses: tension_test\n    inputs: {packing: cp}\n    with: {alpha: 1.2, nu: 0.22, bond_law: softening, fracture_energy: 8.0, platen_velocity: 0.01, stop_drop: 1.0e-6, max_strain: 1.0e-3}\n",
     );
     let doc = run_json(dir.path(), "t.yaml", &[]);
     let series = stage(&doc, "truth")["outputs"]["series"].as_str().unwrap();
@@ -211,8 +218,8 @@ fn differences(check: &dyn Fn(&str, &str) -> bool) -> Vec<String> {
 /// every other summary key is compared.
 fn run_fact(stage: &str, what: &str) -> bool {
     let facts: &[&str] = match stage {
-        "gf_calibration" => &["evaluations_run", "evaluations_cached"],
-        "compression_test" => &["loop_wall_s", "bond_steps_per_s"],
+        "gf_calibration" => &[],
+        "compression_test" | "tension_test" => &["loop_wall_s", "bond_steps_per_s"],
         "fem_reference" => &["solve_s", "factor_s"],
         _ => &[],
     };

@@ -60,6 +60,15 @@ fn twin(test: &str, load: &str, final_strain: f64, lo: f64, hi: f64) -> Twin {
         .unwrap()
         .to_string();
     let csv = export(d, &series, Some("axial_strain,axial_stress"));
+    // A fully broken specimen stops early: integrate to the curve's end at
+    // most.
+    let end: f64 = csv
+        .lines()
+        .last()
+        .and_then(|l| l.split(',').next())
+        .and_then(|x| x.parse().ok())
+        .unwrap();
+    let final_strain = final_strain.min(end);
     write(
         d,
         "curve.csv",
@@ -213,7 +222,7 @@ fn final_strain_before_the_models_peak_is_refused() {
         d,
         "p.yaml",
         &format!(
-            "stages:\n{}  tmpl:\n    uses: tension_test\n    inputs: {{packing: mpack}}\n    with: {{alpha: 1.6, nu: 0.22, bond_law: softening, fracture_energy: 1.0, platen_velocity: 0.01}}\n  gf:\n    uses: gf_calibration\n    inputs: {{template: tmpl}}\n    with: {{curve: c.csv, x_unit: \"1\", y_unit: Pa, final_strain: 2.0e-5, gf_low: 10.0, gf_high: 20.0, samples: 2, packings: 1}}\n",
+            "stages:\n{}  tmpl:\n    uses: tension_test\n    inputs: {{packing: mpack}}\n    with: {{alpha: 1.6, nu: 0.22, bond_law: softening, fracture_energy: 1.0, platen_velocity: 0.01}}\n  gf:\n    uses: gf_calibration\n    inputs: {{template: tmpl}}\n    with: {{curve: c.csv, x_unit: \"1\", y_unit: Pa, final_strain: 2.0e-5, gf_low: 10.0, gf_high: 20.0, samples: 2, packings: 2}}\n",
             pack("mpack", 7)
         ),
     );

@@ -185,6 +185,9 @@ struct Eval {
     role: &'static str,
     /// The first member's curve (the template's own packing).
     curve: (Vec<f64>, Vec<f64>),
+    /// Run facts, for the manifest's telemetry only (never an artifact).
+    wall_s: f64,
+    cached: bool,
 }
 
 impl Eval {
@@ -269,10 +272,13 @@ impl Problem<'_> {
         params.insert("unbreakable".into(), json!(false));
         let mut a = Vec::with_capacity(self.members.len());
         let mut curve = (Vec::new(), Vec::new());
+        let t0 = std::time::Instant::now();
+        let mut cached = true;
         for (k, inputs) in self.members.iter().enumerate() {
-            let (r, _) =
+            let (r, ran) =
                 self.ctx
                     .run_dynamic(&self.template.stage, params.clone(), inputs.clone())?;
+            cached &= !ran;
             let series = r.table("series")?;
             let e: Vec<f64> = series
                 .f64s("series", "axial_strain")?
@@ -281,7 +287,11 @@ impl Problem<'_> {
                 .collect();
             let s: Vec<f64> = series.f64s("series", "axial_stress")?;
             let reached = e.last().copied().unwrap_or(0.0);
-            if reached + 1e-12 < self.final_strain * (1.0 - 1e-6) {
+            // A run may stop early only when the specimen is fully broken
+            // (stress below 10⁻⁶ of the peak): the work beyond is zero.
+            let separated =
+                r.summary.get("stop_reason").and_then(Json::as_str) == Some("PostPeakDrop");
+            if !separated && reached + 1e-12 < self.final_strain * (1.0 - 1e-6) {
                 return Err(StageError::failed(format!(
                     "the model run at G_f = {gf} stopped at strain {reached} before final_strain {}",
                     self.final_strain
@@ -291,7 +301,7 @@ impl Problem<'_> {
             let peak = r.summary_f64("peak_strain").unwrap_or(f64::NAN);
             let last_stress = s.last().copied().unwrap_or(0.0);
             let peak_stress = r.summary_f64("peak_stress").unwrap_or(f64::NAN);
-            if !(peak < self.final_strain && last_stress < 0.98 * peak_stress) {
+            if !(separated || (peak < self.final_strain && last_stress < 0.98 * peak_stress)) {
                 return Err(StageError::bad(format!(
                     "parameter `final_strain` = {} does not lie past the model's peak at G_f = {gf} \
                      (peak {peak_stress:.4e} Pa at strain {peak:.4e}, stress at final_strain {last_stress:.4e} Pa): \
@@ -305,7 +315,14 @@ impl Problem<'_> {
                 curve = (e, s);
             }
         }
-        Ok(Eval { gf, a, role, curve })
+        Ok(Eval {
+            gf,
+            a,
+            role,
+            curve,
+            wall_s: t0.elapsed().as_secs_f64(),
+            cached,
+        })
     }
 }
 
@@ -520,6 +537,14 @@ impl Stage for GfCalibrationStage {
             "not monotone"
         };
         write_tables(ctx, &evals, a1, p.packings, nearest, &xs, &ys)?;
+        ctx.record_telemetry(
+            "evaluation_wall_s",
+            json!(evals.iter().map(|e| e.wall_s).collect::<Vec<_>>()),
+        );
+        ctx.record_telemetry(
+            "evaluation_cached",
+            json!(evals.iter().map(|e| e.cached).collect::<Vec<_>>()),
+        );
         let dem_runs = evals.len() * p.packings;
         let mut m = Map::new();
         m.insert("gf".into(), json!(gf));
