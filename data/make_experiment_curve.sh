@@ -19,7 +19,7 @@ cat >> "$tmp/truth.yaml" <<'YAML'
   truth:
     uses: tension_test
     inputs: {packing: xpack, alpha_fit: alpha}
-    with: {E: "${E}", nu: "${nu}", bond_law: softening, fracture_energy: 20.0, platen_velocity: 0.01, stop_drop: 1.0e-6, max_strain: 1.3e-3}
+    with: {E: "${E}", nu: "${nu}", bond_law: softening, fracture_energy: 20.0, platen_velocity: 0.01, notch_depth: 0.01, stop_drop: 1.0e-6, max_strain: 1.3e-3}
 YAML
 series=$("$bin" run "$tmp/truth.yaml" --target truth --json --store "${BPMCAL_STORE:-.bpmcal}" |
   python3 -c 'import json,sys; d=json.load(sys.stdin); print([s for s in d["stages"] if s["instance"]=="truth"][0]["outputs"]["series"])')

@@ -62,7 +62,7 @@ stages:
   gf_model:
     uses: tension_test
     inputs: {packing: tpack, alpha_fit: alpha}
-    with: {E: "${E}", nu: "${nu}", bond_law: softening, fracture_energy: 20.0, platen_velocity: 0.01}
+    with: {E: "${E}", nu: "${nu}", bond_law: softening, fracture_energy: 20.0, platen_velocity: 0.01, notch_depth: 0.01}
   gf:
     uses: gf_calibration
     inputs: {template: gf_model}

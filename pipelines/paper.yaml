@@ -1,9 +1,9 @@
-# The paper's calibration (section 2, NOTES section 1) and fracture study
+# The paper's calibration (section 2, docs/method.md, section 1) and fracture study
 # (sections 3-5): the five packing cases, 36 packings, the FEM reference, the
 # elastic runs, the α fit with its verification.
 #
 # Deviations from the paper, each because the paper's value cannot give a
-# connected network (NOTES section 6: below the jamming fraction φ ≈ 0.84 a
+# connected network (docs/method.md, section 1.7: below the jamming fraction φ ≈ 0.84 a
 # relaxed random packing of equal disks has no contacts):
 # - case 2 counts start at 5400 (φ = 0.899) instead of 5000 (φ = 0.833;
 #   5200, φ = 0.866, is still refused as unjammed);
@@ -49,7 +49,7 @@ stages:
   fem:
     uses: fem_reference
     with: {E: "${E}", nu: "${nu}", pressure: "${pressure}", width: "${W}", height: "${H}", bottom: roller, triangles: 91612}
-  # The paper's own set-up, fixed bottom (NOTES: 0.14802 extrapolated), for the report.
+  # The paper's own set-up, fixed bottom (docs/method.md: 0.14802 extrapolated), for the report.
   fem_fixed:
     uses: fem_reference
     with: {E: "${E}", nu: "${nu}", pressure: "${pressure}", width: "${W}", height: "${H}", bottom: fixed, triangles: 91612}

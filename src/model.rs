@@ -1,6 +1,6 @@
 //! Plain data shared by the physics modules: the disk specimen, the section
 //! model (how a 2D disk network gets a thickness) and the contact-stiffness
-//! formulas of the paper (NOTES section 1). No I/O here.
+//! formulas of the paper (docs/method.md, section 1). No I/O here.
 
 use std::f64::consts::PI;
 
@@ -49,7 +49,7 @@ impl Specimen {
     }
 }
 
-/// How the 2D model gets a thickness (NOTES section 1, "thickness
+/// How the 2D model gets a thickness (docs/method.md, section 1, "thickness
 /// convention"). The same contact area a_c is used for stiffness, fracture
 /// energy and fracture degree; the two modes are never mixed.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -78,7 +78,7 @@ impl Section {
     }
 }
 
-/// Contact stiffness formula (NOTES section 1).
+/// Contact stiffness formula (docs/method.md, section 1).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Stiffness {
     /// Eq 1, uniform spheres: K = α E a_c(r) / (2r) with r the pair's mean radius.

@@ -2,7 +2,7 @@ name: compression_test
 version: 3
 doc: >-
   Uniaxial compression of the bonded-particle specimen to post-peak (paper
-  section 5, NOTES sections 2 and 4): explicit DEM, bonds breaking in tension
+  section 5, docs/method.md, sections 2 and 4): explicit DEM, bonds breaking in tension
   or Mohr–Coulomb shear, frictional contacts after breakage, the fracture-
   energy correction (eqs 9–11) when G_f is given, an energy ledger.
 params:
@@ -21,6 +21,7 @@ params:
   friction_angle: {type: float, unit: deg, default: 30.0, min: 0, max: 90, exclusive_max: true, doc: "friction angle φ (Mohr–Coulomb, and Coulomb friction μ = tan φ after breakage)"}
   fracture_energy: {type: float, unit: J/m², min: 0, optional: true, doc: "G_f (J/m²): of the kinetic correction (eqs 9–11) with bond_law brittle (null = the plain linear brittle model), of the force law with bond_law softening (required)"}
   bond_law: {type: enum, values: [brittle, softening], default: brittle, doc: "brittle: the paper's linear bond, deleted at the strength envelope (with fracture_energy: the kinetic correction of eqs 9–11); softening: linear to the envelope, then softening to zero force so that each bond dissipates a_c·G_f (fracture_energy required; docs/method.md section 2.4)"}
+  notch_depth: {type: float, unit: m, default: 0.0, min: 0, doc: "depth of a double-edge notch at mid-height: bonds crossing mid-height within this distance of either side are removed before loading (0 = none)"}
   unbreakable: {type: bool, default: false, doc: "bonds never break (elastic scene: contact search is skipped)"}
   local_damping: {type: float, default: 0.7, min: 0, max: 1, exclusive_max: true, doc: "PFC-style local non-viscous damping coefficient (dimensionless)"}
   viscous_damping: {type: float, default: 0.0, min: 0, unit: 1/s, doc: "mass-proportional viscous damping rate β (force −β m v on every particle, 1/s; 0 = none)"}
@@ -33,7 +34,7 @@ params:
   max_steps: {type: int, min: 1, default: 10000000, doc: time-step limit}
   output_interval: {type: int, min: 1, default: 100, doc: "steps between time-series rows (and ledger checks)"}
   snapshot_strains: {type: float_list, default: [], min: 0, doc: "axial strains at which particle snapshots (Parquet and VTK) are taken (at most 4 VTK files)"}
-  debt_interval: {type: int, min: 1, default: 10, doc: "energy debts of the fracture-energy correction (NOTES section 2) are paid from the group's kinetic energy every this many steps; paying every step acts as strong local damping at cracks (peak 32.7 vs 15.2 MPa on a small test)"}
+  debt_interval: {type: int, min: 1, default: 10, doc: "energy debts of the fracture-energy correction (docs/method.md, section 2) are paid from the group's kinetic energy every this many steps; paying every step acts as strong local damping at cracks (peak 32.7 vs 15.2 MPa on a small test)"}
 inputs:
   packing: {stage: [packing], doc: the specimen}
   alpha_fit: {stage: [alpha_fit], optional: true, doc: "a calibration whose α law gives α at this packing"}
@@ -65,6 +66,9 @@ summary:
   peak_stress: Pa
   peak_strain: axial strain at the peak
   fracture_degree: D at the end of the run
+  softening_bonds: bonds that entered softening (bond_law softening)
+  snap_back_bonds: "bonds whose G_f is below their elastic energy at the envelope (snap-back), broken brittle instead"
+  notched_bonds: bonds removed by the notch
   ledger_closure: "(W_ext − (elastic + kinetic + damping + fracture + friction)) / W_ext at the end; fracture includes the kinetic energy the correction removed, the unpaid debt is reported apart and is not part of the balance"
   steps: time steps run
   bond_steps_per_s: bond updates per second of the time-stepping loop

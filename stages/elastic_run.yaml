@@ -1,7 +1,7 @@
 name: elastic_run
 version: 3
 doc: >-
-  Bonded spring network of a packing under the FEM reference's load (NOTES
+  Bonded spring network of a packing under the FEM reference's load (docs/method.md
   section 1): 3 DOF per disk, eq 1/5/6 stiffness times α, floppy parts
   pruned, static sparse solve (or dynamic relaxation); particle strain
   energy L_p (eq 2).

@@ -1,7 +1,7 @@
 name: fem_reference
 version: 1
 doc: >-
-  2D linear-elastic strain energy L_e of the specimen (NOTES section 1):
+  2D linear-elastic strain energy L_e of the specimen (docs/method.md, section 1):
   structured triangle mesh (T3 or T6), optional bonded steel plates, sparse
   Cholesky solve, Richardson error estimate from two coarser meshes.
 params:
@@ -18,9 +18,9 @@ params:
   elements: {type: enum, values: [linear, quadratic], default: linear, doc: "T3 (constant strain) or T6 (quadratic) triangles"}
   cells: {type: int, min: 1, optional: true, doc: "divisions along the longer side (takes precedence over triangles)"}
   triangles: {type: int, min: 2, default: 20000, doc: "target triangle count when cells is not given (the paper used 91 612)"}
-  pattern: {type: enum, values: [alternating, uniform, crisscross], default: alternating, doc: "cell split: alternating diagonals (reproduces the NOTES table), one diagonal, or four triangles per cell"}
+  pattern: {type: enum, values: [alternating, uniform, crisscross], default: alternating, doc: "cell split: alternating diagonals (reproduces the independent FEM reference table (docs/method.md, section 1.5)), one diagonal, or four triangles per cell"}
   thickness: {type: float, unit: m, default: 1.0, min: 0, exclusive_min: true, doc: "out-of-plane thickness; 1 gives energies in J/m"}
-  grading: {type: float, min: 1, default: 1.0, doc: "mesh grading exponent β ≥ 1 towards the singular corners (dimensionless); 1 = uniform cells (reproduces the NOTES table); 2.5 with quadratic elements reaches 1e-5 with ~1000 triangles"}
+  grading: {type: float, min: 1, default: 1.0, doc: "mesh grading exponent β ≥ 1 towards the singular corners (dimensionless); 1 = uniform cells (reproduces the independent FEM reference table (docs/method.md, section 1.5)); 2.5 with quadratic elements reaches 1e-5 with ~1000 triangles"}
   error_estimate: {type: bool, default: true, doc: "also solve on 1/2 and 1/4 of the cells and report a Richardson extrapolation"}
 outputs:
   nodes:
@@ -37,5 +37,5 @@ summary:
   solve_s: wall time of mesh, assembly, factorisation and solve, s
   residual: "‖Ku − f‖/‖f‖"
   energy_sample_extrapolated: Richardson extrapolation of energy_sample, J/m
-  grading: {type: float, min: 1, default: 1.0, doc: "mesh grading exponent β ≥ 1 towards the singular corners (dimensionless); 1 = uniform cells (reproduces the NOTES table); 2.5 with quadratic elements reaches 1e-5 with ~1000 triangles"}
+  grading: {type: float, min: 1, default: 1.0, doc: "mesh grading exponent β ≥ 1 towards the singular corners (dimensionless); 1 = uniform cells (reproduces the independent FEM reference table (docs/method.md, section 1.5)); 2.5 with quadratic elements reaches 1e-5 with ~1000 triangles"}
   error_estimate: "|energy_sample − extrapolated| / extrapolated"

@@ -3,7 +3,7 @@ version: 2
 doc: >-
   Fracture degree D (eq 12; total, tension, shear), the fracture field fD on
   a grid with its gradients, the literal fracture gradient DD and direction
-  nDD (eqs 13–16, closed forms of NOTES section 5), and the crack orientation
+  nDD (eqs 13–16, closed forms of docs/method.md, section 5), and the crack orientation
   from the area-weighted covariance of broken contact points, at a chosen
   state of a compression test; plus D(ε) along the whole test.
 params:

@@ -3,7 +3,7 @@ version: 4
 doc: >-
   Disk packing of a W × H specimen (random dense, hexagonal or square
   lattice, or imported), its bonds d ≤ (r_i + r_j)(1 + tol) and the mean
-  neighbour number N_c (NOTES sections 1 and 5).
+  neighbour number N_c (docs/method.md, sections 1 and 5).
 params:
   method: {type: enum, values: [random, lattice, file], default: random, doc: "random dense packing, a lattice of equal disks, or an imported file"}
   lattice: {type: enum, values: [hex, square], default: hex, doc: "lattice kind (method lattice)"}
@@ -30,7 +30,7 @@ outputs:
     doc: one row per disk
     columns: {id: "u32", x: "f64, m", y: "f64, m", r: "f64, m", bottom: "bool: touches the bottom edge", top: "bool: touches the top edge", bonds: "u32: bond count"}
   bonds:
-    doc: one row per particle–particle bond (NOTES section 5 geometry)
+    doc: one row per particle–particle bond (docs/method.md, section 5 geometry)
     columns: {i: "u32", j: "u32 (i < j)", r_s: "f64, m", r_l: "f64, m", d: "f64, m: centre distance", nx: "f64: unit normal", ny: "f64", xc: "f64, m: contact point", yc: "f64, m", area_paper: "f64, m²: π r_s²", area_slab: "f64, m²: 2 r_s t", overlap: "f64, m: r_i + r_j − d"}
 summary:
   particles: number of disks N

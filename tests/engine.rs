@@ -1,5 +1,5 @@
 //! Pipeline engine: spec validation, keys, incremental reruns, crash safety,
-//! concurrency, corruption, early cutoff and reverts (issue 2).
+//! concurrency, corruption, early cutoff and reverts.
 
 mod common;
 use common::*;

@@ -1,6 +1,6 @@
 //! `bpmcal report`: the paper's figures and REPORT.md from a small pipeline,
 //! a no-op rerun, and a rerun of only what a parameter change affects
-//! (issue 8).
+//!.
 
 mod common;
 use common::*;

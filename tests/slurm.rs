@@ -1,5 +1,5 @@
 //! The SLURM executor against a real one-node SLURM on this machine
-//! (issue 10). `bash scripts/slurm/start.sh` starts it (CI's `.ci/run` does);
+//!. `bash scripts/slurm/start.sh` starts it (CI's `.ci/run` does);
 //! without it these tests fail and say so.
 
 mod common;

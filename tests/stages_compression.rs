@@ -1,4 +1,4 @@
-//! Compression test stage through the real CLI (issue 6): a ~1900-disk
+//! Compression test stage through the real CLI: a ~1900-disk
 //! specimen to post-peak, its summary keys checked against the exported
 //! series / breaks / bonds, thread-count determinism, the measured modulus
 //! against the static elastic solve, the unbreakable shortcut and bad input →

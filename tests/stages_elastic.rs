@@ -1,5 +1,5 @@
-//! Elastic run and α fit through the real CLI (issue 5): the hexagonal
-//! lattice closed form E* (NOTES section 1), α of a hexagonal lattice against
+//! Elastic run and α fit through the real CLI: the hexagonal
+//! lattice closed form E* (docs/method.md, section 1), α of a hexagonal lattice against
 //! the FEM roller reference, static vs dynamic relaxation, an α fit over
 //! random packings checked against its own `packings` table and an
 //! independent log-space fit, and bad input → exit 2.
@@ -37,7 +37,7 @@ fn col(h: &[String], name: &str) -> usize {
         .unwrap_or_else(|| panic!("no column `{name}` in {h:?}"))
 }
 
-/// Infinite hexagonal lattice, per unit thickness t (NOTES section 1).
+/// Infinite hexagonal lattice, per unit thickness t (docs/method.md, section 1).
 fn e_star(kn: f64, ks: f64, t: f64) -> f64 {
     2.0 * SQRT3 * kn * (kn + ks) / ((3.0 * kn + ks) * t)
 }

@@ -1,5 +1,5 @@
-//! FEM reference stage through the real CLI (issue 4): the exact uniform
-//! case, the NOTES convergence table (fixed bottom, with and without 1 cm
+//! FEM reference stage through the real CLI: the exact uniform
+//! case, the independent FEM reference table (docs/method.md, section 1.5) (fixed bottom, with and without 1 cm
 //! steel plates), the summary keys external scripts rely on, and bad input →
 //! exit 2 naming the parameter.
 

@@ -1,4 +1,4 @@
-//! Packing stage through the real CLI (issue 3): exact lattice counts, the
+//! Packing stage through the real CLI: exact lattice counts, the
 //! summary keys external scripts rely on, φ / homogeneity / isotropy of a
 //! random packing checked against numbers recomputed from the exported
 //! artifacts, the `file` method round trip, and bad input → exit 2.
@@ -81,7 +81,7 @@ fn hexagonal_lattice_counts_are_exact() {
             "φ {} vs {phi}",
             num(s, "packing_fraction")
         );
-        // The geometry of NOTES section 1, row by row, and a brute-force bond count.
+        // The geometry of docs/method.md, section 1, row by row, and a brute-force bond count.
         let p = export(dir.path(), &output(s, "particles"), "x,y,r");
         assert_eq!(p.len(), *np);
         for q in &p {
@@ -154,7 +154,7 @@ fn random_packing_hits_phi_and_is_homogeneous_and_isotropic() {
         "summary {} vs recomputed {aniso}",
         num(s, "fabric_anisotropy")
     );
-    // N_c = 2 bonds / N, and a plausible φ = 1 value (NOTES: 5.1 … 5.9).
+    // N_c = 2 bonds / N, and a plausible φ = 1 value (docs/method.md: 5.1 … 5.9).
     let nc = num(s, "coordination_number");
     assert!((nc - 2.0 * n / 6000.0).abs() < 1e-12);
     assert!((5.0..6.0).contains(&nc), "N_c {nc}");

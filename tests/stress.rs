@@ -1,4 +1,4 @@
-//! Numerical stability stress tests (issue 9): every case ends in a correct
+//! Numerical stability stress tests: every case ends in a correct
 //! result or a clear error, never NaN, a hang or a panic. The cases live in
 //! `bpmcal::bench::stress` so that `bpmcal bench` lists the same outcomes in
 //! bench/REPORT.md (plus the 10⁶-step drift run, too slow for a test).

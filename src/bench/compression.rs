@@ -95,7 +95,7 @@ pub fn run(quick: bool, rows: &mut Vec<Row>) -> Result<(), String> {
             ),
         });
     }
-    // one thread against two (issue 6: ≥ 30 M bond-steps/s on one core)
+    // one thread against two
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(1)
         .build()
@@ -133,7 +133,7 @@ pub fn run(quick: bool, rows: &mut Vec<Row>) -> Result<(), String> {
         rows.push(skipped(
             "compression",
             "peer: YADE JCFpm bonded compression",
-            "yade not installed (issue 6 quotes 2.9 M interaction-steps/s, 1 thread, 13 097 spheres)",
+            "yade not installed",
         ));
     }
     Ok(())

@@ -1,4 +1,4 @@
-//! The time each skip saves (issue 9 "Skip what a scene does not need").
+//! The time each skip saves.
 
 use std::path::Path;
 

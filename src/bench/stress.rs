@@ -1,4 +1,4 @@
-//! Numerical stability stress cases (issue 9). Each case returns `Ok(outcome)`
+//! Numerical stability stress cases. Each case returns `Ok(outcome)`
 //! when it ends in a correct result or a clear error, `Err(why)` when it ends
 //! in NaN, a wrong number or an unclear failure. `tests/stress.rs` runs the
 //! short versions; `bpmcal bench --only stress` runs them all (with the long

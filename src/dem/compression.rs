@@ -1,4 +1,4 @@
-//! Uniaxial compression test (paper section 5, NOTES section 4): bottom
+//! Uniaxial compression test (paper section 5, docs/method.md, section 4): bottom
 //! particles held vertically (vy = 0; x and θ free), top particles driven
 //! down at the platen velocity; axial strain = platen displacement / H, axial
 //! stress = Σ Fy(top) / (W t). Stops after a post-peak drop or at a strain limit.
@@ -85,12 +85,52 @@ impl LoadDirection {
     }
 }
 
+/// Remove the bonds of a double-edge notch of `depth` at mid-height.
+fn cut_notch(spec: &Specimen, eng: &mut Engine, depth: f64) -> usize {
+    if depth <= 0.0 {
+        return 0;
+    }
+    let n = spec.len();
+    let ymin = (0..n)
+        .map(|p| spec.y[p] - spec.r[p])
+        .fold(f64::INFINITY, f64::min);
+    let ymax = (0..n)
+        .map(|p| spec.y[p] + spec.r[p])
+        .fold(f64::NEG_INFINITY, f64::max);
+    let xmin = (0..n)
+        .map(|p| spec.x[p] - spec.r[p])
+        .fold(f64::INFINITY, f64::min);
+    let xmax = (0..n)
+        .map(|p| spec.x[p] + spec.r[p])
+        .fold(f64::NEG_INFINITY, f64::max);
+    let ymid = 0.5 * (ymin + ymax);
+    let mut cut = 0;
+    for (b, &[i, j]) in spec.bonds.iter().enumerate() {
+        let (i, j) = (i as usize, j as usize);
+        let crosses = (spec.y[i] - ymid) * (spec.y[j] - ymid) <= 0.0;
+        // contact point on the line of centres, between the disks' surfaces
+        let (dx, dy) = (spec.x[j] - spec.x[i], spec.y[j] - spec.y[i]);
+        let d = (dx * dx + dy * dy).sqrt();
+        let off = spec.r[i] + 0.5 * (d - spec.r[i] - spec.r[j]);
+        let xc = spec.x[i] + off * dx / d;
+        if crosses && (xc < xmin + depth || xc > xmax - depth) {
+            eng.cut_bond(b);
+            cut += 1;
+        }
+    }
+    cut
+}
+
 /// Compression- (or tension-) test parameters.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CompressionParams {
     pub engine: EngineParams,
     /// Compression (default) or direct tension.
     pub direction: LoadDirection,
+    /// Depth (m) of a double-edge notch at mid-height: bonds crossing the
+    /// mid-height line whose contact point lies within this distance of the
+    /// left or right edge are removed before the run (0 = none).
+    pub notch_depth: f64,
     /// Platen speed v (m/s, > 0, downward).
     pub platen_velocity: f64,
     /// Linear velocity ramp from 0 to v over this time (s); 0 = sudden
@@ -114,6 +154,7 @@ impl Default for CompressionParams {
         CompressionParams {
             engine: EngineParams::default(),
             direction: LoadDirection::Compression,
+            notch_depth: 0.0,
             platen_velocity: DEFAULT_PLATEN_VELOCITY,
             ramp_time: None,
             stop_drop: 0.7,
@@ -220,6 +261,12 @@ pub struct CompressionSummary {
     /// Seconds in the bond pass, breaks + contacts, particle pass, corrections + ledger.
     pub pass_time: [f64; 4],
     pub contact_search_ran: bool,
+    /// Bonds removed by the notch.
+    pub notched_bonds: usize,
+    /// Bonds that entered softening, and bonds whose G_f was below their
+    /// elastic energy at the envelope (broken brittle instead).
+    pub softening_bonds: usize,
+    pub snap_back_bonds: usize,
     pub contact_rebuilds: usize,
     pub breaks: usize,
     pub threads: usize,
@@ -300,6 +347,7 @@ pub fn run_compression(
             "no bottom or no top particles".into(),
         ));
     }
+    let notched = cut_notch(spec, &mut eng, params.notch_depth);
     let top: Vec<usize> = (0..n).filter(|&p| spec.top[p]).collect();
     let t = eng.thickness;
     let a_total: f64 = eng.bond_area.iter().sum();
@@ -495,6 +543,9 @@ pub fn run_compression(
         wall_time_s: wall,
         pass_time: eng.pass_time,
         contact_search_ran: eng.rebuilds > 0,
+        notched_bonds: notched,
+        softening_bonds: eng.softening_bonds,
+        snap_back_bonds: eng.snap_back_bonds,
         contact_rebuilds: eng.rebuilds,
         breaks: eng.breaks.len(),
         threads: rayon::current_num_threads(),

@@ -1,5 +1,5 @@
 //! Post-breakage contacts: compression-only normal spring with Coulomb
-//! friction (incremental shear spring capped at μ|Fn|, NOTES section 4), and
+//! friction (incremental shear spring capped at μ|Fn|, docs/method.md, section 4), and
 //! the cell-grid Verlet list that finds them.
 
 /// A candidate contact pair (i < j) from the Verlet list or a broken bond.

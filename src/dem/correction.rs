@@ -1,4 +1,4 @@
-//! Fracture-energy correction (eqs 9–11) as NOTES section 2 decides:
+//! Fracture-energy correction (eqs 9–11) as docs/method.md, section 2 decides:
 //! momentum-conserving rescaling of a group's velocities about its centre of
 //! mass, `v' = v_cm + s (v − v_cm)`, `s² = 1 − L_r / K_rel` (eq 11 with the
 //! group's relative kinetic energy in place of ½ m_u v_0²).

@@ -1098,6 +1098,32 @@ impl Engine {
         residual
     }
 
+    /// Remove bond b before the run (a notch): no break event, no fracture
+    /// energy; the pair keeps the compression-only frictional contact of a
+    /// broken bond so that it cannot interpenetrate.
+    pub fn cut_bond(&mut self, b: usize) {
+        if self.bond_broken[b] {
+            return;
+        }
+        let bd = self.bonds[b];
+        self.contacts.push(Contact {
+            i: bd.i,
+            j: bd.j,
+            d_ref: self.bond_d0[b],
+            kn: self.bond_k0[b][0],
+            ks: self.bond_k0[b][1],
+            fs: 0.0,
+        });
+        let k = &mut self.bonds[b];
+        k.kn = 0.0;
+        k.ks = 0.0;
+        k.fn_max = f64::INFINITY;
+        k.coh = f64::INFINITY;
+        self.bf[b] = [0.0; 3];
+        self.bond_broken[b] = true;
+        self.intact -= 1;
+    }
+
     fn find_non_finite(&self) -> DemError {
         const NAMES: [[&str; 3]; 3] = [
             ["vx", "vy", "omega"],
@@ -1252,7 +1278,7 @@ impl PCtx<'_> {
 fn bond_strain(b: &BondRt, u: &[[f64; 3]]) -> (f64, f64) {
     let (ui, uj) = (u[b.i as usize], u[b.j as usize]);
     let (dx, dy) = (uj[0] - ui[0], uj[1] - ui[1]);
-    // NOTES section 1: un = n·Δu, us = t·Δu − ri θi − rj θj, t = (−ny, nx)
+    // docs/method.md, section 1: un = n·Δu, us = t·Δu − ri θi − rj θj, t = (−ny, nx)
     let un = b.nx * dx + b.ny * dy;
     let us = -b.ny * dx + b.nx * dy - b.ri * ui[2] - b.rj * uj[2];
     (un, us)

@@ -1,14 +1,14 @@
 //! Explicit bonded-particle DEM with breakage, friction and the paper's
-//! fracture-energy correction (paper sections 3 and 5, NOTES sections 2 and 4).
+//! fracture-energy correction (paper sections 3 and 5, docs/method.md, sections 2 and 4).
 //!
 //! Pure numerics, no I/O. Disks carry 3 DOF (ux, uy, θ). Bonds are linear
-//! springs in the reference geometry (small strain, small rotation, NOTES
+//! springs in the reference geometry (small strain, small rotation, docs/method.md
 //! section 1 kinematics): `un = n·(uj − ui)`, `us = t·(uj − ui) − ri θi − rj θj`,
 //! with (kn, ks) from [`Stiffness::bond`](crate::model::Stiffness::bond). The
 //! bond potential is exactly quadratic, so the undamped leapfrog /
 //! velocity-Verlet integrator conserves energy to O(dt²) without drift.
 //!
-//! Mass convention (consistent with the stiffness, NOTES section 1): a disk of
+//! Mass convention (consistent with the stiffness, docs/method.md, section 1): a disk of
 //! radius r is a cylinder of the section thickness t, `m = ρ π r² t`,
 //! `I = ½ m r²`; t = 2 r̄ for `Section::Paper`, the slab thickness otherwise.
 //! Forces are for the whole thickness t (N); stresses are F / (W t) (Pa);
@@ -330,7 +330,7 @@ pub struct EngineParams {
     pub damping: Damping,
     pub time_step: TimeStep,
     pub contact: ContactParams,
-    /// Energy debts (NOTES section 2) are paid from their group's relative
+    /// Energy debts (docs/method.md, section 2) are paid from their group's relative
     /// kinetic energy every `debt_interval` steps (0 → 1). Default 10: in
     /// quasi-static runs nearly every break leaves a debt, and paying all of
     /// them every step costs more than the time step itself.

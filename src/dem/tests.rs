@@ -1,7 +1,7 @@
 use super::*;
 use crate::model::{Section, Specimen};
 
-/// Hexagonal lattice (NOTES section 1 geometry), optional deterministic jitter
+/// Hexagonal lattice (docs/method.md, section 1 geometry), optional deterministic jitter
 /// of the centres (fraction of r); bonds where d ≤ (ri + rj)(1 + tol).
 pub(crate) fn hex(nx: usize, ny: usize, r: f64, jitter: f64, tol: f64) -> Specimen {
     let s3 = 3f64.sqrt();
@@ -391,7 +391,7 @@ fn hex_modulus(kn: f64, ks: f64, t: f64) -> f64 {
 }
 
 /// Quasi-static compression of an unbreakable hex lattice vs the infinite-lattice
-/// closed form (NOTES section 1). Strain is platen displacement / H while the
+/// closed form (docs/method.md, section 1). Strain is platen displacement / H while the
 /// lattice spans the row centres, (ny − 1)√3 r; stress is F / (W t) while the
 /// lattice's mean row width is (nx − ½) 2r. With those two geometric factors
 /// the remaining error is the free-edge softening, ≈ 0.5/nx (−1.8 % at nx 30,

@@ -1,4 +1,4 @@
-//! Elastic run of a bonded disk network (paper section 2, NOTES section 1).
+//! Elastic run of a bonded disk network (paper section 2, docs/method.md, section 1).
 //!
 //! Each disk has three degrees of freedom (ux, uy, θ). A bond i→j with unit
 //! normal n = (xj − xi)/|xj − xi| and tangent t = (−ny, nx) stretches by
@@ -6,12 +6,12 @@
 //! ½ kn un² + ½ ks us² (eq 2). The network is linear, so the static
 //! equilibrium K u = f is solved directly (sparse Cholesky, [`static_solve`]);
 //! damped dynamic relaxation ([`relaxation`]) is the explicit alternative.
-//! Floppy parts are pruned first ([`prune`], NOTES section 6); loaded
+//! Floppy parts are pruned first ([`prune`], docs/method.md, section 1.7); loaded
 //! mechanisms that survive the pruning are errors, never numbers.
 //!
 //! Energies are reported per metre of model thickness: the bond energies and
 //! the external work are divided by the section thickness t
-//! ([`Section::thickness`] of the mean radius), the NOTES "paper" convention.
+//! ([`Section::thickness`] of the mean radius), the docs/method.md "paper" convention.
 //!
 //! The α power-law fits and the leave-one-out evaluation live in [`alpha`].
 
@@ -337,7 +337,7 @@ fn solve_once(
 ) -> Result<ElasticResult, ElasticError> {
     let n = specimen.len();
 
-    // NOTES section 6: floppy parts go before the solve.
+    // docs/method.md, section 1.7: floppy parts go before the solve.
     let ids: Vec<usize> = (0..specimen.bonds.len()).filter(|&b| active[b]).collect();
     let sub: Vec<[u32; 2]> = ids.iter().map(|&b| specimen.bonds[b]).collect();
     let mut pruned = prune::prune(n, &sub, &specimen.bottom);

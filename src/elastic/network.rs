@@ -1,4 +1,4 @@
-//! Bond kinematics and the linear spring network (NOTES section 1).
+//! Bond kinematics and the linear spring network (docs/method.md, section 1).
 //!
 //! For a bond i→j with n = (xj − xi)/|xj − xi| and t = (−ny, nx):
 //!
@@ -12,7 +12,7 @@
 //!
 //! The lever arms are the distances from the centres to the contact point,
 //! ℓi = d ri/(ri + rj), ℓj = d rj/(ri + rj) with d = |xj − xi|: equal to ri, rj
-//! for touching disks (NOTES section 1 literally) and, for overlapping or
+//! for touching disks (docs/method.md, section 1 literally) and, for overlapping or
 //! gapped bonds, the only choice with ℓi + ℓj = d, which makes a rigid
 //! rotation (ux = −ω y, uy = ω x, θ = ω) strain-free (objectivity). With the
 //! radii themselves a rigid rotation would shear every bond by

@@ -1,4 +1,4 @@
-//! Removal of floppy parts before the factorisation (NOTES section 6).
+//! Removal of floppy parts before the factorisation (docs/method.md, section 1.7).
 //!
 //! The bond graph is augmented with one "ground" node linked to every bottom
 //! particle. Repeated until nothing changes:

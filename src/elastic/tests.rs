@@ -7,7 +7,7 @@ use crate::model::{Section, Specimen, Stiffness};
 
 const R: f64 = 1e-3;
 
-/// Hexagonal lattice (NOTES section 1): row j at y = r + j√3 r; even rows nx
+/// Hexagonal lattice (docs/method.md, section 1): row j at y = r + j√3 r; even rows nx
 /// disks at x = r + 2ri, odd rows nx − 1 at x = 2r + 2ri; bonds between
 /// touching disks; W = 2 r nx, H = 2r + (ny − 1)√3 r.
 fn hex(nx: usize, ny: usize, r: f64) -> Specimen {
@@ -160,7 +160,7 @@ fn hex_moduli(kn: f64, ks: f64, nx: usize, ny: usize) -> (f64, f64) {
     (e, -exx / eyy)
 }
 
-/// Closed form (NOTES section 1), per unit thickness t = 1.
+/// Closed form (docs/method.md, section 1), per unit thickness t = 1.
 fn hex_closed_form(kn: f64, ks: f64) -> (f64, f64) {
     (
         2.0 * 3f64.sqrt() * kn * (kn + ks) / (3.0 * kn + ks),
@@ -253,7 +253,7 @@ fn rigid_motion_stores_no_energy() {
     let e_r = net.energy(&rx, &ry, &vec![w; n]);
     assert!(e_t <= 1e-24 * e_ref, "translation {e_t} vs {e_ref}");
     assert!(e_r <= 1e-24 * e_ref, "rotation {e_r} vs {e_ref}");
-    // with rotations locked the same rigid rotation is not free (NOTES 1)
+    // with rotations locked the same rigid rotation is not free (docs/method.md 1)
     let e_locked = net.energy(&rx, &ry, &th);
     assert!(e_locked > 1e-6 * e_ref, "locked {e_locked}");
 }

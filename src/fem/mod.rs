@@ -1,5 +1,5 @@
-//! FEM reference energy L_e of the specimen (NOTES section 1, "Decision: FEM
-//! reference"; paper eqs 2–4): 2D linear elasticity on a structured triangle
+//! FEM reference energy L_e of the specimen (docs/method.md, section 1.5; paper
+//! eqs 2–4): 2D linear elasticity on a structured triangle
 //! mesh, optionally with bonded steel plates on top and bottom.
 //!
 //! # Mathematics
@@ -41,15 +41,15 @@
 //! [`richardson`](mod@richardson) for the a-posteriori error estimate across meshes.
 //!
 //! # Mesh pattern and reference values
-//! The NOTES table (fixed bottom: 0.1478491 at 1 250 triangles, 0.1480025 at
+//! The independent FEM reference table (docs/method.md, section 1.5) (fixed bottom: 0.1478491 at 1 250 triangles, 0.1480025 at
 //! 20 000, 0.1480164 at 91 592) is reproduced to all 7 digits by n × n
 //! squares with checkerboard-alternating diagonals ([`Pattern::Alternating`],
 //! the default); the same diagonal everywhere gives 0.1478259 at 25².
 //! Linear and uniform-mesh quadratic elements both converge at h^1.4–1.6
 //! (corner singularities at the fixed bottom corners); a power-graded grid
 //! (`grading` 2.5) restores fast convergence for T6. The graded-T6
-//! extrapolations are in [`table`]: 0.148023863 (fixed bottom; NOTES'
-//! 0.14802), 0.14577451 / 0.15133210 with 1 cm plates (NOTES' 0.14577 /
+//! extrapolations are in [`table`]: 0.148023863 (fixed bottom; the method's
+//! 0.14802), 0.14577451 / 0.15133210 with 1 cm plates (the method's 0.14577 /
 //! 0.15133).
 //!
 //! # Time against error (fixed bottom, plane strain; 2-core machine shared

@@ -5,7 +5,7 @@ use super::error::FemError;
 /// 2D idealisation of the out-of-plane direction (selects the D matrix, eq D1/D2).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Plane {
-    /// ε_zz = 0 (the paper's set-up, NOTES section 1).
+    /// ε_zz = 0 (the paper's set-up, docs/method.md, section 1).
     Strain,
     /// σ_zz = 0.
     Stress,
@@ -39,7 +39,7 @@ pub enum Pattern {
     Uniform,
     /// Two triangles per cell, the diagonal direction alternating like a
     /// checkerboard ("union jack"): bottom-left to top-right where i + j is
-    /// even. Reproduces the NOTES reference table exactly (the default).
+    /// even. Reproduces the independent FEM reference table (docs/method.md, section 1.5) exactly (the default).
     Alternating,
     /// Four triangles per cell around a centre node (criss-cross).
     CrissCross,
@@ -76,7 +76,7 @@ pub enum Ordering {
     NestedDissection,
 }
 
-/// The FEM reference problem (NOTES section 1, "Decision: FEM reference").
+/// The FEM reference problem (docs/method.md, section 1.5).
 /// SI units throughout.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FemParams {
@@ -111,7 +111,7 @@ pub struct FemParams {
     /// Out-of-plane thickness t (m); 1 gives energies in J/m.
     pub thickness: f64,
     /// Mesh grading exponent β ≥ 1 (−); 1 = uniform cells (reproduces the
-    /// NOTES table). For β > 1 the grid lines follow a power law
+    /// the independent FEM reference table (docs/method.md, section 1.5)). For β > 1 the grid lines follow a power law
     /// s ↦ s^β towards the singular corners: both sides in x; in y towards
     /// both faces of every layer with plates, towards the bottom without.
     pub grading: f64,

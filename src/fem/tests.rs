@@ -53,7 +53,7 @@ fn patch_test_uniform_compression() {
             }
         }
     }
-    // the values quoted in NOTES
+    // the values quoted in docs/method.md
     assert!((0.91e12 * 0.01 / 6e10 - 0.151667_f64).abs() < 5e-7);
     assert!((1e12 * 0.01 / 6e10 - 0.166667_f64).abs() < 5e-7);
 }
@@ -74,7 +74,7 @@ fn patch_test_rectangle_and_thickness() {
     assert_eq!(r.triangles, 2 * 5 * 10);
 }
 
-/// NOTES reference table (fixed bottom, plane strain) on n × n squares cut
+/// the independent FEM reference table (docs/method.md, section 1.5) (fixed bottom, plane strain) on n × n squares cut
 /// into 2 triangles with alternating (checkerboard) diagonals.
 #[test]
 fn notes_reference_table_alternating_pattern() {
@@ -149,7 +149,7 @@ fn quadratic_converges_faster() {
     assert!(error_table(&graded, &[32], REF_FIXED).unwrap()[0].rel_error < 1e-5);
 }
 
-/// With 1 cm steel plates the energies approach the NOTES extrapolations
+/// With 1 cm steel plates the energies approach the independent FEM extrapolations (docs/method.md, section 1.5)
 /// 0.14577 (sample) and 0.15133 (sample + plates).
 #[test]
 fn plates_converge_to_notes_values() {
@@ -179,7 +179,7 @@ fn plates_converge_to_notes_values() {
     // measured 6.3e-6 and 7.2e-6 (bimaterial corners converge slower)
     assert!(rel(r.energy_sample, REF_PLATES_SAMPLE) < 1e-5);
     assert!(rel(r.energy_total, REF_PLATES_TOTAL) < 1e-5);
-    // NOTES values are rounded to 5 digits
+    // the reference values are rounded to 5 digits
     assert!((r.energy_sample - 0.14577).abs() < 5e-6);
     assert!((r.energy_total - 0.15133).abs() < 5e-6);
     assert!(r.residual < 1e-10);
@@ -452,7 +452,7 @@ fn richardson_recovers_exact_power_law() {
     assert!(richardson(&h, &[1.0, 2.0, 1.5], None).is_err());
 }
 
-/// The NOTES table extrapolates to 0.14802 at order ≈ 1.5, as NOTES says;
+/// The independent FEM reference table (docs/method.md, section 1.5) extrapolates to 0.14802 at order ≈ 1.5, as docs/method.md says;
 /// its error estimate (6e-6) brackets the graded-T6 reference only roughly
 /// (the true error of the 214² mesh is 7.5e-6).
 #[test]

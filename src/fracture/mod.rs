@@ -1,4 +1,4 @@
-//! Fracture statistics of a bonded-particle run (paper section 5, NOTES
+//! Fracture statistics of a bonded-particle run (paper section 5, docs/method.md
 //! section 5). Pure numerics, no I/O.
 //!
 //! Input is the set of broken bonds as plain arrays ([`Breaks`]: contact
@@ -13,7 +13,7 @@
 //! * Literal fracture gradient and direction (eqs 15–16, closed forms):
 //!   DD_x = Σ a_c (Ly − y_c) / (V Lx A_t), DD_y = Σ a_c (Lx − x_c) / (V Ly A_t),
 //!   V = Lx Ly, nDD = normalise(V Lx DD_x, V Ly DD_y).
-//! * Crack orientation (NOTES decision): major eigenvector of the
+//! * Crack orientation (docs/method.md decision): major eigenvector of the
 //!   area-weighted covariance of broken contact points, angle in [0°, 180°),
 //!   anisotropy (λ1 − λ2)/(λ1 + λ2).
 //!
@@ -204,7 +204,7 @@ fn validate(breaks: &Breaks, reference: &Reference) -> Result<()> {
     breaks.validate()
 }
 
-/// Contact point of the bond i–j (NOTES section 5):
+/// Contact point of the bond i–j (docs/method.md, section 5):
 /// x_c = x_i + (r_i + (d − r_i − r_j)/2) n, n = (x_j − x_i)/d, d = |x_j − x_i|.
 /// Returns (x_c, y_c, n). Coincident centres give n = (1, 0).
 pub fn contact_point(xi: f64, yi: f64, ri: f64, xj: f64, yj: f64, rj: f64) -> (f64, f64, [f64; 2]) {
@@ -467,7 +467,7 @@ pub struct FractureGradient {
     pub ndd: Option<[f64; 2]>,
 }
 
-/// Closed forms of eqs 15–16 (NOTES section 5). These measure where the
+/// Closed forms of eqs 15–16 (docs/method.md, section 5). These measure where the
 /// cracks are, not how they run; see [`crack_orientation`] for that.
 pub fn fracture_gradient(breaks: &Breaks, reference: &Reference) -> Result<FractureGradient> {
     validate(breaks, reference)?;
@@ -488,7 +488,7 @@ pub fn fracture_gradient(breaks: &Breaks, reference: &Reference) -> Result<Fract
 }
 
 /// Crack orientation from the area-weighted covariance of broken contact
-/// points (NOTES decision).
+/// points (docs/method.md decision).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CrackOrientation {
     /// Angle of the major eigenvector from +x, counter-clockwise, in [0°, 180°).

@@ -1,4 +1,4 @@
-//! Tests of the fracture statistics: NOTES vectors T1, T2 and synthetic
+//! Tests of the fracture statistics: the exact test vectors of docs/method.md, section 5, T1, T2 and synthetic
 //! crack bands on a hexagonal lattice.
 
 use super::*;
@@ -195,7 +195,7 @@ fn field_matches_definition_and_closed_forms() {
     assert!(e2 < 5e-3 && e2 < 0.5 * e1, "relative errors {e1}, {e2}");
 }
 
-/// Contact points of a hexagonal lattice of equal disks (NOTES section 1):
+/// Contact points of a hexagonal lattice of equal disks (docs/method.md, section 1):
 /// row j at y = r + j√3 r; even rows nx disks at x = r + 2ri, odd rows
 /// nx − 1 at x = 2r + 2ri; contact points at midpoints of neighbour pairs.
 fn hex_contacts(r: f64, nx: usize, ny: usize) -> Vec<[f64; 2]> {
@@ -315,7 +315,7 @@ fn crack_bands_on_hex_lattice() {
 
 #[test]
 fn centred_sets_give_diagonal_direction() {
-    // NOTES: any crack set centred in a 5 × 10 cm sample gives nDD at 26.6°
+    // docs/method.md: any crack set centred in a 5 × 10 cm sample gives nDD at 26.6°
     for deg in [10.0, 64.0, 135.0] {
         let (b, r) = chord(deg, 0.01);
         let g = fracture_gradient(&b, &r).unwrap().ndd.unwrap();

@@ -1,4 +1,4 @@
-//! Bonds, edge flags and per-bond geometry (issue 3; NOTES sections 1, 5).
+//! Bonds, edge flags and per-bond geometry.
 //!
 //! Bond rule: i and j are bonded when d_ij ≤ (r_i + r_j)(1 + tol).
 //! Edge rule: a particle touches the bottom when y − r ≤ ε and the top when
@@ -139,7 +139,7 @@ pub fn build_specimen(
     }
 }
 
-/// Geometry of one bond (NOTES section 5).
+/// Geometry of one bond (docs/method.md, section 5).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BondGeometry {
     pub i: u32,

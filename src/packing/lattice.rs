@@ -1,5 +1,5 @@
 //! Regular lattices of equal disks (the paper's case 3 and the elastic
-//! solver's exact references, NOTES section 1).
+//! solver's exact references, docs/method.md, section 1).
 //!
 //! Hexagonal: row j at y = r + j√3 r; even rows hold nx disks at
 //! x = r + 2ri, odd rows nx − 1 disks at x = 2r + 2ri; W = 2 r nx,
@@ -38,7 +38,7 @@ fn check_dims(nx: usize, ny: usize, min_nx: usize) -> Result<(), PackingError> {
     Ok(())
 }
 
-/// Hexagonal lattice of `ny` rows (NOTES section 1 geometry). Every
+/// Hexagonal lattice of `ny` rows (docs/method.md, section 1 geometry). Every
 /// touching pair is bonded (by construction, not by computed distance), and
 /// any further pair within tolerance `tol`. Needs nx ≥ 2 when ny ≥ 2 (odd
 /// rows hold nx − 1 disks).

@@ -1,4 +1,4 @@
-//! Packing stage numerics (issue 3, NOTES sections 1 and 5): disk packings of
+//! Packing stage numerics: disk packings of
 //! a rectangular specimen `[0, W] × [0, H]`, their bond network and the
 //! statistics the α calibration needs (mean neighbour number N_c).
 //!
@@ -11,7 +11,7 @@
 //! * [`points`]: validation of imported packings (`from_points`).
 //! * [`grid`]: the uniform cell grid used for every neighbour search (O(N)).
 //! * [`bonds`]: bond detection d ≤ (r_i + r_j)(1 + tol), edge flags and
-//!   per-bond geometry (NOTES section 5).
+//!   per-bond geometry (docs/method.md, section 5).
 //! * [`stats`]: N_c, rattlers, φ per quarter, fabric anisotropy, overlaps.
 //!
 //! Everything is pure and deterministic: the same parameters and seed give

@@ -1,4 +1,4 @@
-//! Radius distributions and specimen sizing (NOTES section 1, cases 1–5).
+//! Radius distributions and specimen sizing (docs/method.md, section 1, cases 1–5).
 //!
 //! Radii are drawn by stratified (Latin-hypercube) sampling of the quantile
 //! function, r_k = F⁻¹((k + U_k) / N), then shuffled: the sample mean of r²

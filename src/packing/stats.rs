@@ -1,4 +1,4 @@
-//! Packing statistics (issue 3 summary). All sums run in id / bond order, so
+//! Packing statistics. All sums run in id / bond order, so
 //! the numbers are bit-reproducible.
 
 use std::f64::consts::PI;

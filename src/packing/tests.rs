@@ -1,4 +1,4 @@
-//! Tests of the packing numerics (issue 3 "must show").
+//! Tests of the packing numerics.
 
 use super::*;
 use crate::model::Section;
@@ -172,7 +172,7 @@ fn random_polydisperse_case5() {
 
 #[test]
 fn random_compression_specimen() {
-    // NOTES section 4: 13 097 disks, r uniform 0.228 … 0.422 mm, 5 × 10 cm, φ = 0.895
+    // docs/method.md, section 4: 13 097 disks, r uniform 0.228 … 0.422 mm, 5 × 10 cm, φ = 0.895
     let dist = RadiusDistribution::Uniform {
         r_min: 0.228e-3,
         r_max: 0.422e-3,

@@ -573,7 +573,7 @@ pub(crate) fn report(ctx: &Ctx, figs: &[Fig]) -> String {
         .map(|r| vec![r.quantity, r.paper, r.value, r.source])
         .collect();
     table(&mut s, &["quantity", "paper", "bpmcal", "source"], &rows);
-    s.push_str("The literal DD and nDD (eqs 13–16) measure where the broken bonds lie, not how the cracks run (NOTES section 5); the crack angle is the major axis of the area-weighted covariance of the broken contact points.\n\n");
+    s.push_str("The literal DD and nDD (eqs 13–16) measure where the broken bonds lie, not how the cracks run (docs/method.md, section 5); the crack angle is the major axis of the area-weighted covariance of the broken contact points.\n\n");
 
     s.push_str("## Candidate laws for α (leave-one-out)\n\n");
     match ctx.alpha() {

@@ -49,6 +49,8 @@ pub struct CompressionStageParams {
     /// J/m²
     pub fracture_energy: Option<f64>,
     pub bond_law: BondLawParam,
+    /// m
+    pub notch_depth: f64,
     pub unbreakable: bool,
     pub local_damping: f64,
     pub viscous_damping: f64,
@@ -114,6 +116,7 @@ impl CompressionStageParams {
         Ok(CompressionParams {
             engine,
             direction,
+            notch_depth: self.notch_depth,
             platen_velocity: self.platen_velocity,
             ramp_time: self.ramp_time,
             stop_drop: self.stop_drop,
@@ -480,6 +483,9 @@ fn run_test(ctx: &StageContext, direction: LoadDirection) -> Result<Map<String, 
             }),
         );
         m.insert("contact_rebuilds".into(), json!(sm.contact_rebuilds));
+        m.insert("notched_bonds".into(), json!(sm.notched_bonds));
+        m.insert("softening_bonds".into(), json!(sm.softening_bonds));
+        m.insert("snap_back_bonds".into(), json!(sm.snap_back_bonds));
         m.insert("breaks".into(), json!(sm.breaks));
         m.insert("stop_reason".into(), json!(format!("{:?}", sm.stop_reason)));
         a.insert_summary(&mut m);

@@ -1,4 +1,4 @@
-//! Dense random packings at a prescribed packing fraction φ (issue 3).
+//! Dense random packings at a prescribed packing fraction φ.
 //!
 //! # Method
 //! 1. Radii: stratified sample of the distribution, shuffled, scaled to the
