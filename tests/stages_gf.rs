@@ -107,9 +107,9 @@ fn compression() -> &'static Twin {
         twin(
             "compression_test",
             "platen_velocity: 0.02",
-            6.0e-4,
+            1.2e-3,
             5.0,
-            60.0,
+            40.0,
         )
     })
 }
