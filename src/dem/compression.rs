@@ -42,24 +42,62 @@ fn slope(p: &[(f64, f64)]) -> f64 {
     sxy / sxx
 }
 
+/// The extent of the disks' edges: [x_min, x_max, y_min, y_max].
+fn disk_extent(spec: &Specimen) -> [f64; 4] {
+    let mut e = [
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    ];
+    for p in 0..spec.len() {
+        let (x, y, r) = (spec.x[p], spec.y[p], spec.r[p]);
+        e = [
+            e[0].min(x - r),
+            e[1].max(x + r),
+            e[2].min(y - r),
+            e[3].max(y + r),
+        ];
+    }
+    e
+}
+
 /// The left and right side particles: within one mean radius of the
 /// specimen's extreme left (right) disk edges.
 fn side_sets(spec: &Specimen) -> (Vec<usize>, Vec<usize>) {
-    let n = spec.len();
     let rbar = spec.mean_radius();
-    let xmin = (0..n)
-        .map(|p| spec.x[p] - spec.r[p])
-        .fold(f64::INFINITY, f64::min);
-    let xmax = (0..n)
-        .map(|p| spec.x[p] + spec.r[p])
-        .fold(f64::NEG_INFINITY, f64::max);
-    let left = (0..n)
+    let [xmin, xmax, _, _] = disk_extent(spec);
+    let left = (0..spec.len())
         .filter(|&p| spec.x[p] - spec.r[p] <= xmin + rbar)
         .collect();
-    let right = (0..n)
+    let right = (0..spec.len())
         .filter(|&p| spec.x[p] + spec.r[p] >= xmax - rbar)
         .collect();
     (left, right)
+}
+
+/// Remove the bonds of a double-edge notch of `depth` at mid-height.
+fn cut_notch(spec: &Specimen, eng: &mut Engine, depth: f64) -> usize {
+    if depth <= 0.0 {
+        return 0;
+    }
+    let [xmin, xmax, ymin, ymax] = disk_extent(spec);
+    let ymid = 0.5 * (ymin + ymax);
+    let mut cut = 0;
+    for (b, &[i, j]) in spec.bonds.iter().enumerate() {
+        let (i, j) = (i as usize, j as usize);
+        let crosses = (spec.y[i] - ymid) * (spec.y[j] - ymid) <= 0.0;
+        // contact point on the line of centres, between the disks' surfaces
+        let (dx, dy) = (spec.x[j] - spec.x[i], spec.y[j] - spec.y[i]);
+        let d = (dx * dx + dy * dy).sqrt();
+        let off = spec.r[i] + 0.5 * (d - spec.r[i] - spec.r[j]);
+        let xc = spec.x[i] + off * dx / d;
+        if crosses && (xc < xmin + depth || xc > xmax - depth) {
+            eng.cut_bond(b);
+            cut += 1;
+        }
+    }
+    cut
 }
 
 /// Which way the top platen moves.
@@ -83,42 +121,6 @@ impl LoadDirection {
             LoadDirection::Tension => -1.0,
         }
     }
-}
-
-/// Remove the bonds of a double-edge notch of `depth` at mid-height.
-fn cut_notch(spec: &Specimen, eng: &mut Engine, depth: f64) -> usize {
-    if depth <= 0.0 {
-        return 0;
-    }
-    let n = spec.len();
-    let ymin = (0..n)
-        .map(|p| spec.y[p] - spec.r[p])
-        .fold(f64::INFINITY, f64::min);
-    let ymax = (0..n)
-        .map(|p| spec.y[p] + spec.r[p])
-        .fold(f64::NEG_INFINITY, f64::max);
-    let xmin = (0..n)
-        .map(|p| spec.x[p] - spec.r[p])
-        .fold(f64::INFINITY, f64::min);
-    let xmax = (0..n)
-        .map(|p| spec.x[p] + spec.r[p])
-        .fold(f64::NEG_INFINITY, f64::max);
-    let ymid = 0.5 * (ymin + ymax);
-    let mut cut = 0;
-    for (b, &[i, j]) in spec.bonds.iter().enumerate() {
-        let (i, j) = (i as usize, j as usize);
-        let crosses = (spec.y[i] - ymid) * (spec.y[j] - ymid) <= 0.0;
-        // contact point on the line of centres, between the disks' surfaces
-        let (dx, dy) = (spec.x[j] - spec.x[i], spec.y[j] - spec.y[i]);
-        let d = (dx * dx + dy * dy).sqrt();
-        let off = spec.r[i] + 0.5 * (d - spec.r[i] - spec.r[j]);
-        let xc = spec.x[i] + off * dx / d;
-        if crosses && (xc < xmin + depth || xc > xmax - depth) {
-            eng.cut_bond(b);
-            cut += 1;
-        }
-    }
-    cut
 }
 
 /// Compression- (or tension-) test parameters.

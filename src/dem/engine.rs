@@ -1047,14 +1047,7 @@ impl Engine {
         let (dx, dy) = (pj[0] - pi[0], pj[1] - pi[1]);
         let d = (dx * dx + dy * dy).sqrt();
         let nrm = [dx / d, dy / d];
-        let contact = Contact {
-            i: bd.i,
-            j: bd.j,
-            d_ref: self.bond_d0[b],
-            kn: self.bond_k0[b][0],
-            ks: self.bond_k0[b][1],
-            fs: 0.0,
-        };
+        let contact = self.broken_bond_contact(b);
         let kept = contact_energy(&contact, d);
         self.contacts.push(contact);
         let e_rel = e_spring - kept;
@@ -1087,6 +1080,26 @@ impl Engine {
             e_released: e_rel * it,
             residual: residual.map(|x| x * it),
         });
+        self.remove_spring(b);
+        residual
+    }
+
+    /// The compression-only frictional contact a broken bond becomes: its
+    /// own stiffness (α included), active below its initial length.
+    fn broken_bond_contact(&self, b: usize) -> Contact {
+        let bd = &self.bonds[b];
+        Contact {
+            i: bd.i,
+            j: bd.j,
+            d_ref: self.bond_d0[b],
+            kn: self.bond_k0[b][0],
+            ks: self.bond_k0[b][1],
+            fs: 0.0,
+        }
+    }
+
+    /// Take bond b's spring out of the network.
+    fn remove_spring(&mut self, b: usize) {
         let k = &mut self.bonds[b];
         k.kn = 0.0;
         k.ks = 0.0;
@@ -1095,7 +1108,6 @@ impl Engine {
         self.bf[b] = [0.0; 3];
         self.bond_broken[b] = true;
         self.intact -= 1;
-        residual
     }
 
     /// Remove bond b before the run (a notch): no break event, no fracture
@@ -1105,23 +1117,9 @@ impl Engine {
         if self.bond_broken[b] {
             return;
         }
-        let bd = self.bonds[b];
-        self.contacts.push(Contact {
-            i: bd.i,
-            j: bd.j,
-            d_ref: self.bond_d0[b],
-            kn: self.bond_k0[b][0],
-            ks: self.bond_k0[b][1],
-            fs: 0.0,
-        });
-        let k = &mut self.bonds[b];
-        k.kn = 0.0;
-        k.ks = 0.0;
-        k.fn_max = f64::INFINITY;
-        k.coh = f64::INFINITY;
-        self.bf[b] = [0.0; 3];
-        self.bond_broken[b] = true;
-        self.intact -= 1;
+        let contact = self.broken_bond_contact(b);
+        self.contacts.push(contact);
+        self.remove_spring(b);
     }
 
     fn find_non_finite(&self) -> DemError {
