@@ -9,11 +9,11 @@ doc: >-
   are tension positive.
 params:
   density: {type: float, unit: kg/m³, default: 2500.0, min: 0, exclusive_min: true, doc: particle density ρ}
-  E: {type: float, unit: Pa, default: 30.0e9, min: 0, exclusive_min: true, doc: Young's modulus of the material}
+  E: {type: float, unit: Pa, default: 30.0e9, min: 0, exclusive_min: true, max: 1.0e15, doc: Young's modulus of the material}
   nu: {type: float, default: 0.22, min: -1, exclusive_min: true, max: 0.5, exclusive_max: true, doc: "Poisson's ratio (dimensionless; the paper's compression test uses 0.22)"}
   stiffness: {type: enum, values: [eq1, eq5, eq6, explicit], default: eq6, doc: contact stiffness formula}
-  kn: {type: float, unit: N/m, min: 0, exclusive_min: true, optional: true, doc: normal stiffness (stiffness explicit)}
-  ks: {type: float, unit: N/m, min: 0, optional: true, doc: shear stiffness (stiffness explicit)}
+  kn: {type: float, unit: N/m, min: 0, exclusive_min: true, max: 1.0e20, optional: true, doc: normal stiffness (stiffness explicit)}
+  ks: {type: float, unit: N/m, min: 0, max: 1.0e20, optional: true, doc: shear stiffness (stiffness explicit)}
   section: {type: enum, values: [paper, slab], default: paper, doc: "paper: a_c = π r_s², t = 2 r̄; slab: a_c = 2 r_s t"}
   slab_thickness: {type: float, unit: m, default: 1.0, min: 0, exclusive_min: true, doc: slab thickness t (section slab)}
   alpha: {type: float, min: 0, exclusive_min: true, optional: true, doc: "energy correction α (dimensionless); null: from the alpha_fit input at this packing, else 1"}
@@ -29,7 +29,7 @@ params:
   viscous_damping: {type: float, default: 0.0, min: 0, unit: 1/s, doc: "mass-proportional viscous damping rate β (force −β m v on every particle, 1/s; 0 = none)"}
   safety: {type: float, default: 0.5, min: 0, exclusive_min: true, max: 1, exclusive_max: true, doc: "time step = safety × critical step (dimensionless)"}
   mass_scaling: {type: float, default: 1.0, min: 1, doc: "mass and inertia scaling factor (dimensionless, 1 = none); reported"}
-  platen_velocity: {type: float, unit: m/s, default: 0.0025, min: 0, exclusive_min: true, doc: "downward velocity of the top platen; the default is quasi-static: halving it changes the loading modulus by < 0.05 % and the peak stress by 1.5 % (1 916 disks) and 0.4 % (13 097 disks) (docs/method.md section 4.2)"}
+  platen_velocity: {type: float, unit: m/s, default: 0.0025, min: 0, exclusive_min: true, max: 10.0, doc: "downward velocity of the top platen; the default is quasi-static: halving it changes the loading modulus by < 0.05 % and the peak stress by 1.5 % (1 916 disks) and 0.4 % (13 097 disks) (docs/method.md section 4.2)"}
   ramp_time: {type: float, unit: s, min: 0, optional: true, doc: "the platen accelerates linearly to its velocity over this time; null = 10 P-wave transit times H/√(E/ρ_eff); 0 = sudden start (an impact)"}
   stop_drop: {type: float, default: 0.7, min: 0, exclusive_min: true, max: 1, exclusive_max: true, doc: "stop when the stress has fallen to this fraction of the peak (dimensionless)"}
   max_strain: {type: float, default: 0.01, min: 0, exclusive_min: true, doc: axial strain limit (dimensionless)}

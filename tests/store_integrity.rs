@@ -481,7 +481,10 @@ fn a_compression_test_at_an_absurd_platen_speed_never_panics_or_hangs() {
         let o = bpmcal_within(dir.path(), &["run", "p.yaml", "--jobs", jobs], &[], 120);
         let e = stderr(&o);
         assert!(!e.contains("panicked"), "--jobs {jobs}: {e}");
-        assert!(matches!(o.status.code(), Some(0..=2)), "--jobs {jobs}: {e}");
+        // The platen speed has a declared maximum (10 m/s): refused before
+        // anything runs, naming the parameter.
+        assert_eq!(o.status.code(), Some(2), "--jobs {jobs}: {e}");
+        assert!(e.contains("`platen_velocity`"), "--jobs {jobs}: {e}");
     }
 }
 

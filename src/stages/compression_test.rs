@@ -246,8 +246,18 @@ pub fn vtk_snapshot(spec: &Specimen, s: &dem::Snapshot) -> String {
 /// The tension test: the compression test's model pulled apart.
 pub struct TensionTestStage;
 
+/// Bytes of one series row (its 19 columns).
+const SERIES_ROW_BYTES: f64 = 19.0 * 8.0;
+
 fn validate_test(stage: &str, params: &Map<String, Json>) -> Result<(), StageError> {
     let p: CompressionStageParams = typed_params(stage, params)?;
+    // The series holds at most max_steps / output_interval rows.
+    crate::pipeline::limits::check_memory(
+        "series rows (max_steps / output_interval)",
+        (p.max_steps / p.output_interval.max(1)) as f64,
+        SERIES_ROW_BYTES,
+    )
+    .map_err(StageError::bad)?;
     p.to_params(p.alpha.unwrap_or(1.0))?
         .engine
         .validate()
