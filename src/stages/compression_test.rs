@@ -294,217 +294,243 @@ impl Stage for TensionTestStage {
 
 /// Run the uniaxial test in `direction` and write its artifacts.
 fn run_test(ctx: &StageContext, direction: LoadDirection) -> Result<Map<String, Json>, StageError> {
-    {
-        let p: CompressionStageParams = ctx.typed()?;
-        let pin = ctx.input("packing")?;
-        let spec = load_specimen(pin)?;
-        let req = AlphaRequest {
-            alpha: p.alpha,
-            law: &p.alpha_law,
-            params: ctx.params,
-            boundary: PLATEN_ROLLER,
-        };
-        let a = alpha_source::resolve(ctx, &req, ctx.input_opt("alpha_fit"), pin)?;
-        let alpha = a.value;
-        let cp = p.to_test_params(alpha, direction)?;
-        let mut last = 0u64;
-        let mut progress = |f: f64| {
-            let k = (f * 1000.0) as u64;
-            if k != last {
-                last = k;
-                ctx.progress(k, 1000, "time stepping");
-            }
-        };
-        let r = dem::run_compression(&spec, &cp, &mut progress).map_err(dem_error)?;
-        let s = &r.series;
-        let col = |f: &dyn Fn(&dem::SeriesRow) -> f64| Column::F64(s.iter().map(f).collect());
-        ctx.write_table(
-            "series",
-            &Table::new()
-                .with(
-                    "step",
-                    Column::I64(s.iter().map(|x| x.step as i64).collect()),
-                )
-                .with("time", col(&|x| x.time))
-                .with("axial_strain", col(&|x| x.axial_strain))
-                .with("axial_stress", col(&|x| x.axial_stress))
-                .with("fracture_degree", col(&|x| x.d_total))
-                .with("fracture_degree_tension", col(&|x| x.d_tension))
-                .with("fracture_degree_shear", col(&|x| x.d_shear))
-                .with("lateral_strain", col(&|x| x.lateral_strain))
-                .with("platen_displacement", col(&|x| x.platen_displacement))
-                .with("boundary_force", col(&|x| x.boundary_force))
-                .with("external_work", col(&|x| x.ledger.external_work))
-                .with("elastic", col(&|x| x.ledger.elastic()))
-                .with("kinetic", col(&|x| x.ledger.kinetic))
-                .with("damping", col(&|x| x.ledger.damping))
-                .with("fracture", col(&|x| x.ledger.fracture()))
-                .with("friction", col(&|x| x.ledger.friction))
-                .with("unpaid_debt", col(&|x| x.ledger.unpaid_debt))
-                .with("closure", col(&|x| x.ledger.closure)),
-        )?;
-        let b = &r.breaks;
-        let bc = |f: &dyn Fn(&dem::BreakEvent) -> f64| Column::F64(b.iter().map(f).collect());
-        ctx.write_table(
-            "breaks",
-            &Table::new()
-                .with("bond", Column::U32(b.iter().map(|e| e.bond).collect()))
-                .with("i", Column::U32(b.iter().map(|e| e.i).collect()))
-                .with("j", Column::U32(b.iter().map(|e| e.j).collect()))
-                .with(
-                    "step",
-                    Column::I64(b.iter().map(|e| e.step as i64).collect()),
-                )
-                .with("time", bc(&|e| e.time))
-                .with("axial_strain", bc(&|e| e.axial_strain))
-                .with(
-                    "mode",
-                    Column::Str(
-                        b.iter()
-                            .map(|e| {
-                                if e.mode == dem::BreakMode::Shear {
-                                    "shear"
-                                } else {
-                                    "tension"
-                                }
-                                .to_string()
-                            })
-                            .collect(),
-                    ),
-                )
-                .with("xc", bc(&|e| e.point[0]))
-                .with("yc", bc(&|e| e.point[1]))
-                .with("nx", bc(&|e| e.normal[0]))
-                .with("ny", bc(&|e| e.normal[1]))
-                .with("area", bc(&|e| e.contact_area))
-                .with("sigma", bc(&|e| e.sigma))
-                .with("tau", bc(&|e| e.tau))
-                .with("energy_released", bc(&|e| e.e_released)),
-        )?;
-        if !r.snapshots.is_empty() {
-            let mut t = Table::new();
-            let n = spec.len();
-            let mut cols: [Vec<f64>; 9] = Default::default();
-            let mut snap = Vec::new();
-            let mut ids = Vec::new();
-            for (k, sn) in r.snapshots.iter().enumerate() {
-                snap.extend(std::iter::repeat_n(k as u32, n));
-                ids.extend(0..n as u32);
-                cols[0].extend(std::iter::repeat_n(sn.requested_strain, n));
-                cols[1].extend(std::iter::repeat_n(sn.axial_strain, n));
-                for (c, v) in cols[2..]
-                    .iter_mut()
-                    .zip([&sn.x, &sn.y, &sn.ux, &sn.uy, &sn.vx, &sn.vy, &sn.theta])
-                {
-                    c.extend_from_slice(v);
-                }
-            }
-            t.push("snapshot", Column::U32(snap));
-            let names = [
-                "requested_strain",
-                "axial_strain",
-                "x",
-                "y",
-                "ux",
-                "uy",
-                "vx",
-                "vy",
-                "theta",
-            ];
-            for (k, c) in cols.into_iter().enumerate() {
-                if k == 2 {
-                    t.push("id", Column::U32(ids.clone()));
-                }
-                t.push(names[k], Column::F64(c));
-            }
-            ctx.write_table("snapshots", &t)?;
-            for (k, sn) in r.snapshots.iter().take(4).enumerate() {
-                ctx.write_bytes(
-                    &format!("snapshot_{k}"),
-                    "vtk",
-                    vtk_snapshot(&spec, sn).as_bytes(),
-                )?;
+    let p: CompressionStageParams = ctx.typed()?;
+    let pin = ctx.input("packing")?;
+    let spec = load_specimen(pin)?;
+    let req = AlphaRequest {
+        alpha: p.alpha,
+        law: &p.alpha_law,
+        params: ctx.params,
+        boundary: PLATEN_ROLLER,
+    };
+    let a = alpha_source::resolve(ctx, &req, ctx.input_opt("alpha_fit"), pin)?;
+    let alpha = a.value;
+    let cp = p.to_test_params(alpha, direction)?;
+    let mut last = 0u64;
+    let mut progress = |f: f64| {
+        let k = (f * 1000.0) as u64;
+        if k != last {
+            last = k;
+            ctx.progress(k, 1000, "time stepping");
+        }
+    };
+    let r = dem::run_compression(&spec, &cp, &mut progress).map_err(dem_error)?;
+    write_series(ctx, &r.series)?;
+    write_breaks(ctx, &r.breaks)?;
+    write_snapshots(ctx, &spec, &r.snapshots)?;
+    Ok(summary(&p, &a, &spec, &r.summary))
+}
+
+/// The `series` output: one row per output interval.
+fn write_series(ctx: &StageContext, s: &[dem::SeriesRow]) -> Result<(), StageError> {
+    let col = |f: &dyn Fn(&dem::SeriesRow) -> f64| Column::F64(s.iter().map(f).collect());
+    ctx.write_table(
+        "series",
+        &Table::new()
+            .with(
+                "step",
+                Column::I64(s.iter().map(|x| x.step as i64).collect()),
+            )
+            .with("time", col(&|x| x.time))
+            .with("axial_strain", col(&|x| x.axial_strain))
+            .with("axial_stress", col(&|x| x.axial_stress))
+            .with("fracture_degree", col(&|x| x.d_total))
+            .with("fracture_degree_tension", col(&|x| x.d_tension))
+            .with("fracture_degree_shear", col(&|x| x.d_shear))
+            .with("lateral_strain", col(&|x| x.lateral_strain))
+            .with("platen_displacement", col(&|x| x.platen_displacement))
+            .with("boundary_force", col(&|x| x.boundary_force))
+            .with("external_work", col(&|x| x.ledger.external_work))
+            .with("elastic", col(&|x| x.ledger.elastic()))
+            .with("kinetic", col(&|x| x.ledger.kinetic))
+            .with("damping", col(&|x| x.ledger.damping))
+            .with("fracture", col(&|x| x.ledger.fracture()))
+            .with("friction", col(&|x| x.ledger.friction))
+            .with("unpaid_debt", col(&|x| x.ledger.unpaid_debt))
+            .with("closure", col(&|x| x.ledger.closure)),
+    )
+}
+
+/// The `breaks` output: one row per broken bond.
+fn write_breaks(ctx: &StageContext, b: &[dem::BreakEvent]) -> Result<(), StageError> {
+    let bc = |f: &dyn Fn(&dem::BreakEvent) -> f64| Column::F64(b.iter().map(f).collect());
+    ctx.write_table(
+        "breaks",
+        &Table::new()
+            .with("bond", Column::U32(b.iter().map(|e| e.bond).collect()))
+            .with("i", Column::U32(b.iter().map(|e| e.i).collect()))
+            .with("j", Column::U32(b.iter().map(|e| e.j).collect()))
+            .with(
+                "step",
+                Column::I64(b.iter().map(|e| e.step as i64).collect()),
+            )
+            .with("time", bc(&|e| e.time))
+            .with("axial_strain", bc(&|e| e.axial_strain))
+            .with(
+                "mode",
+                Column::Str(
+                    b.iter()
+                        .map(|e| {
+                            if e.mode == dem::BreakMode::Shear {
+                                "shear"
+                            } else {
+                                "tension"
+                            }
+                            .to_string()
+                        })
+                        .collect(),
+                ),
+            )
+            .with("xc", bc(&|e| e.point[0]))
+            .with("yc", bc(&|e| e.point[1]))
+            .with("nx", bc(&|e| e.normal[0]))
+            .with("ny", bc(&|e| e.normal[1]))
+            .with("area", bc(&|e| e.contact_area))
+            .with("sigma", bc(&|e| e.sigma))
+            .with("tau", bc(&|e| e.tau))
+            .with("energy_released", bc(&|e| e.e_released)),
+    )
+}
+
+/// The particle snapshots (Parquet) and up to four VTK files.
+fn write_snapshots(
+    ctx: &StageContext,
+    spec: &Specimen,
+    snapshots: &[dem::Snapshot],
+) -> Result<(), StageError> {
+    if !snapshots.is_empty() {
+        let mut t = Table::new();
+        let n = spec.len();
+        let mut cols: [Vec<f64>; 9] = Default::default();
+        let mut snap = Vec::new();
+        let mut ids = Vec::new();
+        for (k, sn) in snapshots.iter().enumerate() {
+            snap.extend(std::iter::repeat_n(k as u32, n));
+            ids.extend(0..n as u32);
+            cols[0].extend(std::iter::repeat_n(sn.requested_strain, n));
+            cols[1].extend(std::iter::repeat_n(sn.axial_strain, n));
+            for (c, v) in cols[2..]
+                .iter_mut()
+                .zip([&sn.x, &sn.y, &sn.ux, &sn.uy, &sn.vx, &sn.vy, &sn.theta])
+            {
+                c.extend_from_slice(v);
             }
         }
-        let sm = &r.summary;
-        let section = parse_section(&p.section, p.slab_thickness);
-        let reference_area = crate::fracture::reference_area(&spec, section);
-        let mut m = Map::new();
-        // The model's elastic constants, measured as a lab measures them,
-        // against what the calibration aims at (docs/method.md, section 4.2).
-        let target_modulus = a.plane.uniaxial_modulus(p.E, p.nu);
-        let target_poisson = a.plane.in_plane_poisson(p.nu);
-        m.insert("youngs_modulus".into(), json!(sm.youngs_modulus));
-        m.insert("target_modulus".into(), json!(target_modulus));
-        m.insert(
-            "modulus_error".into(),
-            json!(sm.youngs_modulus / target_modulus - 1.0),
-        );
-        m.insert("poisson_ratio".into(), json!(sm.poisson_ratio));
-        m.insert("target_poisson_ratio".into(), json!(target_poisson));
-        m.insert(
-            "elastic_window".into(),
-            json!([sm.elastic_window.strain_from, sm.elastic_window.strain_to]),
-        );
-        m.insert("elastic_window_rows".into(), json!(sm.elastic_window.rows));
-        m.insert("secant_modulus".into(), json!(sm.secant_modulus));
-        m.insert("tangent_modulus".into(), json!(sm.tangent_modulus));
-        m.insert("peak_stress".into(), json!(sm.peak_stress));
-        m.insert("peak_strain".into(), json!(sm.peak_strain));
-        m.insert("fracture_degree".into(), json!(sm.fracture_degree));
-        m.insert(
-            "fracture_degree_tension".into(),
-            json!(sm.fracture_degree_tension),
-        );
-        m.insert(
-            "fracture_degree_shear".into(),
-            json!(sm.fracture_degree_shear),
-        );
-        m.insert("ledger_closure".into(), json!(sm.ledger_closure));
-        m.insert("ledger_closure_max".into(), json!(sm.ledger_closure_max));
-        m.insert("unpaid_debt".into(), json!(sm.unpaid_debt));
-        m.insert("steps".into(), json!(sm.steps));
-        m.insert("dt_critical".into(), json!(sm.dt_critical));
-        m.insert("dt".into(), json!(sm.dt));
-        m.insert("mass_scaling".into(), json!(sm.mass_scaling));
-        m.insert("loading_time".into(), json!(sm.loading_time));
-        m.insert("wave_transit_time".into(), json!(sm.wave_transit_time));
-        m.insert(
-            "loading_over_transit".into(),
-            json!(sm.loading_over_transit),
-        );
-        m.insert("ramp_time".into(), json!(sm.ramp_time));
-        m.insert("dynamic_overstress".into(), json!(sm.dynamic_overstress));
-        m.insert(
-            "kinetic_energy_ratio".into(),
-            json!(sm.kinetic_energy_ratio),
-        );
-        if let Some(w) = quasi_static_warning(sm) {
-            m.insert("warning".into(), json!(w));
+        t.push("snapshot", Column::U32(snap));
+        let names = [
+            "requested_strain",
+            "axial_strain",
+            "x",
+            "y",
+            "ux",
+            "uy",
+            "vx",
+            "vy",
+            "theta",
+        ];
+        for (k, c) in cols.into_iter().enumerate() {
+            if k == 2 {
+                t.push("id", Column::U32(ids.clone()));
+            }
+            t.push(names[k], Column::F64(c));
         }
-        m.insert("bond_steps_per_s".into(), json!(sm.bond_steps_per_s));
-        m.insert("loop_wall_s".into(), json!(sm.wall_time_s));
-        m.insert(
-            "contact_search".into(),
-            json!(if sm.contact_search_ran {
-                "ran"
-            } else {
-                "skipped: nothing can break"
-            }),
-        );
-        m.insert("contact_rebuilds".into(), json!(sm.contact_rebuilds));
-        m.insert("notched_bonds".into(), json!(sm.notched_bonds));
-        m.insert("softening_bonds".into(), json!(sm.softening_bonds));
-        m.insert("snap_back_bonds".into(), json!(sm.snap_back_bonds));
-        m.insert("breaks".into(), json!(sm.breaks));
-        m.insert("stop_reason".into(), json!(format!("{:?}", sm.stop_reason)));
-        a.insert_summary(&mut m);
-        m.insert("reference_area".into(), json!(reference_area));
-        m.insert("section".into(), json!(p.section));
-        m.insert("width".into(), json!(spec.width));
-        m.insert("height".into(), json!(spec.height));
-        m.insert("particles".into(), json!(spec.len()));
-        m.insert("bonds".into(), json!(spec.bonds.len()));
-        Ok(m)
+        ctx.write_table("snapshots", &t)?;
+        for (k, sn) in snapshots.iter().take(4).enumerate() {
+            ctx.write_bytes(
+                &format!("snapshot_{k}"),
+                "vtk",
+                vtk_snapshot(spec, sn).as_bytes(),
+            )?;
+        }
     }
+    Ok(())
+}
+
+/// The summary: the model's elastic constants against the calibration's
+/// target, strength, fracture degree, ledger, quasi-static check, run facts.
+fn summary(
+    p: &CompressionStageParams,
+    a: &alpha_source::Alpha,
+    spec: &Specimen,
+    sm: &dem::CompressionSummary,
+) -> Map<String, Json> {
+    let section = parse_section(&p.section, p.slab_thickness);
+    let reference_area = crate::fracture::reference_area(spec, section);
+    let mut m = Map::new();
+    // The model's elastic constants, measured as a lab measures them,
+    // against what the calibration aims at (docs/method.md, section 4.2).
+    let target_modulus = a.plane.uniaxial_modulus(p.E, p.nu);
+    let target_poisson = a.plane.in_plane_poisson(p.nu);
+    m.insert("youngs_modulus".into(), json!(sm.youngs_modulus));
+    m.insert("target_modulus".into(), json!(target_modulus));
+    m.insert(
+        "modulus_error".into(),
+        json!(sm.youngs_modulus / target_modulus - 1.0),
+    );
+    m.insert("poisson_ratio".into(), json!(sm.poisson_ratio));
+    m.insert("target_poisson_ratio".into(), json!(target_poisson));
+    m.insert(
+        "elastic_window".into(),
+        json!([sm.elastic_window.strain_from, sm.elastic_window.strain_to]),
+    );
+    m.insert("elastic_window_rows".into(), json!(sm.elastic_window.rows));
+    m.insert("secant_modulus".into(), json!(sm.secant_modulus));
+    m.insert("tangent_modulus".into(), json!(sm.tangent_modulus));
+    m.insert("peak_stress".into(), json!(sm.peak_stress));
+    m.insert("peak_strain".into(), json!(sm.peak_strain));
+    m.insert("fracture_degree".into(), json!(sm.fracture_degree));
+    m.insert(
+        "fracture_degree_tension".into(),
+        json!(sm.fracture_degree_tension),
+    );
+    m.insert(
+        "fracture_degree_shear".into(),
+        json!(sm.fracture_degree_shear),
+    );
+    m.insert("ledger_closure".into(), json!(sm.ledger_closure));
+    m.insert("ledger_closure_max".into(), json!(sm.ledger_closure_max));
+    m.insert("unpaid_debt".into(), json!(sm.unpaid_debt));
+    m.insert("steps".into(), json!(sm.steps));
+    m.insert("dt_critical".into(), json!(sm.dt_critical));
+    m.insert("dt".into(), json!(sm.dt));
+    m.insert("mass_scaling".into(), json!(sm.mass_scaling));
+    m.insert("loading_time".into(), json!(sm.loading_time));
+    m.insert("wave_transit_time".into(), json!(sm.wave_transit_time));
+    m.insert(
+        "loading_over_transit".into(),
+        json!(sm.loading_over_transit),
+    );
+    m.insert("ramp_time".into(), json!(sm.ramp_time));
+    m.insert("dynamic_overstress".into(), json!(sm.dynamic_overstress));
+    m.insert(
+        "kinetic_energy_ratio".into(),
+        json!(sm.kinetic_energy_ratio),
+    );
+    if let Some(w) = quasi_static_warning(sm) {
+        m.insert("warning".into(), json!(w));
+    }
+    m.insert("bond_steps_per_s".into(), json!(sm.bond_steps_per_s));
+    m.insert("loop_wall_s".into(), json!(sm.wall_time_s));
+    m.insert(
+        "contact_search".into(),
+        json!(if sm.contact_search_ran {
+            "ran"
+        } else {
+            "skipped: nothing can break"
+        }),
+    );
+    m.insert("contact_rebuilds".into(), json!(sm.contact_rebuilds));
+    m.insert("notched_bonds".into(), json!(sm.notched_bonds));
+    m.insert("softening_bonds".into(), json!(sm.softening_bonds));
+    m.insert("snap_back_bonds".into(), json!(sm.snap_back_bonds));
+    m.insert("breaks".into(), json!(sm.breaks));
+    m.insert("stop_reason".into(), json!(format!("{:?}", sm.stop_reason)));
+    a.insert_summary(&mut m);
+    m.insert("reference_area".into(), json!(reference_area));
+    m.insert("section".into(), json!(p.section));
+    m.insert("width".into(), json!(spec.width));
+    m.insert("height".into(), json!(spec.height));
+    m.insert("particles".into(), json!(spec.len()));
+    m.insert("bonds".into(), json!(spec.bonds.len()));
+    m
 }
