@@ -54,6 +54,10 @@ pub enum Command {
         /// Independent instances run at once (default: the core count).
         #[arg(long)]
         jobs: Option<usize>,
+        /// Threads for stage work in total (default: $RAYON_NUM_THREADS, else
+        /// the core count); recorded in each manifest, never in a key.
+        #[arg(long)]
+        threads: Option<usize>,
         /// Print the plan (what would run, what is cached, and why) and run nothing.
         #[arg(long)]
         dry_run: bool,
@@ -309,6 +313,7 @@ pub fn main_with(cli: Cli) -> Result<(), Exit> {
             target,
             store,
             jobs,
+            threads,
             dry_run,
             json,
             no_wait,
@@ -335,6 +340,12 @@ pub fn main_with(cli: Cli) -> Result<(), Exit> {
             let show_progress = !json && std::io::stdout().is_terminal();
             let mut engine = Engine::new(&plan.catalogue, &store, &plan.name, show_progress);
             engine.base_dir = base_dir(pipeline.as_deref());
+            if let Some(n) = threads {
+                if n == 0 {
+                    return Err(bad("--threads 0: expected at least 1".to_string()));
+                }
+                engine.set_threads(n);
+            }
             let opts = RunOptions {
                 jobs: jobs.unwrap_or_else(crate::pipeline::engine::default_jobs),
                 targets: target,

@@ -66,6 +66,8 @@ summary:
   peak_stress: Pa
   peak_strain: axial strain at the peak
   fracture_degree: D at the end of the run
+  breaks_tension: bonds broken in tension
+  breaks_shear: bonds broken in shear (Mohr–Coulomb)
   softening_bonds: bonds that entered softening (bond_law softening)
   snap_back_bonds: "bonds whose G_f is below their elastic energy at the envelope (snap-back), broken brittle instead"
   notched_bonds: bonds removed by the notch

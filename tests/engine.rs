@@ -499,3 +499,40 @@ fn dag_and_status_commands() {
     let o = bpmcal(dir.path(), &["show", "p.yaml", "m", "--json"]);
     assert!(stdout(&o).contains("input_bytes"), "{}", stdout(&o));
 }
+
+/// `run --threads N` sets the stage threads: recorded in the manifest's
+/// `ran_on`, never in a key; the artifacts are the same bytes.
+#[test]
+fn threads_flag_is_recorded_in_the_manifest_never_in_the_key() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    write(
+        d,
+        "p.yaml",
+        "stages:\n  p:\n    uses: packing\n    with: {method: random, count: 600, width: 0.03, height: 0.03, packing_fraction: 1.0}\n  c:\n    uses: compression_test\n    inputs: {packing: p}\n    with: {alpha: 1.0, unbreakable: true, max_strain: 2.0e-5}\n",
+    );
+    let mut seen = Vec::new();
+    for n in ["1", "2"] {
+        let store = format!("s{n}");
+        let doc = run_json(d, "p.yaml", &["--threads", n, "--store", &store]);
+        let c = stage(&doc, "c");
+        let key = c["key"].as_str().unwrap().to_string();
+        let m: serde_json::Value = serde_json::from_slice(
+            &std::fs::read(d.join(&store).join("instances").join(format!("{key}.json"))).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(
+            m["ran_on"]["threads"],
+            n.parse::<u64>().unwrap(),
+            "{}",
+            m["ran_on"]
+        );
+        let series = std::fs::read(d.join(c["outputs"]["series"].as_str().unwrap())).unwrap();
+        seen.push((key, series));
+    }
+    assert_eq!(seen[0].0, seen[1].0, "the thread count changed the key");
+    assert!(seen[0].1 == seen[1].1, "the thread count changed the bytes");
+    let o = bpmcal(d, &["run", "p.yaml", "--threads", "0"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--threads"), "{}", stderr(&o));
+}

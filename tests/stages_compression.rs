@@ -132,6 +132,11 @@ fn runs_to_post_peak_with_a_closed_ledger() {
         num(c, "ledger_closure")
     );
     assert!(num(c, "steps") > 0.0 && num(c, "bond_steps_per_s") > 0.0);
+    // Break counts by mode add up to the breaks table.
+    assert_eq!(
+        num(c, "breaks_tension") + num(c, "breaks_shear"),
+        r.breaks_area.len() as f64
+    );
     eprintln!(
         "peak {} Pa at {}, D {}, ledger {}, steps {}, bond-steps/s {}",
         num(c, "peak_stress"),

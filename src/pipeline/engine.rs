@@ -205,6 +205,12 @@ impl<'a> Engine<'a> {
         }
     }
 
+    /// Threads for stage work in total (shared by the instances running at
+    /// once); recorded in each manifest's `ran_on`, never part of a key.
+    pub fn set_threads(&mut self, threads: usize) {
+        self.threads_total = threads.max(1);
+    }
+
     /// Input refs, input content hashes and input keys of an instance from
     /// its upstream manifests (None while an upstream is unsettled).
     #[allow(clippy::type_complexity)]

@@ -318,7 +318,15 @@ fn run_test(ctx: &StageContext, direction: LoadDirection) -> Result<Map<String, 
     write_series(ctx, &r.series)?;
     write_breaks(ctx, &r.breaks)?;
     write_snapshots(ctx, &spec, &r.snapshots)?;
-    Ok(summary(&p, &a, &spec, &r.summary))
+    let mut m = summary(&p, &a, &spec, &r.summary);
+    let tension = r
+        .breaks
+        .iter()
+        .filter(|e| e.mode == dem::BreakMode::Tension)
+        .count();
+    m.insert("breaks_tension".into(), json!(tension));
+    m.insert("breaks_shear".into(), json!(r.breaks.len() - tension));
+    Ok(m)
 }
 
 /// The `series` output: one row per output interval.
