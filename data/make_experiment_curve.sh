@@ -15,11 +15,11 @@ sed '/^  gf:$/,$d' pipelines/default.yaml > "$tmp/truth.yaml"
 cat >> "$tmp/truth.yaml" <<'YAML'
   xpack:
     uses: packing
-    with: {method: random, distribution: uniform, r_min: 0.6e-3, r_max: 1.1e-3, packing_fraction: 0.895, width: 0.05, height: 0.05, seed: 99}
+    with: {method: random, distribution: uniform, r_min: 0.3e-3, r_max: 0.55e-3, packing_fraction: 0.895, width: 0.05, height: 0.05, seed: 99}
   truth:
     uses: tension_test
     inputs: {packing: xpack, alpha_fit: alpha}
-    with: {E: "${E}", nu: "${nu}", bond_law: softening, fracture_energy: 20.0, platen_velocity: 0.01, notch_depth: 0.01, stop_drop: 1.0e-6, max_strain: 1.3e-3}
+    with: {E: "${E}", nu: "${nu}", bond_law: softening, fracture_energy: 20.0, platen_velocity: 0.01, notch_depth: 0.01, stop_drop: 1.0e-6, max_strain: 6.0e-4}
 YAML
 series=$("$bin" run "$tmp/truth.yaml" --target truth --json --store "${BPMCAL_STORE:-.bpmcal}" |
   python3 -c 'import json,sys; d=json.load(sys.stdin); print([s for s in d["stages"] if s["instance"]=="truth"][0]["outputs"]["series"])')

@@ -13,9 +13,19 @@ use std::sync::OnceLock;
 
 const G_STAR: f64 = 20.0;
 
-/// A 5 × 5 cm specimen (≈ 950 disks); `seed` picks the packing.
+/// A 5 × 5 cm specimen of coarse grains (≈ 950 disks); `seed` picks the
+/// packing.
 fn pack(name: &str, seed: u64) -> String {
     format!("  {name}:\n    uses: packing\n    with: {{method: random, distribution: uniform, r_min: 0.6e-3, r_max: 1.1e-3, packing_fraction: 0.895, width: 0.05, height: 0.05, seed: {seed}}}\n")
+}
+
+/// The same specimen of fine grains (≈ 3 800 disks): one specimen's A_f
+/// scatters by less than 10 % of G_f (coarse grains: 25–45 %).
+fn fine_pack(name: &str, seed: u64) -> String {
+    pack(name, seed).replace(
+        "r_min: 0.6e-3, r_max: 1.1e-3",
+        "r_min: 0.3e-3, r_max: 0.55e-3",
+    )
 }
 
 /// `bpmcal export` without the `#` provenance lines.
@@ -50,7 +60,7 @@ fn twin(test: &str, load: &str, final_strain: f64, lo: f64, hi: f64) -> Twin {
         "truth.yaml",
         &format!(
             "stages:\n{}  truth:\n    uses: {test}\n    inputs: {{packing: tpack}}\n    with: {{alpha: 1.6, nu: 0.22, bond_law: softening, fracture_energy: {G_STAR}, {load}, stop_drop: 1.0e-6, max_strain: {}}}\n",
-            pack("tpack", 99),
+            fine_pack("tpack", 99),
             final_strain * 1.05
         ),
     );
@@ -79,7 +89,7 @@ fn twin(test: &str, load: &str, final_strain: f64, lo: f64, hi: f64) -> Twin {
         "gf.yaml",
         &format!(
             "stages:\n{}  tmpl:\n    uses: {test}\n    inputs: {{packing: mpack}}\n    with: {{alpha: 1.6, nu: 0.22, bond_law: softening, fracture_energy: 1.0, {load}}}\n  gf:\n    uses: gf_calibration\n    inputs: {{template: tmpl}}\n    with: {{curve: curve.csv, x_unit: \"1\", y_unit: Pa, final_strain: {final_strain}, gf_low: {lo}, gf_high: {hi}, samples: 5, packings: 3}}\n",
-            pack("mpack", 7)
+            fine_pack("mpack", 7)
         ),
     );
     let doc = run_json(d, "gf.yaml", &[]);
@@ -98,7 +108,15 @@ fn twin(test: &str, load: &str, final_strain: f64, lo: f64, hi: f64) -> Twin {
 
 fn tension() -> &'static Twin {
     static T: OnceLock<Twin> = OnceLock::new();
-    T.get_or_init(|| twin("tension_test", "platen_velocity: 0.01", 1.4e-3, 2.0, 100.0))
+    T.get_or_init(|| {
+        twin(
+            "tension_test",
+            "platen_velocity: 0.01, notch_depth: 0.01",
+            5.5e-4,
+            2.0,
+            100.0,
+        )
+    })
 }
 
 fn compression() -> &'static Twin {
@@ -114,8 +132,9 @@ fn compression() -> &'static Twin {
     })
 }
 
-/// `max_sigmas`: how many reported σ the estimate may lie from G_f*.
-fn check_twin(label: &str, t: &Twin, max_sigmas: f64) {
+/// `max_sigmas`: how many reported σ the estimate may lie from G_f*;
+/// `max_rel_sigma`: the largest σ/G_f accepted.
+fn check_twin(label: &str, t: &Twin, max_sigmas: f64, max_rel_sigma: f64) {
     let g = stage(&t.doc, "gf");
     let (gf, sd) = (num(g, "gf"), num(g, "gf_std"));
     eprintln!(
@@ -134,10 +153,11 @@ fn check_twin(label: &str, t: &Twin, max_sigmas: f64) {
         "{label}: G_f {gf} vs G_f* {G_STAR} beyond {max_sigmas}σ = {}",
         max_sigmas * sd
     );
-    // The realisation scatter of one ≈ 950-disk specimen is what limits σ
-    // (measured 25–45 % of G_f; the 10 % goal needs a larger or finer
-    // specimen): σ is reported honestly and bounded here.
-    assert!(sd <= 0.6 * gf, "{label}: σ {sd} above 60 % of G_f {gf}");
+    assert!(
+        sd <= max_rel_sigma * gf,
+        "{label}: σ {sd} above {} % of G_f {gf}",
+        100.0 * max_rel_sigma
+    );
     assert!(sd > 0.0, "{label}: σ must be measured, not zero");
     assert!(num(g, "bracket_low") <= gf && gf <= num(g, "bracket_high"));
     assert_eq!(num(g, "dem_runs"), 3.0 * num(g, "evaluations"));
@@ -145,16 +165,15 @@ fn check_twin(label: &str, t: &Twin, max_sigmas: f64) {
 
 #[test]
 fn tension_twin_from_another_packing_recovers_gf_within_two_sigma() {
-    // Measured: 28.4 ± 11.7 J/m² for G_f* = 20 (+0.7σ).
-    check_twin("tension", tension(), 2.0);
+    check_twin("tension", tension(), 2.0, 0.1);
 }
 
 #[test]
-fn compression_twin_from_another_packing_recovers_gf_within_three_sigma() {
-    // Measured: 14.1 ± 2.4 J/m² for G_f* = 20 (−2.5σ): the compression
-    // template misses the 2σ goal on this experiment packing; the bound
-    // pins what it does.
-    check_twin("compression", compression(), 3.0);
+fn compression_twin_from_another_packing_recovers_gf_within_two_sigma() {
+    // Measured: 18.1 ± 4.4 J/m² for G_f* = 20 (−0.4σ). In compression
+    // damping, friction and stored energy carry most of the work, so one
+    // specimen pins G_f to ≈ 25 %, not the 10 % of direct tension.
+    check_twin("compression", compression(), 2.0, 0.3);
 }
 
 #[test]
