@@ -385,6 +385,38 @@ fn fig4(ctx: &Ctx, i: usize) -> Result<String, String> {
     ))
 }
 
+/// Which bond law a DEM test instance ran with, for figure captions.
+fn bond_law_phrase(ctx: &Ctx, i: usize) -> String {
+    let law = ctx.plan.instances[i]
+        .params
+        .get("bond_law")
+        .and_then(|v| v.as_str())
+        .unwrap_or("brittle");
+    let gf = ctx.param_f64(i, "fracture_energy");
+    match (law, gf) {
+        ("softening", Some(g)) => format!("bond law softening (G_f = {g} J/m² in the force law)"),
+        (_, Some(g)) => format!("bond law brittle with the kinetic correction at G_f = {g} J/m²"),
+        _ => "bond law brittle (the paper's, no fracture-energy correction)".to_string(),
+    }
+}
+
+/// The G_f calibration's template: its stage type and bond law.
+fn template_phrase(ctx: &Ctx, i: usize) -> String {
+    match ctx.input_of(i, "template") {
+        Some(t) => format!(
+            "`{}` ({}, bond law {})",
+            ctx.reports[t].instance,
+            ctx.reports[t].uses,
+            ctx.plan.instances[t]
+                .params
+                .get("bond_law")
+                .and_then(|v| v.as_str())
+                .unwrap_or("brittle")
+        ),
+        None => "the template".to_string(),
+    }
+}
+
 /// The elastic part of the loading curve (to twice the elastic window's
 /// end) with the target line σ = E_target ε and the measured slope.
 fn calibration_fig(ctx: &Ctx, i: usize) -> Result<String, String> {
@@ -504,7 +536,8 @@ fn fig5(ctx: &Ctx, i: usize) -> Result<String, String> {
     )
     .map_err(fe)?;
     Ok(format!(
-        "Axial stress (left axis) and fracture degree D, total, tension and shear (right axis), against axial strain. Data: `series` of `{}` ({path}).",
+        "Axial stress (left axis) and fracture degree D, total, tension and shear (right axis), against axial strain; {}. Data: `series` of `{}` ({path}).",
+        bond_law_phrase(ctx, i),
         ctx.reports[i].instance
     ))
 }
@@ -620,7 +653,8 @@ fn gf_root(ctx: &Ctx, i: usize) -> Result<String, String> {
     )
     .map_err(fe)?;
     Ok(format!(
-        "Every evaluation of f(G_f) (work density of the experiment minus the model's, both to the same final strain), the sign-change bracket, the numbered iterates and the root. Data: `history` of `{}`.",
+        "Every evaluation of f(G_f) (work density of the experiment minus the model's, both to the same final strain), the sign-change bracket, the numbered iterates and the root; the model: {}. Data: `history` of `{}`.",
+        template_phrase(ctx, i),
         ctx.reports[i].instance
     ))
 }
