@@ -1,5 +1,6 @@
-# The embedded default pipeline: every stage that exists, small enough to
-# finish in about a minute on 2 cores. `bpmcal run` runs it.
+# The embedded default pipeline: every stage type but tension alone (tension
+# is the G_f calibration's model), small enough to finish in about three
+# minutes on 2 cores (most of it the G_f twin). `bpmcal run` runs it.
 name: default
 params:
   E: 30.0e9

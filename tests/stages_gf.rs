@@ -170,7 +170,7 @@ fn tension_twin_from_another_packing_recovers_gf_within_two_sigma() {
 
 #[test]
 fn compression_twin_from_another_packing_recovers_gf_within_two_sigma() {
-    // Measured: 18.1 ± 4.4 J/m² for G_f* = 20 (−0.4σ). In compression
+    // Measured: 17.9 ± 4.6 J/m² for G_f* = 20 (−0.5σ). In compression
     // damping, friction and stored energy carry most of the work, so one
     // specimen pins G_f to ≈ 25 %, not the 10 % of direct tension.
     check_twin("compression", compression(), 2.0, 0.3);
