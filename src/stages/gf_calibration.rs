@@ -12,6 +12,7 @@ use serde::Deserialize;
 use serde_json::{json, Map, Value as Json};
 
 use crate::artifact::{read_parquet, Column, Table};
+use crate::calibration::root::{self, Bracket, Tolerance};
 use crate::pipeline::stage::{typed_params, InputRef, Stage, StageContext, StageError};
 
 #[derive(Debug, Clone, Deserialize)]
@@ -462,59 +463,26 @@ impl Stage for GfCalibrationStage {
             ))
         })?;
         let sample_slope = (means[kb] - means[ka]) / (grid[kb] - grid[ka]);
-        let (mut lo, mut flo, mut hi, mut fhi) = (grid[ka], fs[ka], grid[kb], fs[kb]);
-        // 3. Safeguarded root finding on the ensemble mean.
-        let mut side = 0i32;
-        loop {
-            let width_ok = (hi - lo) <= p.gf_tolerance * 0.5 * (lo + hi).abs().max(1e-12);
-            let f_ok = flo.abs().min(fhi.abs()) <= p.f_tolerance * a1.abs();
-            if width_ok || f_ok || flo == 0.0 || fhi == 0.0 {
-                break;
-            }
-            let mid = match p.method {
-                Method::Illinois => {
-                    let m = (lo * fhi - hi * flo) / (fhi - flo);
-                    if m.is_finite() && m > lo && m < hi {
-                        m
-                    } else {
-                        0.5 * (lo + hi)
-                    }
-                }
-                Method::Bisection => 0.5 * (lo + hi),
-            };
-            let (fm, _) = run(mid, "iterate")?;
-            if fm.signum() == flo.signum() {
-                lo = mid;
-                flo = fm;
-                if side == -1 && p.method == Method::Illinois {
-                    fhi *= 0.5;
-                }
-                side = -1;
-            } else {
-                hi = mid;
-                fhi = fm;
-                if side == 1 && p.method == Method::Illinois {
-                    flo *= 0.5;
-                }
-                side = 1;
-            }
-        }
-        // The root: linear interpolation of the (true, not halved) f
-        // between the final bracket's ends.
-        let f_of = |g: f64| {
-            evals
-                .iter()
-                .find(|e| e.gf == g)
-                .map(|e| a1 - e.mean())
-                .unwrap_or(f64::NAN)
+        // 3. Safeguarded root finding on the ensemble mean; the root is the
+        // linear interpolation of f between the final bracket's ends.
+        let start = Bracket {
+            lo: grid[ka],
+            f_lo: fs[ka],
+            hi: grid[kb],
+            f_hi: fs[kb],
         };
-        let (fl, fh) = (f_of(lo), f_of(hi));
-        let gf = if fl == fh {
-            0.5 * (lo + hi)
-        } else {
-            lo + (hi - lo) * fl / (fl - fh)
+        let tol = Tolerance {
+            rel_width: p.gf_tolerance,
+            abs_f: p.f_tolerance * a1.abs(),
         };
-        let gf = gf.clamp(lo, hi);
+        let method = match p.method {
+            Method::Bisection => root::Method::Bisection,
+            Method::Illinois => root::Method::Illinois,
+        };
+        let fin =
+            root::refine::<StageError>(method, start, tol, &mut |g| Ok(run(g, "iterate")?.0))?;
+        let (lo, hi) = (fin.lo, fin.hi);
+        let gf = root::interpolate(&fin);
         // 4. Uncertainty: the experiment is one specimen, so its own
         // realisation scatter (σ, the pooled spread of one packing's A_f)
         // counts in full; the ensemble mean adds σ/√n.
@@ -562,7 +530,7 @@ impl Stage for GfCalibrationStage {
         m.insert("bracket_high".into(), json!(hi));
         m.insert("final_bracket".into(), json!([lo, hi]));
         m.insert("sample_bracket".into(), json!([grid[ka], grid[kb]]));
-        m.insert("f_at_root".into(), json!(f_of(nearest.gf)));
+        m.insert("f_at_root".into(), json!(a1 - nearest.mean()));
         m.insert("a_1".into(), json!(a1));
         m.insert("a_model_at_root".into(), json!(nearest.mean()));
         m.insert("method".into(), json!(p.method.name()));
