@@ -20,7 +20,15 @@ use super::alpha_fit::alpha_from_law;
 
 /// The material and section parameters that must agree between an α fit and
 /// the stage that uses its α.
-pub const MATERIAL_KEYS: &[&str] = &["E", "nu", "stiffness", "section", "slab_thickness"];
+pub const MATERIAL_KEYS: &[&str] = &[
+    "E",
+    "nu",
+    "stiffness",
+    "kn",
+    "ks",
+    "section",
+    "slab_thickness",
+];
 
 /// How the using stage loads its specimen: the boundary conditions the
 /// specimen's exact α is computed under.
@@ -149,9 +157,12 @@ pub fn check_material(
     use_name: &str,
 ) -> Result<(), StageError> {
     for k in MATERIAL_KEYS {
-        if *k == "slab_thickness"
-            && use_params.get("section").and_then(Json::as_str) != Some("slab")
-        {
+        let applies = match *k {
+            "slab_thickness" => use_params.get("section").and_then(Json::as_str) == Some("slab"),
+            "kn" | "ks" => use_params.get("stiffness").and_then(Json::as_str) == Some("explicit"),
+            _ => true,
+        };
+        if !applies {
             continue;
         }
         let (a, b) = (fit_params.get(*k), use_params.get(*k));
