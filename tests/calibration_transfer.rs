@@ -14,14 +14,12 @@ use std::sync::OnceLock;
 const E: f64 = 50.0e9;
 const NU: f64 = 0.25;
 
-/// Fit on four single-size φ = 1 packings of the 10 × 10 cm sample; five
-/// unseen specimens (zip sweep); a static and two dynamic elastic
-/// measurements of the first one.
-const PIPELINE: &str = r#"
-name: transfer
-params: {E: 50.0e9, nu: 0.25}
-stages:
-  fitpack:
+/// The α fit shared by the tests: four single-size φ = 1 packings of the
+/// 10 × 10 cm sample at the pipeline's E and ν, their FEM reference and
+/// elastic runs.
+macro_rules! fit_stages {
+    () => {
+        r#"  fitpack:
     uses: packing
     with: {method: random, distribution: constant, packing_fraction: 1.0, width: 0.1, height: 0.1}
     sweep: {count: [1500, 2000, 2500, 3000]}
@@ -36,7 +34,21 @@ stages:
     uses: alpha_fit
     inputs: {elastic: el, fem: fem}
     with: {verify: false}
-  spec:
+"#
+    };
+}
+
+/// Fit on four single-size φ = 1 packings of the 10 × 10 cm sample; five
+/// unseen specimens (zip sweep); a static and two dynamic elastic
+/// measurements of the first one.
+const PIPELINE: &str = concat!(
+    r#"
+name: transfer
+params: {E: 50.0e9, nu: 0.25}
+stages:
+"#,
+    fit_stages!(),
+    r#"  spec:
     uses: packing
     with: {method: random, distribution: uniform}
     sweep_mode: zip
@@ -72,7 +84,8 @@ stages:
     uses: compression_test
     inputs: {packing: spec, alpha_fit: alpha}
     with: {E: "${E}", nu: "${nu}", tensile_strength: 8.0e6, cohesion: 20.0e6}
-"#;
+"#
+);
 
 fn doc() -> &'static (tempfile::TempDir, Value) {
     static DOC: OnceLock<(tempfile::TempDir, Value)> = OnceLock::new();
@@ -206,32 +219,21 @@ fn paper_specimen_static_modulus_is_e_over_one_minus_nu_squared() {
     write(
         dir.path(),
         "p.yaml",
-        r#"
+        concat!(
+            r#"
 params: {E: 30.0e9, nu: 0.22}
 stages:
-  fitpack:
-    uses: packing
-    with: {method: random, distribution: constant, packing_fraction: 1.0, width: 0.1, height: 0.1}
-    sweep: {count: [1500, 2000, 2500, 3000]}
-  fem:
-    uses: fem_reference
-    with: {E: "${E}", nu: "${nu}", bottom: roller, triangles: 2000, error_estimate: false}
-  el:
-    uses: elastic_run
-    inputs: {packing: fitpack}
-    with: {E: "${E}", nu: "${nu}", bottom: roller}
-  alpha:
-    uses: alpha_fit
-    inputs: {elastic: el, fem: fem}
-    with: {verify: false}
-  cpack:
+"#,
+            fit_stages!(),
+            r#"  cpack:
     uses: packing
     with: {method: random, distribution: uniform, r_min: 0.228e-3, r_max: 0.422e-3, packing_fraction: 0.895, width: 0.05, height: 0.1, seed: 5}
   static:
     uses: elastic_run
     inputs: {packing: cpack, alpha_fit: alpha}
     with: {E: "${E}", nu: "${nu}", bottom: roller, load: platen}
-"#,
+"#
+        ),
     );
     let d = run_json(dir.path(), "p.yaml", &[]);
     let s = stage(&d, "static");

@@ -385,15 +385,19 @@ fn fig4(ctx: &Ctx, i: usize) -> Result<String, String> {
     ))
 }
 
-/// Which bond law a DEM test instance ran with, for figure captions.
-fn bond_law_phrase(ctx: &Ctx, i: usize) -> String {
-    let law = ctx.plan.instances[i]
+/// The `bond_law` parameter of a DEM test instance.
+fn bond_law_of<'a>(ctx: &'a Ctx, i: usize) -> &'a str {
+    ctx.plan.instances[i]
         .params
         .get("bond_law")
         .and_then(|v| v.as_str())
-        .unwrap_or("brittle");
+        .unwrap_or("brittle")
+}
+
+/// Which bond law a DEM test instance ran with, for figure captions.
+fn bond_law_phrase(ctx: &Ctx, i: usize) -> String {
     let gf = ctx.param_f64(i, "fracture_energy");
-    match (law, gf) {
+    match (bond_law_of(ctx, i), gf) {
         ("softening", Some(g)) => format!("bond law softening (G_f = {g} J/m² in the force law)"),
         (_, Some(g)) => format!("bond law brittle with the kinetic correction at G_f = {g} J/m²"),
         _ => "bond law brittle (the paper's, no fracture-energy correction)".to_string(),
@@ -407,11 +411,7 @@ fn template_phrase(ctx: &Ctx, i: usize) -> String {
             "`{}` ({}, bond law {})",
             ctx.reports[t].instance,
             ctx.reports[t].uses,
-            ctx.plan.instances[t]
-                .params
-                .get("bond_law")
-                .and_then(|v| v.as_str())
-                .unwrap_or("brittle")
+            bond_law_of(ctx, t)
         ),
         None => "the template".to_string(),
     }
