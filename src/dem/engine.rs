@@ -123,8 +123,19 @@ pub struct BreakEvent {
 /// are set by the onset energy, not by σ_t or c of that mode: the
 /// traction–separation curve is the calibrated one only while the mode mix
 /// stays as at onset. Mohr–Coulomb friction at a compressive onset enters e0
-/// (and so E_el) but is softened with the cohesion; the contact that follows
-/// full softening starts from zero shear force.
+/// (and so E_el) and is softened with the cohesion.
+///
+/// Friction on the softening contact: the damaged fraction D of the bond
+/// carries a Coulomb slider (stiffness D ks, force F, |F| ≤ tan φ · D ·
+/// ⟨−kn un⟩₊), so the shear force is `f_s = (1 − D) ks us + F`. Damage turns
+/// cohesion into friction on the same area: with D → 1 the residual shear
+/// force under compression is the Coulomb force tan φ |f_n| of the contact the
+/// bond becomes, and that contact inherits F (no jump in force or energy). In
+/// tension the slider carries nothing. The slider's stored energy is
+/// `F² / (2 D ks)`; its dissipation (slip, and the relaxation of F when D
+/// grows at fixed F) is booked as friction, each step as the trapezoid work
+/// of F minus the change of that energy, so the damage line stays exactly
+/// a_c G_f and the ledger closes. New damage joins the slider at zero force.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SoftState {
     /// a_c G_f (J, whole thickness).
@@ -140,6 +151,8 @@ pub struct SoftState {
     /// ⟨un⟩₊ and us at the last evaluation (for the step's dissipation).
     pub un_last: f64,
     pub us_last: f64,
+    /// Force of the damaged fraction's Coulomb slider (N), sign of ks·us.
+    pub friction_force: f64,
     /// Mode at onset.
     pub mode: BreakMode,
 }
@@ -154,9 +167,34 @@ impl SoftState {
             secant: 1.0,
             un_last: 0.0,
             us_last: 0.0,
+            friction_force: 0.0,
             mode: BreakMode::Tension,
         }
     }
+
+    /// Stored energy of the damaged fraction's slider, F² / (2 D ks) (J).
+    pub(crate) fn slider_energy(&self, ks: f64) -> f64 {
+        let damage = 1.0 - self.secant;
+        if damage > 0.0 && ks > 0.0 {
+            self.friction_force * self.friction_force / (2.0 * damage * ks)
+        } else {
+            0.0
+        }
+    }
+}
+
+/// The result of one evaluation of [`softening_force`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct SoftForce {
+    /// Normal force (N), tension positive.
+    pub f_n: f64,
+    /// Shear force (N): the damaged secant's plus the slider's.
+    pub f_s: f64,
+    /// Damage dissipation since the last evaluation (J, fracture ledger).
+    pub dissipated: f64,
+    /// Slider dissipation since the last evaluation (J, friction ledger).
+    pub friction: f64,
+    pub event: SoftEvent,
 }
 
 /// What one evaluation of the softening law did.
@@ -173,9 +211,9 @@ pub(crate) enum SoftEvent {
 }
 
 /// The softening bond law ([`SoftState`], method section 2.4) for one bond at
-/// the deformation (un, us): updates the state and returns the forces
-/// (f_n, f_s) (zero on a break), the energy dissipated since the last
-/// evaluation (J) and what happened.
+/// the deformation (un, us): updates the state and returns the forces (zero
+/// on a break, where the slider force stays in the state for the contact),
+/// the energy dissipated since the last evaluation and what happened.
 #[inline(always)]
 pub(crate) fn softening_force(
     b: &BondRt,
@@ -183,8 +221,15 @@ pub(crate) fn softening_force(
     un: f64,
     us: f64,
     tan_phi: f64,
-) -> (f64, f64, f64, SoftEvent) {
+) -> SoftForce {
     let up = un.max(0.0);
+    let intact = |f_n, f_s, event| SoftForce {
+        f_n,
+        f_s,
+        dissipated: 0.0,
+        friction: 0.0,
+        event,
+    };
     if s.kappa == 0.0 {
         let f_n = b.kn * un;
         let f_s = b.ks * us;
@@ -194,7 +239,7 @@ pub(crate) fn softening_force(
             let e2 = b.kn * up * up + b.ks * us * us;
             let kappa_f = s.ac_gf / (0.5 * e2);
             if kappa_f <= 1.0 {
-                return (0.0, 0.0, 0.0, SoftEvent::SnapBack);
+                return intact(0.0, 0.0, SoftEvent::SnapBack);
             }
             s.e0 = e2.sqrt();
             s.kappa = 1.0;
@@ -202,18 +247,21 @@ pub(crate) fn softening_force(
             s.secant = 1.0;
             s.un_last = up;
             s.us_last = us;
+            s.friction_force = 0.0;
             s.mode = if f_n > b.fn_max {
                 BreakMode::Tension
             } else {
                 BreakMode::Shear
             };
-            return (f_n, f_s, 0.0, SoftEvent::Onset);
+            return intact(f_n, f_s, SoftEvent::Onset);
         }
-        return (f_n, f_s, 0.0, SoftEvent::None);
+        return intact(f_n, f_s, SoftEvent::None);
     }
+    let (secant_old, us_old, slider_old) = (s.secant, s.us_last, s.slider_energy(b.ks));
     let e2 = b.kn * up * up + b.ks * us * us;
     let reach = s.kappa * s.e0;
-    let mut diss = 0.0;
+    let mut dissipated = 0.0;
+    let mut event = SoftEvent::None;
     if e2 > reach * reach {
         let kappa = e2.sqrt() / s.e0;
         let kf = s.kappa_f;
@@ -222,23 +270,44 @@ pub(crate) fn softening_force(
         } else {
             0.0
         };
-        diss = 0.5 * (s.secant - secant) * (b.kn * s.un_last * up + b.ks * s.us_last * us);
+        dissipated = 0.5 * (secant_old - secant) * (b.kn * s.un_last * up + b.ks * us_old * us);
         s.kappa = kappa;
         s.secant = secant;
         if kappa >= kf {
-            s.un_last = up;
-            s.us_last = us;
-            return (0.0, 0.0, diss, SoftEvent::Softened);
+            event = SoftEvent::Softened;
         }
     }
+    // the damaged fraction's Coulomb slider
+    let damage = 1.0 - s.secant;
+    let f_old = s.friction_force;
+    let cap = tan_phi * damage * (-b.kn * un).max(0.0);
+    let trial = f_old + damage * b.ks * (us - us_old);
+    let f_new = trial.clamp(-cap, cap);
+    s.friction_force = f_new;
+    let friction = 0.5 * (f_old + f_new) * (us - us_old) - (s.slider_energy(b.ks) - slider_old);
     s.un_last = up;
     s.us_last = us;
+    if event == SoftEvent::Softened {
+        return SoftForce {
+            f_n: 0.0,
+            f_s: 0.0,
+            dissipated,
+            friction,
+            event,
+        };
+    }
     let f_n = if un > 0.0 {
         s.secant * b.kn * un
     } else {
         b.kn * un
     };
-    (f_n, s.secant * b.ks * us, diss, SoftEvent::None)
+    SoftForce {
+        f_n,
+        f_s: s.secant * b.ks * us + f_new,
+        dissipated,
+        friction,
+        event,
+    }
 }
 
 /// Energy ledger (J per metre of thickness, cumulative from step 0).
@@ -643,6 +712,7 @@ impl Engine {
                     Some(s) if s.kappa > 0.0 => {
                         let (up, uc) = (un.max(0.0), un.min(0.0));
                         0.5 * (s.secant * (b.kn * up * up + b.ks * us * us) + b.kn * uc * uc)
+                            + s.slider_energy(b.ks)
                     }
                     _ => 0.5 * b.kn * un * un + 0.5 * b.ks * us * us,
                 }
@@ -837,6 +907,7 @@ impl Engine {
             for p in parts {
                 e_bonds += p.energy;
                 self.frac_soft += p.dissipated;
+                self.friction += p.friction;
                 self.softening_bonds += p.onsets;
                 broken.extend(p.broken);
             }
@@ -1005,15 +1076,18 @@ impl Engine {
 
     /// Break bond b now; returns L_r when the correction is on. With the
     /// softening law a fully softened bond keeps only its compressive normal
-    /// spring (mode from onset, σ from that spring, τ = 0), and a bond that
-    /// never softened is a snap-back; neither gets the kinetic correction.
+    /// spring and its slider (mode from onset, σ from that spring, τ from the
+    /// slider), both handed on to the contact; a bond that never softened is
+    /// a snap-back; neither gets the kinetic correction.
     fn break_bond(&mut self, b: usize) -> Option<f64> {
         let bd = self.bonds[b];
         let (un, us) = bond_strain(&bd, &self.u);
+        let mut slider = 0.0;
         let softened = match self.soft.get_mut(b) {
             Some(s) if s.kappa > 0.0 => {
                 let mode = s.mode;
                 s.kappa = 0.0;
+                slider = std::mem::take(&mut s.friction_force);
                 Some(mode)
             }
             Some(_) => {
@@ -1025,7 +1099,12 @@ impl Engine {
         let (f_n, f_s, mode, e_spring) = match softened {
             Some(mode) => {
                 let uc = un.min(0.0);
-                (bd.kn * uc, 0.0, mode, 0.5 * bd.kn * uc * uc)
+                let e_slider = if bd.ks > 0.0 {
+                    slider * slider / (2.0 * bd.ks)
+                } else {
+                    0.0
+                };
+                (bd.kn * uc, slider, mode, 0.5 * bd.kn * uc * uc + e_slider)
             }
             None => {
                 let (f_n, f_s) = (bd.kn * un, bd.ks * us);
@@ -1047,7 +1126,8 @@ impl Engine {
         let (dx, dy) = (pj[0] - pi[0], pj[1] - pi[1]);
         let d = (dx * dx + dy * dy).sqrt();
         let nrm = [dx / d, dy / d];
-        let contact = self.broken_bond_contact(b);
+        let mut contact = self.broken_bond_contact(b);
+        contact.fs = slider;
         let kept = contact_energy(&contact, d);
         self.contacts.push(contact);
         let e_rel = e_spring - kept;
@@ -1317,6 +1397,7 @@ fn bond_chunk<const E: bool>(
 struct SoftChunk {
     energy: f64,
     dissipated: f64,
+    friction: f64,
     onsets: usize,
     broken: Vec<u32>,
 }
@@ -1335,6 +1416,7 @@ fn soft_chunk<const E: bool>(
 ) -> SoftChunk {
     let mut energy = 0.0;
     let mut dissipated = 0.0;
+    let mut friction = 0.0;
     let mut onsets = 0;
     let mut broken = Vec::new();
     for (k, ((b, s), o)) in bonds
@@ -1344,8 +1426,15 @@ fn soft_chunk<const E: bool>(
         .enumerate()
     {
         let (un, us) = bond_strain(b, u);
-        let (f_n, f_s, diss, ev) = softening_force(b, s, un, us, tan_phi);
+        let SoftForce {
+            f_n,
+            f_s,
+            dissipated: diss,
+            friction: fric,
+            event: ev,
+        } = softening_force(b, s, un, us, tan_phi);
         dissipated += diss;
+        friction += fric;
         match ev {
             SoftEvent::SnapBack | SoftEvent::Softened => {
                 broken.push((base + k) as u32);
@@ -1356,13 +1445,15 @@ fn soft_chunk<const E: bool>(
             SoftEvent::None => {}
         }
         if E {
-            energy += 0.5 * (f_n * un + f_s * us);
+            // the damaged secant's energy plus the slider's
+            energy += 0.5 * (f_n * un + (f_s - s.friction_force) * us) + s.slider_energy(b.ks);
         }
         *o = [f_n * b.nx - f_s * b.ny, f_n * b.ny + f_s * b.nx, f_s];
     }
     SoftChunk {
         energy,
         dissipated,
+        friction,
         onsets,
         broken,
     }

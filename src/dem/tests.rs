@@ -562,41 +562,56 @@ fn softening(gf: f64) -> Material {
     }
 }
 
-/// Drive the pure law along `path` (un, us) from a fresh state; returns the
-/// trapezoid work Σ ½ (F_k + F_{k+1})·Δu, the booked dissipation, the events
-/// and the forces along the path (up to and including the break, force 0).
-#[allow(clippy::type_complexity)]
+/// What driving the pure law along a path gave.
+struct Drive {
+    /// Trapezoid work Σ ½ (F_k + F_{k+1})·Δu (J).
+    work: f64,
+    /// Booked damage dissipation (J).
+    damage: f64,
+    /// Booked slider (friction) dissipation (J).
+    friction: f64,
+    /// Events other than `None`, in order.
+    events: Vec<SoftEvent>,
+    /// (un, us, f_n, f_s) along the path, up to and including the break.
+    rows: Vec<(f64, f64, f64, f64)>,
+    state: SoftState,
+}
+
+/// Drive the pure law along `path` (un, us) from a fresh state, up to and
+/// including the break (force 0).
 fn drive_law(
     b: &BondRt,
     ac_gf: f64,
     tan_phi: f64,
     path: impl Iterator<Item = (f64, f64)>,
-) -> (
-    f64,
-    f64,
-    Vec<SoftEvent>,
-    Vec<(f64, f64, f64, f64)>,
-    SoftState,
-) {
+) -> Drive {
     let mut s = SoftState::new(ac_gf);
-    let (mut work, mut diss) = (0.0, 0.0);
-    let mut evs = Vec::new();
+    let (mut work, mut damage, mut friction) = (0.0, 0.0, 0.0);
+    let mut events = Vec::new();
     let mut rows: Vec<(f64, f64, f64, f64)> = Vec::new();
     for (un, us) in path {
-        let (f_n, f_s, d, ev) = softening_force(b, &mut s, un, us, tan_phi);
+        let r = softening_force(b, &mut s, un, us, tan_phi);
         if let Some(&(un0, us0, fn0, fs0)) = rows.last() {
-            work += 0.5 * (fn0 + f_n) * (un - un0) + 0.5 * (fs0 + f_s) * (us - us0);
+            work += 0.5 * (fn0 + r.f_n) * (un - un0) + 0.5 * (fs0 + r.f_s) * (us - us0);
         }
-        diss += d;
-        rows.push((un, us, f_n, f_s));
-        if ev != SoftEvent::None {
-            evs.push(ev);
+        damage += r.dissipated;
+        friction += r.friction;
+        rows.push((un, us, r.f_n, r.f_s));
+        if r.event != SoftEvent::None {
+            events.push(r.event);
         }
-        if matches!(ev, SoftEvent::Softened | SoftEvent::SnapBack) {
+        if matches!(r.event, SoftEvent::Softened | SoftEvent::SnapBack) {
             break;
         }
     }
-    (work, diss, evs, rows, s)
+    Drive {
+        work,
+        damage,
+        friction,
+        events,
+        rows,
+        state: s,
+    }
 }
 
 /// Particle 1 of a pair (particle 0 fixed) moved at constant velocity `vel`
@@ -647,7 +662,15 @@ fn softening_bond_dissipates_ac_gf_in_pure_tension() {
         x += du;
         path.push((x, 0.0));
     }
-    let (work, diss, evs, rows, s) = drive_law(&b, ac_gf, tan_phi, path.into_iter());
+    let Drive {
+        work,
+        damage: diss,
+        events: evs,
+        rows,
+        state: s,
+        friction,
+    } = drive_law(&b, ac_gf, tan_phi, path.into_iter());
+    assert_eq!(friction, 0.0, "no slider in tension");
     assert_eq!(evs, vec![SoftEvent::Onset, SoftEvent::Softened]);
     assert_eq!(s.mode, BreakMode::Tension);
     let (ew, ed) = (work / ac_gf - 1.0, diss / ac_gf - 1.0);
@@ -741,7 +764,15 @@ fn softening_bond_dissipates_ac_gf_in_pure_shear() {
         let path = [(0.0, 0.0), (0.0, sign * u_on)]
             .into_iter()
             .chain((1..=n).map(|k| (0.0, sign * (u_on + k as f64 * du))));
-        let (work, diss, evs, rows, s) = drive_law(&b, ac_gf, tan_phi, path);
+        let Drive {
+            work,
+            damage: diss,
+            events: evs,
+            rows,
+            state: s,
+            friction,
+        } = drive_law(&b, ac_gf, tan_phi, path);
+        assert_eq!(friction, 0.0, "no slider without compression");
         assert_eq!(evs, vec![SoftEvent::Onset, SoftEvent::Softened]);
         assert_eq!(s.mode, BreakMode::Shear);
         assert!(rows.iter().all(|r| r.2 == 0.0));
@@ -767,7 +798,15 @@ fn softening_bond_dissipates_ac_gf_in_pure_shear() {
     let n = (2.0 * ac_gf / (b.ks * u_mc) / du * 1.1) as usize;
     let path =
         std::iter::once((un, 0.0)).chain((0..=n).map(|k| (un, 0.999 * u_mc + k as f64 * du)));
-    let (_, diss, evs, rows, s) = drive_law(&b, ac_gf, tan_phi, path);
+    let Drive {
+        damage: diss,
+        events: evs,
+        rows,
+        state: s,
+        friction,
+        ..
+    } = drive_law(&b, ac_gf, tan_phi, path);
+    assert!(friction > 0.0, "the slider slips under compression");
     assert_eq!(evs, vec![SoftEvent::Onset, SoftEvent::Softened]);
     assert_eq!(s.mode, BreakMode::Shear);
     assert!(rows[..rows.len() - 1].iter().all(|r| r.2 == b.kn * un));
@@ -800,6 +839,105 @@ fn softening_bond_dissipates_ac_gf_in_pure_shear() {
     assert_eq!(ev.mode, BreakMode::Shear);
     assert_eq!(ev.residual, None);
     assert!((eng.u[1][1] / u_f - 1.0).abs() < 1e-4);
+}
+
+/// Friction on the softening contact (method section 2.4): a bond sheared
+/// under a held compression turns its cohesion into Coulomb friction on the
+/// damaged area. The damage line stays a_c G_f, the slider's dissipation is
+/// booked as friction, the work balance closes to round-off, and at full
+/// softening the shear force is the Coulomb force tan φ |f_n| that the
+/// contact inherits.
+#[test]
+fn softening_bond_under_compression_keeps_coulomb_friction() {
+    let gf = 5.0;
+    let mat = softening(gf);
+    let e = pair_engine(mat);
+    let (b, ac, tan_phi) = (e.bonds[0], e.bond_area[0], e.tan_phi);
+    let ac_gf = ac * gf;
+    let sig_n = 4e6;
+    let un = -sig_n * ac / b.kn;
+    let f_coulomb = tan_phi * b.kn * un.abs();
+    let u_mc = (b.coh - b.kn * un * tan_phi) / b.ks;
+    let du = 1e-4 * u_mc;
+    let n = (2.0 * ac_gf / (b.ks * u_mc) / du * 1.1) as usize;
+    let path: Vec<(f64, f64)> = std::iter::once((un, 0.0))
+        .chain((0..=n).map(|k| (un, 0.999 * u_mc + k as f64 * du)))
+        .collect();
+    let d = drive_law(&b, ac_gf, tan_phi, path.iter().copied());
+    assert_eq!(d.events, vec![SoftEvent::Onset, SoftEvent::Softened]);
+    let ed = d.damage / ac_gf - 1.0;
+    // the last intact evaluation: D close to 1, f_s close to the Coulomb force
+    let last = d.rows[d.rows.len() - 2];
+    let residual = last.3 / f_coulomb - 1.0;
+    eprintln!(
+        "shear at σ_n = 4 MPa with friction: damage/(a_c G_f) − 1 = {ed:.2e}, \
+         slider dissipation {:.3e} J ({:.3} a_c G_f), last shear force/(tan φ |f_n|) − 1 = {residual:.2e}, \
+         slider force handed on {:.4e} N vs tan φ |f_n| {f_coulomb:.4e} N",
+        d.friction,
+        d.friction / ac_gf,
+        d.state.friction_force
+    );
+    assert!(ed.abs() < 1e-6, "damage dissipation {ed:e}");
+    assert!(d.friction > 0.0);
+    assert!(residual.abs() < 2e-3, "residual shear force {residual:e}");
+    assert!((d.state.friction_force / f_coulomb - 1.0).abs() < 1e-9);
+    // the shear force never exceeds the intact envelope (by more than the
+    // increment that crossed it at onset)
+    let envelope = b.coh - b.kn * un * tan_phi;
+    assert!(d.rows.iter().all(|r| r.3 <= envelope + 1.001 * b.ks * du));
+
+    // work balance to round-off on the part of the path before the break:
+    // W = damage + friction + U_end − U_start, U = ½ kn un² + ½ (1 − D) ks us² + F²/(2 D ks)
+    let cut = path.len() * 2 / 5;
+    let h = drive_law(&b, ac_gf, tan_phi, path[..cut].iter().copied());
+    let (us_end, s) = (path[cut - 1].1, h.state);
+    let u_end =
+        0.5 * b.kn * un * un + 0.5 * s.secant * b.ks * us_end * us_end + s.slider_energy(b.ks);
+    let u_start = 0.5 * b.kn * un * un;
+    let closure = (h.work - h.damage - h.friction - (u_end - u_start)) / ac_gf;
+    eprintln!(
+        "halfway: D = {:.3}, work {:.4e} J, damage {:.4e} J, friction {:.4e} J, closure {closure:.1e} a_c G_f",
+        1.0 - s.secant,
+        h.work,
+        h.damage,
+        h.friction
+    );
+    assert!(
+        s.secant > 0.0 && s.secant < 1.0,
+        "secant {} κ {} κ_f {} events {:?}",
+        s.secant,
+        s.kappa,
+        s.kappa_f,
+        h.events
+    );
+    assert!(closure.abs() < 1e-9, "closure {closure:e}");
+
+    // the engine: slip under a held compression; the ledger closes through
+    // the transition and the contact starts from the slider's force
+    let v_dt = 2.0 * ac_gf / (b.ks * u_mc) / 500_000.0;
+    let dt = e.dt;
+    let eng = pull_pair(mat, [un, 0.999 * u_mc, 0.0], [0.0, v_dt / dt, 0.0]);
+    let l = eng.ledger();
+    let want = ac_gf / eng.thickness;
+    let err = l.fracture_softening / want - 1.0;
+    let fs = eng.contacts.iter().map(|c| c.fs).fold(0.0, f64::max);
+    eprintln!(
+        "engine, shear under compression: fracture_softening/(a_c G_f) − 1 = {err:+.2e}, friction {:.3e} J/m, \
+         contact shear force {fs:.4e} N (tan φ |f_n| {f_coulomb:.4e}), closure {:.2e}",
+        l.friction,
+        l.closure
+    );
+    assert!(err.abs() < 1e-6, "dissipation error {err:e}");
+    assert!(l.friction > 0.0);
+    // a sliding compressed contact closes to ~1e-6, not round-off: its normal
+    // force follows the geometric distance, the bond's the linearised strain
+    // (a brittle bond on this path: 3.5e-6); the slider adds nothing to it
+    assert!(l.closure.abs() < 2e-6, "closure {:e}", l.closure);
+    // the same geometry sets the contact's |f_n| 0.3 % below the bond's
+    assert!(
+        (fs / f_coulomb - 1.0).abs() < 5e-3,
+        "contact shear force {fs}"
+    );
 }
 
 #[test]
@@ -952,7 +1090,15 @@ fn softening_dissipation_is_ac_gf_on_a_mode_changing_path() {
     let us_f = ((e_f * e_f - b.kn * x * x) / b.ks).sqrt();
     let n = (1.1 * us_f / du) as usize;
     path.extend((1..=n).map(|k| (x, k as f64 * du)));
-    let (work, diss, evs, rows, s) = drive_law(&b, ac_gf, tan_phi, path.into_iter());
+    let Drive {
+        work,
+        damage: diss,
+        events: evs,
+        rows,
+        state: s,
+        friction,
+    } = drive_law(&b, ac_gf, tan_phi, path.into_iter());
+    assert_eq!(friction, 0.0, "no slider in tension");
     assert_eq!(evs, vec![SoftEvent::Onset, SoftEvent::Softened]);
     assert_eq!(s.mode, BreakMode::Tension);
     let fs_peak = rows.iter().map(|r| r.3).fold(0.0, f64::max);
