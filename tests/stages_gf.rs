@@ -125,7 +125,7 @@ fn compression() -> &'static Twin {
         twin(
             "compression_test",
             "platen_velocity: 0.02",
-            1.2e-3,
+            1.5e-3,
             5.0,
             40.0,
         )
