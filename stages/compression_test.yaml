@@ -1,5 +1,5 @@
 name: compression_test
-version: 3
+version: 4
 doc: >-
   Uniaxial compression of the bonded-particle specimen to post-peak (paper
   section 5, docs/method.md, sections 2 and 4): explicit DEM, bonds breaking in tension

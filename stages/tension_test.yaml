@@ -1,5 +1,5 @@
 name: tension_test
-version: 1
+version: 2
 doc: >-
   Direct tension of the bonded-particle specimen to post-peak
   (docs/method.md, section 4): the compression test's model and parameters

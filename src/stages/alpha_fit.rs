@@ -1,6 +1,7 @@
 //! `alpha_fit` stage: the α(N_c) calibration (paper section 2, eq 8) and its
 //! verification, adapting [`crate::elastic::alpha`] to artifacts.
 
+use super::choices::{AlphaLaw, FemEnergy};
 use std::collections::BTreeMap;
 
 use serde::Deserialize;
@@ -22,7 +23,7 @@ pub const PAPER_FEM: f64 = 0.151;
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct AlphaFitParams {
-    pub fem_energy: String,
+    pub fem_energy: FemEnergy,
     pub verify: bool,
     pub subset_min_particles: usize,
     pub subset_min_fraction: f64,
@@ -92,7 +93,7 @@ fn content_case(r: &InputRef) -> String {
 /// own exact α must be computed (see [`super::alpha_source`]).
 pub fn alpha_from_law(
     fit: &InputRef,
-    law: &str,
+    law: AlphaLaw,
     packing: &InputRef,
     same_boundary: bool,
 ) -> Result<Option<(f64, AlphaKind, String)>, StageError> {
@@ -123,7 +124,7 @@ pub fn alpha_from_law(
             format!("exact α_i of this packing from the α fit ({why})"),
         ))
     };
-    if law == "exact" {
+    if law == AlphaLaw::Exact {
         return Ok(exact.and_then(|a| from_fit(a, "alpha_law exact")));
     }
     let in_range =
@@ -131,7 +132,7 @@ pub fn alpha_from_law(
     if !in_range {
         return Ok(exact.and_then(|a| from_fit(a, "outside the law's validated range")));
     }
-    let key = if law == "paper" {
+    let key = if law == AlphaLaw::Paper {
         "paper_law"
     } else {
         "best_law"
@@ -164,7 +165,7 @@ impl Stage for AlphaFitStage {
         let p: AlphaFitParams = ctx.typed()?;
         let fem = ctx.input("fem")?;
         let le = fem
-            .summary_f64(if p.fem_energy == "total" {
+            .summary_f64(if p.fem_energy == FemEnergy::Total {
                 "energy_total"
             } else {
                 "energy_sample"

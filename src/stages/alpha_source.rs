@@ -9,6 +9,7 @@
 //! continuum energy. A stage that takes α from a fit made with another E, ν,
 //! stiffness formula or section is refused before anything runs.
 
+use super::choices::{AlphaLaw, BottomKind, LoadKind};
 use std::collections::BTreeMap;
 
 use serde_json::{json, Map, Value as Json};
@@ -33,18 +34,18 @@ pub const MATERIAL_KEYS: &[&str] = &[
 /// How the using stage loads its specimen: the boundary conditions the
 /// specimen's exact α is computed under.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct TestBoundary<'a> {
-    /// `elastic_run` load: `traction` or `platen`.
-    pub load: &'a str,
-    /// `elastic_run` bottom: `roller` or `fixed`.
-    pub bottom: &'a str,
+pub struct TestBoundary {
+    /// `elastic_run` load.
+    pub load: LoadKind,
+    /// `elastic_run` bottom.
+    pub bottom: BottomKind,
 }
 
 /// The compression, tension and Brazilian tests: rigid platen on top, the
 /// bottom held vertically only.
-pub const PLATEN_ROLLER: TestBoundary<'static> = TestBoundary {
-    load: "platen",
-    bottom: "roller",
+pub const PLATEN_ROLLER: TestBoundary = TestBoundary {
+    load: LoadKind::Platen,
+    bottom: BottomKind::Roller,
 };
 
 /// Which kind of source gave α (summary key `alpha_source`).
@@ -136,11 +137,10 @@ impl Alpha {
 pub struct AlphaRequest<'a> {
     /// The stage's `alpha` parameter.
     pub alpha: Option<f64>,
-    /// `best`, `paper` or `exact`.
-    pub law: &'a str,
+    pub law: AlphaLaw,
     /// The stage's own resolved parameters (E, nu, stiffness, section, …).
     pub params: &'a Map<String, Json>,
-    pub boundary: TestBoundary<'a>,
+    pub boundary: TestBoundary,
 }
 
 /// The material parameters of the elastic runs behind an α fit instance.
@@ -234,8 +234,9 @@ pub fn resolve(
     check_material(fit_params, req.params, "input", "this stage")?;
     let fem = fit_fem(ctx, fit)?;
     let plane = Plane::from_fem(&fem.params);
-    let same_boundary = fit_params.get("load").and_then(Json::as_str) == Some(req.boundary.load)
-        && fit_params.get("bottom").and_then(Json::as_str) == Some(req.boundary.bottom);
+    let same_boundary = fit_params.get("load").and_then(Json::as_str)
+        == Some(req.boundary.load.name())
+        && fit_params.get("bottom").and_then(Json::as_str) == Some(req.boundary.bottom.name());
     let (value, kind, detail) = match alpha_from_law(fit, req.law, packing, same_boundary)? {
         Some(found) => found,
         None => exact_specimen(ctx, req, fit, fit_params, &fem, packing)?,
@@ -272,8 +273,8 @@ fn exact_specimen(
 ) -> Result<(f64, AlphaKind, String), StageError> {
     let mut ep = fit_params.clone();
     ep.insert("alpha".into(), json!(1.0));
-    ep.insert("load".into(), json!(req.boundary.load));
-    ep.insert("bottom".into(), json!(req.boundary.bottom));
+    ep.insert("load".into(), json!(req.boundary.load.name()));
+    ep.insert("bottom".into(), json!(req.boundary.bottom.name()));
     let mut inputs = BTreeMap::new();
     inputs.insert("packing".to_string(), vec![packing.clone()]);
     let (el, _) = ctx.run_dynamic("elastic_run", ep.clone(), inputs)?;
@@ -293,7 +294,7 @@ fn exact_specimen(
             fp.insert(k.into(), v.clone());
         }
     }
-    fp.insert("bottom".into(), json!(req.boundary.bottom));
+    fp.insert("bottom".into(), json!(req.boundary.bottom.name()));
     // A platen test has no bonded steel plates: its continuum is the
     // specimen alone.
     let platen_test = req.boundary == PLATEN_ROLLER;
@@ -324,9 +325,9 @@ fn exact_specimen(
         format!(
             "exact α = L_p/L_e of this specimen ({w} × {h} m, N_c {nc:.3}, {} load, {} bottom): \
              outside the {} law's validated range; elastic_run {}, fem_reference {}",
-            req.boundary.load,
-            req.boundary.bottom,
-            req.law,
+            req.boundary.load.name(),
+            req.boundary.bottom.name(),
+            req.law.name(),
             &el.key[..12.min(el.key.len())],
             &fe.key[..12.min(fe.key.len())]
         ),

@@ -3,6 +3,7 @@
 //! files). The two share their parameters and outputs; they differ in the
 //! platen's direction (docs/method.md, section 4).
 
+use super::choices::{AlphaLaw, SectionKind, StiffnessFormula};
 use std::fmt::Write as _;
 
 use serde::Deserialize;
@@ -18,7 +19,6 @@ use crate::pipeline::spec::Plan;
 use crate::pipeline::stage::{typed_params, Stage, StageContext, StageError};
 
 use super::alpha_source::{self, AlphaRequest, PLATEN_ROLLER};
-use super::elastic_run::{parse_section, parse_stiffness};
 use super::packing::load_specimen;
 
 #[derive(Debug, Clone, Deserialize)]
@@ -30,16 +30,16 @@ pub struct CompressionStageParams {
     /// Pa
     pub E: f64,
     pub nu: f64,
-    pub stiffness: String,
+    pub stiffness: StiffnessFormula,
     /// N/m
     pub kn: Option<f64>,
     /// N/m
     pub ks: Option<f64>,
-    pub section: String,
+    pub section: SectionKind,
     /// m
     pub slab_thickness: f64,
     pub alpha: Option<f64>,
-    pub alpha_law: String,
+    pub alpha_law: AlphaLaw,
     /// Pa
     pub tensile_strength: f64,
     /// Pa
@@ -88,8 +88,8 @@ impl CompressionStageParams {
             youngs_modulus: self.E,
             poisson_ratio: self.nu,
             alpha,
-            stiffness: parse_stiffness(&self.stiffness, self.kn, self.ks)?,
-            section: parse_section(&self.section, self.slab_thickness),
+            stiffness: self.stiffness.stiffness(self.kn, self.ks)?,
+            section: self.section.section(self.slab_thickness),
             tensile_strength: st,
             cohesion: coh,
             friction_angle_deg: self.friction_angle,
@@ -299,7 +299,7 @@ fn run_test(ctx: &StageContext, direction: LoadDirection) -> Result<Map<String, 
     let spec = load_specimen(pin)?;
     let req = AlphaRequest {
         alpha: p.alpha,
-        law: &p.alpha_law,
+        law: p.alpha_law,
         params: ctx.params,
         boundary: PLATEN_ROLLER,
     };
@@ -462,7 +462,7 @@ fn summary(
     spec: &Specimen,
     sm: &dem::CompressionSummary,
 ) -> Map<String, Json> {
-    let section = parse_section(&p.section, p.slab_thickness);
+    let section = p.section.section(p.slab_thickness);
     let reference_area = crate::fracture::reference_area(spec, section);
     let mut m = Map::new();
     // The model's elastic constants, measured as a lab measures them,
@@ -535,7 +535,7 @@ fn summary(
     m.insert("stop_reason".into(), json!(format!("{:?}", sm.stop_reason)));
     a.insert_summary(&mut m);
     m.insert("reference_area".into(), json!(reference_area));
-    m.insert("section".into(), json!(p.section));
+    m.insert("section".into(), json!(p.section.name()));
     m.insert("width".into(), json!(spec.width));
     m.insert("height".into(), json!(spec.height));
     m.insert("particles".into(), json!(spec.len()));

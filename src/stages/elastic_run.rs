@@ -4,12 +4,12 @@ use serde::Deserialize;
 use serde_json::{json, Map, Value as Json};
 
 use crate::artifact::{Column, Table};
-use crate::elastic::{self, Bottom, ElasticParams, Load, Solver};
-use crate::model::{Section, Stiffness};
+use crate::elastic::{self, ElasticParams, Solver};
 use crate::pipeline::spec::Plan;
 use crate::pipeline::stage::{typed_params, Stage, StageContext, StageError};
 
 use super::alpha_source::{self, AlphaRequest, TestBoundary};
+use super::choices::{AlphaLaw, BottomKind, LoadKind, SectionKind, SolverKind, StiffnessFormula};
 use super::packing::load_specimen;
 
 #[derive(Debug, Clone, Deserialize)]
@@ -21,50 +21,22 @@ pub struct ElasticStageParams {
     pub nu: f64,
     /// Pa
     pub pressure: f64,
-    pub stiffness: String,
+    pub stiffness: StiffnessFormula,
     /// N/m
     pub kn: Option<f64>,
     /// N/m
     pub ks: Option<f64>,
-    pub section: String,
+    pub section: SectionKind,
     /// m
     pub slab_thickness: f64,
     pub alpha: Option<f64>,
-    pub alpha_law: String,
-    pub load: String,
-    pub bottom: String,
-    pub solver: String,
+    pub alpha_law: AlphaLaw,
+    pub load: LoadKind,
+    pub bottom: BottomKind,
+    pub solver: SolverKind,
     pub relax_tolerance: f64,
     pub relax_max_steps: usize,
     pub remove_mechanisms: bool,
-}
-
-pub fn parse_stiffness(
-    name: &str,
-    kn: Option<f64>,
-    ks: Option<f64>,
-) -> Result<Stiffness, StageError> {
-    Ok(match name {
-        "eq1" => Stiffness::Eq1,
-        "eq5" => Stiffness::Eq5,
-        "eq6" => Stiffness::Eq6,
-        _ => Stiffness::Explicit {
-            kn: kn.ok_or_else(|| {
-                StageError::bad("parameter `kn` is required with stiffness explicit")
-            })?,
-            ks: ks.ok_or_else(|| {
-                StageError::bad("parameter `ks` is required with stiffness explicit")
-            })?,
-        },
-    })
-}
-
-pub fn parse_section(name: &str, t: f64) -> Section {
-    if name == "slab" {
-        Section::Slab { thickness: t }
-    } else {
-        Section::Paper
-    }
 }
 
 impl ElasticStageParams {
@@ -73,26 +45,17 @@ impl ElasticStageParams {
             e: self.E,
             nu: self.nu,
             pressure: self.pressure,
-            stiffness: parse_stiffness(&self.stiffness, self.kn, self.ks)?,
-            section: parse_section(&self.section, self.slab_thickness),
+            stiffness: self.stiffness.stiffness(self.kn, self.ks)?,
+            section: self.section.section(self.slab_thickness),
             alpha,
-            load: if self.load == "platen" {
-                Load::Platen
-            } else {
-                Load::Traction
-            },
-            bottom: if self.bottom == "fixed" {
-                Bottom::Fixed
-            } else {
-                Bottom::Roller
-            },
-            solver: if self.solver == "relaxation" {
-                Solver::Relaxation {
+            load: self.load.into(),
+            bottom: self.bottom.into(),
+            solver: match self.solver {
+                SolverKind::Relaxation => Solver::Relaxation {
                     force_tolerance: self.relax_tolerance,
                     max_steps: self.relax_max_steps,
-                }
-            } else {
-                Solver::Static
+                },
+                SolverKind::Static => Solver::Static,
             },
             remove_mechanisms: self.remove_mechanisms,
         })
@@ -132,11 +95,11 @@ impl Stage for ElasticRunStage {
         let spec = load_specimen(pin)?;
         let req = AlphaRequest {
             alpha: p.alpha,
-            law: &p.alpha_law,
+            law: p.alpha_law,
             params: ctx.params,
             boundary: TestBoundary {
-                load: &p.load,
-                bottom: &p.bottom,
+                load: p.load,
+                bottom: p.bottom,
             },
         };
         let a = alpha_source::resolve(ctx, &req, ctx.input_opt("alpha_fit"), pin)?;
@@ -191,8 +154,8 @@ impl Stage for ElasticRunStage {
         m.insert("steps".into(), json!(r.steps));
         m.insert("thickness".into(), json!(r.thickness));
         a.insert_summary(&mut m);
-        m.insert("bottom".into(), json!(p.bottom));
-        m.insert("load".into(), json!(p.load));
+        m.insert("bottom".into(), json!(p.bottom.name()));
+        m.insert("load".into(), json!(p.load.name()));
         let pc = &r.pruning;
         m.insert("pruned_rattlers".into(), json!(pc.rattlers));
         m.insert(

@@ -1,10 +1,11 @@
 //! `fem_reference` stage: adapts [`crate::fem`] to artifacts.
 
+use super::choices::{BottomKind, ElementsKind, PatternKind, PlaneKind};
 use serde::Deserialize;
 use serde_json::{json, Map, Value as Json};
 
 use crate::artifact::{Column, Table};
-use crate::fem::{self, Bottom, ElementKind, FemParams, MeshSize, Pattern, Plane};
+use crate::fem::{self, FemParams, MeshSize};
 use crate::pipeline::stage::{typed_params, Stage, StageContext, StageError};
 
 #[derive(Debug, Clone, Deserialize)]
@@ -18,8 +19,8 @@ pub struct FemStageParams {
     /// Pa
     pub E: f64,
     pub nu: f64,
-    pub plane: String,
-    pub bottom: String,
+    pub plane: PlaneKind,
+    pub bottom: BottomKind,
     /// Pa, compressive positive
     pub pressure: f64,
     /// m
@@ -27,10 +28,10 @@ pub struct FemStageParams {
     /// Pa
     pub plate_E: f64,
     pub plate_nu: f64,
-    pub elements: String,
+    pub elements: ElementsKind,
     pub cells: Option<usize>,
     pub triangles: usize,
-    pub pattern: String,
+    pub pattern: PatternKind,
     /// m
     pub thickness: f64,
     pub grading: f64,
@@ -44,34 +45,18 @@ impl FemStageParams {
             height: self.height,
             e: self.E,
             nu: self.nu,
-            plane: if self.plane == "stress" {
-                Plane::Stress
-            } else {
-                Plane::Strain
-            },
-            bottom: if self.bottom == "roller" {
-                Bottom::Roller
-            } else {
-                Bottom::Fixed
-            },
+            plane: self.plane.into(),
+            bottom: self.bottom.into(),
             pressure: self.pressure,
             plate_thickness: self.plate_thickness,
             plate_e: self.plate_E,
             plate_nu: self.plate_nu,
-            elements: if self.elements == "quadratic" {
-                ElementKind::Quadratic
-            } else {
-                ElementKind::Linear
-            },
+            elements: self.elements.into(),
             mesh: match self.cells {
                 Some(c) => MeshSize::Cells(c),
                 None => MeshSize::Triangles(self.triangles),
             },
-            pattern: match self.pattern.as_str() {
-                "uniform" => Pattern::Uniform,
-                "crisscross" => Pattern::CrissCross,
-                _ => Pattern::Alternating,
-            },
+            pattern: self.pattern.into(),
             thickness: self.thickness,
             grading: self.grading,
             ..FemParams::default()
@@ -86,7 +71,11 @@ pub struct FemReferenceStage;
 /// (T3) and ≈ 6.2 KB (T6) at 4·10⁵ triangles; the factor's fill grows like
 /// n log n, hence the log factor beyond that size.
 fn check_mesh_memory(p: &FemStageParams) -> Result<(), StageError> {
-    let per_cell = if p.pattern == "crisscross" { 4.0 } else { 2.0 };
+    let per_cell = if p.pattern == PatternKind::CrissCross {
+        4.0
+    } else {
+        2.0
+    };
     let (what, n) = match p.cells {
         Some(c) => {
             let c = c as f64;
@@ -99,7 +88,7 @@ fn check_mesh_memory(p: &FemStageParams) -> Result<(), StageError> {
         }
         None => (format!("`triangles` = {}", p.triangles), p.triangles as f64),
     };
-    let base = if p.elements == "quadratic" {
+    let base = if p.elements == ElementsKind::Quadratic {
         7000.0
     } else {
         1500.0
@@ -170,8 +159,8 @@ impl Stage for FemReferenceStage {
         m.insert("residual".into(), json!(r.residual));
         m.insert("solver".into(), json!(r.solver));
         m.insert("factor_entries".into(), json!(r.factor_entries));
-        m.insert("plane".into(), json!(p.plane));
-        m.insert("bottom".into(), json!(p.bottom));
+        m.insert("plane".into(), json!(p.plane.name()));
+        m.insert("bottom".into(), json!(p.bottom.name()));
         m.insert("plate_thickness".into(), json!(p.plate_thickness));
         m.insert("pressure".into(), json!(p.pressure));
         m.insert("width".into(), json!(p.width));

@@ -1,5 +1,6 @@
 //! `fracture_statistics` stage: adapts [`crate::fracture`] to artifacts.
 
+use super::choices::FractureState;
 use serde::Deserialize;
 use serde_json::{json, Map, Value as Json};
 
@@ -10,7 +11,7 @@ use crate::pipeline::stage::{typed_params, Stage, StageContext, StageError};
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FractureParams {
-    pub state: String,
+    pub state: FractureState,
     pub strain: Option<f64>,
     /// µε
     pub microstrain: f64,
@@ -28,7 +29,7 @@ fn bad(e: fracture::FractureError) -> StageError {
 impl Stage for FractureStatisticsStage {
     fn validate(&self, params: &Map<String, Json>) -> Result<(), StageError> {
         let p: FractureParams = typed_params("fracture_statistics", params)?;
-        if p.state == "strain" && p.strain.is_none() {
+        if p.state == FractureState::Strain && p.strain.is_none() {
             return Err(StageError::bad(
                 "parameter `strain` is required with state strain",
             ));
@@ -97,10 +98,10 @@ impl Stage for FractureStatisticsStage {
         };
         let normals = (bt.f64s(bp, "nx")?, bt.f64s(bp, "ny")?);
         let max_strain = strain.iter().cloned().fold(0.0, f64::max);
-        let state = match p.state.as_str() {
-            "end" => max_strain,
-            "strain" => p.strain.unwrap(),
-            _ => {
+        let state = match p.state {
+            FractureState::End => max_strain,
+            FractureState::Strain => p.strain.unwrap(),
+            FractureState::PostPeak => {
                 let target = p.microstrain * 1e-6;
                 fracture::post_peak_state(&strain, &stress, target).map_err(bad)?;
                 target

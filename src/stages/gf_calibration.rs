@@ -6,6 +6,7 @@
 //! the realisation noise: a root of a flat, noisy A_f is a noise crossing,
 //! not a fracture energy.
 
+use super::choices::CurveKind;
 use std::collections::BTreeMap;
 
 use serde::Deserialize;
@@ -19,7 +20,7 @@ use crate::pipeline::stage::{typed_params, InputRef, Stage, StageContext, StageE
 #[serde(deny_unknown_fields)]
 pub struct GfParams {
     pub curve: String,
-    pub curve_kind: String,
+    pub curve_kind: CurveKind,
     pub x_column: String,
     pub y_column: String,
     pub x_unit: String,
@@ -137,8 +138,8 @@ pub fn read_curve(
             )));
         }
     }
-    let (strain, stress): (Vec<f64>, Vec<f64>) = match p.curve_kind.as_str() {
-        "force_displacement" => {
+    let (strain, stress): (Vec<f64>, Vec<f64>) = match p.curve_kind {
+        CurveKind::ForceDisplacement => {
             if !matches!(p.x_unit.as_str(), "m" | "mm" | "um")
                 || !matches!(p.y_unit.as_str(), "N" | "kN")
             {
@@ -156,7 +157,7 @@ pub fn read_curve(
                     .collect(),
             )
         }
-        _ => {
+        CurveKind::StressStrain => {
             if !matches!(p.x_unit.as_str(), "1" | "percent" | "microstrain")
                 || !matches!(p.y_unit.as_str(), "Pa" | "kPa" | "MPa")
             {
@@ -242,6 +243,18 @@ pub fn identifiability(means: &[f64], variances: &[f64], factor: f64) -> Identif
         ratio,
         identifiable: ratio >= factor,
     }
+}
+
+/// The realisation noise near the root: the standard deviation of one
+/// packing's A_f pooled over the evaluations with G_f in `[lo, hi]`.
+fn local_noise(evals: &[Eval], lo: f64, hi: f64) -> f64 {
+    let (a, b) = (lo.min(hi), lo.max(hi));
+    let vars: Vec<f64> = evals
+        .iter()
+        .filter(|e| e.gf >= a && e.gf <= b)
+        .map(Eval::var)
+        .collect();
+    (vars.iter().sum::<f64>() / vars.len().max(1) as f64).sqrt()
 }
 
 /// The first pair of adjacent samples between which f = A_1 − A_f changes
@@ -484,10 +497,14 @@ impl Stage for GfCalibrationStage {
         let (lo, hi) = (fin.lo, fin.hi);
         let gf = root::interpolate(&fin);
         // 4. Uncertainty: the experiment is one specimen, so its own
-        // realisation scatter (σ, the pooled spread of one packing's A_f)
-        // counts in full; the ensemble mean adds σ/√n.
+        // realisation scatter (σ, the spread of one packing's A_f) counts in
+        // full; the ensemble mean adds σ/√n. The scatter grows with G_f (the
+        // post-peak branch scatters more than the pre-peak one), so σ is the
+        // one at the root: pooled over the evaluations inside the bracketing
+        // samples (both samples and every iterate).
         let n = p.packings as f64;
-        let f_noise = id.noise * (1.0 + 1.0 / n).sqrt();
+        let local = local_noise(&evals, grid[ka], grid[kb]);
+        let f_noise = local * (1.0 + 1.0 / n).sqrt();
         let gf_std = f_noise / sample_slope.abs();
         let nearest = evals
             .iter()
@@ -522,7 +539,8 @@ impl Stage for GfCalibrationStage {
         m.insert("dem_runs".into(), json!(dem_runs));
         m.insert("packings".into(), json!(p.packings));
         m.insert("f_noise".into(), json!(f_noise));
-        m.insert("a_noise".into(), json!(id.noise));
+        m.insert("a_noise".into(), json!(local));
+        m.insert("a_noise_range".into(), json!(id.noise));
         m.insert("a_trend".into(), json!(id.trend));
         m.insert("trend_over_noise".into(), json!(id.ratio));
         m.insert("slope".into(), json!(sample_slope));

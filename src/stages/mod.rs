@@ -4,6 +4,7 @@
 
 pub mod alpha_fit;
 pub mod alpha_source;
+pub mod choices;
 pub mod command;
 pub mod compression_test;
 pub mod elastic_run;

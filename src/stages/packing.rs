@@ -1,5 +1,6 @@
 //! `packing` stage: adapts [`crate::packing`] to artifacts.
 
+use super::choices::{DistributionKind, LatticeKind, PackingMethod};
 use serde::Deserialize;
 use serde_json::{json, Map, Value as Json};
 
@@ -11,13 +12,13 @@ use crate::pipeline::stage::{typed_params, Stage, StageContext, StageError};
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PackingParams {
-    pub method: String,
-    pub lattice: String,
+    pub method: PackingMethod,
+    pub lattice: LatticeKind,
     pub nx: Option<usize>,
     pub ny: Option<usize>,
     /// m
     pub radius: Option<f64>,
-    pub distribution: String,
+    pub distribution: DistributionKind,
     /// m
     pub r_min: Option<f64>,
     /// m
@@ -47,8 +48,8 @@ fn need<T: Copy>(v: Option<T>, name: &str, why: &str) -> Result<T, StageError> {
 
 impl PackingParams {
     fn distribution(&self) -> Result<RadiusDistribution, StageError> {
-        Ok(match self.distribution.as_str() {
-            "constant" => {
+        Ok(match self.distribution {
+            DistributionKind::Constant => {
                 // With count and φ both given, the radius is derived: any
                 // shape value does.
                 let r = match (self.radius, self.count, self.packing_fraction) {
@@ -62,11 +63,11 @@ impl PackingParams {
                 };
                 RadiusDistribution::Constant(r)
             }
-            "uniform" => RadiusDistribution::Uniform {
+            DistributionKind::Uniform => RadiusDistribution::Uniform {
                 r_min: need(self.r_min, "r_min", "with distribution uniform")?,
                 r_max: need(self.r_max, "r_max", "with distribution uniform")?,
             },
-            _ => RadiusDistribution::UniformMeanStd {
+            DistributionKind::UniformMeanStd => RadiusDistribution::UniformMeanStd {
                 mean: need(self.r_mean, "r_mean", "with distribution uniform_mean_std")?,
                 std: need(self.r_std, "r_std", "with distribution uniform_mean_std")?,
             },
@@ -211,18 +212,18 @@ impl PackingStage {
         base: &std::path::Path,
     ) -> Result<(Specimen, Map<String, Json>), StageError> {
         let mut extra = Map::new();
-        let spec = match p.method.as_str() {
-            "lattice" => {
+        let spec = match p.method {
+            PackingMethod::Lattice => {
                 let nx = need(p.nx, "nx", "with method lattice")?;
                 let ny = need(p.ny, "ny", "with method lattice")?;
                 let r = need(p.radius, "radius", "with method lattice")?;
-                match p.lattice.as_str() {
-                    "hex" => packing::hexagonal(nx, ny, r, p.tol),
-                    _ => packing::square(nx, ny, r, p.tol),
+                match p.lattice {
+                    LatticeKind::Hex => packing::hexagonal(nx, ny, r, p.tol),
+                    LatticeKind::Square => packing::square(nx, ny, r, p.tol),
                 }
                 .map_err(bad)?
             }
-            "file" => {
+            PackingMethod::File => {
                 let f = p.file.as_deref().ok_or_else(|| {
                     StageError::bad("parameter `file` is required with method file")
                 })?;
@@ -232,7 +233,7 @@ impl PackingStage {
                 packing::from_points(x, y, r, p.width, p.height, p.tol)
                     .map_err(|e| StageError::bad(format!("{f}: {e}")))?
             }
-            _ => {
+            PackingMethod::Random => {
                 let (s, rep) = packing::random_with_report(&p.random_params()?).map_err(bad)?;
                 extra.insert("relax_iterations".into(), json!(rep.iterations));
                 extra.insert("relax_converged".into(), json!(rep.converged));
@@ -329,20 +330,20 @@ impl Stage for PackingStage {
                 check_length(name, x)?;
             }
         }
-        match p.method.as_str() {
-            "lattice" => {
+        match p.method {
+            PackingMethod::Lattice => {
                 need(p.nx, "nx", "with method lattice")?;
                 need(p.ny, "ny", "with method lattice")?;
                 need(p.radius, "radius", "with method lattice")?;
                 let (nx, ny) = (p.nx.unwrap_or(1) as f64, p.ny.unwrap_or(1) as f64);
                 check_disks(&format!("a {nx} × {ny} lattice (`nx` × `ny`)"), nx * ny)?;
             }
-            "file" => {
+            PackingMethod::File => {
                 p.file.as_deref().ok_or_else(|| {
                     StageError::bad("parameter `file` is required with method file")
                 })?;
             }
-            _ => {
+            PackingMethod::Random => {
                 let d = p.distribution()?;
                 d.validate().map_err(bad)?;
                 let size = p.size()?;
