@@ -165,15 +165,19 @@ fn check_twin(label: &str, t: &Twin, max_sigmas: f64, max_rel_sigma: f64) {
 
 #[test]
 fn tension_twin_from_another_packing_recovers_gf_within_two_sigma() {
-    check_twin("tension", tension(), 2.0, 0.1);
+    // σ is the realisation noise at the root: measured 11–12 % of G_f over
+    // five experiment packings (scripts/gf_twin_scatter.sh), whose estimates
+    // scatter by as much as the reported σ.
+    check_twin("tension", tension(), 2.0, 0.15);
 }
 
 #[test]
 fn compression_twin_from_another_packing_recovers_gf_within_two_sigma() {
-    // Measured: 17.9 ± 4.6 J/m² for G_f* = 20 (−0.5σ). In compression
-    // damping, friction and stored energy carry most of the work, so one
-    // specimen pins G_f to ≈ 25 %, not the 10 % of direct tension.
-    check_twin("compression", compression(), 2.0, 0.3);
+    // Measured: 20.6 ± 3.0 J/m² for G_f* = 20 (+0.2σ), A_f to ε = 1.5e-3,
+    // well past the peak, where friction on the softened bonds carries the
+    // post-peak work. In compression damping, friction and stored energy
+    // carry most of the work, so one specimen pins G_f to ≈ 15 %.
+    check_twin("compression", compression(), 2.0, 0.2);
 }
 
 #[test]
