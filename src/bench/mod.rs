@@ -9,6 +9,7 @@ pub mod compression;
 pub mod elastic;
 pub mod engine;
 pub mod fem;
+pub mod fuzz;
 pub mod packing;
 pub mod skips;
 pub mod stress;
@@ -166,6 +167,7 @@ pub const GROUPS: &[&str] = &[
     "compression",
     "skips",
     "stress",
+    "fuzz",
     "engine",
 ];
 
@@ -272,6 +274,7 @@ pub fn run_with_plots(
             "compression" => compression::run(quick, &mut rows),
             "skips" => skips::run(quick, &mut rows),
             "stress" => stress::run(quick, &mut stress_rows),
+            "fuzz" => fuzz::run(quick, &mut rows),
             _ => engine::run(quick, &mut rows),
         }))
         .unwrap_or_else(|_| Err("panicked (see stderr)".into()));
