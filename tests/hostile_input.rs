@@ -323,3 +323,68 @@ fn touching_lattice_disks_bond_at_tol_0_whatever_the_rounding() {
     );
     run_json(dir.path(), "e.yaml", &[]);
 }
+
+#[test]
+fn fem_reference_zero_pressure_and_sub_nanometre_or_huge_sizes_are_exit_2() {
+    for (with, needle) in [
+        // L_e = 0 would make α = L_p/L_e infinite downstream.
+        ("{pressure: 0, triangles: 200}", "`pressure` = 0"),
+        // Used to end in exit 1 "stiffness matrix is singular".
+        ("{width: 1.0e-300, triangles: 200}", "`width` = 1e-300"),
+        ("{height: 1.0e300, triangles: 200}", "`height`"),
+        // Used to blame `triangles`.
+        (
+            "{plate_thickness: 1.0e308, triangles: 200}",
+            "`plate_thickness`",
+        ),
+    ] {
+        refused(&one_stage("fem_reference", with), &[], &[needle]);
+    }
+    refused(
+        &one_stage("fem_reference", "{width: 1.0e-300, triangles: 200}"),
+        &[],
+        &["a length between 1e-9 m and 1e3 m"],
+    );
+}
+
+#[test]
+fn a_mass_scaling_that_underflows_the_time_step_is_refused_naming_it() {
+    // Used to fail at run time with "no bonds: the critical time step is
+    // undefined" on a packing that has bonds.
+    let pre = "stages:\n  p:\n    uses: packing\n    with: {method: lattice, nx: 10, ny: 21, radius: 1.0e-3, tol: 1.0e-6}\n";
+    for uses in ["compression_test", "tension_test"] {
+        refused(
+            &format!("{pre}  c:\n    uses: {uses}\n    inputs: {{packing: p}}\n    with: {{alpha: 1.0, max_steps: 1000, mass_scaling: 1.0e308}}\n"),
+            &[],
+            &["`mass_scaling`"],
+        );
+    }
+}
+
+#[test]
+fn notches_that_meet_in_the_middle_are_exit_2_naming_notch_depth() {
+    // Two notches of 1.2 cm on a 2 cm wide lattice cut it in two; this used
+    // to run to exit 0 on two loose halves.
+    let dir = tempfile::tempdir().unwrap();
+    write(
+        dir.path(),
+        "p.yaml",
+        "stages:\n  p:\n    uses: packing\n    with: {method: lattice, nx: 10, ny: 21, radius: 1.0e-3, tol: 1.0e-6}\n  c:\n    uses: compression_test\n    inputs: {packing: p}\n    with: {alpha: 1.0, max_steps: 1000, notch_depth: 0.012}\n",
+    );
+    let o = bpmcal(dir.path(), &["run", "p.yaml"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("`notch_depth`"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("half the specimen's width"),
+        "{}",
+        stderr(&o)
+    );
+    // A notch of a quarter of the width still runs.
+    write(
+        dir.path(),
+        "q.yaml",
+        "stages:\n  p:\n    uses: packing\n    with: {method: lattice, nx: 10, ny: 21, radius: 1.0e-3, tol: 1.0e-6}\n  c:\n    uses: compression_test\n    inputs: {packing: p}\n    with: {alpha: 1.0, max_steps: 1000, notch_depth: 0.005}\n",
+    );
+    let o = bpmcal(dir.path(), &["run", "q.yaml"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+}

@@ -349,6 +349,16 @@ pub fn run_compression(
             "no bottom or no top particles".into(),
         ));
     }
+    if params.notch_depth > 0.0 {
+        let [xmin, xmax, _, _] = disk_extent(spec);
+        if 2.0 * params.notch_depth >= xmax - xmin {
+            return Err(DemError::InvalidParameter {
+                name: "notch_depth",
+                value: params.notch_depth,
+                reason: "must be less than half the specimen's width (the two notches would cut it in two)",
+            });
+        }
+    }
     let notched = cut_notch(spec, &mut eng, params.notch_depth);
     let top: Vec<usize> = (0..n).filter(|&p| spec.top[p]).collect();
     let t = eng.thickness;

@@ -270,6 +270,10 @@ impl Default for Damping {
     }
 }
 
+/// Largest mass scaling: beyond it k/(m·scaling) underflows and the critical
+/// time step is no longer defined.
+pub const MAX_MASS_SCALING: f64 = 1e12;
+
 /// Time-step control.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TimeStep {
@@ -385,8 +389,8 @@ impl EngineParams {
         check(
             "mass_scaling",
             m,
-            m >= 1.0 && m.is_finite(),
-            "must be >= 1 and finite",
+            (1.0..=MAX_MASS_SCALING).contains(&m),
+            "must lie in [1, 1e12] (beyond that the stiffness-to-mass bound of the time step underflows)",
         )?;
         let k = self.contact.skin_factor;
         check(

@@ -15,7 +15,7 @@ pub enum FemError {
     #[error("parameter `{name}` must not be negative (got {value})")]
     Negative { name: &'static str, value: f64 },
     /// A parameter outside its documented range.
-    #[error("parameter `{name}` = {value} must be {expected}")]
+    #[error("parameter `{name}` = {} must be {expected}", short(.value))]
     OutOfRange {
         name: &'static str,
         value: f64,
@@ -57,5 +57,16 @@ impl FemError {
             FemError::PlateTooThin { .. } => Some("plate_thickness"),
             _ => None,
         }
+    }
+}
+
+/// A value as written in a pipeline: plain for moderate magnitudes,
+/// exponent notation for tiny and huge ones (1e-300, not 300 zeros).
+fn short(v: &f64) -> String {
+    let a = v.abs();
+    if a == 0.0 || (1e-4..1e6).contains(&a) || !a.is_finite() {
+        format!("{v}")
+    } else {
+        format!("{v:e}")
     }
 }

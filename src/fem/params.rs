@@ -167,6 +167,21 @@ fn positive(name: &'static str, v: f64) -> Result<(), FemError> {
     }
 }
 
+/// Specimen and plate dimensions are metres of a laboratory specimen: 1 nm
+/// to 1 km (the packing stage's range), so that the mesh's areas, stiffness
+/// entries and energies stay normal floats.
+fn length(name: &'static str, v: f64) -> Result<(), FemError> {
+    if (1e-9..=1e3).contains(&v) {
+        Ok(())
+    } else {
+        Err(FemError::OutOfRange {
+            name,
+            value: v,
+            expected: "a length between 1e-9 m and 1e3 m",
+        })
+    }
+}
+
 fn poisson(name: &'static str, v: f64) -> Result<(), FemError> {
     if finite(name, v)? > -1.0 && v < 0.5 {
         Ok(())
@@ -185,9 +200,18 @@ impl FemParams {
     pub fn validate(&self) -> Result<(), FemError> {
         positive("width", self.width)?;
         positive("height", self.height)?;
+        length("width", self.width)?;
+        length("height", self.height)?;
         positive("E", self.e)?;
         poisson("nu", self.nu)?;
-        finite("pressure", self.pressure)?;
+        if finite("pressure", self.pressure)? == 0.0 {
+            // L_e = 0 would make every α = L_p/L_e infinite.
+            return Err(FemError::OutOfRange {
+                name: "pressure",
+                value: self.pressure,
+                expected: "non-zero (a zero load has zero strain energy)",
+            });
+        }
         positive("thickness", self.thickness)?;
         if finite("grading", self.grading)? < 1.0 {
             return Err(FemError::OutOfRange {
@@ -203,6 +227,7 @@ impl FemParams {
             });
         }
         if self.has_plates() {
+            length("plate_thickness", self.plate_thickness)?;
             positive("plate_E", self.plate_e)?;
             poisson("plate_nu", self.plate_nu)?;
         }
