@@ -35,7 +35,10 @@ class Case:
     absent: str = ""  # stderr must not contain this
     as_nobody: bool = False
     timeout: float = 60
-    check: str = ""  # extra check by name (see CHECKS)
+    check: str = ""  # extra check by name (see run_case)
+    # A bad input must be refused before it allocates much: more peak RSS
+    # than this (MB) is a failure even when the exit is right.
+    max_rss_mb: float = 1024
 
 
 # --- pipeline builders ------------------------------------------------------
@@ -251,11 +254,11 @@ SIZES = [
     Case("s23_max_input_bytes_garbage", gf(""), env={"BPMCAL_MAX_INPUT_BYTES": "abc"}, needle="BPMCAL_MAX_INPUT_BYTES"),
     Case("s24_max_input_bytes_curve", gf(""), env={"BPMCAL_MAX_INPUT_BYTES": "20"}, needle="BPMCAL_MAX_INPUT_BYTES"),
     Case("s25_random_derives_too_many_ids", p(one("packing", "{method: random, radius: 1.0e-9, packing_fraction: 1.0, width: 1.0, height: 1.0}")), needle="derives"),
-    Case("s26_snapshot_strains_100000", COMP("max_strain: 1.0e-5, snapshot_strains: [" + ", ".join(f"{k * 1e-10:.3e}" for k in range(1, 100001)) + "]"), expect=(0, 2)),
+    Case("s26_snapshot_strains_100000", COMP("max_strain: 1.0e-5, snapshot_strains: [" + ", ".join(f"{k * 1e-10:.3e}" for k in range(1, 100001)) + "]"), expect=(0, 2), max_rss_mb=4096),  # a valid, heavy input
     Case("s27_jobs_1e6", p(GOOD), args=["run", "p.yaml", "--jobs", "1000000"], expect=(0, 2)),
     Case("s28_memory_limit_raised_dry_run", p(one("packing", "{method: random, count: 1.0e9, packing_fraction: 1.0}")), args=["run", "p.yaml", "--dry-run"], env={"BPMCAL_MEMORY_LIMIT": "4T"}, expect=(0,)),
     Case("s29_sweep_1e6_instances_dry_run",
-         p("stages:\n  p:\n    uses: packing\n    with: {method: lattice, nx: 3, ny: 3, radius: 1.0e-3}\n"
+         p("stages:\n  p:\n    uses: packing\n    with: {method: lattice, radius: 1.0e-3}\n"
            "    sweep: {seed: [" + ",".join(map(str, range(100))) + "], nx: [" + ",".join(map(str, range(3, 103))) + "], ny: [" + ",".join(map(str, range(3, 103))) + "]}\n"),
          args=["run", "p.yaml", "--dry-run"], expect=(0, 2), timeout=120),
 ]
@@ -525,6 +528,8 @@ def run_case(bin_: str, c: Case, root: Path, sentinel_root: Path) -> H.Result:
     H.judge_proc(r, p, c.expect, "bpmcal")
     if p.code == 2 and "error" not in p.err:
         r.fail("exit 2 without an `error:` message", "wrong_exit")
+    if p.max_rss_mb > c.max_rss_mb and not r.hang:
+        r.fail(f"peak RSS {p.max_rss_mb:.0f} MB before exit {p.exit} (allowed {c.max_rss_mb:.0f} MB)", "wrong_exit")
     if c.needle and c.needle not in p.err and not r.hang:
         r.fail(f"stderr does not say {c.needle!r}: {p.err.strip()[:300]}", "wrong_exit")
     if c.absent and c.absent in p.err:
