@@ -11,6 +11,9 @@ use crate::pipeline::engine::{Engine, RunOptions, RunReport, Status};
 use crate::pipeline::spec::{self, Plan};
 use crate::pipeline::store::Store;
 
+mod diff;
+mod table;
+
 /// The embedded default pipeline (`bpmcal run` without a file).
 pub const DEFAULT_PIPELINE: (&str, &str) = (
     "pipelines/default.yaml",
@@ -99,6 +102,45 @@ pub enum Command {
         store: Option<PathBuf>,
         #[arg(long = "set", value_name = "K=V")]
         set: Vec<String>,
+        #[arg(long)]
+        json: bool,
+    },
+    /// One row per instance of a stage: varied parameters and inputs, and
+    /// every scalar summary value (instances not run are listed as `not run`).
+    Table {
+        /// The pipeline file.
+        pipeline: PathBuf,
+        /// A stage name of the pipeline.
+        stage: String,
+        /// Output format (parquet needs --output).
+        #[arg(long, value_enum, default_value = "csv")]
+        format: table::TableFormat,
+        /// Write to FILE (temporary file, then rename) instead of stdout.
+        #[arg(long, value_name = "FILE")]
+        output: Option<PathBuf>,
+        /// Store directory (default: $BPMCAL_STORE, else .bpmcal).
+        #[arg(long)]
+        store: Option<PathBuf>,
+        /// Override a parameter, as for `run` (repeatable).
+        #[arg(long = "set", value_name = "K=V")]
+        set: Vec<String>,
+    },
+    /// Two instances side by side: parameters, inputs and summaries, the
+    /// fields that differ marked with `*`.
+    Diff {
+        /// The pipeline file.
+        pipeline: PathBuf,
+        /// An instance name as in the plan (e.g. `pack[0]`).
+        a: String,
+        /// Another instance name.
+        b: String,
+        /// Store directory (default: $BPMCAL_STORE, else .bpmcal).
+        #[arg(long)]
+        store: Option<PathBuf>,
+        /// Override a parameter, as for `run` (repeatable).
+        #[arg(long = "set", value_name = "K=V")]
+        set: Vec<String>,
+        /// One JSON document on stdout.
         #[arg(long)]
         json: bool,
     },
@@ -524,6 +566,62 @@ pub fn main_with(cli: Cli) -> Result<(), Exit> {
                         println!("  output {k}: {v}");
                     }
                 }
+            }
+            Ok(())
+        }
+        Command::Table {
+            pipeline,
+            stage,
+            format,
+            output,
+            store,
+            set,
+        } => {
+            let state = table::PlanState::load(
+                &pipeline,
+                &set,
+                store.as_deref(),
+                vec![stage.clone()],
+                &catalogue,
+            )?;
+            let grid = table::build(&state, &stage)?;
+            let not_run = grid
+                .rows
+                .iter()
+                .filter(|r| r[1] == Json::String("not run".into()))
+                .count();
+            let provenance = vec![
+                ("bpmcal.table.pipeline".to_string(), state.plan.file.clone()),
+                ("bpmcal.table.stage".to_string(), stage.clone()),
+            ];
+            table::emit(&grid, format, output.as_deref(), &provenance)?;
+            if not_run > 0 {
+                eprintln!(
+                    "bpmcal: {not_run} of {} instances of `{stage}` not run (`bpmcal run {}` computes them)",
+                    grid.rows.len(),
+                    pipeline.display()
+                );
+            }
+            Ok(())
+        }
+        Command::Diff {
+            pipeline,
+            a,
+            b,
+            store,
+            set,
+            json,
+        } => {
+            let state =
+                table::PlanState::load(&pipeline, &set, store.as_deref(), vec![], &catalogue)?;
+            let rows = diff::compare(&state, &a, &b)?;
+            if json {
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&diff::to_json(&a, &b, &rows)).unwrap()
+                );
+            } else {
+                print!("{}", diff::to_text(&a, &b, &rows));
             }
             Ok(())
         }

@@ -1,0 +1,270 @@
+//! The everyday commands around a run: `table`, `diff`, `stages`,
+//! `gc --keep`, `run --out` and `publish:`, `lineage`. Each test runs a
+//! small lattice-packing pipeline (milliseconds) and checks the command's
+//! output against the manifests in the store.
+
+mod common;
+use common::*;
+
+use std::path::Path;
+
+use serde_json::Value;
+
+/// Three hexagonal lattices (nx swept) and one square lattice.
+const SWEEP: &str = r#"
+stages:
+  pack:
+    uses: packing
+    with: {method: lattice, lattice: hex, ny: 10, radius: 1.0e-3}
+    sweep: {nx: [6, 8, 10]}
+  square:
+    uses: packing
+    with: {method: lattice, lattice: square, nx: 5, ny: 5, radius: 1.0e-3}
+"#;
+
+fn ok(o: &std::process::Output) -> String {
+    assert!(
+        o.status.success(),
+        "exit {:?}: {}\n{}",
+        o.status.code(),
+        stderr(o),
+        stdout(o)
+    );
+    stdout(o)
+}
+
+fn manifest(dir: &Path, key: &str) -> Value {
+    let p = dir.join(".bpmcal/instances").join(format!("{key}.json"));
+    serde_json::from_slice(&std::fs::read(&p).unwrap()).unwrap()
+}
+
+/// Parse plain CSV (no quoted fields in these tables) into header and rows.
+fn csv(text: &str) -> (Vec<String>, Vec<Vec<String>>) {
+    let mut lines = text.lines();
+    let header = lines
+        .next()
+        .unwrap()
+        .split(',')
+        .map(str::to_string)
+        .collect::<Vec<_>>();
+    let rows = lines
+        .map(|l| l.split(',').map(str::to_string).collect::<Vec<_>>())
+        .collect::<Vec<_>>();
+    for r in &rows {
+        assert_eq!(r.len(), header.len(), "ragged row {r:?}");
+    }
+    (header, rows)
+}
+
+fn col(header: &[String], name: &str) -> usize {
+    header
+        .iter()
+        .position(|h| h == name)
+        .unwrap_or_else(|| panic!("no column `{name}` in {header:?}"))
+}
+
+#[test]
+fn table_csv_has_one_row_per_instance_with_manifest_values() {
+    let dir = tempfile::tempdir().unwrap();
+    write(dir.path(), "p.yaml", SWEEP);
+    run_json(dir.path(), "p.yaml", &[]);
+    let text = ok(&bpmcal(dir.path(), &["table", "p.yaml", "pack"]));
+    assert!(!text.lines().any(|l| l.starts_with('#')), "{text}");
+    let (h, rows) = csv(&text);
+    assert_eq!(&h[..4], ["instance", "status", "key", "nx"]);
+    // Only the varied parameter is a column: ny, radius, lattice are not.
+    for fixed in ["ny", "radius", "lattice", "method"] {
+        assert!(!h.contains(&fixed.to_string()), "{fixed} in {h:?}");
+    }
+    let ids: Vec<&str> = rows.iter().map(|r| r[0].as_str()).collect();
+    assert_eq!(ids, ["pack[0]", "pack[1]", "pack[2]"]);
+    let nx: Vec<&str> = rows.iter().map(|r| r[3].as_str()).collect();
+    assert_eq!(nx, ["6", "8", "10"]);
+    for r in &rows {
+        assert_eq!(r[1], "done");
+        let m = manifest(dir.path(), &r[2]);
+        assert_eq!(m["instance"], r[0].as_str());
+        let s = m["summary"].as_object().unwrap();
+        let scalars = s
+            .iter()
+            .filter(|(_, v)| v.is_number() || v.is_boolean() || v.is_string());
+        for (k, v) in scalars {
+            let cell = &r[col(&h, k)];
+            match v {
+                Value::Number(n) if n.is_f64() => {
+                    assert_eq!(cell.parse::<f64>().unwrap(), n.as_f64().unwrap(), "{k}")
+                }
+                Value::String(t) => assert_eq!(cell, t, "{k}"),
+                other => assert_eq!(cell, &other.to_string(), "{k}"),
+            }
+        }
+    }
+    // The hexagonal lattice has nx disks in every row but alternate rows
+    // lose one: 10 rows of nx or nx − 1 disks.
+    let particles: Vec<u64> = rows
+        .iter()
+        .map(|r| r[col(&h, "particles")].parse().unwrap())
+        .collect();
+    assert_eq!(particles, [55, 75, 95]);
+}
+
+#[test]
+fn table_lists_instances_not_run_with_empty_summary_cells() {
+    let dir = tempfile::tempdir().unwrap();
+    write(dir.path(), "p.yaml", &SWEEP.replace("[6, 8, 10]", "[6, 8]"));
+    run_json(dir.path(), "p.yaml", &[]);
+    write(dir.path(), "p.yaml", SWEEP);
+    let o = bpmcal(dir.path(), &["table", "p.yaml", "pack"]);
+    let (h, rows) = csv(&ok(&o));
+    assert!(stderr(&o).contains("1 of 3 instances of `pack` not run"));
+    let status: Vec<&str> = rows.iter().map(|r| r[1].as_str()).collect();
+    assert_eq!(status, ["done", "done", "not run"]);
+    let p = col(&h, "particles");
+    assert_eq!(rows[1][p], "75");
+    assert_eq!(rows[2][p], "", "no value for an instance not run");
+    assert_eq!(rows[2][col(&h, "nx")], "10");
+    // Its key is known (no inputs) but nothing is stored under it.
+    assert_eq!(rows[2][2].len(), 64);
+    assert!(!dir
+        .path()
+        .join(format!(".bpmcal/instances/{}.json", rows[2][2]))
+        .exists());
+}
+
+#[test]
+fn table_parquet_and_markdown_carry_the_same_values() {
+    let dir = tempfile::tempdir().unwrap();
+    write(dir.path(), "p.yaml", SWEEP);
+    run_json(dir.path(), "p.yaml", &[]);
+    ok(&bpmcal(
+        dir.path(),
+        &[
+            "table",
+            "p.yaml",
+            "pack",
+            "--format",
+            "parquet",
+            "--output",
+            "out/t.parquet",
+        ],
+    ));
+    let (t, md) = bpmcal::artifact::read_parquet(&dir.path().join("out/t.parquet")).unwrap();
+    assert_eq!(t.rows(), 3);
+    assert_eq!(
+        t.column("particles"),
+        Some(&bpmcal::artifact::Column::I64(vec![55, 75, 95]))
+    );
+    assert_eq!(
+        t.strs("t", "status").unwrap(),
+        ["done", "done", "done"].map(String::from)
+    );
+    assert!(md
+        .iter()
+        .any(|(k, v)| k == "bpmcal.table.stage" && v == "pack"));
+    // No temporary file is left next to the output.
+    let names: Vec<String> = std::fs::read_dir(dir.path().join("out"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(names, ["t.parquet"]);
+    let text = ok(&bpmcal(
+        dir.path(),
+        &["table", "p.yaml", "pack", "--format", "markdown"],
+    ));
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.len(), 5, "{text}");
+    assert!(lines[0].starts_with("| instance | status | key | nx |"));
+    assert!(lines[3].starts_with("| pack[1] | done |"), "{}", lines[3]);
+    assert!(lines[3].contains("| 75 |"), "{}", lines[3]);
+}
+
+#[test]
+fn table_refuses_unknown_stage_and_parquet_on_stdout() {
+    let dir = tempfile::tempdir().unwrap();
+    write(dir.path(), "p.yaml", SWEEP);
+    let o = bpmcal(dir.path(), &["table", "p.yaml", "packs"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("p.yaml: no stage named `packs` (stages: pack, square)"),
+        "{}",
+        stderr(&o)
+    );
+    let o = bpmcal(
+        dir.path(),
+        &["table", "p.yaml", "pack", "--format", "parquet"],
+    );
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("needs --output FILE"), "{}", stderr(&o));
+}
+
+#[test]
+fn diff_marks_changed_parameters_and_summaries() {
+    let dir = tempfile::tempdir().unwrap();
+    write(dir.path(), "p.yaml", SWEEP);
+    let run = run_json(dir.path(), "p.yaml", &[]);
+    let o = bpmcal(
+        dir.path(),
+        &["diff", "p.yaml", "pack[0]", "square", "--json"],
+    );
+    let d: Value = serde_json::from_str(&ok(&o)).unwrap();
+    let field = |section: &str, name: &str| -> Value {
+        d[section]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|r| r["name"] == name)
+            .unwrap_or_else(|| panic!("no {section}.{name}"))
+            .clone()
+    };
+    assert_eq!(field("params", "lattice")["a"], "hex");
+    assert_eq!(field("params", "lattice")["b"], "square");
+    assert_eq!(field("params", "lattice")["changed"], true);
+    assert_eq!(field("params", "ny")["a"], 10);
+    assert_eq!(field("params", "ny")["b"], 5);
+    assert_eq!(field("params", "radius")["changed"], false);
+    let a = stage(&run, "pack[0]");
+    let b = stage(&run, "square");
+    assert_eq!(
+        field("summary", "particles")["a"],
+        a["summary"]["particles"]
+    );
+    assert_eq!(
+        field("summary", "particles")["b"],
+        b["summary"]["particles"]
+    );
+    assert_eq!(field("summary", "particles")["b"], 25);
+    assert_eq!(field("instance", "key")["a"], a["key"]);
+    let changed = ["instance", "params", "inputs", "summary"]
+        .iter()
+        .flat_map(|s| d[*s].as_array().unwrap().iter())
+        .filter(|r| r["changed"] == true)
+        .count();
+    assert_eq!(d["changed"], changed);
+    // Text: changed lines start with `*`, unchanged with a space.
+    let text = ok(&bpmcal(
+        dir.path(),
+        &["diff", "p.yaml", "pack[0]", "pack[1]"],
+    ));
+    let line = |name: &str| {
+        text.lines()
+            .find(|l| l[2..].starts_with(&format!("{name} ")))
+            .unwrap_or_else(|| panic!("no line {name} in\n{text}"))
+            .to_string()
+    };
+    assert!(line("nx").starts_with("* nx"), "{text}");
+    assert!(line("nx").contains(" 6 ") && line("nx").ends_with(" 8"));
+    assert!(line("ny").starts_with("  ny"), "{text}");
+    assert!(line("particles").starts_with('*'), "{text}");
+    assert!(text.ends_with(" field(s) differ\n"));
+}
+
+#[test]
+fn diff_names_unknown_instances() {
+    let dir = tempfile::tempdir().unwrap();
+    write(dir.path(), "p.yaml", SWEEP);
+    let o = bpmcal(dir.path(), &["diff", "p.yaml", "pack[0]", "pack[7]"]);
+    assert_eq!(o.status.code(), Some(2));
+    let e = stderr(&o);
+    assert!(e.contains("no instance `pack[7]`"), "{e}");
+    assert!(e.contains("pack[0], pack[1], pack[2], square"), "{e}");
+}
