@@ -12,6 +12,7 @@ use crate::pipeline::spec::{self, Plan};
 use crate::pipeline::store::Store;
 
 mod diff;
+mod stages;
 mod table;
 
 /// The embedded default pipeline (`bpmcal run` without a file).
@@ -44,6 +45,7 @@ pub enum Command {
         after_help = "Environment: BPMCAL_STORE (the store, default .bpmcal), BPMCAL_MEMORY_LIMIT (memory a run may plan for, e.g. 512G; default the physical memory), BPMCAL_MAX_INPUT_BYTES (largest file a path parameter may name, default 4G), RAYON_NUM_THREADS (threads)."
     )]
     Run {
+        /// The pipeline file (default: the embedded pipelines/default.yaml).
         pipeline: Option<PathBuf>,
         /// Override a parameter: STAGE.PARAM=VALUE or SHARED=VALUE (repeatable).
         #[arg(long = "set", value_name = "K=V")]
@@ -85,23 +87,31 @@ pub enum Command {
     },
     /// Worker side of the SLURM executor: run one instance by key.
     ExecInstance {
+        /// The instance key (its job spec is STORE/jobs/KEY.json).
         key: String,
+        /// Store directory (default: $BPMCAL_STORE, else .bpmcal).
         #[arg(long)]
         store: Option<PathBuf>,
     },
     /// List the stage types with their parameters and units.
     Stages {
+        /// One JSON document on stdout.
         #[arg(long)]
         json: bool,
     },
     /// Show the summary of a stage's instances (from the store).
     Show {
+        /// The pipeline file.
         pipeline: PathBuf,
+        /// A stage name (all its instances) or an instance name.
         stage: String,
+        /// Store directory (default: $BPMCAL_STORE, else .bpmcal).
         #[arg(long)]
         store: Option<PathBuf>,
+        /// Override a parameter, as for `run` (repeatable).
         #[arg(long = "set", value_name = "K=V")]
         set: Vec<String>,
+        /// One JSON document on stdout.
         #[arg(long)]
         json: bool,
     },
@@ -146,32 +156,43 @@ pub enum Command {
     },
     /// Fresh / stale / missing state of every instance, with reasons.
     Status {
+        /// The pipeline file (default: the embedded pipelines/default.yaml).
         pipeline: Option<PathBuf>,
+        /// Store directory (default: $BPMCAL_STORE, else .bpmcal).
         #[arg(long)]
         store: Option<PathBuf>,
+        /// Override a parameter, as for `run` (repeatable).
         #[arg(long = "set", value_name = "K=V")]
         set: Vec<String>,
+        /// One JSON document on stdout.
         #[arg(long)]
         json: bool,
     },
     /// The provenance tree of an artifact back to its sources.
     Lineage {
+        /// A Parquet artifact (in the store or a copy outside it).
         file: PathBuf,
+        /// Store directory (default: $BPMCAL_STORE, else .bpmcal).
         #[arg(long)]
         store: Option<PathBuf>,
+        /// One JSON document on stdout.
         #[arg(long)]
         json: bool,
     },
     /// The pipeline's DAG as Graphviz dot or Mermaid.
     Dag {
+        /// The pipeline file (default: the embedded pipelines/default.yaml).
         pipeline: Option<PathBuf>,
+        /// Graphviz dot or Mermaid.
         #[arg(long, value_enum, default_value = "dot")]
         format: DagFormat,
     },
     /// Re-hash every stored artifact and name any that are corrupt.
     Verify {
+        /// Store directory (default: $BPMCAL_STORE, else .bpmcal).
         #[arg(long)]
         store: Option<PathBuf>,
+        /// One JSON document on stdout.
         #[arg(long)]
         json: bool,
     },
@@ -184,23 +205,28 @@ pub enum Command {
         /// Only these groups (repeatable).
         #[arg(long)]
         only: Vec<String>,
+        /// The report file (plots go next to it).
         #[arg(long, default_value = "bench/REPORT.md")]
         out: PathBuf,
     },
     /// Regenerate the paper's figures (PNG and SVG) and REPORT.md from the
     /// pipeline's artifacts, running only what is not cached.
     Report {
+        /// The pipeline file (default: the embedded pipelines/default.yaml).
         pipeline: Option<PathBuf>,
+        /// Store directory (default: $BPMCAL_STORE, else .bpmcal).
         #[arg(long)]
         store: Option<PathBuf>,
         /// Output directory (default: report/ in the working directory).
         #[arg(long, default_value = "report")]
         out: PathBuf,
+        /// Override a parameter, as for `run` (repeatable).
         #[arg(long = "set", value_name = "K=V")]
         set: Vec<String>,
     },
     /// Print a Parquet artifact as CSV (its provenance as `#` comment lines).
     Export {
+        /// A Parquet artifact.
         file: PathBuf,
         /// Only these columns, comma-separated.
         #[arg(long)]
@@ -208,6 +234,7 @@ pub enum Command {
     },
     /// Remove scratch directories and artifacts no instance refers to.
     Gc {
+        /// Store directory (default: $BPMCAL_STORE, else .bpmcal).
         #[arg(long)]
         store: Option<PathBuf>,
     },
@@ -464,54 +491,12 @@ pub fn main_with(cli: Cli) -> Result<(), Exit> {
         }
         Command::Stages { json } => {
             if json {
-                let v: Vec<Json> = catalogue
-                    .stages
-                    .iter()
-                    .map(|s| {
-                        json!({
-                            "name": s.name, "version": s.version, "doc": s.doc,
-                            "params": s.params.iter().map(|(n, p)| json!({"name": n, "type": format!("{:?}", p.ty).to_lowercase(), "unit": p.unit, "default": p.default.as_ref().map(crate::pipeline::catalogue::yaml_to_json), "doc": p.doc})).collect::<Vec<_>>(),
-                            "inputs": s.inputs.iter().map(|(n, i)| json!({"name": n, "stage": i.stage, "many": i.many})).collect::<Vec<_>>(),
-                            "outputs": s.outputs.iter().map(|(n, o)| json!({"name": n, "format": o.format, "doc": o.doc})).collect::<Vec<_>>(),
-                        })
-                    })
-                    .collect();
-                println!("{}", serde_json::to_string_pretty(&v).unwrap());
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&stages::to_json(&catalogue)).unwrap()
+                );
             } else {
-                for s in &catalogue.stages {
-                    println!("{} (version {}): {}", s.name, s.version, s.doc);
-                    for (n, p) in &s.params {
-                        let unit = p
-                            .unit
-                            .as_deref()
-                            .map(|u| format!(" [{u}]"))
-                            .unwrap_or_default();
-                        let def = match &p.default {
-                            Some(d) => {
-                                format!(" = {}", crate::pipeline::catalogue::yaml_to_json(d))
-                            }
-                            None if p.optional => " (optional)".into(),
-                            None => " (required)".into(),
-                        };
-                        let vals = if p.values.is_empty() {
-                            String::new()
-                        } else {
-                            format!(" {{{}}}", p.values.join("|"))
-                        };
-                        println!("  {n}: {:?}{vals}{unit}{def} — {}", p.ty, p.doc);
-                    }
-                    for (n, i) in &s.inputs {
-                        println!(
-                            "  input {n} <- {}{}",
-                            i.stage.join("|"),
-                            if i.many { " (all instances)" } else { "" }
-                        );
-                    }
-                    for (n, o) in &s.outputs {
-                        println!("  output {n}.{}: {}", o.format, o.doc);
-                    }
-                    println!();
-                }
+                print!("{}", stages::to_text(&catalogue));
             }
             Ok(())
         }

@@ -22,11 +22,31 @@ outputs:
     doc: leave-one-out comparison of the candidate laws
     columns: {law: string, worst: "f64: max |L_p/L_e − 1| held out", median: f64, coefficients: string}
 summary:
-  a: "fit L_p = a N_c^-b (log space), J/m"
-  b: exponent
-  r: correlation R (as the paper reports it)
-  nc_at_alpha_1: N_c where α(N_c) = 1
-  worst_calibrated_deviation: "max |L_p/L_e − 1| over all packings after calibration with the paper's law (rerun)"
-  worst_calibrated_deviation_subset: the same over single-size random packings with N ≥ 2000, φ ≥ 0.9
-  best_predictor: name of the law with the smallest worst leave-one-out deviation
-  worst_deviation_best: its worst leave-one-out deviation
+  a: {unit: "J/m", doc: "fit L_p = a N_c^-b (log space)"}
+  b: {doc: "exponent"}
+  r: {doc: "correlation R (as the paper reports it)"}
+  se_a: {unit: "J/m", doc: "standard error of a"}
+  se_b: {doc: "standard error of b"}
+  a_nonlinear: {unit: "J/m", optional: true, doc: "a of the least-squares fit in linear space"}
+  b_nonlinear: {optional: true, doc: "b of the least-squares fit in linear space"}
+  r_nonlinear: {optional: true, doc: "R of the fit in linear space"}
+  energy_fem: {unit: "J/m", doc: "L_e of the FEM reference"}
+  alpha_c: {doc: "c of the paper's law α = c N_c^-b"}
+  nc_at_alpha_1: {doc: "N_c where α(N_c) = 1"}
+  alpha_at_nc_5: {doc: "α of the paper's law at N_c = 5"}
+  nc_min: {doc: "smallest N_c of the fitted packings"}
+  nc_max: {doc: "largest N_c of the fitted packings"}
+  packings: {doc: "elastic runs fitted"}
+  subset_packings: {doc: "single-size random packings with N ≥ 2000, φ ≥ 0.9"}
+  verification_runs: {doc: "elastic reruns with the calibrated stiffness"}
+  worst_calibrated_deviation: {doc: "max |L_p/L_e − 1| over all packings after calibration with the paper's law (rerun)"}
+  worst_calibrated_deviation_subset: {doc: "the same over single-size random packings with N ≥ 2000, φ ≥ 0.9"}
+  worst_calibrated_deviation_best_law: {doc: "the same after calibration with the best law"}
+  best_predictor: {doc: "name of the law with the smallest worst leave-one-out deviation"}
+  worst_deviation_best: {doc: "its worst leave-one-out deviation"}
+  best_law: {doc: "mapping: the best law and its coefficients"}
+  paper_law: {doc: "mapping: the paper's law and its coefficients"}
+  paper: {doc: "mapping: the paper's published a, b, R, α_c, L_e"}
+  elastic_params: {doc: "mapping: the material of the elastic runs (checked against every user of the fit)"}
+  exact_alpha: {doc: "mapping: packing key -> its exact α = L_p/L_e"}
+  validated_range: {doc: "mapping: N_c and polydispersity ranges inside which the law is used"}

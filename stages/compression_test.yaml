@@ -54,23 +54,52 @@ outputs:
   snapshot_2: {format: vtk, optional: true, doc: third snapshot (VTK)}
   snapshot_3: {format: vtk, optional: true, doc: fourth snapshot (VTK)}
 summary:
-  youngs_modulus: "loading modulus, Pa: least-squares slope of axial stress against axial strain over the elastic window (after the ramp and two transit times, up to half the peak stress)"
-  target_modulus: "what the α calibration aims at under its plane convention, Pa: E/(1−ν²) for plane strain, E for plane stress"
-  modulus_error: youngs_modulus / target_modulus − 1
-  poisson_ratio: "the model's in-plane Poisson's ratio: slope of lateral (side particles) against axial strain over the elastic window"
-  target_poisson_ratio: "ν/(1−ν) (plane strain) or ν (plane stress); energy equivalence calibrates E only, so this is reported, not fitted"
-  alpha_source: "parameter | default | law | exact_fit | exact_specimen (alpha_detail says which law or instances)"
-  secant_modulus: secant modulus at 50 % of the peak stress, Pa
-  dynamic_overstress: "ρ c v · min(1, T/t_ramp) / peak_stress: inertial overstress estimate (quasi-static below 0.01)"
-  kinetic_energy_ratio: largest kinetic / external energy in the elastic window
-  peak_stress: Pa
-  peak_strain: axial strain at the peak
-  fracture_degree: D at the end of the run
-  breaks_tension: bonds broken in tension
-  breaks_shear: bonds broken in shear (Mohr–Coulomb)
-  softening_bonds: bonds that entered softening (bond_law softening)
-  snap_back_bonds: "bonds whose G_f is below their elastic energy at the envelope (snap-back), broken brittle instead"
-  notched_bonds: bonds removed by the notch
-  ledger_closure: "(W_ext − (elastic + kinetic + damping + fracture + friction)) / W_ext at the end; fracture includes the kinetic energy the correction removed, the unpaid debt is reported apart and is not part of the balance"
-  steps: time steps run
-  bond_steps_per_s: bond updates per second of the time-stepping loop
+  youngs_modulus: {unit: "Pa", doc: "loading modulus: least-squares slope of axial stress against axial strain over the elastic window (after the ramp and two transit times, up to half the peak stress)"}
+  target_modulus: {unit: "Pa", doc: "what the α calibration aims at under its plane convention: E/(1−ν²) for plane strain, E for plane stress"}
+  modulus_error: {doc: "youngs_modulus / target_modulus − 1"}
+  poisson_ratio: {doc: "the model's in-plane Poisson's ratio: slope of lateral (side particles) against axial strain over the elastic window"}
+  target_poisson_ratio: {doc: "ν/(1−ν) (plane strain) or ν (plane stress); energy equivalence calibrates E only, so this is reported, not fitted"}
+  elastic_window: {doc: "[from, to] axial strain of the elastic window"}
+  elastic_window_rows: {doc: "series rows in the elastic window"}
+  secant_modulus: {unit: "Pa", doc: "secant modulus at 50 % of the peak stress"}
+  tangent_modulus: {unit: "Pa", doc: "tangent modulus at 50 % of the peak stress"}
+  peak_stress: {unit: "Pa", doc: "largest axial stress"}
+  peak_strain: {doc: "axial strain at the peak"}
+  fracture_degree: {doc: "D at the end of the run"}
+  fracture_degree_tension: {doc: "D of tensile breaks"}
+  fracture_degree_shear: {doc: "D of shear breaks"}
+  ledger_closure: {doc: "(W_ext − (elastic + kinetic + damping + fracture + friction)) / W_ext at the end; fracture includes the kinetic energy the correction removed, the unpaid debt is reported apart and is not part of the balance"}
+  ledger_closure_max: {doc: "largest |ledger_closure| during the run"}
+  unpaid_debt: {unit: "J/m", doc: "energy debt of the fracture-energy correction left unpaid at the end"}
+  steps: {doc: "time steps run"}
+  dt_critical: {unit: "s", doc: "critical time step (Gershgorin bound)"}
+  dt: {unit: "s", doc: "time step used"}
+  mass_scaling: {doc: "mass scaling factor"}
+  loading_time: {unit: "s", doc: "time to reach the end of the run"}
+  wave_transit_time: {unit: "s", doc: "P-wave transit time over the specimen height"}
+  loading_over_transit: {doc: "loading_time / wave_transit_time"}
+  ramp_time: {unit: "s", doc: "time over which the platen velocity ramps up"}
+  dynamic_overstress: {doc: "ρ c v · min(1, T/t_ramp) / peak_stress: inertial overstress estimate (quasi-static below 0.01)"}
+  kinetic_energy_ratio: {doc: "largest kinetic / external energy in the elastic window"}
+  warning: {optional: true, doc: "present when the run was not quasi-static: what to change"}
+  bond_steps_per_s: {unit: "1/s", doc: "bond updates per second of the time-stepping loop (a run fact)"}
+  loop_wall_s: {unit: "s", doc: "wall time of the time-stepping loop (a run fact)"}
+  contact_search: {doc: "ran | skipped: nothing can break"}
+  contact_rebuilds: {doc: "contact list rebuilds"}
+  notched_bonds: {doc: "bonds removed by the notch"}
+  softening_bonds: {doc: "bonds that entered softening (bond_law softening)"}
+  snap_back_bonds: {doc: "bonds whose G_f is below their elastic energy at the envelope (snap-back), broken brittle instead"}
+  breaks: {doc: "bonds broken"}
+  breaks_tension: {doc: "bonds broken in tension"}
+  breaks_shear: {doc: "bonds broken in shear (Mohr–Coulomb)"}
+  stop_reason: {doc: "why the run stopped: PostPeakDrop | StrainLimit | StepLimit"}
+  alpha: {doc: "α used"}
+  alpha_source: {doc: "parameter | default | law | exact_fit | exact_specimen (alpha_detail says which law or instances)"}
+  alpha_detail: {doc: "which law, parameter or instances gave α"}
+  calibration_plane: {doc: "plane strain | plane stress: the convention α is calibrated under"}
+  reference_area: {unit: "m²", doc: "A_t, the bonded area D is measured against"}
+  section: {doc: "paper | slab (the parameter)"}
+  width: {unit: "m", doc: "specimen width"}
+  height: {unit: "m", doc: "specimen height"}
+  particles: {doc: "disks"}
+  bonds: {doc: "bonds at the start"}

@@ -33,9 +33,35 @@ outputs:
     doc: one row per bond
     columns: {i: u32, j: u32, kn: "f64, N/m", ks: "f64, N/m", un: "f64, m", us: "f64, m", fn: "f64, N", fs: "f64, N", energy: "f64, J (not per metre)", kept: bool}
 summary:
-  strain_energy: "L_p, J/m: particle–particle bonds (eq 2)"
-  coordination_number: the packing's N_c
-  effective_modulus: "σ H / δ_top, Pa"
-  alpha: α used
-  alpha_source: "parameter | default | law | exact_fit | exact_specimen (alpha_detail says which law or instances)"
-  residual: "‖Ku − f‖/‖f‖"
+  strain_energy: {unit: "J/m", doc: "L_p: particle–particle bonds (eq 2)"}
+  external_work: {unit: "J/m", doc: "½ f·u of the applied load"}
+  clapeyron_error: {doc: "|strain_energy − external_work| / external_work"}
+  effective_modulus: {unit: "Pa", doc: "σ H / δ_top"}
+  top_displacement: {unit: "m", doc: "mean displacement δ_top of the top particles"}
+  coordination_number: {doc: "the packing's N_c"}
+  coordination_number_solved: {doc: "N_c of the network solved (after pruning)"}
+  residual: {doc: "‖Ku − f‖/‖f‖"}
+  solver: {doc: "static | relaxation"}
+  steps: {doc: "relaxation steps (1 for the static solve)"}
+  thickness: {unit: "m", doc: "section thickness t"}
+  alpha: {doc: "α used"}
+  alpha_source: {doc: "parameter | default | law | exact_fit | exact_specimen (alpha_detail says which law or instances)"}
+  alpha_detail: {doc: "which law, parameter or instances gave α"}
+  calibration_plane: {doc: "plane strain | plane stress: the convention α is calibrated under"}
+  bottom: {doc: "bottom boundary condition (the parameter)"}
+  load: {doc: "traction | displacement (the parameter)"}
+  pruned_dangling: {doc: "bonds removed as dangling (floppy) parts"}
+  pruned_detached_particles: {doc: "particles removed as detached from the loaded network"}
+  pruned_hanging_particles: {doc: "particles removed as hanging from one bond"}
+  pruned_rattlers: {doc: "rattlers removed"}
+  zero_modes: {doc: "unloaded zero-energy modes pinned by the static solver"}
+  packing_instance: {doc: "the packing as `packing@KEY12` (never a pipeline's instance name)"}
+  packing_key: {doc: "the packing instance's key"}
+  packing_method: {doc: "the packing's method"}
+  particles: {doc: "the packing's N"}
+  packing_fraction: {doc: "the packing's φ"}
+  coordination_number_bulk: {doc: "the packing's bulk N_c"}
+  coordination_number_no_rattlers: {doc: "the packing's N_c without rattlers"}
+  polydispersity: {doc: "the packing's r_std / r_mean"}
+  boundary_fraction: {doc: "the packing's share of disks touching a wall"}
+  r_mean: {unit: "m", doc: "the packing's mean radius"}

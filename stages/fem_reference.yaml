@@ -30,12 +30,26 @@ outputs:
     doc: element centroids and stresses
     columns: {cx: "f64, m", cy: "f64, m", sxx: "f64, Pa", syy: "f64, Pa", sxy: "f64, Pa", region: "string: sample | top_plate | bottom_plate"}
 summary:
-  energy_sample: strain energy of the specimen alone, J/m
-  energy_total: strain energy of specimen plus plates (= ½ f·u), J/m
-  triangles: element count
-  dofs: unknowns
-  solve_s: wall time of mesh, assembly, factorisation and solve, s
-  residual: "‖Ku − f‖/‖f‖"
-  energy_sample_extrapolated: Richardson extrapolation of energy_sample, J/m
-  grading: {type: float, min: 1, default: 1.0, doc: "mesh grading exponent β ≥ 1 towards the singular corners (dimensionless); 1 = uniform cells (reproduces the independent FEM reference table (docs/method.md, section 1.5)); 2.5 with quadratic elements reaches 1e-5 with ~1000 triangles"}
-  error_estimate: "|energy_sample − extrapolated| / extrapolated"
+  energy_sample: {unit: "J/m", doc: "strain energy of the specimen alone"}
+  energy_total: {unit: "J/m", doc: "strain energy of specimen plus plates (= ½ f·u)"}
+  triangles: {doc: "element count"}
+  dofs: {doc: "unknowns"}
+  cells: {doc: "mesh cells per side"}
+  h: {unit: "m", doc: "cell size"}
+  solve_s: {unit: "s", doc: "wall time of mesh, assembly, factorisation and solve (a run fact)"}
+  factor_s: {unit: "s", doc: "wall time of the factorisation (a run fact)"}
+  residual: {doc: "‖Ku − f‖/‖f‖"}
+  solver: {doc: "the sparse solver used"}
+  factor_entries: {doc: "non-zeros of the Cholesky factor"}
+  plane: {doc: "strain | stress (the parameter)"}
+  bottom: {doc: "bottom boundary condition (the parameter)"}
+  plate_thickness: {unit: "m", doc: "steel plate thickness (the parameter)"}
+  pressure: {unit: "Pa", doc: "applied pressure (the parameter)"}
+  width: {unit: "m", doc: "specimen width"}
+  height: {unit: "m", doc: "specimen height"}
+  energy_sample_extrapolated: {unit: "J/m", optional: true, doc: "Richardson extrapolation of energy_sample"}
+  energy_total_extrapolated: {unit: "J/m", optional: true, doc: "Richardson extrapolation of energy_total"}
+  observed_order: {optional: true, doc: "observed convergence order of the Richardson estimate"}
+  error_estimate: {optional: true, doc: "|energy_sample − extrapolated| / extrapolated"}
+  error_estimate_meshes: {optional: true, doc: "cells per side of the meshes behind the Richardson estimate"}
+  error_estimate_note: {optional: true, doc: "why there is no Richardson estimate, or that it is exact"}

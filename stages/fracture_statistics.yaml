@@ -26,12 +26,17 @@ outputs:
     doc: the bonds broken at the state (for the fracture-field figure)
     columns: {xc: "f64, m", yc: "f64, m", nx: f64, ny: f64, area: "f64, m²", mode: "string: tension | shear", axial_strain: f64}
 summary:
-  fracture_degree: "D = Σ_broken a_c / A_t at the state (eq 12)"
-  fracture_degree_tension: D of tensile breaks
-  fracture_degree_shear: D of shear breaks
-  dd_x: "DD_x, literal eq 15 closed form, 1/m²"
-  dd_y: "DD_y, 1/m²"
-  ndd_x: "nDD_x, normalised (eq 16)"
-  ndd_y: nDD_y
-  crack_angle_deg: "major axis of the area-weighted covariance of broken contact points, degrees in [0, 180)"
-  anisotropy: "(λ1 − λ2)/(λ1 + λ2) of that covariance"
+  fracture_degree: {doc: "D = Σ_broken a_c / A_t at the state (eq 12)"}
+  fracture_degree_tension: {doc: "D of tensile breaks"}
+  fracture_degree_shear: {doc: "D of shear breaks"}
+  dd_x: {unit: "1/m²", doc: "DD_x, literal eq 15 closed form"}
+  dd_y: {unit: "1/m²", doc: "DD_y"}
+  ndd_x: {doc: "nDD_x, normalised (eq 16)"}
+  ndd_y: {doc: "nDD_y"}
+  crack_angle_deg: {unit: "deg", doc: "major axis of the area-weighted covariance of broken contact points, in [0, 180)"}
+  anisotropy: {doc: "(λ1 − λ2)/(λ1 + λ2) of that covariance"}
+  broken: {doc: "bonds broken at the state"}
+  state_strain: {doc: "axial strain of the state analysed"}
+  max_strain: {doc: "axial strain at the end of the test"}
+  reference_area: {unit: "m²", doc: "A_t"}
+  section: {doc: "the test's section"}

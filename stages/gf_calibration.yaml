@@ -47,13 +47,25 @@ outputs:
     doc: the imported experimental curve, converted to strain and stress
     columns: {axial_strain: f64, axial_stress: "f64, Pa"}
 summary:
-  gf: "the root G_f (linear interpolation of f in the final bracket), J/m²"
-  gf_std: "one standard deviation of the estimate, J/m²: f_noise over the slope of A_f between the bracketing samples"
-  identifiable: "true (the stage refuses otherwise)"
-  evaluations: G_f evaluations (samples included)
-  dem_runs: evaluations × packings
-  f_noise: "noise of f, J/m³: one packing's realisation scatter of A_f (the experiment is one specimen) combined with the ensemble mean's standard error"
-  trend_over_noise: "change of A_f over the range over the realisation noise"
-  bracket_low: "G_f of the final bracket's lower end, J/m²"
-  bracket_high: "G_f of the final bracket's upper end, J/m²"
-  f_at_root: "f at the evaluation nearest the root, J/m³"
+  gf: {unit: "J/m²", doc: "the root G_f (linear interpolation of f in the final bracket)"}
+  gf_std: {unit: "J/m²", doc: "one standard deviation of the estimate: f_noise over the slope of A_f between the bracketing samples"}
+  identifiable: {doc: "true (the stage refuses otherwise)"}
+  evaluations: {doc: "G_f evaluations (samples included)"}
+  dem_runs: {doc: "evaluations × packings"}
+  packings: {doc: "ensemble size"}
+  f_noise: {unit: "J/m³", doc: "noise of f: one packing's realisation scatter of A_f (the experiment is one specimen) combined with the ensemble mean's standard error"}
+  a_noise: {unit: "J/m³", doc: "realisation noise of A_f"}
+  a_trend: {unit: "J/m³", doc: "change of A_f over the sampled range"}
+  trend_over_noise: {doc: "change of A_f over the range over the realisation noise"}
+  slope: {unit: "J/m³ per J/m²", doc: "slope of A_f between the bracketing samples"}
+  bracket_low: {unit: "J/m²", doc: "G_f of the final bracket's lower end"}
+  bracket_high: {unit: "J/m²", doc: "G_f of the final bracket's upper end"}
+  final_bracket: {unit: "J/m²", doc: "[low, high] of the final bracket"}
+  sample_bracket: {unit: "J/m²", doc: "[low, high] of the sampled bracket"}
+  f_at_root: {unit: "J/m³", doc: "f at the evaluation nearest the root"}
+  a_1: {unit: "J/m³", doc: "A_1, the experiment's work per unit volume up to final_strain"}
+  a_model_at_root: {unit: "J/m³", doc: "A_f at the evaluation nearest the root"}
+  method: {doc: "the bracket refinement (bisection | illinois)"}
+  monotonicity: {doc: "increasing | decreasing | not monotone: A_f over the samples"}
+  template_stage: {doc: "compression_test | tension_test"}
+  integration: {doc: "how A_1 and A_f are integrated"}

@@ -33,14 +33,29 @@ outputs:
     doc: one row per particle–particle bond (docs/method.md, section 5 geometry)
     columns: {i: "u32", j: "u32 (i < j)", r_s: "f64, m", r_l: "f64, m", d: "f64, m: centre distance", nx: "f64: unit normal", ny: "f64", xc: "f64, m: contact point", yc: "f64, m", area_paper: "f64, m²: π r_s²", area_slab: "f64, m²: 2 r_s t", overlap: "f64, m: r_i + r_j − d"}
 summary:
-  particles: number of disks N
-  bonds: particle–particle bonds
-  coordination_number: N_c = 2 bonds / N
-  coordination_number_no_rattlers: N_c without particles of fewer than 2 bonds
-  coordination_number_bulk: mean bond count of particles more than 4 r̄ from every wall
-  rattlers: particles with fewer than 2 bonds
-  packing_fraction: φ = Σπr²/(W·H)
-  quarter_deviation: max over quarters of |φ_q/φ − 1|
-  fabric_anisotropy: 2(λ1 − λ2)/(λ1 + λ2) of ⟨n⊗n⟩
-  overlap_mean: mean overlap / r̄_ij
-  overlap_max: max overlap / r̄_ij
+  particles: {doc: "number of disks N"}
+  bonds: {doc: "particle–particle bonds"}
+  coordination_number: {doc: "N_c = 2 bonds / N"}
+  coordination_number_no_rattlers: {doc: "N_c without particles of fewer than 2 bonds"}
+  coordination_number_bulk: {doc: "mean bond count of particles more than 4 r̄ from every wall"}
+  rattlers: {doc: "particles with fewer than 2 bonds"}
+  packing_fraction: {doc: "φ = Σπr²/(W·H)"}
+  quarter_deviation: {doc: "max over quarters of |φ_q/φ − 1|"}
+  fabric_anisotropy: {doc: "2(λ1 − λ2)/(λ1 + λ2) of ⟨n⊗n⟩"}
+  overlap_mean: {doc: "mean overlap / r̄_ij"}
+  overlap_max: {doc: "max overlap / r̄_ij"}
+  bottom_particles: {doc: "disks touching the bottom edge"}
+  top_particles: {doc: "disks touching the top edge"}
+  boundary_fraction: {doc: "share of disks touching any wall"}
+  width: {unit: "m", doc: "specimen width W"}
+  height: {unit: "m", doc: "specimen height H"}
+  r_min: {unit: "m", doc: "smallest radius"}
+  r_max: {unit: "m", doc: "largest radius"}
+  r_mean: {unit: "m", doc: "mean radius r̄"}
+  r_std: {unit: "m", doc: "population standard deviation of the radius"}
+  polydispersity: {doc: "r_std / r_mean"}
+  rattler_share: {optional: true, doc: "rattlers / N at the end of the relaxation (method random)"}
+  relax_converged: {optional: true, doc: "the overlap relaxation reached relax_tolerance (method random)"}
+  relax_iterations: {optional: true, doc: "iterations the overlap relaxation ran (method random)"}
+  relax_max_force: {optional: true, doc: "largest unbalanced overlap force at the end, in the relaxation's force units (method random)"}
+  relax_rms_force: {optional: true, doc: "RMS unbalanced overlap force at the end, compared with relax_tolerance (method random)"}

@@ -268,3 +268,191 @@ fn diff_names_unknown_instances() {
     assert!(e.contains("no instance `pack[7]`"), "{e}");
     assert!(e.contains("pack[0], pack[1], pack[2], square"), "{e}");
 }
+
+/// Every built-in stage type, small enough to run in seconds: random
+/// packings, FEM, elastic runs, the α fit, a compression test and its
+/// fracture statistics, a tension test and a G_f calibration on a curve the
+/// tension model made (`curve.csv`, written by [`tension_curve`]).
+const EVERY_STAGE: &str = r#"
+params: {E: 30.0e9, nu: 0.22, pressure: 1.0e6}
+stages:
+  pack:
+    uses: packing
+    with: {method: random, distribution: constant, packing_fraction: 1.0, width: 0.03, height: 0.03}
+    sweep: {count: [300, 400, 500, 600]}
+  lattice:
+    uses: packing
+    with: {method: lattice, lattice: square, nx: 5, ny: 5, radius: 1.0e-3}
+  rpack:
+    uses: packing
+    with: {method: random, count: 300, packing_fraction: 0.95, width: 0.02, height: 0.02}
+  fem:
+    uses: fem_reference
+    with: {E: "${E}", nu: "${nu}", pressure: "${pressure}", bottom: roller, triangles: 200}
+  elastic:
+    uses: elastic_run
+    inputs: {packing: pack}
+    with: {E: "${E}", nu: "${nu}", pressure: "${pressure}", bottom: roller}
+  alpha:
+    uses: alpha_fit
+    inputs: {elastic: elastic, fem: fem}
+  comp:
+    uses: compression_test
+    inputs: {packing: rpack}
+    with: {E: "${E}", nu: "${nu}", alpha: 1.2}
+  frac:
+    uses: fracture_statistics
+    inputs: {compression: comp}
+    with: {state: end}
+  gp:
+    uses: packing
+    with: {method: random, distribution: uniform, r_min: 0.8e-3, r_max: 1.2e-3, packing_fraction: 0.9, width: 0.03, height: 0.03, seed: 5}
+  tmpl:
+    uses: tension_test
+    inputs: {packing: gp}
+    with: {alpha: 1.2, nu: 0.22, bond_law: softening, fracture_energy: 1.0, platen_velocity: 0.01}
+  gf:
+    uses: gf_calibration
+    inputs: {template: tmpl}
+    with: {curve: curve.csv, x_unit: "1", y_unit: Pa, final_strain: 3.0e-4, gf_low: 2.0, gf_high: 20.0, samples: 3, packings: 2, gf_tolerance: 0.2}
+"#;
+
+/// A synthetic experiment for the G_f calibration: the tension model on
+/// another packing at G_f = 8 J/m², past the peak, as `strain,stress` CSV.
+fn tension_curve(dir: &Path) {
+    write(
+        dir,
+        "t.yaml",
+        "stages:\n  cp:\n    uses: packing\n    with: {method: random, distribution: uniform, r_min: 0.8e-3, r_max: 1.2e-3, packing_fraction: 0.9, width: 0.03, height: 0.03, seed: 77}\n  truth:\n    uses: tension_test\n    inputs: {packing: cp}\n    with: {alpha: 1.2, nu: 0.22, bond_law: softening, fracture_energy: 8.0, platen_velocity: 0.01, stop_drop: 1.0e-6, max_strain: 1.0e-3}\n",
+    );
+    let doc = run_json(dir, "t.yaml", &[]);
+    let series = stage(&doc, "truth")["outputs"]["series"].as_str().unwrap();
+    let o = ok(&bpmcal(
+        dir,
+        &["export", series, "--columns", "axial_strain,axial_stress"],
+    ));
+    let mut csv = String::from("strain,stress\n");
+    for l in o.lines().filter(|l| !l.starts_with('#')).skip(1) {
+        csv.push_str(l);
+        csv.push('\n');
+    }
+    write(dir, "curve.csv", &csv);
+}
+
+fn stages_json(dir: &Path) -> Vec<Value> {
+    let o = ok(&bpmcal(dir, &["stages", "--json"]));
+    serde_json::from_str::<Value>(&o)
+        .unwrap()
+        .as_array()
+        .unwrap()
+        .clone()
+}
+
+#[test]
+fn every_summary_key_a_stage_writes_is_declared() {
+    let dir = tempfile::tempdir().unwrap();
+    tension_curve(dir.path());
+    write(dir.path(), "all.yaml", EVERY_STAGE);
+    let doc = run_json(dir.path(), "all.yaml", &[]);
+    let decls = stages_json(dir.path());
+    let mut written: std::collections::BTreeMap<String, std::collections::BTreeSet<String>> =
+        Default::default();
+    for s in doc["stages"].as_array().unwrap() {
+        let set = written
+            .entry(s["uses"].as_str().unwrap().to_string())
+            .or_default();
+        set.extend(s["summary"].as_object().unwrap().keys().cloned());
+    }
+    // Every built-in stage type ran.
+    assert_eq!(written.len(), decls.len(), "{:?}", written.keys());
+    for d in &decls {
+        let name = d["name"].as_str().unwrap();
+        let declared: Vec<&Value> = d["summary"].as_array().unwrap().iter().collect();
+        let keys = &written[name];
+        for k in keys {
+            assert!(
+                declared.iter().any(|x| x["name"] == k.as_str()),
+                "{name} writes summary key `{k}`, which stages/{name}.yaml does not declare"
+            );
+        }
+        for x in &declared {
+            if x["optional"] == false {
+                let k = x["name"].as_str().unwrap();
+                assert!(
+                    keys.contains(k),
+                    "{name} declares `{k}` (not optional) but did not write it"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn stages_lists_units_defaults_ranges_optional_inputs_and_summary_units() {
+    let dir = tempfile::tempdir().unwrap();
+    let decls = stages_json(dir.path());
+    let get = |name: &str| decls.iter().find(|d| d["name"] == name).unwrap().clone();
+    let field = |v: &Value, list: &str, name: &str| -> Value {
+        v[list]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|x| x["name"] == name)
+            .unwrap_or_else(|| panic!("no {list} {name}"))
+            .clone()
+    };
+    let packing = get("packing");
+    let phi = field(&packing, "params", "packing_fraction");
+    assert_eq!(phi["min"], 0.0);
+    assert_eq!(phi["exclusive_min"], true);
+    assert_eq!(phi["max"], 1.2);
+    assert_eq!(phi["optional"], true);
+    let width = field(&packing, "params", "width");
+    assert_eq!(width["unit"], "m");
+    assert_eq!(width["default"], 0.1);
+    assert_eq!(field(&packing, "summary", "r_mean")["unit"], "m");
+    let elastic = get("elastic_run");
+    assert_eq!(field(&elastic, "inputs", "alpha_fit")["optional"], true);
+    assert_eq!(field(&elastic, "inputs", "packing")["optional"], false);
+    let comp = get("compression_test");
+    assert_eq!(field(&comp, "summary", "youngs_modulus")["unit"], "Pa");
+    assert_eq!(field(&comp, "summary", "warning")["optional"], true);
+    assert_eq!(
+        field(&get("gf_calibration"), "summary", "gf")["unit"],
+        "J/m²"
+    );
+    // The text form carries the same facts.
+    let text = ok(&bpmcal(dir.path(), &["stages"]));
+    assert!(
+        text.contains("  packing_fraction: Float (optional) in (0, 1.2] — "),
+        "{text}"
+    );
+    assert!(text.contains("  width: Float [m] = 0.1 in (0, ∞) — "));
+    assert!(text.contains("  input alpha_fit <- alpha_fit (optional)\n"));
+    assert!(text.contains("  summary youngs_modulus [Pa]: loading modulus"));
+    assert!(text.contains("  summary warning (optional): "));
+}
+
+#[test]
+fn every_flag_and_argument_has_help_text() {
+    use clap::CommandFactory;
+    let cmd = bpmcal::cli::Cli::command();
+    let mut missing = Vec::new();
+    for sub in cmd.get_subcommands() {
+        assert!(
+            sub.get_about().is_some(),
+            "`{}` has no about",
+            sub.get_name()
+        );
+        for a in sub.get_arguments() {
+            let id = a.get_id().as_str();
+            if matches!(id, "help" | "version") {
+                continue;
+            }
+            if a.get_help().is_none() && a.get_long_help().is_none() {
+                missing.push(format!("{} {id}", sub.get_name()));
+            }
+        }
+    }
+    assert!(missing.is_empty(), "no help text: {missing:?}");
+}

@@ -100,6 +100,27 @@ pub struct OutputDecl {
     pub optional: bool,
 }
 
+/// One declared summary key.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SummaryDecl {
+    /// Unit of a dimensional value (none: dimensionless, a count or text).
+    #[serde(default)]
+    pub unit: Option<String>,
+    /// Not every run writes it (e.g. `warning` only when there is one).
+    #[serde(default)]
+    pub optional: bool,
+    pub doc: String,
+}
+
+/// A summary declaration written as a bare doc string or as a mapping.
+#[derive(Deserialize)]
+#[serde(untagged)]
+enum SummaryForm {
+    Doc(String),
+    Full(SummaryDecl),
+}
+
 fn parquet() -> String {
     "parquet".into()
 }
@@ -116,7 +137,8 @@ pub struct StageDecl {
     pub inputs: serde_yaml_ng::Mapping,
     #[serde(default)]
     pub outputs: serde_yaml_ng::Mapping,
-    /// Summary keys the stage reports (name -> doc).
+    /// Summary keys the stage reports (name -> doc, or name -> {unit,
+    /// optional, doc}).
     #[serde(default)]
     pub summary: serde_yaml_ng::Mapping,
     /// External command stages: argv template. `{out}` is the output
@@ -140,13 +162,16 @@ pub struct Stage {
     pub params: Vec<(String, ParamDecl)>,
     pub inputs: Vec<(String, InputDecl)>,
     pub outputs: Vec<(String, OutputDecl)>,
-    pub summary: Vec<(String, String)>,
+    pub summary: Vec<(String, SummaryDecl)>,
     pub command: Option<Vec<String>>,
 }
 
 impl Stage {
     pub fn param(&self, name: &str) -> Option<&ParamDecl> {
         self.params.iter().find(|(n, _)| n == name).map(|(_, d)| d)
+    }
+    pub fn summary_key(&self, name: &str) -> Option<&SummaryDecl> {
+        self.summary.iter().find(|(n, _)| n == name).map(|(_, d)| d)
     }
     pub fn input(&self, name: &str) -> Option<&InputDecl> {
         self.inputs.iter().find(|(n, _)| n == name).map(|(_, d)| d)
@@ -190,14 +215,18 @@ impl Catalogue {
                     return Err(format!("{file}: enum parameter `{n}` lists no values"));
                 }
             }
-            let summary = d
-                .summary
-                .iter()
-                .map(|(k, v)| {
-                    (
-                        k.as_str().unwrap_or_default().to_string(),
-                        v.as_str().unwrap_or_default().to_string(),
-                    )
+            let summary = ordered::<SummaryForm>(file, &d.summary)?
+                .into_iter()
+                .map(|(k, f)| {
+                    let decl = match f {
+                        SummaryForm::Doc(doc) => SummaryDecl {
+                            unit: None,
+                            optional: false,
+                            doc,
+                        },
+                        SummaryForm::Full(d) => d,
+                    };
+                    (k, decl)
                 })
                 .collect();
             stages.push(Stage {
