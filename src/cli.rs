@@ -12,6 +12,7 @@ use crate::pipeline::spec::{self, Plan};
 use crate::pipeline::store::Store;
 
 mod diff;
+mod gc;
 mod stages;
 mod table;
 
@@ -232,8 +233,18 @@ pub enum Command {
         #[arg(long)]
         columns: Option<String>,
     },
-    /// Remove scratch directories and artifacts no instance refers to.
+    /// Remove scratch directories and artifacts no instance refers to; with
+    /// --keep, also every instance the named pipelines' current plans do not
+    /// reference.
     Gc {
+        /// Keep only what these pipelines' current plans reference (their
+        /// instances, dynamic children and the children's inputs); remove
+        /// every other manifest and then the unreferenced artifacts.
+        #[arg(long, value_name = "PIPELINE", num_args = 1..)]
+        keep: Vec<PathBuf>,
+        /// List what would be removed and how many bytes; remove nothing.
+        #[arg(long)]
+        dry_run: bool,
         /// Store directory (default: $BPMCAL_STORE, else .bpmcal).
         #[arg(long)]
         store: Option<PathBuf>,
@@ -808,17 +819,32 @@ pub fn main_with(cli: Cli) -> Result<(), Exit> {
             }
             Ok(())
         }
-        Command::Gc { store } => {
+        Command::Gc {
+            store,
+            keep,
+            dry_run,
+        } => {
             let root = Store::default_root(store.as_deref()).map_err(|e| bad(e.to_string()))?;
             // Never creates a store, and checks the layout before taking the
             // lock (which creates LOCK).
             let store = Store::open_existing(&root).map_err(|e| bad(e.to_string()))?;
             store.check_layout().map_err(|e| bad(e.to_string()))?;
-            let _lock = store.lock(false).map_err(|e| failed(e.to_string()))?;
-            let r = store.gc().map_err(|e| match e {
-                crate::pipeline::store::StoreError::Layout { .. } => bad(e.to_string()),
-                other => failed(other.to_string()),
-            })?;
+            let keep_set = if keep.is_empty() {
+                None
+            } else {
+                Some(gc::keep_set(&store, &keep, &catalogue)?)
+            };
+            let _lock = if dry_run {
+                None
+            } else {
+                Some(store.lock(false).map_err(|e| failed(e.to_string()))?)
+            };
+            let r = store
+                .gc_with(keep_set.as_ref(), dry_run)
+                .map_err(|e| match e {
+                    crate::pipeline::store::StoreError::Layout { .. } => bad(e.to_string()),
+                    other => failed(other.to_string()),
+                })?;
             for b in &r.untrusted {
                 eprintln!(
                     "bpmcal: warning: {}: {} (kept every object it mentions)",
@@ -826,10 +852,46 @@ pub fn main_with(cli: Cli) -> Result<(), Exit> {
                     b.problem
                 );
             }
-            println!(
-                "removed {} unreferenced artifacts ({} bytes) and {} scratch directories",
-                r.objects, r.bytes, r.scratch
-            );
+            let rel = |p: &Path| {
+                p.strip_prefix(&store.root)
+                    .unwrap_or(p)
+                    .display()
+                    .to_string()
+            };
+            if dry_run {
+                for m in &r.removed_manifests {
+                    println!(
+                        "would remove {} {} ({} bytes)",
+                        rel(&m.path),
+                        m.what,
+                        m.bytes
+                    );
+                }
+                for o in &r.removed_objects {
+                    println!("would remove {} ({} bytes)", rel(&o.path), o.bytes);
+                }
+                println!(
+                    "would remove {} manifests, {} artifacts ({} bytes) and {} scratch directories",
+                    r.manifests, r.objects, r.bytes, r.scratch
+                );
+            } else {
+                let sum = |v: &[crate::pipeline::store::GcItem]| -> u64 {
+                    v.iter().map(|i| i.bytes).sum()
+                };
+                if keep_set.is_some() {
+                    println!(
+                        "removed {} manifests ({} bytes) the kept pipelines do not reference",
+                        r.manifests,
+                        sum(&r.removed_manifests)
+                    );
+                }
+                println!(
+                    "removed {} unreferenced artifacts ({} bytes) and {} scratch directories",
+                    r.objects,
+                    sum(&r.removed_objects),
+                    r.scratch
+                );
+            }
             Ok(())
         }
     }

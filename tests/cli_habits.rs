@@ -456,3 +456,149 @@ fn every_flag_and_argument_has_help_text() {
     }
     assert!(missing.is_empty(), "no help text: {missing:?}");
 }
+
+fn manifest_count(dir: &Path) -> usize {
+    std::fs::read_dir(dir.join(".bpmcal/instances"))
+        .unwrap()
+        .count()
+}
+
+fn object_files(dir: &Path) -> Vec<(std::path::PathBuf, u64)> {
+    let mut out = Vec::new();
+    for sub in std::fs::read_dir(dir.join(".bpmcal/objects")).unwrap() {
+        for f in std::fs::read_dir(sub.unwrap().path()).unwrap() {
+            let p = f.unwrap().path();
+            let n = std::fs::metadata(&p).unwrap().len();
+            out.push((p, n));
+        }
+    }
+    out.sort();
+    out
+}
+
+#[test]
+fn gc_keep_removes_only_what_the_kept_pipelines_do_not_reference() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    write(d, "sweep.yaml", SWEEP);
+    write(
+        d,
+        "other.yaml",
+        "stages:\n  tri:\n    uses: packing\n    with: {method: lattice, lattice: hex, nx: 4, ny: 4, radius: 2.0e-3}\n",
+    );
+    let sweep = run_json(d, "sweep.yaml", &[]);
+    let other = run_json(d, "other.yaml", &[]);
+    assert_eq!(manifest_count(d), 5);
+    let before = object_files(d);
+    // Dry run: lists the other pipeline's manifest and its two objects, with
+    // their sizes, and removes nothing.
+    let text = ok(&bpmcal(d, &["gc", "--keep", "sweep.yaml", "--dry-run"]));
+    let tri_key = stage(&other, "tri")["key"].as_str().unwrap();
+    let tri_manifest = d.join(format!(".bpmcal/instances/{tri_key}.json"));
+    let mbytes = std::fs::metadata(&tri_manifest).unwrap().len();
+    assert!(
+        text.contains(&format!(
+            "would remove instances/{tri_key}.json tri (packing) ({mbytes} bytes)"
+        )),
+        "{text}"
+    );
+    let tri_objects: Vec<&(std::path::PathBuf, u64)> = before
+        .iter()
+        .filter(|(p, _)| {
+            stage(&other, "tri")["outputs"]
+                .as_object()
+                .unwrap()
+                .values()
+                .any(|o| Path::new(o.as_str().unwrap()).file_name() == p.file_name())
+        })
+        .collect();
+    assert_eq!(tri_objects.len(), 2);
+    let obytes: u64 = tri_objects.iter().map(|(_, n)| n).sum();
+    assert!(
+        text.ends_with(&format!(
+            "would remove 1 manifests, 2 artifacts ({} bytes) and 0 scratch directories\n",
+            mbytes + obytes
+        )),
+        "{text}"
+    );
+    assert_eq!(object_files(d), before, "a dry run removes nothing");
+    assert_eq!(manifest_count(d), 5);
+    // The real thing.
+    let text = ok(&bpmcal(d, &["gc", "--keep", "sweep.yaml"]));
+    assert!(
+        text.contains(&format!(
+            "removed 1 manifests ({mbytes} bytes) the kept pipelines do not reference"
+        )),
+        "{text}"
+    );
+    assert!(text.contains(&format!(
+        "removed 2 unreferenced artifacts ({obytes} bytes)"
+    )));
+    assert!(!tri_manifest.exists());
+    assert_eq!(object_files(d).len(), before.len() - 2);
+    ok(&bpmcal(d, &["verify"]));
+    // The kept pipeline is entirely cached; the other one runs again.
+    let again = run_json(d, "sweep.yaml", &[]);
+    assert_eq!(count(&again, "cached"), 4);
+    assert_eq!(
+        statuses(&again),
+        statuses(&sweep)
+            .into_iter()
+            .map(|(i, _, k)| (i, "cached".into(), k))
+            .collect::<Vec<_>>()
+    );
+    assert_eq!(count(&run_json(d, "other.yaml", &[]), "ran"), 1);
+}
+
+#[test]
+fn gc_keep_keeps_dynamic_children_of_kept_instances() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    // The α fit reruns every packing with the calibrated stiffness as
+    // dynamic instances: they are not in the plan but the fit refers to them.
+    let yaml = EVERY_STAGE.split("  rpack:").next().unwrap().to_string()
+        + "  fem:\n    uses: fem_reference\n    with: {E: \"${E}\", nu: \"${nu}\", pressure: \"${pressure}\", bottom: roller, triangles: 200}\n  elastic:\n    uses: elastic_run\n    inputs: {packing: pack}\n    with: {E: \"${E}\", nu: \"${nu}\", pressure: \"${pressure}\", bottom: roller}\n  alpha:\n    uses: alpha_fit\n    inputs: {elastic: elastic, fem: fem}\n";
+    write(d, "fit.yaml", &yaml);
+    let first = run_json(d, "fit.yaml", &[]);
+    let children = stage(&first, "alpha")["dynamic"].as_array().unwrap().len();
+    assert!(children >= 4, "{}", stage(&first, "alpha"));
+    let n = manifest_count(d);
+    assert!(n >= first["stages"].as_array().unwrap().len() + children);
+    let text = ok(&bpmcal(d, &["gc", "--keep", "fit.yaml"]));
+    assert!(text.contains("removed 0 manifests"), "{text}");
+    assert_eq!(manifest_count(d), n);
+    assert_eq!(count(&run_json(d, "fit.yaml", &[]), "ran"), 0);
+}
+
+#[test]
+fn gc_keep_never_follows_a_symlink_and_refuses_an_empty_keep_set() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    write(d, "p.yaml", SWEEP);
+    run_json(d, "p.yaml", &[]);
+    let outside = tempfile::tempdir().unwrap();
+    let precious = write(outside.path(), "precious.json", "{}");
+    let link = d.join(format!(".bpmcal/instances/{}.json", "ab".repeat(32)));
+    std::os::unix::fs::symlink(&precious, &link).unwrap();
+    write(
+        d,
+        "none.yaml",
+        "stages:\n  lone:\n    uses: packing\n    with: {method: lattice, nx: 3, ny: 3, radius: 1.0e-3}\n",
+    );
+    let o = bpmcal(d, &["gc", "--keep", "none.yaml"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("no instance of none.yaml has a stored result"));
+    assert_eq!(manifest_count(d), 5, "nothing removed");
+    let o = bpmcal(d, &["gc", "--keep", "p.yaml"]);
+    ok(&o);
+    assert!(precious.exists(), "gc followed a symlink out of the store");
+    assert!(
+        std::fs::symlink_metadata(&link).is_ok(),
+        "untrusted entries stay"
+    );
+    assert!(
+        stderr(&o).contains("kept every object it mentions"),
+        "{}",
+        stderr(&o)
+    );
+}

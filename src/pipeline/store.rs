@@ -714,10 +714,47 @@ impl Store {
     /// manifest mentions. Returns (objects removed, bytes freed, scratch
     /// entries removed, untrusted manifests).
     pub fn gc(&self) -> Result<GcReport, StoreError> {
+        self.gc_with(None, false)
+    }
+
+    /// [`Store::gc`], and with `keep` also every trusted manifest whose key
+    /// is not in `keep` (and then the objects only those manifests
+    /// referred to). Untrusted manifests are never removed and their
+    /// objects are kept. With `dry_run` nothing is removed: the report
+    /// lists what would go.
+    pub fn gc_with(
+        &self,
+        keep: Option<&std::collections::HashSet<String>>,
+        dry_run: bool,
+    ) -> Result<GcReport, StoreError> {
         self.check_layout()?;
         let (good, bad) = self.scan_manifests()?;
+        let mut r = GcReport::default();
         let mut live = std::collections::HashSet::new();
         for m in &good {
+            if keep.is_some_and(|k| !k.contains(&m.key)) {
+                let p = self.manifest_path(&m.key);
+                // scan_manifests read it as a regular file under
+                // instances/ named KEY.json; a symlink is never removed
+                // (nor followed).
+                let Ok(md) = fs::symlink_metadata(&p) else {
+                    continue;
+                };
+                if !md.file_type().is_file() {
+                    continue;
+                }
+                if !dry_run {
+                    fs::remove_file(&p).map_err(io(&p))?;
+                }
+                r.manifests += 1;
+                r.bytes += md.len();
+                r.removed_manifests.push(GcItem {
+                    path: p,
+                    bytes: md.len(),
+                    what: format!("{} ({})", m.instance, m.stage),
+                });
+                continue;
+            }
             for o in m.outputs.values() {
                 live.insert(o.hash.clone());
             }
@@ -729,18 +766,19 @@ impl Store {
             .filter_map(|b| read_small(&b.path, MANIFEST_MAX_BYTES).ok())
             .map(|b| String::from_utf8_lossy(&b).into_owned())
             .collect();
-        let mut r = GcReport {
-            untrusted: bad,
-            ..GcReport::default()
-        };
+        r.untrusted = bad;
         let objs = self.root.join("objects");
         let real_dir = |p: &Path| fs::symlink_metadata(p).is_ok_and(|m| m.file_type().is_dir());
-        for sub in fs::read_dir(&objs).map_err(io(&objs))?.flatten() {
+        let mut subs: Vec<_> = fs::read_dir(&objs).map_err(io(&objs))?.flatten().collect();
+        subs.sort_by_key(|e| e.file_name());
+        for sub in subs {
             let sp = sub.path();
             if !real_dir(&sp) {
                 continue;
             }
-            for f in fs::read_dir(&sp).map_err(io(&sp))?.flatten() {
+            let mut files: Vec<_> = fs::read_dir(&sp).map_err(io(&sp))?.flatten().collect();
+            files.sort_by_key(|e| e.file_name());
+            for f in files {
                 let fp = f.path();
                 let Ok(md) = fs::symlink_metadata(&fp) else {
                     continue;
@@ -753,9 +791,16 @@ impl Store {
                 if live.contains(&hash) || mentioned.iter().any(|t| t.contains(&hash)) {
                     continue;
                 }
-                fs::remove_file(&fp).map_err(io(&fp))?;
+                if !dry_run {
+                    fs::remove_file(&fp).map_err(io(&fp))?;
+                }
                 r.objects += 1;
                 r.bytes += md.len();
+                r.removed_objects.push(GcItem {
+                    path: fp,
+                    bytes: md.len(),
+                    what: String::new(),
+                });
             }
         }
         let t = self.root.join("tmp");
@@ -765,6 +810,10 @@ impl Store {
                 let Ok(md) = fs::symlink_metadata(&p) else {
                     continue;
                 };
+                if dry_run {
+                    r.scratch += 1;
+                    continue;
+                }
                 // remove_dir_all does not follow symlinks inside the tree;
                 // a symlink itself is unlinked, never followed.
                 let res = if md.file_type().is_dir() {
@@ -781,11 +830,26 @@ impl Store {
     }
 }
 
-/// What `gc` did.
+/// One file `gc` removed (or would remove).
+#[derive(Debug, Clone)]
+pub struct GcItem {
+    pub path: PathBuf,
+    pub bytes: u64,
+    /// For a manifest: its instance and stage.
+    pub what: String,
+}
+
+/// What `gc` did (or, dry, would do).
 #[derive(Debug, Default)]
 pub struct GcReport {
+    /// Objects removed.
     pub objects: usize,
+    /// Manifests removed (`gc --keep` only).
+    pub manifests: usize,
+    /// Bytes of the objects and manifests removed.
     pub bytes: u64,
+    pub removed_objects: Vec<GcItem>,
+    pub removed_manifests: Vec<GcItem>,
     pub scratch: usize,
     pub untrusted: Vec<BadManifest>,
 }
