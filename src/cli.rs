@@ -13,6 +13,7 @@ use crate::pipeline::store::Store;
 
 mod diff;
 mod gc;
+mod publish;
 mod stages;
 mod table;
 
@@ -85,6 +86,10 @@ pub enum Command {
         /// SLURM CPUs per task (also the job's thread count).
         #[arg(long)]
         cpus_per_task: Option<usize>,
+        /// After the run, copy every output of every instance that ran or was
+        /// cached to DIR/INSTANCE/OUTPUT.FORMAT (temporary file, then rename).
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
     },
     /// Worker side of the SLURM executor: run one instance by key.
     ExecInstance {
@@ -384,6 +389,22 @@ fn print_run(r: &RunReport, dry: bool) {
     );
 }
 
+/// After a run: `--out DIR` and the plan's `publish:` entries (both only
+/// for instances that ran or were cached).
+fn publish_results(
+    plan: &Plan,
+    report: &RunReport,
+    pipeline: Option<&Path>,
+    out: Option<&Path>,
+    json: bool,
+) -> Result<(), Exit> {
+    let mut copies = publish::publish_copies(plan, report, &base_dir(pipeline))?;
+    if let Some(dir) = out {
+        copies.extend(publish::out_copies(report, dir));
+    }
+    publish::perform(&copies, json)
+}
+
 pub fn main_with(cli: Cli) -> Result<(), Exit> {
     let catalogue = Catalogue::embedded();
     match cli.command {
@@ -401,6 +422,7 @@ pub fn main_with(cli: Cli) -> Result<(), Exit> {
             partition,
             time,
             cpus_per_task,
+            out,
         } => {
             let executor = match executor.as_str() {
                 "local" => crate::pipeline::engine::Executor::Local,
@@ -454,6 +476,9 @@ pub fn main_with(cli: Cli) -> Result<(), Exit> {
                         println!("\n# sbatch script for {}:\n{script}", s.instance);
                     }
                 }
+            }
+            if !dry_run {
+                publish_results(&plan, &report, pipeline.as_deref(), out.as_deref(), json)?;
             }
             if let Some(f) = report.first_failure() {
                 let reason = f.reason.clone().unwrap_or_default();

@@ -602,3 +602,152 @@ fn gc_keep_never_follows_a_symlink_and_refuses_an_empty_keep_set() {
         stderr(&o)
     );
 }
+
+/// Every file under `dir`, relative, sorted.
+fn tree(dir: &Path) -> Vec<String> {
+    let mut out = Vec::new();
+    let mut todo = vec![dir.to_path_buf()];
+    while let Some(d) = todo.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                todo.push(p);
+            } else {
+                out.push(p.strip_prefix(dir).unwrap().display().to_string());
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+#[test]
+fn run_out_copies_every_output_byte_for_byte_per_instance() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    write(d, "p.yaml", SWEEP);
+    let doc = run_json(d, "p.yaml", &["--out", "named"]);
+    let mut expected = Vec::new();
+    for s in doc["stages"].as_array().unwrap() {
+        let id = s["instance"].as_str().unwrap();
+        for (name, path) in s["outputs"].as_object().unwrap() {
+            let to = format!("{id}/{name}.parquet");
+            let a = std::fs::read(d.join(path.as_str().unwrap())).unwrap();
+            let b = std::fs::read(d.join("named").join(&to)).unwrap();
+            assert!(a == b, "{to} differs from the stored object");
+            expected.push(to);
+        }
+    }
+    expected.sort();
+    assert_eq!(expected.len(), 8);
+    // No temporary files remain, and nothing else was written.
+    assert_eq!(tree(&d.join("named")), expected);
+    // A cached rerun publishes again (over the old files), and the copies
+    // are independent of the store: overwriting one leaves the object intact.
+    std::fs::write(d.join("named/square/particles.parquet"), b"edited").unwrap();
+    let again = run_json(d, "p.yaml", &["--out", "named"]);
+    assert_eq!(count(&again, "cached"), 4);
+    let stored = stage(&again, "square")["outputs"]["particles"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    assert_eq!(
+        std::fs::read(d.join(&stored)).unwrap(),
+        std::fs::read(d.join("named/square/particles.parquet")).unwrap()
+    );
+    ok(&bpmcal(d, &["verify"]));
+    // A dry run copies nothing.
+    let o = bpmcal(d, &["run", "p.yaml", "--dry-run", "--out", "dry"]);
+    ok(&o);
+    assert!(!d.join("dry").exists());
+}
+
+#[test]
+fn publish_mapping_copies_named_outputs_after_the_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    std::fs::create_dir(d.join("pipes")).unwrap();
+    let yaml = format!(
+        "{SWEEP}publish:\n  \"results/{{instance}}/particles.parquet\": pack.particles\n  \"results/square-bonds-{{key}}.parquet\": square.bonds\n"
+    );
+    write(&d.join("pipes"), "p.yaml", &yaml);
+    let o = bpmcal(d, &["run", "pipes/p.yaml"]);
+    let text = ok(&o);
+    // Paths are relative to the pipeline file's directory.
+    let base = d.join("pipes/results");
+    let doc = run_json(d, "pipes/p.yaml", &[]);
+    let sq_key = stage(&doc, "square")["key"].as_str().unwrap();
+    let mut want = vec![
+        "pack[0]/particles.parquet".to_string(),
+        "pack[1]/particles.parquet".to_string(),
+        "pack[2]/particles.parquet".to_string(),
+        format!("square-bonds-{}.parquet", &sq_key[..12]),
+    ];
+    want.sort();
+    assert_eq!(tree(&base), want);
+    assert!(
+        text.contains("published pipes/results/pack[1]/particles.parquet <- pack[1].particles"),
+        "{text}"
+    );
+    for k in 0..3 {
+        let id = format!("pack[{k}]");
+        let stored = stage(&doc, &id)["outputs"]["particles"].as_str().unwrap();
+        assert!(
+            std::fs::read(d.join(stored)).unwrap()
+                == std::fs::read(base.join(format!("{id}/particles.parquet"))).unwrap()
+        );
+    }
+    let (t, _) = bpmcal::artifact::read_parquet(&base.join("pack[2]/particles.parquet")).unwrap();
+    assert_eq!(t.rows(), 95);
+}
+
+#[test]
+fn publish_mistakes_are_exit_2_with_file_and_line_and_nothing_runs() {
+    let cases = [
+        (
+            "  \"r/x.parquet\": pack.particles\n",
+            "p.yaml:11:4: `publish: r/x.parquet`: stage `pack` has 3 instances: the path needs {instance}, {index} or {key}",
+        ),
+        (
+            "  \"r/{inst}.parquet\": pack.particles\n",
+            "p.yaml:11:4: `publish: r/{inst}.parquet`: unknown placeholder `{inst}`",
+        ),
+        (
+            "  \"r/{instance}.parquet\": pack.particle\n",
+            "p.yaml:11:4: `publish: r/{instance}.parquet`: `pack.particle`: stage type `packing` has no output `particle` (outputs: particles, bonds)",
+        ),
+        (
+            "  \"r/a.parquet\": squares.bonds\n",
+            "`squares.bonds`: no stage named `squares` (stages: pack, square)",
+        ),
+        (
+            "  \"../a.parquet\": square.bonds\n",
+            "p.yaml:11:4: `publish: ../a.parquet`: expected a relative path below the pipeline's directory",
+        ),
+        (
+            "  \"a.parquet\": {from: square.bonds}\n",
+            "`publish: a.parquet`: expected STAGE.OUTPUT (a string)",
+        ),
+    ];
+    for (entry, want) in cases {
+        let dir = tempfile::tempdir().unwrap();
+        write(dir.path(), "p.yaml", &format!("{SWEEP}publish:\n{entry}"));
+        let o = bpmcal(dir.path(), &["run", "p.yaml"]);
+        assert_eq!(o.status.code(), Some(2), "{entry}: {}", stderr(&o));
+        assert!(stderr(&o).contains(want), "{entry}: {}", stderr(&o));
+        assert!(!dir.path().join(".bpmcal/instances").exists() || manifest_count(dir.path()) == 0);
+    }
+    let dir = tempfile::tempdir().unwrap();
+    write(
+        dir.path(),
+        "p.yaml",
+        &format!("{SWEEP}publsh:\n  a.parquet: square.bonds\n"),
+    );
+    let o = bpmcal(dir.path(), &["run", "p.yaml"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("p.yaml:10:1: unknown field `publsh`"),
+        "{}",
+        stderr(&o)
+    );
+}

@@ -57,6 +57,9 @@ struct RawPipeline {
     #[serde(default)]
     stage_types: serde_yaml_ng::Mapping,
     stages: serde_yaml_ng::Mapping,
+    /// Named results: path template -> `STAGE.OUTPUT` (see [`Publish`]).
+    #[serde(default)]
+    publish: serde_yaml_ng::Mapping,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -113,6 +116,166 @@ pub struct Instance {
     pub sweep_values: serde_json::Map<String, Json>,
 }
 
+/// One `publish:` entry: after a run, every instance of `stage` that has
+/// output `output` is copied to `template` (relative to the pipeline file's
+/// directory) with `{instance}`, `{stage}`, `{index}` and `{key}` filled in.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Publish {
+    pub template: String,
+    pub stage: String,
+    pub output: String,
+}
+
+/// Placeholders a `publish:` path may use.
+pub const PUBLISH_PLACEHOLDERS: [&str; 4] = ["instance", "stage", "index", "key"];
+
+impl Publish {
+    /// The path for one instance: `index` is its position among the stage's
+    /// instances, `key` its key (the first 12 digits are used).
+    pub fn path(&self, instance: &str, index: usize, key: &str) -> String {
+        self.template
+            .replace("{instance}", instance)
+            .replace("{stage}", &self.stage)
+            .replace("{index}", &index.to_string())
+            .replace("{key}", &key[..key.len().min(12)])
+    }
+}
+
+/// Line and column of the `publish:` entry `template` (best effort).
+fn locate_publish(text: &str, template: &str) -> (Option<usize>, Option<usize>) {
+    let mut inside = false;
+    for (n, l) in text.lines().enumerate() {
+        let t = l.trim_start();
+        if l.len() == t.len() && !t.is_empty() && !t.starts_with('#') {
+            inside = t.starts_with("publish:");
+            if inside {
+                if let Some(p) = l.find(template) {
+                    return (Some(n + 1), Some(p + 1));
+                }
+                continue;
+            }
+        }
+        if inside {
+            if let Some(p) = l.find(template) {
+                return (Some(n + 1), Some(p + 1));
+            }
+        }
+    }
+    (None, None)
+}
+
+/// Check the `publish:` mapping against the declared stages.
+#[allow(clippy::result_large_err)] // parsed once per command; the error carries its location
+fn parse_publish(
+    file: &str,
+    text: &str,
+    raw: &serde_yaml_ng::Mapping,
+    stages: &[StageSpec],
+    catalogue: &Catalogue,
+    instances_of: impl Fn(usize) -> usize,
+) -> Result<Vec<Publish>, SpecError> {
+    let mut out = Vec::new();
+    for (k, v) in raw {
+        let err = |template: &str, message: String| {
+            let (line, column) = locate_publish(text, template);
+            SpecError {
+                file: file.to_string(),
+                line,
+                column,
+                stage: None,
+                key: Some(format!("publish: {template}")),
+                message,
+            }
+        };
+        let Some(template) = k.as_str() else {
+            return Err(err(
+                "",
+                "keys must be path templates (strings), e.g. \"results/{instance}/series.parquet\""
+                    .into(),
+            ));
+        };
+        let Some(target) = v.as_str() else {
+            return Err(err(
+                template,
+                "expected STAGE.OUTPUT (a string), e.g. compression.series".into(),
+            ));
+        };
+        let Some((stage, output)) = target.split_once('.') else {
+            return Err(err(
+                template,
+                format!("`{target}`: expected STAGE.OUTPUT, e.g. compression.series"),
+            ));
+        };
+        let Some(si) = stages.iter().position(|s| s.name == stage) else {
+            let names: Vec<&str> = stages.iter().map(|s| s.name.as_str()).collect();
+            return Err(err(
+                template,
+                format!(
+                    "`{target}`: no stage named `{stage}` (stages: {})",
+                    names.join(", ")
+                ),
+            ));
+        };
+        let decl = catalogue
+            .get(&stages[si].uses)
+            .expect("stage types checked");
+        if decl.output(output).is_none() {
+            let outs: Vec<&str> = decl.outputs.iter().map(|(n, _)| n.as_str()).collect();
+            return Err(err(
+                template,
+                format!(
+                    "`{target}`: stage type `{}` has no output `{output}` (outputs: {})",
+                    decl.name,
+                    outs.join(", ")
+                ),
+            ));
+        }
+        if template.is_empty()
+            || template.starts_with('/')
+            || template.contains('\0')
+            || template.split('/').any(|c| c == ".." || c.is_empty())
+        {
+            return Err(err(
+                template,
+                "expected a relative path below the pipeline's directory (no leading `/`, no `..`, no empty component)".into(),
+            ));
+        }
+        let mut rest = template;
+        while let Some(open) = rest.find('{') {
+            let close = rest[open..].find('}').map(|c| open + c).ok_or_else(|| {
+                err(
+                    template,
+                    "unclosed `{` (placeholders: {instance}, {stage}, {index}, {key})".into(),
+                )
+            })?;
+            let name = &rest[open + 1..close];
+            if !PUBLISH_PLACEHOLDERS.contains(&name) {
+                return Err(err(
+                    template,
+                    format!("unknown placeholder `{{{name}}}` (placeholders: {{instance}}, {{stage}}, {{index}}, {{key}})"),
+                ));
+            }
+            rest = &rest[close + 1..];
+        }
+        let distinct = ["{instance}", "{index}", "{key}"]
+            .iter()
+            .any(|p| template.contains(p));
+        let n = instances_of(si);
+        if n > 1 && !distinct {
+            return Err(err(
+                template,
+                format!("stage `{stage}` has {n} instances: the path needs {{instance}}, {{index}} or {{key}} so they do not overwrite each other"),
+            ));
+        }
+        out.push(Publish {
+            template: template.to_string(),
+            stage: stage.to_string(),
+            output: output.to_string(),
+        });
+    }
+    Ok(out)
+}
+
 #[derive(Debug, Clone)]
 pub struct Plan {
     /// The embedded catalogue plus the pipeline's own `stage_types:`.
@@ -122,6 +285,8 @@ pub struct Plan {
     pub doc: Option<String>,
     pub stages: Vec<StageSpec>,
     pub instances: Vec<Instance>,
+    /// The `publish:` entries, checked against the stages and their outputs.
+    pub publish: Vec<Publish>,
 }
 
 impl Plan {
@@ -671,7 +836,11 @@ pub fn parse(
             }
         }
     }
+    let publish = parse_publish(file, text, &raw.publish, &stages, catalogue, |si| {
+        instances.iter().filter(|i| i.stage == si).count()
+    })?;
     Ok(Plan {
+        publish,
         catalogue: catalogue.clone(),
         file: file.to_string(),
         name: raw.name.unwrap_or_else(|| {
