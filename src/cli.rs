@@ -178,6 +178,10 @@ pub enum Command {
     Lineage {
         /// A Parquet artifact (in the store or a copy outside it).
         file: PathBuf,
+        /// Every instance with all its parameters and inputs, dynamic
+        /// instances in full (the default is a compact tree).
+        #[arg(long)]
+        full: bool,
         /// Store directory (default: $BPMCAL_STORE, else .bpmcal).
         #[arg(long)]
         store: Option<PathBuf>,
@@ -691,13 +695,23 @@ pub fn main_with(cli: Cli) -> Result<(), Exit> {
             }
             Ok(())
         }
-        Command::Lineage { file, store, json } => {
+        Command::Lineage {
+            file,
+            store,
+            json,
+            full,
+        } => {
             let store = open_store(store.as_deref())?;
             let tree = crate::pipeline::lineage::lineage(&store, &file).map_err(bad)?;
             if json {
                 println!("{}", serde_json::to_string_pretty(&tree).unwrap());
-            } else {
+            } else if full {
                 crate::pipeline::lineage::print_tree(&tree, 0);
+            } else {
+                print!(
+                    "{}",
+                    crate::pipeline::lineage::compact_tree(&tree, &catalogue)
+                );
             }
             Ok(())
         }

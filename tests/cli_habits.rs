@@ -751,3 +751,68 @@ fn publish_mistakes_are_exit_2_with_file_and_line_and_nothing_runs() {
         stderr(&o)
     );
 }
+
+#[test]
+fn lineage_prints_each_instance_once_with_changed_parameters_and_main_results() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let yaml = "stages:\n  rpack:\n    uses: packing\n    with: {method: random, count: 300, packing_fraction: 0.95, width: 0.02, height: 0.02}\n  comp:\n    uses: compression_test\n    inputs: {packing: rpack}\n    with: {E: 30.0e9, nu: 0.22, alpha: 1.2}\n  frac:\n    uses: fracture_statistics\n    inputs: {compression: comp}\n    with: {state: end}\n";
+    write(d, "p.yaml", yaml);
+    let doc = run_json(d, "p.yaml", &[]);
+    let field = stage(&doc, "frac")["outputs"]["field"].as_str().unwrap();
+    let text = ok(&bpmcal(d, &["lineage", field]));
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.len(), 4, "{text}");
+    assert!(lines[0].starts_with(field) && lines[0].contains("(field of fracture_statistics"));
+    let key = |id: &str| stage(&doc, id)["key"].as_str().unwrap()[..12].to_string();
+    assert!(
+        lines[1].starts_with(&format!(
+            "fracture_statistics `frac` {}  state=end  → fracture_degree=",
+            key("frac")
+        )),
+        "{}",
+        lines[1]
+    );
+    assert!(
+        lines[2].starts_with(&format!(
+            "└─ compression <- compression_test `comp` {}  ",
+            key("comp")
+        )),
+        "{}",
+        lines[2]
+    );
+    // Only what differs from the declared defaults: E = 30 GPa and
+    // nu = 0.22, set in the file, are the defaults and are not shown.
+    assert!(lines[2].contains(" alpha=1.2 "), "{}", lines[2]);
+    assert!(
+        !lines[2].contains(" E=") && !lines[2].contains(" nu="),
+        "{}",
+        lines[2]
+    );
+    assert!(!lines[2].contains("platen_velocity"), "{}", lines[2]);
+    let e = stage(&doc, "comp")["summary"]["youngs_modulus"]
+        .as_f64()
+        .unwrap();
+    let shown: f64 = lines[2]
+        .split("youngs_modulus=")
+        .nth(1)
+        .unwrap()
+        .split(' ')
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!((shown / e - 1.0).abs() < 1e-5, "{shown} vs {e}");
+    // The compression test reads two outputs of the packing: one branch.
+    assert!(
+        lines[3].starts_with(&format!("   └─ packing <- packing `rpack` {}  count=300 height=0.02 packing_fraction=0.95 width=0.02  → particles=300 ", key("rpack"))),
+        "{}",
+        lines[3]
+    );
+    assert_eq!(text.matches("`rpack`").count(), 1);
+    // --full keeps the former form: every parameter, every input edge.
+    let full = ok(&bpmcal(d, &["lineage", field, "--full"]));
+    assert!(full.contains("relax_iterations=20000"), "{full}");
+    assert!(full.contains("shown above"), "{full}");
+    assert!(full.matches("`rpack`").count() >= 2);
+}
