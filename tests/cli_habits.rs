@@ -816,3 +816,106 @@ fn lineage_prints_each_instance_once_with_changed_parameters_and_main_results() 
     assert!(full.contains("shown above"), "{full}");
     assert!(full.matches("`rpack`").count() >= 2);
 }
+
+/// The code blocks of a Markdown file whose first line is `# file: NAME`.
+fn doc_files(md: &str) -> Vec<(String, String)> {
+    let mut out = Vec::new();
+    let mut lines = md.lines();
+    while let Some(l) = lines.next() {
+        if !l.starts_with("```") || l.len() == 3 {
+            continue;
+        }
+        let body: Vec<&str> = lines.by_ref().take_while(|l| *l != "```").collect();
+        if let Some(name) = body.first().and_then(|f| f.strip_prefix("# file: ")) {
+            out.push((name.trim().to_string(), body[1..].join("\n") + "\n"));
+        }
+    }
+    out
+}
+
+#[test]
+fn stage_types_doc_example_runs_and_its_numbers_match_the_packings() {
+    let py = std::process::Command::new("python3")
+        .args(["-c", "import pyarrow"])
+        .output();
+    assert!(
+        py.is_ok_and(|o| o.status.success()),
+        "pyarrow is required for this test: python3 -m pip install pyarrow (scripts/test.sh installs it)"
+    );
+    let md = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/stage-types.md"))
+        .unwrap();
+    let files = doc_files(&md);
+    let names: Vec<&str> = files.iter().map(|(n, _)| n.as_str()).collect();
+    assert_eq!(names, ["bond_histogram.py", "example.yaml"]);
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    for (name, text) in &files {
+        write(d, name, text);
+    }
+    let o = bpmcal(d, &["run", "example.yaml"]);
+    let text = ok(&o);
+    assert!(text.contains("done: 4 ran, 0 cached"), "{text}");
+    assert!(text.contains("published results/hist[1]/histogram.parquet <- hist[1].histogram"));
+    let doc = run_json(d, "example.yaml", &[]);
+    assert_eq!(count(&doc, "cached"), 4);
+    for k in 0..2 {
+        let pack = stage(&doc, &format!("pack[{k}]"));
+        let hist = stage(&doc, &format!("hist[{k}]"));
+        assert_eq!(hist["summary"]["particles"], pack["summary"]["particles"]);
+        assert_eq!(hist["summary"]["particles"], 500);
+        let nc = num(pack, "coordination_number");
+        assert!(
+            (num(hist, "mean_bonds") - nc).abs() < 1e-12,
+            "{} vs {nc}",
+            num(hist, "mean_bonds")
+        );
+        // The histogram, read back from the published copy.
+        let path = d.join(format!("results/hist[{k}]/histogram.parquet"));
+        let stored = d.join(hist["outputs"]["histogram"].as_str().unwrap());
+        assert!(std::fs::read(&path).unwrap() == std::fs::read(&stored).unwrap());
+        let (t, md) = bpmcal::artifact::read_parquet(&path).unwrap();
+        let counts = t.f64s("h", "particles").unwrap();
+        let bonds = t.f64s("h", "bonds").unwrap();
+        assert_eq!(counts.iter().sum::<f64>(), 500.0);
+        let total: f64 = bonds.iter().zip(&counts).map(|(b, c)| b * c).sum();
+        assert_eq!(
+            total,
+            2.0 * num(pack, "bonds"),
+            "Σ bonds per particle = 2 × bonds"
+        );
+        assert_eq!(*bonds.last().unwrap(), num(hist, "max_bonds"));
+        let below: f64 = bonds
+            .iter()
+            .zip(&counts)
+            .filter(|(b, _)| **b < 3.0)
+            .map(|(_, c)| c)
+            .sum();
+        assert!((num(hist, "share_below_min") - below / 500.0).abs() < 1e-15);
+        assert!(md
+            .iter()
+            .any(|(k, v)| k == "bpmcal.stage" && v == "bond_histogram"));
+    }
+    // The table of the external stage: the fan-out input and the summary.
+    let (h, rows) = csv(&ok(&bpmcal(d, &["table", "example.yaml", "hist"])));
+    assert_eq!(
+        h,
+        [
+            "instance",
+            "status",
+            "key",
+            "packing",
+            "particles",
+            "mean_bonds",
+            "max_bonds",
+            "share_below_min"
+        ]
+    );
+    assert_eq!(rows[1][3], "pack[1]");
+    // Editing the script reruns the two histograms only.
+    let script = d.join("bond_histogram.py");
+    let edited = std::fs::read_to_string(&script).unwrap() + "# edited\n";
+    std::fs::write(&script, edited).unwrap();
+    let again = run_json(d, "example.yaml", &[]);
+    assert_eq!(count(&again, "ran"), 2);
+    assert_eq!(stage(&again, "pack[0]")["status"], "cached");
+}
