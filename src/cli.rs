@@ -11,6 +11,12 @@ use crate::pipeline::engine::{Engine, RunOptions, RunReport, Status};
 use crate::pipeline::spec::{self, Plan};
 use crate::pipeline::store::Store;
 
+mod diff;
+mod gc;
+mod publish;
+mod stages;
+mod table;
+
 /// The embedded default pipeline (`bpmcal run` without a file).
 pub const DEFAULT_PIPELINE: (&str, &str) = (
     "pipelines/default.yaml",
@@ -41,6 +47,7 @@ pub enum Command {
         after_help = "Environment: BPMCAL_STORE (the store, default .bpmcal), BPMCAL_MEMORY_LIMIT (memory a run may plan for, e.g. 512G; default the physical memory), BPMCAL_MAX_INPUT_BYTES (largest file a path parameter may name, default 4G), RAYON_NUM_THREADS (threads)."
     )]
     Run {
+        /// The pipeline file (default: the embedded pipelines/default.yaml).
         pipeline: Option<PathBuf>,
         /// Override a parameter: STAGE.PARAM=VALUE or SHARED=VALUE (repeatable).
         #[arg(long = "set", value_name = "K=V")]
@@ -79,57 +86,123 @@ pub enum Command {
         /// SLURM CPUs per task (also the job's thread count).
         #[arg(long)]
         cpus_per_task: Option<usize>,
+        /// After the run, copy every output of every instance that ran or was
+        /// cached to DIR/INSTANCE/OUTPUT.FORMAT (temporary file, then rename).
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
     },
     /// Worker side of the SLURM executor: run one instance by key.
     ExecInstance {
+        /// The instance key (its job spec is STORE/jobs/KEY.json).
         key: String,
+        /// Store directory (default: $BPMCAL_STORE, else .bpmcal).
         #[arg(long)]
         store: Option<PathBuf>,
     },
     /// List the stage types with their parameters and units.
     Stages {
+        /// One JSON document on stdout.
         #[arg(long)]
         json: bool,
     },
     /// Show the summary of a stage's instances (from the store).
     Show {
+        /// The pipeline file.
         pipeline: PathBuf,
+        /// A stage name (all its instances) or an instance name.
         stage: String,
+        /// Store directory (default: $BPMCAL_STORE, else .bpmcal).
         #[arg(long)]
         store: Option<PathBuf>,
+        /// Override a parameter, as for `run` (repeatable).
         #[arg(long = "set", value_name = "K=V")]
         set: Vec<String>,
+        /// One JSON document on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// One row per instance of a stage: varied parameters and inputs, and
+    /// every scalar summary value (instances not run are listed as `not run`).
+    Table {
+        /// The pipeline file.
+        pipeline: PathBuf,
+        /// A stage name of the pipeline.
+        stage: String,
+        /// Output format (parquet needs --output).
+        #[arg(long, value_enum, default_value = "csv")]
+        format: table::TableFormat,
+        /// Write to FILE (temporary file, then rename) instead of stdout.
+        #[arg(long, value_name = "FILE")]
+        output: Option<PathBuf>,
+        /// Store directory (default: $BPMCAL_STORE, else .bpmcal).
+        #[arg(long)]
+        store: Option<PathBuf>,
+        /// Override a parameter, as for `run` (repeatable).
+        #[arg(long = "set", value_name = "K=V")]
+        set: Vec<String>,
+    },
+    /// Two instances side by side: parameters, inputs and summaries, the
+    /// fields that differ marked with `*`.
+    Diff {
+        /// The pipeline file.
+        pipeline: PathBuf,
+        /// An instance name as in the plan (e.g. `pack[0]`).
+        a: String,
+        /// Another instance name.
+        b: String,
+        /// Store directory (default: $BPMCAL_STORE, else .bpmcal).
+        #[arg(long)]
+        store: Option<PathBuf>,
+        /// Override a parameter, as for `run` (repeatable).
+        #[arg(long = "set", value_name = "K=V")]
+        set: Vec<String>,
+        /// One JSON document on stdout.
         #[arg(long)]
         json: bool,
     },
     /// Fresh / stale / missing state of every instance, with reasons.
     Status {
+        /// The pipeline file (default: the embedded pipelines/default.yaml).
         pipeline: Option<PathBuf>,
+        /// Store directory (default: $BPMCAL_STORE, else .bpmcal).
         #[arg(long)]
         store: Option<PathBuf>,
+        /// Override a parameter, as for `run` (repeatable).
         #[arg(long = "set", value_name = "K=V")]
         set: Vec<String>,
+        /// One JSON document on stdout.
         #[arg(long)]
         json: bool,
     },
     /// The provenance tree of an artifact back to its sources.
     Lineage {
+        /// A Parquet artifact (in the store or a copy outside it).
         file: PathBuf,
+        /// Every instance with all its parameters and inputs, dynamic
+        /// instances in full (the default is a compact tree).
+        #[arg(long)]
+        full: bool,
+        /// Store directory (default: $BPMCAL_STORE, else .bpmcal).
         #[arg(long)]
         store: Option<PathBuf>,
+        /// One JSON document on stdout.
         #[arg(long)]
         json: bool,
     },
     /// The pipeline's DAG as Graphviz dot or Mermaid.
     Dag {
+        /// The pipeline file (default: the embedded pipelines/default.yaml).
         pipeline: Option<PathBuf>,
+        /// Graphviz dot or Mermaid.
         #[arg(long, value_enum, default_value = "dot")]
         format: DagFormat,
     },
     /// Re-hash every stored artifact and name any that are corrupt.
     Verify {
+        /// Store directory (default: $BPMCAL_STORE, else .bpmcal).
         #[arg(long)]
         store: Option<PathBuf>,
+        /// One JSON document on stdout.
         #[arg(long)]
         json: bool,
     },
@@ -142,30 +215,46 @@ pub enum Command {
         /// Only these groups (repeatable).
         #[arg(long)]
         only: Vec<String>,
+        /// The report file (plots go next to it).
         #[arg(long, default_value = "bench/REPORT.md")]
         out: PathBuf,
     },
     /// Regenerate the paper's figures (PNG and SVG) and REPORT.md from the
     /// pipeline's artifacts, running only what is not cached.
     Report {
+        /// The pipeline file (default: the embedded pipelines/default.yaml).
         pipeline: Option<PathBuf>,
+        /// Store directory (default: $BPMCAL_STORE, else .bpmcal).
         #[arg(long)]
         store: Option<PathBuf>,
         /// Output directory (default: report/ in the working directory).
         #[arg(long, default_value = "report")]
         out: PathBuf,
+        /// Override a parameter, as for `run` (repeatable).
         #[arg(long = "set", value_name = "K=V")]
         set: Vec<String>,
     },
     /// Print a Parquet artifact as CSV (its provenance as `#` comment lines).
     Export {
+        /// A Parquet artifact.
         file: PathBuf,
         /// Only these columns, comma-separated.
         #[arg(long)]
         columns: Option<String>,
     },
-    /// Remove scratch directories and artifacts no instance refers to.
+    /// Remove scratch directories and artifacts no instance refers to; with
+    /// --keep, also every instance the named pipelines' current plans do not
+    /// reference.
     Gc {
+        /// Keep only what these pipelines' current plans reference (their
+        /// instances, dynamic children and the children's inputs); remove
+        /// every other manifest and then the unreferenced artifacts.
+        #[arg(long, value_name = "PIPELINE", num_args = 1..)]
+        keep: Vec<PathBuf>,
+        /// List what would be removed and how many bytes; remove nothing.
+        #[arg(long)]
+        dry_run: bool,
+        /// Store directory (default: $BPMCAL_STORE, else .bpmcal).
         #[arg(long)]
         store: Option<PathBuf>,
     },
@@ -304,6 +393,22 @@ fn print_run(r: &RunReport, dry: bool) {
     );
 }
 
+/// After a run: `--out DIR` and the plan's `publish:` entries (both only
+/// for instances that ran or were cached).
+fn publish_results(
+    plan: &Plan,
+    report: &RunReport,
+    pipeline: Option<&Path>,
+    out: Option<&Path>,
+    json: bool,
+) -> Result<(), Exit> {
+    let mut copies = publish::publish_copies(plan, report, &base_dir(pipeline))?;
+    if let Some(dir) = out {
+        copies.extend(publish::out_copies(report, dir));
+    }
+    publish::perform(&copies, json)
+}
+
 pub fn main_with(cli: Cli) -> Result<(), Exit> {
     let catalogue = Catalogue::embedded();
     match cli.command {
@@ -321,6 +426,7 @@ pub fn main_with(cli: Cli) -> Result<(), Exit> {
             partition,
             time,
             cpus_per_task,
+            out,
         } => {
             let executor = match executor.as_str() {
                 "local" => crate::pipeline::engine::Executor::Local,
@@ -375,6 +481,9 @@ pub fn main_with(cli: Cli) -> Result<(), Exit> {
                     }
                 }
             }
+            if !dry_run {
+                publish_results(&plan, &report, pipeline.as_deref(), out.as_deref(), json)?;
+            }
             if let Some(f) = report.first_failure() {
                 let reason = f.reason.clone().unwrap_or_default();
                 let code = if reason.starts_with("bad input") {
@@ -422,54 +531,12 @@ pub fn main_with(cli: Cli) -> Result<(), Exit> {
         }
         Command::Stages { json } => {
             if json {
-                let v: Vec<Json> = catalogue
-                    .stages
-                    .iter()
-                    .map(|s| {
-                        json!({
-                            "name": s.name, "version": s.version, "doc": s.doc,
-                            "params": s.params.iter().map(|(n, p)| json!({"name": n, "type": format!("{:?}", p.ty).to_lowercase(), "unit": p.unit, "default": p.default.as_ref().map(crate::pipeline::catalogue::yaml_to_json), "doc": p.doc})).collect::<Vec<_>>(),
-                            "inputs": s.inputs.iter().map(|(n, i)| json!({"name": n, "stage": i.stage, "many": i.many})).collect::<Vec<_>>(),
-                            "outputs": s.outputs.iter().map(|(n, o)| json!({"name": n, "format": o.format, "doc": o.doc})).collect::<Vec<_>>(),
-                        })
-                    })
-                    .collect();
-                println!("{}", serde_json::to_string_pretty(&v).unwrap());
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&stages::to_json(&catalogue)).unwrap()
+                );
             } else {
-                for s in &catalogue.stages {
-                    println!("{} (version {}): {}", s.name, s.version, s.doc);
-                    for (n, p) in &s.params {
-                        let unit = p
-                            .unit
-                            .as_deref()
-                            .map(|u| format!(" [{u}]"))
-                            .unwrap_or_default();
-                        let def = match &p.default {
-                            Some(d) => {
-                                format!(" = {}", crate::pipeline::catalogue::yaml_to_json(d))
-                            }
-                            None if p.optional => " (optional)".into(),
-                            None => " (required)".into(),
-                        };
-                        let vals = if p.values.is_empty() {
-                            String::new()
-                        } else {
-                            format!(" {{{}}}", p.values.join("|"))
-                        };
-                        println!("  {n}: {:?}{vals}{unit}{def} — {}", p.ty, p.doc);
-                    }
-                    for (n, i) in &s.inputs {
-                        println!(
-                            "  input {n} <- {}{}",
-                            i.stage.join("|"),
-                            if i.many { " (all instances)" } else { "" }
-                        );
-                    }
-                    for (n, o) in &s.outputs {
-                        println!("  output {n}.{}: {}", o.format, o.doc);
-                    }
-                    println!();
-                }
+                print!("{}", stages::to_text(&catalogue));
             }
             Ok(())
         }
@@ -527,6 +594,62 @@ pub fn main_with(cli: Cli) -> Result<(), Exit> {
             }
             Ok(())
         }
+        Command::Table {
+            pipeline,
+            stage,
+            format,
+            output,
+            store,
+            set,
+        } => {
+            let state = table::PlanState::load(
+                &pipeline,
+                &set,
+                store.as_deref(),
+                vec![stage.clone()],
+                &catalogue,
+            )?;
+            let grid = table::build(&state, &stage)?;
+            let not_run = grid
+                .rows
+                .iter()
+                .filter(|r| r[1] == Json::String("not run".into()))
+                .count();
+            let provenance = vec![
+                ("bpmcal.table.pipeline".to_string(), state.plan.file.clone()),
+                ("bpmcal.table.stage".to_string(), stage.clone()),
+            ];
+            table::emit(&grid, format, output.as_deref(), &provenance)?;
+            if not_run > 0 {
+                eprintln!(
+                    "bpmcal: {not_run} of {} instances of `{stage}` not run (`bpmcal run {}` computes them)",
+                    grid.rows.len(),
+                    pipeline.display()
+                );
+            }
+            Ok(())
+        }
+        Command::Diff {
+            pipeline,
+            a,
+            b,
+            store,
+            set,
+            json,
+        } => {
+            let state =
+                table::PlanState::load(&pipeline, &set, store.as_deref(), vec![], &catalogue)?;
+            let rows = diff::compare(&state, &a, &b)?;
+            if json {
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&diff::to_json(&a, &b, &rows)).unwrap()
+                );
+            } else {
+                print!("{}", diff::to_text(&a, &b, &rows));
+            }
+            Ok(())
+        }
         Command::Status {
             pipeline,
             store,
@@ -572,13 +695,23 @@ pub fn main_with(cli: Cli) -> Result<(), Exit> {
             }
             Ok(())
         }
-        Command::Lineage { file, store, json } => {
+        Command::Lineage {
+            file,
+            store,
+            json,
+            full,
+        } => {
             let store = open_store(store.as_deref())?;
             let tree = crate::pipeline::lineage::lineage(&store, &file).map_err(bad)?;
             if json {
                 println!("{}", serde_json::to_string_pretty(&tree).unwrap());
-            } else {
+            } else if full {
                 crate::pipeline::lineage::print_tree(&tree, 0);
+            } else {
+                print!(
+                    "{}",
+                    crate::pipeline::lineage::compact_tree(&tree, &catalogue)
+                );
             }
             Ok(())
         }
@@ -725,17 +858,32 @@ pub fn main_with(cli: Cli) -> Result<(), Exit> {
             }
             Ok(())
         }
-        Command::Gc { store } => {
+        Command::Gc {
+            store,
+            keep,
+            dry_run,
+        } => {
             let root = Store::default_root(store.as_deref()).map_err(|e| bad(e.to_string()))?;
             // Never creates a store, and checks the layout before taking the
             // lock (which creates LOCK).
             let store = Store::open_existing(&root).map_err(|e| bad(e.to_string()))?;
             store.check_layout().map_err(|e| bad(e.to_string()))?;
-            let _lock = store.lock(false).map_err(|e| failed(e.to_string()))?;
-            let r = store.gc().map_err(|e| match e {
-                crate::pipeline::store::StoreError::Layout { .. } => bad(e.to_string()),
-                other => failed(other.to_string()),
-            })?;
+            let keep_set = if keep.is_empty() {
+                None
+            } else {
+                Some(gc::keep_set(&store, &keep, &catalogue)?)
+            };
+            let _lock = if dry_run {
+                None
+            } else {
+                Some(store.lock(false).map_err(|e| failed(e.to_string()))?)
+            };
+            let r = store
+                .gc_with(keep_set.as_ref(), dry_run)
+                .map_err(|e| match e {
+                    crate::pipeline::store::StoreError::Layout { .. } => bad(e.to_string()),
+                    other => failed(other.to_string()),
+                })?;
             for b in &r.untrusted {
                 eprintln!(
                     "bpmcal: warning: {}: {} (kept every object it mentions)",
@@ -743,10 +891,46 @@ pub fn main_with(cli: Cli) -> Result<(), Exit> {
                     b.problem
                 );
             }
-            println!(
-                "removed {} unreferenced artifacts ({} bytes) and {} scratch directories",
-                r.objects, r.bytes, r.scratch
-            );
+            let rel = |p: &Path| {
+                p.strip_prefix(&store.root)
+                    .unwrap_or(p)
+                    .display()
+                    .to_string()
+            };
+            if dry_run {
+                for m in &r.removed_manifests {
+                    println!(
+                        "would remove {} {} ({} bytes)",
+                        rel(&m.path),
+                        m.what,
+                        m.bytes
+                    );
+                }
+                for o in &r.removed_objects {
+                    println!("would remove {} ({} bytes)", rel(&o.path), o.bytes);
+                }
+                println!(
+                    "would remove {} manifests, {} artifacts ({} bytes) and {} scratch directories",
+                    r.manifests, r.objects, r.bytes, r.scratch
+                );
+            } else {
+                let sum = |v: &[crate::pipeline::store::GcItem]| -> u64 {
+                    v.iter().map(|i| i.bytes).sum()
+                };
+                if keep_set.is_some() {
+                    println!(
+                        "removed {} manifests ({} bytes) the kept pipelines do not reference",
+                        r.manifests,
+                        sum(&r.removed_manifests)
+                    );
+                }
+                println!(
+                    "removed {} unreferenced artifacts ({} bytes) and {} scratch directories",
+                    r.objects,
+                    sum(&r.removed_objects),
+                    r.scratch
+                );
+            }
             Ok(())
         }
     }
