@@ -54,7 +54,8 @@ summary:
   dem_runs: {doc: "evaluations × packings"}
   packings: {doc: "ensemble size"}
   f_noise: {unit: "J/m³", doc: "noise of f: one packing's realisation scatter of A_f (the experiment is one specimen) combined with the ensemble mean's standard error"}
-  a_noise: {unit: "J/m³", doc: "realisation noise of A_f"}
+  a_noise: {unit: "J/m³", doc: "realisation noise of A_f at the root: one packing's spread pooled over the evaluations between the bracketing samples (the σ of gf_std)"}
+  a_noise_range: {unit: "J/m³", doc: "realisation noise of A_f pooled over the sampled range (the identifiability test's noise)"}
   a_trend: {unit: "J/m³", doc: "change of A_f over the sampled range"}
   trend_over_noise: {doc: "change of A_f over the range over the realisation noise"}
   slope: {unit: "J/m³ per J/m²", doc: "slope of A_f between the bracketing samples"}
