@@ -308,8 +308,7 @@ pub fn base_dir(path: Option<&Path>) -> PathBuf {
 pub fn load_plan(path: Option<&Path>, set: &[String], catalogue: &Catalogue) -> Result<Plan, Exit> {
     let (file, text) = match path {
         Some(p) => {
-            let text =
-                std::fs::read_to_string(p).map_err(|e| bad(format!("{}: {e}", p.display())))?;
+            let text = crate::pipeline::limits::read_input_text(p).map_err(bad)?;
             (p.display().to_string(), text)
         }
         None => (
@@ -780,6 +779,7 @@ pub fn main_with(cli: Cli) -> Result<(), Exit> {
             }
         }
         Command::Bench { quick, only, out } => {
+            crate::bench::check_groups(&only).map_err(bad)?;
             let dir = out
                 .parent()
                 .map(Path::to_path_buf)

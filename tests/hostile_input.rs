@@ -388,3 +388,83 @@ fn notches_that_meet_in_the_middle_are_exit_2_naming_notch_depth() {
     let o = bpmcal(dir.path(), &["run", "q.yaml"]);
     assert!(o.status.success(), "{}", stderr(&o));
 }
+
+/// `bpmcal ARGS` in `dir` with a deadline.
+fn cli_within(dir: &Path, args: &[&str], secs: u64) -> Output {
+    let mut child = Command::new(bin())
+        .args(args)
+        .current_dir(dir)
+        .env_remove("BPMCAL_STORE")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let t0 = Instant::now();
+    while child.try_wait().unwrap().is_none() {
+        if t0.elapsed() > Duration::from_secs(secs) {
+            let _ = child.kill();
+            panic!("bpmcal {args:?} still running after {secs} s (hang)");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    child.wait_with_output().unwrap()
+}
+
+#[test]
+fn a_fifo_or_a_device_as_the_pipeline_file_is_exit_2_not_a_hang_or_4_gb_read() {
+    let dir = tempfile::tempdir().unwrap();
+    let fifo = dir.path().join("p.yaml");
+    let c = std::ffi::CString::new(fifo.to_str().unwrap()).unwrap();
+    // SAFETY: mkfifo(3) on a NUL-terminated path.
+    assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0);
+    for file in [fifo.to_str().unwrap(), "/dev/zero", "/dev/urandom"] {
+        let o = cli_within(dir.path(), &["run", file, "--dry-run"], 10);
+        let e = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{file}: {e}");
+        assert!(e.contains("not a regular file"), "{file}: {e}");
+    }
+}
+
+#[test]
+fn empty_or_ill_formed_stage_and_shared_parameter_names_are_exit_2() {
+    let good = "method: lattice, nx: 5, ny: 5, radius: 1.0e-3";
+    for (yaml, needle) in [
+        (
+            format!("stages:\n  \"\":\n    uses: packing\n    with: {{{good}}}\n"),
+            "empty stage name",
+        ),
+        (
+            format!("stages:\n  \"a.b\":\n    uses: packing\n    with: {{{good}}}\n"),
+            "is not allowed in a name",
+        ),
+        (
+            format!("stages:\n  \"p[0]\":\n    uses: packing\n    with: {{{good}}}\n"),
+            "is not allowed in a name",
+        ),
+        (
+            format!("params:\n  \"\": 1\nstages:\n  p:\n    uses: packing\n    with: {{{good}}}\n"),
+            "empty shared parameter name",
+        ),
+        (
+            format!(
+                "params:\n  \"a.b\": 1\nstages:\n  p:\n    uses: packing\n    with: {{{good}}}\n"
+            ),
+            "is not allowed in a name",
+        ),
+    ] {
+        refused(&yaml, &[], &[needle]);
+    }
+}
+
+#[test]
+fn an_unknown_bench_group_is_exit_2() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = cli_within(
+        dir.path(),
+        &["bench", "--only", "nosuch", "--out", "b/R.md"],
+        10,
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("unknown bench group"));
+    assert!(!dir.path().join("b").exists(), "nothing written");
+}

@@ -515,3 +515,32 @@ fn a_store_whose_tmp_is_on_another_file_system_runs_and_verifies() {
     // Nothing left behind in the scratch file system.
     assert_eq!(std::fs::read_dir(scratch.path()).unwrap().count(), 0);
 }
+
+#[test]
+fn an_object_path_replaced_by_a_directory_is_quarantined_and_the_object_rewritten() {
+    let dir = small_store();
+    let store = dir.path().join(".bpmcal");
+    let first = run_json(dir.path(), "p.yaml", &[]);
+    let obj = dir.path().join(
+        stage(&first, "hex")["outputs"]["particles"]
+            .as_str()
+            .unwrap(),
+    );
+    let bytes = std::fs::read(&obj).unwrap();
+    std::fs::remove_file(&obj).unwrap();
+    std::fs::create_dir(&obj).unwrap();
+    std::fs::write(obj.join("inside"), "kept").unwrap();
+    let v = bpmcal_within(dir.path(), &["verify"], &[], 60);
+    assert_eq!(v.status.code(), Some(1), "verify names it: {}", stdout(&v));
+    let o = bpmcal_within(dir.path(), &["run", "p.yaml"], &[], 120);
+    assert!(o.status.success(), "run repairs it: {}", stderr(&o));
+    assert_eq!(std::fs::read(&obj).unwrap(), bytes, "the same bytes again");
+    let kept: Vec<_> = std::fs::read_dir(store.join("quarantine"))
+        .unwrap()
+        .flatten()
+        .filter(|e| e.path().join("inside").exists())
+        .collect();
+    assert_eq!(kept.len(), 1, "the directory is kept in quarantine/");
+    let v = bpmcal_within(dir.path(), &["verify"], &[], 60);
+    assert_eq!(v.status.code(), Some(0), "{}", stdout(&v));
+}

@@ -238,6 +238,20 @@ pub fn plots(rows: &[Row], dir: &std::path::Path) -> Vec<String> {
     written
 }
 
+/// Refuse a group name that is not a bench group (bad input, before
+/// anything runs).
+pub fn check_groups(only: &[String]) -> Result<(), String> {
+    for g in only {
+        if !GROUPS.contains(&g.as_str()) {
+            return Err(format!(
+                "--only {g}: unknown bench group (groups: {})",
+                GROUPS.join(", ")
+            ));
+        }
+    }
+    Ok(())
+}
+
 pub fn run(quick: bool, only: &[String]) -> Result<String, String> {
     run_with_plots(quick, only, None)
 }
@@ -252,14 +266,7 @@ pub fn run_with_plots(
     let t0 = std::time::Instant::now();
     let mut rows = Vec::new();
     let want = |g: &str| only.is_empty() || only.iter().any(|o| o == g);
-    for g in only {
-        if !GROUPS.contains(&g.as_str()) {
-            return Err(format!(
-                "unknown bench group `{g}` (groups: {})",
-                GROUPS.join(", ")
-            ));
-        }
-    }
+    check_groups(only)?;
     let _ = exe();
     let mut stress_rows = Vec::new();
     for g in GROUPS {

@@ -62,6 +62,35 @@ pub fn input_bytes_limit() -> Result<u64, String> {
     }
 }
 
+/// The text of a user's input file (a pipeline): refused unless it is a
+/// regular file (a FIFO would block for ever, a device never ends) of at
+/// most [`input_bytes_limit`] bytes, checked before anything is read.
+pub fn read_input_text(path: &std::path::Path) -> Result<String, String> {
+    let shown = path.display();
+    let md = std::fs::metadata(path).map_err(|e| format!("{shown}: {e}"))?;
+    if !md.is_file() {
+        return Err(format!(
+            "{shown}: not a regular file (a pipeline must be a file, not a directory, FIFO or device)"
+        ));
+    }
+    let cap = input_bytes_limit()?;
+    if md.len() > cap {
+        return Err(format!(
+            "{shown}: {} bytes, more than the {cap} an input file may have (set {INPUT_BYTES_ENV} to raise it)",
+            md.len()
+        ));
+    }
+    use std::io::Read;
+    let mut text = String::new();
+    std::fs::File::open(path)
+        .and_then(|f| f.take(cap + 1).read_to_string(&mut text))
+        .map_err(|e| format!("{shown}: {e}"))?;
+    if text.len() as u64 > cap {
+        return Err(format!("{shown}: grew past {cap} bytes while being read"));
+    }
+    Ok(text)
+}
+
 /// Human-readable bytes (binary units).
 pub fn human(b: f64) -> String {
     let units = ["B", "KiB", "MiB", "GiB", "TiB", "PiB", "EiB"];

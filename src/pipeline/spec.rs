@@ -441,6 +441,29 @@ pub fn parse_override(s: &str) -> Json {
     }
 }
 
+/// A stage or shared-parameter name: non-empty, no white space, none of
+/// `forbidden` (characters that `--set STAGE.PARAM`, `${NAME}` substitution,
+/// instance names `NAME[k]` or paths give a meaning), not starting with `-`.
+fn check_name(what: &str, name: &str, forbidden: &str) -> Result<(), String> {
+    if name.is_empty() {
+        return Err(format!(
+            "empty {what} name (expected a name such as `pack`)"
+        ));
+    }
+    if let Some(c) = name
+        .chars()
+        .find(|c| c.is_whitespace() || c.is_control() || forbidden.contains(*c))
+    {
+        return Err(format!(
+            "{what} name {name:?}: {c:?} is not allowed in a name (letters, digits, `_` and `-`)"
+        ));
+    }
+    if name.starts_with('-') {
+        return Err(format!("{what} name {name:?} may not start with `-`"));
+    }
+    Ok(())
+}
+
 /// Parse and validate a pipeline. `overrides` are `stage.param` (or a shared
 /// `param` declared under `params:`) -> value.
 #[allow(clippy::result_large_err)] // parsed once per command; the error carries its location
@@ -503,6 +526,9 @@ pub fn parse(
         let k = k
             .as_str()
             .ok_or_else(|| cx.err(None, None, "`params` keys must be strings"))?;
+        if let Err(m) = check_name("shared parameter", k, ".${}") {
+            return Err(cx.err(None, None, m));
+        }
         shared.insert(k.to_string(), yaml_to_json(v));
     }
     let mut stage_over: HashMap<(String, String), Json> = HashMap::new();
@@ -540,6 +566,9 @@ pub fn parse(
             .as_str()
             .ok_or_else(|| cx.err(None, None, "stage names must be strings"))?
             .to_string();
+        if let Err(m) = check_name("stage", &name, ".[]{}$/") {
+            return Err(cx.err(None, None, m));
+        }
         if seen.insert(name.clone(), ()).is_some() {
             return Err(cx.err(Some(&name), None, format!("duplicate stage name `{name}`")));
         }

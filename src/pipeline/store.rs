@@ -437,8 +437,25 @@ impl Store {
         let dest = self.object_path(&hash, format);
         let dir = dest.parent().unwrap();
         fs::create_dir_all(dir).map_err(io(dir))?;
-        let ok = fs::symlink_metadata(&dest).is_ok_and(|m| m.file_type().is_file())
+        let existing = fs::symlink_metadata(&dest).ok();
+        let ok = existing.as_ref().is_some_and(|m| m.file_type().is_file())
             && hash_file(&dest).map(|h| h == hash).unwrap_or(false);
+        if let Some(m) = existing.filter(|m| !m.file_type().is_file()) {
+            // Something else (a directory, a symlink) sits at the object's
+            // path: corruption. Keep it for inspection in quarantine/ (never
+            // followed, never deleted) and put the object in its place.
+            let q = self.root.join("quarantine");
+            fs::create_dir_all(&q).map_err(io(&q))?;
+            let aside = q.join(format!(
+                "{}.{}.{}",
+                dest.file_name()
+                    .and_then(|n| n.to_str())
+                    .unwrap_or("object"),
+                if m.is_dir() { "dir" } else { "other" },
+                random_name()
+            ));
+            fs::rename(&dest, &aside).map_err(io(&dest))?;
+        }
         if ok {
             fs::remove_file(file).map_err(io(file))?;
         } else {
