@@ -67,6 +67,18 @@ pub enum Command {
         /// Refuse instead of waiting when another run holds the store.
         #[arg(long)]
         no_wait: bool,
+        /// Rerun this stage's instances (a stage name or an instance id;
+        /// repeatable) even when cached: the reason says "forced". Downstream
+        /// instances rerun only if its output changed (early cutoff).
+        #[arg(long = "force", value_name = "STAGE")]
+        force: Vec<String>,
+        /// After an instance fails, go on starting the instances that do not
+        /// depend on it (the default). `--keep-going=false` starts nothing new
+        /// after the first failure: running instances finish, the rest are
+        /// reported `skipped` ("not started"). Instances downstream of a
+        /// failure never run. The exit code is 1 (2 for bad input) either way.
+        #[arg(long, value_name = "BOOL", num_args = 0..=1, require_equals = true, default_value_t = true, default_missing_value = "true", action = clap::ArgAction::Set)]
+        keep_going: bool,
         /// Where instances run: local (default) or slurm (one sbatch job each).
         #[arg(long, default_value = "local")]
         executor: String,
@@ -317,6 +329,8 @@ pub fn main_with(cli: Cli) -> Result<(), Exit> {
             dry_run,
             json,
             no_wait,
+            force,
+            keep_going,
             executor,
             partition,
             time,
@@ -340,6 +354,9 @@ pub fn main_with(cli: Cli) -> Result<(), Exit> {
             let show_progress = !json && std::io::stdout().is_terminal();
             let mut engine = Engine::new(&plan.catalogue, &store, &plan.name, show_progress);
             engine.base_dir = base_dir(pipeline.as_deref());
+            if !json && !show_progress {
+                engine.set_progress(crate::pipeline::progress::ProgressMode::Lines);
+            }
             if let Some(n) = threads {
                 if n == 0 {
                     return Err(bad("--threads 0: expected at least 1".to_string()));
@@ -353,6 +370,8 @@ pub fn main_with(cli: Cli) -> Result<(), Exit> {
                 show_progress,
                 wait_lock: !no_wait,
                 executor,
+                force,
+                keep_going,
             };
             let opts = RunOptions {
                 jobs: if slurm { jobs.unwrap_or(64) } else { opts.jobs },

@@ -1,87 +1,34 @@
-//! Execution: schedules a [`Plan`]'s instances in topological order, keys
-//! each one from its parameters and its inputs' content hashes, reuses
-//! intact cached instances, runs the rest (in parallel up to `jobs`), and
-//! publishes their outputs atomically.
+//! Execution of a plan: each instance is keyed from its parameters and its
+//! inputs' content hashes, taken from the store when an intact result is
+//! there, else run (in parallel up to `jobs`, locally or as SLURM jobs) and
+//! published atomically.
+//!
+//! One run is a [`RunState`]: the dependency-counting [`JobQueue`] that
+//! says which instance may start next, one [`Slot`] per instance holding
+//! what its readers need, and the reports. A worker takes a ready
+//! instance, turns it into an [`Outcome`] one step at a time
+//! ([`Engine::process`]) and settles it; a drop guard settles it even if
+//! something panics, so no worker waits for ever.
 
 use std::collections::{BTreeMap, HashMap};
-
-use std::sync::{Condvar, Mutex};
+use std::sync::atomic::Ordering;
+use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
-use serde::Serialize;
 use serde_json::Value as Json;
 
-use super::catalogue::{check_value, default_value, Catalogue};
+use super::catalogue::Catalogue;
+use super::execute::Job;
 use super::key::instance_key;
-use super::progress::ProgressUi;
+use super::outcome::{DirtyReason, Failure, Outcome, SkipReason, Unusable};
+use super::progress::{heartbeat_interval, ProgressMode, ProgressUi};
+use super::queue::{JobQueue, SharedQueue};
 use super::spec::Plan;
-use super::stage::{DynamicRunner, InputRef, StageContext, StageError};
-use super::store::{now_utc, Manifest, Store, StoreError};
+use super::stage::{InputRef, StageError};
+use super::store::{Manifest, Store, StoreError};
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Status {
-    /// Computed in this run.
-    Ran,
-    /// Found intact in the store.
-    Cached,
-    /// Not needed by the requested targets.
-    Skipped,
-    /// Would run (dry run).
-    WouldRun,
-    /// Failed, or not run because an upstream instance failed.
-    Failed,
-}
-
-#[derive(Debug, Clone, Serialize)]
-pub struct InstanceReport {
-    pub name: String,
-    pub uses: String,
-    pub instance: String,
-    pub key: Option<String>,
-    pub status: Status,
-    pub wall_s: f64,
-    pub summary: serde_json::Map<String, Json>,
-    pub outputs: BTreeMap<String, String>,
-    /// Why the instance ran, would run, was skipped or failed.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub reason: Option<String>,
-    #[serde(skip_serializing_if = "Vec::is_empty")]
-    pub dynamic: Vec<String>,
-    /// The manifest's telemetry (run facts such as times; never data).
-    #[serde(skip_serializing_if = "serde_json::Map::is_empty")]
-    pub telemetry: serde_json::Map<String, Json>,
-    /// The sbatch script a SLURM run would submit (dry run only).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub script: Option<String>,
-}
-
-#[derive(Debug, Clone, Serialize)]
-pub struct RunReport {
-    pub pipeline: String,
-    pub stages: Vec<InstanceReport>,
-    pub wall_s: f64,
-}
-
-impl RunReport {
-    pub fn count(&self, s: Status) -> usize {
-        self.stages.iter().filter(|r| r.status == s).count()
-    }
-    /// The instance of this run's plan with `key`: how a report names an
-    /// artifact's rows (which record keys, never the stage names of
-    /// whichever pipeline first produced them) in the current pipeline.
-    pub fn instance_with_key(&self, key: &str) -> Option<&InstanceReport> {
-        self.stages.iter().find(|r| r.key.as_deref() == Some(key))
-    }
-    pub fn first_failure(&self) -> Option<&InstanceReport> {
-        self.stages.iter().find(|r| {
-            r.status == Status::Failed
-                && r.reason
-                    .as_deref()
-                    .is_some_and(|m| !m.starts_with("upstream"))
-        })
-    }
-}
+pub use super::execute::{panic_message, JobSpec, INJECT_PANIC_ENV};
+pub use super::outcome::{InstanceReport, RunReport, Status};
 
 #[derive(Debug, thiserror::Error)]
 pub enum EngineError {
@@ -101,6 +48,11 @@ pub struct RunOptions {
     pub wait_lock: bool,
     /// Where stage instances run.
     pub executor: Executor,
+    /// Stages (or instance ids) to rerun even when cached.
+    pub force: Vec<String>,
+    /// After a failure, go on starting instances that do not depend on it
+    /// (true), or start nothing new (false).
+    pub keep_going: bool,
 }
 
 /// Where stage instances run.
@@ -113,27 +65,6 @@ pub enum Executor {
     Slurm(super::slurm::SlurmOptions),
 }
 
-/// Everything a worker needs to run one instance by key
-/// (`store/jobs/KEY.json`, read by `bpmcal exec-instance`).
-#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
-pub struct JobSpec {
-    pub key: String,
-    pub id: String,
-    pub uses: String,
-    pub pipeline: String,
-    pub params: serde_json::Map<String, Json>,
-    /// Input name -> [(upstream key, upstream id, selected outputs)].
-    pub inputs: BTreeMap<String, Vec<(String, String, Vec<String>)>>,
-    pub hashes: BTreeMap<String, Vec<String>>,
-    pub input_keys: BTreeMap<String, Vec<String>>,
-    /// YAML of a pipeline-local stage type (None: built-in).
-    pub local_stage: Option<String>,
-    pub threads: usize,
-    /// The directory relative `path` parameters are resolved against.
-    #[serde(default)]
-    pub base_dir: String,
-}
-
 impl Default for RunOptions {
     fn default() -> Self {
         RunOptions {
@@ -143,6 +74,8 @@ impl Default for RunOptions {
             show_progress: false,
             wait_lock: true,
             executor: Executor::Local,
+            force: vec![],
+            keep_going: true,
         }
     }
 }
@@ -162,16 +95,77 @@ pub fn default_jobs() -> usize {
         .unwrap_or(1)
 }
 
-/// What is known about an instance while the plan executes.
-#[derive(Clone)]
+/// What a settled instance leaves for the instances that read it.
 enum Slot {
     Pending,
-    Running,
-    Done(Box<Manifest>),
-    /// Dry run: would run, so downstream keys are unknown.
+    /// Its manifest, kept only while `readers` instances have yet to read it.
+    Done {
+        manifest: Option<Arc<Manifest>>,
+        readers: u32,
+    },
+    /// Not computed and not failed (dry run, not needed, not started):
+    /// downstream keys are unknown.
     Unknown,
     Failed,
 }
+
+/// Everything the workers of one run share.
+struct RunState<'r> {
+    plan: &'r Plan,
+    opts: &'r RunOptions,
+    needed: Vec<bool>,
+    forced: Vec<bool>,
+    queue: SharedQueue,
+    /// How many instances read each instance.
+    readers: Vec<u32>,
+    slots: Vec<Mutex<Slot>>,
+    reports: Vec<Mutex<Option<InstanceReport>>>,
+    /// The first instance that failed (`--keep-going=false` starts nothing
+    /// after it).
+    first_failure: Mutex<Option<String>>,
+}
+
+impl<'r> RunState<'r> {
+    fn new(plan: &'r Plan, opts: &'r RunOptions, needed: Vec<bool>, forced: Vec<bool>) -> Self {
+        let n = plan.instances.len();
+        let queue = JobQueue::for_plan(plan);
+        let readers = (0..n).map(|i| queue.dependent_count(i) as u32).collect();
+        RunState {
+            plan,
+            opts,
+            needed,
+            forced,
+            queue: SharedQueue::new(queue),
+            readers,
+            slots: (0..n).map(|_| Mutex::new(Slot::Pending)).collect(),
+            reports: (0..n).map(|_| Mutex::new(None)).collect(),
+            first_failure: Mutex::new(None),
+        }
+    }
+
+    /// The instance whose failure stops new work, if any.
+    fn stopped(&self) -> Option<String> {
+        if self.opts.keep_going {
+            return None;
+        }
+        relock(&self.first_failure).clone()
+    }
+
+    fn into_reports(self) -> Vec<InstanceReport> {
+        self.reports
+            .into_iter()
+            .map(|r| {
+                r.into_inner()
+                    .unwrap_or_else(std::sync::PoisonError::into_inner)
+                    .expect("every instance reported")
+            })
+            .collect()
+    }
+}
+
+/// The settled upstream manifests of an instance, per input name in the
+/// plan's order: (upstream index, selected output, manifest).
+type Sources = BTreeMap<String, Vec<(usize, Option<String>, Arc<Manifest>)>>;
 
 pub struct Engine<'a> {
     pub catalogue: &'a Catalogue,
@@ -181,7 +175,7 @@ pub struct Engine<'a> {
     /// pipeline file's); the key holds the path as written plus the file's
     /// content hash, so it does not depend on where the checkout lives.
     pub base_dir: std::path::PathBuf,
-    ui: ProgressUi,
+    pub(super) ui: ProgressUi,
     threads_total: usize,
     /// Move untrusted manifests aside (only while holding the store lock).
     repair: std::sync::atomic::AtomicBool,
@@ -211,45 +205,397 @@ impl<'a> Engine<'a> {
         self.threads_total = threads.max(1);
     }
 
-    /// Input refs, input content hashes and input keys of an instance from
-    /// its upstream manifests (None while an upstream is unsettled).
-    #[allow(clippy::type_complexity)]
-    fn gather_inputs(
-        &self,
-        plan: &Plan,
-        inst: usize,
-        slots: &[Slot],
-    ) -> Option<(
-        BTreeMap<String, Vec<InputRef>>,
-        BTreeMap<String, Vec<String>>,
-        BTreeMap<String, Vec<String>>,
-    )> {
-        let mut refs = BTreeMap::new();
-        let mut hashes = BTreeMap::new();
-        let mut keys = BTreeMap::new();
-        for (name, srcs) in &plan.instances[inst].inputs {
-            let mut rv = Vec::new();
-            let mut hv = Vec::new();
-            let mut kv = Vec::new();
-            for (up, out) in srcs {
-                let Slot::Done(m) = &slots[*up] else {
-                    return None;
-                };
-                let r = self.input_ref(&plan.instances[*up].id, m, out.as_deref());
-                for o in r.outputs.keys() {
-                    hv.push(m.outputs[o].content.clone());
-                }
-                kv.push(m.key.clone());
-                rv.push(r);
-            }
-            refs.insert(name.clone(), rv);
-            hashes.insert(name.clone(), hv);
-            keys.insert(name.clone(), kv);
-        }
-        Some((refs, hashes, keys))
+    /// How progress is shown (bars, lines, nothing): see `progress.rs`.
+    pub fn set_progress(&mut self, mode: ProgressMode) {
+        self.ui = ProgressUi::with_mode(mode);
     }
 
-    fn input_ref(&self, id: &str, m: &Manifest, only: Option<&str>) -> InputRef {
+    /// Execute a plan.
+    pub fn run(&self, plan: &Plan, opts: &RunOptions) -> Result<RunReport, EngineError> {
+        let t0 = Instant::now();
+        self.validate(plan)?;
+        let needed = needed_set(plan, &opts.targets).map_err(EngineError::BadInput)?;
+        let forced = named_set(plan, &opts.force, "--force").map_err(EngineError::BadInput)?;
+        self.repair.store(!opts.dry_run, Ordering::Relaxed);
+        let _lock = if opts.dry_run {
+            None
+        } else {
+            Some(self.lock(opts.wait_lock)?)
+        };
+        let run = RunState::new(plan, opts, needed, forced);
+        self.ui.overall(plan.instances.len() as u64);
+        self.drive(&run);
+        self.ui.clear();
+        Ok(RunReport {
+            pipeline: plan.name.clone(),
+            stages: run.into_reports(),
+            wall_s: t0.elapsed().as_secs_f64(),
+        })
+    }
+
+    /// Every instance's parameters through its stage's own checks, then the
+    /// checks against its planned upstream instances.
+    fn validate(&self, plan: &Plan) -> Result<(), EngineError> {
+        let bad = |inst: &super::spec::Instance, e: StageError| {
+            EngineError::BadInput(format!(
+                "{}: stage `{}`: {e}",
+                plan.file, plan.stages[inst.stage].name
+            ))
+        };
+        for inst in &plan.instances {
+            let decl = self
+                .catalogue
+                .get(&inst.uses)
+                .expect("spec checked stage types");
+            let imp = crate::stages::implementation(decl).ok_or_else(|| {
+                EngineError::BadInput(format!("stage type `{}` has no implementation", inst.uses))
+            })?;
+            imp.validate(&inst.params).map_err(|e| bad(inst, e))?;
+        }
+        for (k, inst) in plan.instances.iter().enumerate() {
+            let decl = self
+                .catalogue
+                .get(&inst.uses)
+                .expect("spec checked stage types");
+            if let Some(imp) = crate::stages::implementation(decl) {
+                imp.validate_plan(plan, k).map_err(|e| bad(inst, e))?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Run the workers (and, in line mode, the heartbeat) until every
+    /// instance is settled.
+    fn drive(&self, run: &RunState) {
+        let jobs = run.opts.jobs.max(1);
+        let (stop, stopped) = std::sync::mpsc::channel::<()>();
+        std::thread::scope(|s| {
+            let workers: Vec<_> = (0..jobs).map(|_| s.spawn(|| self.work(run))).collect();
+            if self.ui.mode() == ProgressMode::Lines {
+                let every = heartbeat_interval();
+                s.spawn(move || {
+                    while let Err(std::sync::mpsc::RecvTimeoutError::Timeout) =
+                        stopped.recv_timeout(every)
+                    {
+                        self.ui.heartbeat();
+                    }
+                });
+            }
+            let panics: Vec<_> = workers.into_iter().filter_map(|w| w.join().err()).collect();
+            drop(stop);
+            if let Some(p) = panics.into_iter().next() {
+                std::panic::resume_unwind(p);
+            }
+        });
+    }
+
+    /// One worker: take ready instances until every instance is settled.
+    fn work(&self, run: &RunState) {
+        while let Some((i, running)) = run.queue.next() {
+            let id = &run.plan.instances[i].id;
+            let panicked = |message: Option<String>| Outcome::Failed {
+                key: None,
+                failure: Failure::Panicked {
+                    instance: id.clone(),
+                    message,
+                },
+            };
+            // Whatever happens below, the instance settles: a panic is
+            // caught and reported as its failure, and the guard settles it
+            // even if something escapes, so no worker waits for ever.
+            let fail = |i: usize| self.settle(run, i, panicked(None));
+            let guard = Settle {
+                i,
+                armed: true,
+                fail: &fail,
+            };
+            let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                self.process(run, i, running)
+            }))
+            .unwrap_or_else(|payload| panicked(Some(panic_message(payload.as_ref()))));
+            self.settle(run, i, outcome);
+            guard.disarm();
+        }
+    }
+
+    /// Record an instance's outcome (its report, what its readers need)
+    /// and let the instances waiting on it go.
+    fn settle(&self, run: &RunState, i: usize, outcome: Outcome) {
+        let inst = &run.plan.instances[i];
+        if outcome.is_own_failure() {
+            relock(&run.first_failure).get_or_insert_with(|| inst.id.clone());
+        }
+        let (report, slot) = self.report(run.plan, i, outcome, run.readers[i]);
+        if self.ui.mode() != ProgressMode::Off {
+            let decl = self.catalogue.get(&inst.uses);
+            let key_value = decl
+                .and_then(|d| d.summary.first())
+                .and_then(|(k, _)| report.summary.get_key_value(k))
+                .or_else(|| report.summary.iter().next())
+                .map(|(k, v)| (k.as_str(), v));
+            self.ui.settled(&report, key_value);
+        }
+        *relock(&run.slots[i]) = slot;
+        *relock(&run.reports[i]) = Some(report);
+        run.queue.settle(i);
+    }
+
+    /// An instance's report, and the slot its readers will see.
+    fn report(
+        &self,
+        plan: &Plan,
+        i: usize,
+        outcome: Outcome,
+        readers: u32,
+    ) -> (InstanceReport, Slot) {
+        let inst = &plan.instances[i];
+        let mut r = InstanceReport {
+            name: plan.stages[inst.stage].name.clone(),
+            uses: inst.uses.clone(),
+            instance: inst.id.clone(),
+            key: outcome.key().map(str::to_string),
+            status: outcome.status(),
+            wall_s: 0.0,
+            summary: serde_json::Map::new(),
+            outputs: BTreeMap::new(),
+            reason: outcome.reason(),
+            dynamic: Vec::new(),
+            telemetry: serde_json::Map::new(),
+            script: None,
+        };
+        let slot = match outcome {
+            Outcome::Cached { manifest, .. } | Outcome::Ran { manifest, .. } => {
+                if r.status == Status::Ran {
+                    r.wall_s = manifest.wall_s;
+                }
+                r.outputs = manifest
+                    .outputs
+                    .iter()
+                    .map(|(k, o)| {
+                        let path = self.store.object_path(&o.hash, &o.format);
+                        (k.clone(), path.display().to_string())
+                    })
+                    .collect();
+                let kept = (readers > 0).then(|| manifest.clone());
+                match Arc::try_unwrap(manifest) {
+                    Ok(m) => {
+                        r.summary = m.summary;
+                        r.dynamic = m.children;
+                        r.telemetry = m.telemetry;
+                    }
+                    Err(m) => {
+                        r.summary = m.summary.clone();
+                        r.dynamic = m.children.clone();
+                        r.telemetry = m.telemetry.clone();
+                    }
+                }
+                Slot::Done {
+                    manifest: kept,
+                    readers,
+                }
+            }
+            Outcome::WouldRun { script, .. } => {
+                r.script = script;
+                Slot::Unknown
+            }
+            Outcome::Failed { .. } | Outcome::Skipped(SkipReason::UpstreamFailed { .. }) => {
+                Slot::Failed
+            }
+            Outcome::AwaitsUpstream { .. } | Outcome::Skipped(_) => Slot::Unknown,
+        };
+        (r, slot)
+    }
+
+    /// Everything that happens to a ready instance, one step at a time:
+    /// needed? inputs settled? key, cache, then run (or, in a dry run, say
+    /// why it would).
+    fn process(&self, run: &RunState, i: usize, running: usize) -> Outcome {
+        if !run.needed[i] {
+            return Outcome::Skipped(SkipReason::NotNeeded);
+        }
+        let inst = &run.plan.instances[i];
+        let sources = match self.sources(run, i) {
+            Ok(s) => s,
+            Err(blocked) => return blocked,
+        };
+        let decl = self.catalogue.get(&inst.uses).expect("declared stage type");
+        let (mut hashes, input_keys) = input_hashes(&sources);
+        if let Err(e) = add_source_files(&self.base_dir, decl, &inst.params, &mut hashes) {
+            return Outcome::Failed {
+                key: None,
+                failure: Failure::BadInput(e),
+            };
+        }
+        let key = instance_key(&inst.uses, decl.version, &inst.params, &hashes);
+        let reason = match self.dirty(run, i, &key, &hashes, decl.version) {
+            Ok(manifest) => {
+                let _ = self.store.set_last_key(&self.pipeline, &inst.id, &key);
+                return Outcome::Cached {
+                    key,
+                    manifest: Arc::new(manifest),
+                };
+            }
+            Err(reason) => reason,
+        };
+        let jobs = run.opts.jobs.max(1);
+        let job = Job {
+            id: &inst.id,
+            uses: &inst.uses,
+            params: &inst.params,
+            inputs: self.input_refs(run.plan, &sources),
+            hashes,
+            input_keys,
+            key,
+            threads: (self.threads_total / running.min(jobs).max(1)).max(1),
+        };
+        drop(sources);
+        if run.opts.dry_run {
+            return self.would_run(run, i, job, reason);
+        }
+        if let Some(failed) = run.stopped() {
+            return Outcome::Skipped(SkipReason::Stopped { failed });
+        }
+        self.ui.started(&inst.id);
+        self.dispatch(run, i, job, reason)
+    }
+
+    /// The settled manifests an instance reads, or the outcome that an
+    /// upstream instance failed (or has no result) leaves it with.
+    fn sources(&self, run: &RunState, i: usize) -> Result<Sources, Outcome> {
+        let inst = &run.plan.instances[i];
+        let ups = || inst.inputs.values().flatten().map(|(u, _)| *u);
+        let state = |u: usize| match &*relock(&run.slots[u]) {
+            Slot::Failed => 2,
+            Slot::Unknown | Slot::Pending => 1,
+            Slot::Done { .. } => 0,
+        };
+        if let Some(u) = ups().find(|&u| state(u) == 2) {
+            let upstream = run.plan.instances[u].id.clone();
+            return Err(Outcome::Skipped(SkipReason::UpstreamFailed { upstream }));
+        }
+        if let Some(u) = ups().find(|&u| state(u) == 1) {
+            let upstream = run.plan.instances[u].id.clone();
+            return Err(match run.stopped() {
+                Some(failed) if !run.opts.dry_run => {
+                    Outcome::Skipped(SkipReason::Stopped { failed })
+                }
+                _ => Outcome::AwaitsUpstream { upstream },
+            });
+        }
+        // Each upstream once, however often this instance reads it.
+        let mut got: HashMap<usize, Arc<Manifest>> = HashMap::new();
+        for u in ups() {
+            got.entry(u).or_insert_with(|| take_reader(&run.slots[u]));
+        }
+        let mut sources = Sources::new();
+        for (name, srcs) in &inst.inputs {
+            let list = srcs
+                .iter()
+                .map(|(u, out)| (*u, out.clone(), got[u].clone()))
+                .collect();
+            sources.insert(name.clone(), list);
+        }
+        Ok(sources)
+    }
+
+    /// Why the instance must run, or its intact cached manifest.
+    fn dirty(
+        &self,
+        run: &RunState,
+        i: usize,
+        key: &str,
+        hashes: &BTreeMap<String, Vec<String>>,
+        version: u32,
+    ) -> Result<Manifest, DirtyReason> {
+        if run.forced[i] {
+            return Err(DirtyReason::Forced);
+        }
+        let inst = &run.plan.instances[i];
+        match self.cached(key) {
+            Ok(Some(m)) => Ok(m),
+            Ok(None) => Err(self.stale_reason(&inst.id, &inst.params, hashes, version)),
+            Err(u) => Err(DirtyReason::Unusable(u)),
+        }
+    }
+
+    /// Dry run: what would run, and the sbatch script it would submit.
+    fn would_run(&self, run: &RunState, i: usize, job: Job<'_>, reason: DirtyReason) -> Outcome {
+        let script = match &run.opts.executor {
+            Executor::Slurm(so) => {
+                let stage_exec = &run.plan.stages[run.plan.instances[i].stage].executor;
+                let so = so.with_overrides(stage_exec);
+                Some(super::slurm::sbatch_script(
+                    &self.store.root,
+                    &job.key,
+                    job.id,
+                    &so,
+                ))
+            }
+            Executor::Local => None,
+        };
+        Outcome::WouldRun {
+            key: job.key,
+            reason,
+            script,
+        }
+    }
+
+    /// Run the instance on its executor.
+    fn dispatch(&self, run: &RunState, i: usize, job: Job<'_>, reason: DirtyReason) -> Outcome {
+        let inst = &run.plan.instances[i];
+        let key = job.key.clone();
+        let result = match &run.opts.executor {
+            Executor::Local => self.execute(job),
+            Executor::Slurm(so) => {
+                let spec = self.job_spec(&job);
+                let so = so.with_overrides(&run.plan.stages[inst.stage].executor);
+                super::slurm::run_job(self.store, &spec, &so).and_then(|()| {
+                    self.store
+                        .read_manifest(&key)
+                        .map_err(|e| StageError::failed(e.to_string()))?
+                        .ok_or_else(|| {
+                            StageError::failed(format!(
+                                "SLURM job for `{}` finished without publishing its manifest",
+                                inst.id
+                            ))
+                        })
+                })
+            }
+        };
+        match result {
+            Ok(m) => {
+                let _ = self.store.set_last_key(&self.pipeline, &inst.id, &key);
+                Outcome::Ran {
+                    key,
+                    manifest: Arc::new(m),
+                    reason,
+                }
+            }
+            Err(e) => Outcome::Failed {
+                key: Some(key),
+                failure: match e {
+                    StageError::BadInput(m) => Failure::BadInput(m),
+                    StageError::Failed(m) => Failure::Failed(m),
+                },
+            },
+        }
+    }
+
+    /// The inputs as the stage sees them.
+    fn input_refs(&self, plan: &Plan, sources: &Sources) -> BTreeMap<String, Vec<InputRef>> {
+        sources
+            .iter()
+            .map(|(name, list)| {
+                let refs = list
+                    .iter()
+                    .map(|(u, out, m)| self.input_ref(&plan.instances[*u].id, m, out.as_deref()))
+                    .collect();
+                (name.clone(), refs)
+            })
+            .collect()
+    }
+
+    pub(super) fn input_ref(&self, id: &str, m: &Manifest, only: Option<&str>) -> InputRef {
         let outputs = m
             .outputs
             .iter()
@@ -267,668 +613,51 @@ impl<'a> Engine<'a> {
         }
     }
 
-    /// A cached manifest whose outputs are intact, or the reason it is unusable.
-    fn cached(&self, key: &str) -> Result<Option<Manifest>, String> {
+    /// A cached manifest whose outputs are intact, or why it is unusable.
+    pub(super) fn cached(&self, key: &str) -> Result<Option<Manifest>, Unusable> {
         match self.store.read_manifest(key) {
             Ok(Some(m)) => {
                 let bad = self.store.outputs_intact(&m);
                 if bad.is_empty() {
                     Ok(Some(m))
                 } else {
-                    Err(bad
-                        .into_iter()
-                        .map(|(n, why)| format!("output `{n}`: {why}"))
-                        .collect::<Vec<_>>()
-                        .join("; "))
+                    Err(Unusable::Outputs(bad))
                 }
             }
             Ok(None) => Ok(None),
             Err(StoreError::Manifest { message, .. }) => {
                 // Never trusted, never left in the way: moved aside and the
                 // instance recomputed.
-                if !self.repair.load(std::sync::atomic::Ordering::Relaxed) {
-                    return Err(format!("its manifest cannot be trusted: {message}"));
-                }
-                let moved = match self.store.quarantine(key) {
-                    Ok(q) => format!("moved to {}", q.display()),
-                    Err(e) => format!("could not be moved aside: {e}"),
-                };
-                Err(format!(
-                    "its manifest cannot be trusted: {message} ({moved})"
-                ))
+                let moved = self
+                    .repair
+                    .load(Ordering::Relaxed)
+                    .then(|| self.store.quarantine(key).map_err(|e| e.to_string()));
+                Err(Unusable::Untrusted { message, moved })
             }
-            Err(e) => Err(e.to_string()),
+            Err(e) => Err(Unusable::Store(e.to_string())),
         }
     }
 
-    /// Why the instance with id `id` and new key is stale.
+    /// Why the instance with id `id` and a new key is stale.
     fn stale_reason(
         &self,
         id: &str,
         params: &serde_json::Map<String, Json>,
         hashes: &BTreeMap<String, Vec<String>>,
         version: u32,
-    ) -> String {
+    ) -> DirtyReason {
         let Some(old_key) = self.store.last_key(&self.pipeline, id) else {
-            return "never run".into();
+            return DirtyReason::NeverRun;
         };
         let Ok(Some(old)) = self.store.read_manifest(&old_key) else {
-            return "never run (its last recorded instance is gone from the store)".into();
+            return DirtyReason::LastRecordGone;
         };
-        let mut why = Vec::new();
-        if old.version != version {
-            why.push(format!("stage version {} -> {version}", old.version));
-        }
-        for (k, v) in params {
-            match old.params.get(k) {
-                Some(o) if o == v => {}
-                Some(o) => why.push(format!("parameter `{k}` {o} -> {v}")),
-                None => why.push(format!("parameter `{k}` new ({v})")),
-            }
-        }
-        for k in old.params.keys() {
-            if !params.contains_key(k) {
-                why.push(format!("parameter `{k}` removed"));
-            }
-        }
-        for (k, v) in hashes {
-            if old.inputs.get(k) != Some(v) {
-                why.push(format!("input `{k}` changed"));
-            }
-        }
-        if why.is_empty() {
-            "its earlier result is no longer in the store".into()
+        let changes = changes(&old, params, hashes, version);
+        if changes.is_empty() {
+            DirtyReason::ResultGone
         } else {
-            why.join(", ")
+            DirtyReason::Changed(changes)
         }
-    }
-
-    /// Run one instance whose inputs are available. Returns its manifest.
-    #[allow(clippy::too_many_arguments)]
-    fn execute(
-        &self,
-        id: &str,
-        uses: &str,
-        params: &serde_json::Map<String, Json>,
-        inputs: BTreeMap<String, Vec<InputRef>>,
-        hashes: &BTreeMap<String, Vec<String>>,
-        input_keys: BTreeMap<String, Vec<String>>,
-        key: &str,
-        threads: usize,
-    ) -> Result<Manifest, StageError> {
-        let decl = self
-            .catalogue
-            .get(uses)
-            .ok_or_else(|| StageError::bad(format!("unknown stage type `{uses}`")))?;
-        let imp = crate::stages::implementation(decl)
-            .ok_or_else(|| StageError::bad(format!("stage type `{uses}` has no implementation")))?;
-        let scratch = self
-            .store
-            .scratch(key)
-            .map_err(|e| StageError::failed(e.to_string()))?;
-        let bar = self.ui.stage_bar(id);
-        let progress = move |done: u64, total: u64, msg: &str| bar.update(done, total, msg);
-        let ctx = StageContext {
-            instance: id.to_string(),
-            stage: uses.to_string(),
-            version: decl.version,
-            key: key.to_string(),
-            params,
-            inputs,
-            input_hashes: hashes,
-            out_dir: scratch.clone(),
-            progress: &progress,
-            runner: self,
-            base_dir: &self.base_dir,
-            children: Mutex::new(Vec::new()),
-            threads,
-            telemetry: Mutex::new(serde_json::Map::new()),
-        };
-        let started = now_utc();
-        let t0 = Instant::now();
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads.max(1))
-            .build()
-            .map_err(|e| StageError::failed(format!("thread pool: {e}")))?;
-        // A panicking stage is that instance's failure, never the run's.
-        let result = pool
-            .install(|| {
-                std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                    inject_panic(uses);
-                    imp.run(&ctx)
-                }))
-            })
-            .unwrap_or_else(|payload| {
-                Err(StageError::failed(format!(
-                    "stage `{id}` ({uses}) panicked: {}",
-                    panic_message(payload.as_ref())
-                )))
-            });
-        let wall_s = t0.elapsed().as_secs_f64();
-        self.ui.finish_stage(id);
-        let summary = match result {
-            Ok(s) => s,
-            Err(e) => {
-                let _ = std::fs::remove_dir_all(&scratch);
-                return Err(e);
-            }
-        };
-        // Publish outputs.
-        let mut outputs = BTreeMap::new();
-        for (name, od) in &decl.outputs {
-            let f = scratch.join(format!("{name}.{}", od.format));
-            if !f.exists() {
-                if od.optional {
-                    continue;
-                }
-                let _ = std::fs::remove_dir_all(&scratch);
-                return Err(StageError::failed(format!(
-                    "stage `{id}` did not write its output `{name}`"
-                )));
-            }
-            let rec = self
-                .store
-                .publish_object(&f, &od.format)
-                .map_err(|e| StageError::failed(e.to_string()))?;
-            outputs.insert(name.clone(), rec);
-        }
-        let _ = std::fs::remove_dir_all(&scratch);
-        let mut ran_on = serde_json::Map::new();
-        ran_on.insert("executor".into(), Json::from("local"));
-        ran_on.insert("threads".into(), Json::from(threads));
-        if let Ok(h) = std::fs::read_to_string("/etc/hostname") {
-            ran_on.insert("host".into(), Json::from(h.trim()));
-        }
-        if let Ok(j) = std::env::var("SLURM_JOB_ID") {
-            ran_on.insert("executor".into(), Json::from("slurm"));
-            ran_on.insert("slurm_job_id".into(), Json::from(j));
-            if let Ok(n) = std::env::var("SLURMD_NODENAME") {
-                ran_on.insert("slurm_node".into(), Json::from(n));
-            }
-            if let Ok(t) = std::env::var("SLURM_ARRAY_TASK_ID") {
-                ran_on.insert("slurm_array_task".into(), Json::from(t));
-            }
-        }
-        let m = Manifest {
-            key: key.to_string(),
-            stage: uses.to_string(),
-            version: decl.version,
-            instance: id.to_string(),
-            pipeline: self.pipeline.clone(),
-            params: params.clone(),
-            inputs: hashes.clone(),
-            input_keys,
-            outputs,
-            summary,
-            children: ctx
-                .children
-                .into_inner()
-                .unwrap_or_else(std::sync::PoisonError::into_inner),
-            bpmcal_version: env!("CARGO_PKG_VERSION").to_string(),
-            started,
-            finished: now_utc(),
-            wall_s,
-            ran_on,
-            telemetry: ctx
-                .telemetry
-                .into_inner()
-                .unwrap_or_else(std::sync::PoisonError::into_inner),
-            manifest_hash: String::new(),
-        };
-        self.store
-            .write_manifest(&m)
-            .map_err(|e| StageError::failed(e.to_string()))?;
-        Ok(m)
-    }
-
-    /// Execute a plan.
-    pub fn run(&self, plan: &Plan, opts: &RunOptions) -> Result<RunReport, EngineError> {
-        let t0 = Instant::now();
-        let n = plan.instances.len();
-        // Validate every instance's parameters with the stage's own checks.
-        for inst in &plan.instances {
-            let decl = self
-                .catalogue
-                .get(&inst.uses)
-                .expect("spec checked stage types");
-            let imp = crate::stages::implementation(decl).ok_or_else(|| {
-                EngineError::BadInput(format!("stage type `{}` has no implementation", inst.uses))
-            })?;
-            imp.validate(&inst.params).map_err(|e| {
-                EngineError::BadInput(format!(
-                    "{}: stage `{}`: {e}",
-                    plan.file, plan.stages[inst.stage].name
-                ))
-            })?;
-        }
-        // Checks against the planned upstream instances.
-        for (k, inst) in plan.instances.iter().enumerate() {
-            let decl = self
-                .catalogue
-                .get(&inst.uses)
-                .expect("spec checked stage types");
-            if let Some(imp) = crate::stages::implementation(decl) {
-                imp.validate_plan(plan, k).map_err(|e| {
-                    EngineError::BadInput(format!(
-                        "{}: stage `{}`: {e}",
-                        plan.file, plan.stages[inst.stage].name
-                    ))
-                })?;
-            }
-        }
-        // Which instances the targets need.
-        let needed = needed_set(plan, &opts.targets).map_err(EngineError::BadInput)?;
-        self.repair
-            .store(!opts.dry_run, std::sync::atomic::Ordering::Relaxed);
-        let _lock = if opts.dry_run {
-            None
-        } else {
-            Some(self.lock(opts.wait_lock)?)
-        };
-        let reports: Vec<Mutex<Option<InstanceReport>>> =
-            (0..n).map(|_| Mutex::new(None)).collect();
-        let state = Mutex::new((vec![Slot::Pending; n], 0usize));
-        let cv = Condvar::new();
-        let jobs = opts.jobs.max(1);
-        self.ui.overall(n as u64);
-        let mk = |i: usize,
-                  status: Status,
-                  key: Option<String>,
-                  reason: Option<String>,
-                  m: Option<&Manifest>| {
-            let inst = &plan.instances[i];
-            InstanceReport {
-                name: plan.stages[inst.stage].name.clone(),
-                uses: inst.uses.clone(),
-                instance: inst.id.clone(),
-                key,
-                status,
-                wall_s: m.map_or(0.0, |m| if status == Status::Ran { m.wall_s } else { 0.0 }),
-                summary: m.map(|m| m.summary.clone()).unwrap_or_default(),
-                outputs: m
-                    .map(|m| {
-                        m.outputs
-                            .iter()
-                            .map(|(k, o)| {
-                                (
-                                    k.clone(),
-                                    self.store
-                                        .object_path(&o.hash, &o.format)
-                                        .display()
-                                        .to_string(),
-                                )
-                            })
-                            .collect()
-                    })
-                    .unwrap_or_default(),
-                reason,
-                dynamic: m.map(|m| m.children.clone()).unwrap_or_default(),
-                telemetry: m.map(|m| m.telemetry.clone()).unwrap_or_default(),
-                script: None,
-            }
-        };
-
-        // Record an instance's outcome and wake the other workers.
-        let settle = |i: usize, slot: Slot, report: InstanceReport| {
-            *relock(&reports[i]) = Some(report);
-            let mut st = relock(&state);
-            st.0[i] = slot;
-            st.1 -= 1;
-            self.ui.tick();
-            cv.notify_all();
-        };
-        let fail = |i: usize| {
-            settle(
-                i,
-                Slot::Failed,
-                mk(
-                    i,
-                    Status::Failed,
-                    None,
-                    Some(format!(
-                        "failed: instance `{}` panicked",
-                        plan.instances[i].id
-                    )),
-                    None,
-                ),
-            )
-        };
-        let worker = || loop {
-            // Pick the first pending instance whose inputs are settled.
-            let (i, inputs, hashes, keys, running) = {
-                let mut st = relock(&state);
-                loop {
-                    if st
-                        .0
-                        .iter()
-                        .all(|s| !matches!(s, Slot::Pending | Slot::Running))
-                    {
-                        cv.notify_all();
-                        return;
-                    }
-                    let mut pick = None;
-                    for i in 0..n {
-                        if !matches!(st.0[i], Slot::Pending) {
-                            continue;
-                        }
-                        let ups: Vec<usize> = plan.instances[i]
-                            .inputs
-                            .values()
-                            .flatten()
-                            .map(|(u, _)| *u)
-                            .collect();
-                        if ups
-                            .iter()
-                            .any(|&u| matches!(st.0[u], Slot::Pending | Slot::Running))
-                        {
-                            continue;
-                        }
-                        pick = Some(i);
-                        break;
-                    }
-                    let Some(i) = pick else {
-                        st = cv
-                            .wait(st)
-                            .unwrap_or_else(std::sync::PoisonError::into_inner);
-                        continue;
-                    };
-                    let ups: Vec<usize> = plan.instances[i]
-                        .inputs
-                        .values()
-                        .flatten()
-                        .map(|(u, _)| *u)
-                        .collect();
-                    if !needed[i] {
-                        st.0[i] = Slot::Unknown;
-                        *relock(&reports[i]) = Some(mk(
-                            i,
-                            Status::Skipped,
-                            None,
-                            Some("not needed by the requested targets".into()),
-                            None,
-                        ));
-                        self.ui.tick();
-                        continue;
-                    }
-                    if let Some(&u) = ups.iter().find(|&&u| matches!(st.0[u], Slot::Failed)) {
-                        st.0[i] = Slot::Failed;
-                        *relock(&reports[i]) = Some(mk(
-                            i,
-                            Status::Failed,
-                            None,
-                            Some(format!("upstream `{}` failed", plan.instances[u].id)),
-                            None,
-                        ));
-                        self.ui.tick();
-                        continue;
-                    }
-                    if ups.iter().any(|&u| matches!(st.0[u], Slot::Unknown)) {
-                        st.0[i] = Slot::Unknown;
-                        let u = ups
-                            .iter()
-                            .find(|&&u| matches!(st.0[u], Slot::Unknown))
-                            .unwrap();
-                        *relock(&reports[i]) = Some(mk(
-                            i,
-                            Status::WouldRun,
-                            None,
-                            Some(format!(
-                                "pending upstream `{}` (its key depends on upstream output)",
-                                plan.instances[*u].id
-                            )),
-                            None,
-                        ));
-                        self.ui.tick();
-                        continue;
-                    }
-                    let (inputs, hashes, keys) =
-                        self.gather_inputs(plan, i, &st.0).expect("inputs settled");
-                    st.0[i] = Slot::Running;
-                    st.1 += 1;
-                    let running = st.1;
-                    break (i, inputs, hashes, keys, running);
-                }
-            };
-            // Whatever happens below, the instance settles: a panic is
-            // caught and reported as its failure, and the guard settles it
-            // even if something escapes, so no worker waits for ever.
-            let guard = Settle {
-                i,
-                armed: true,
-                fail: &fail,
-            };
-            let process = || {
-                let inst = &plan.instances[i];
-                let decl = self.catalogue.get(&inst.uses).unwrap();
-                let mut hashes = hashes;
-                if let Err(e) = add_source_files(&self.base_dir, decl, &inst.params, &mut hashes) {
-                    return (
-                        Slot::Failed,
-                        mk(
-                            i,
-                            Status::Failed,
-                            None,
-                            Some(format!("bad input: {e}")),
-                            None,
-                        ),
-                    );
-                }
-                let key = instance_key(&inst.uses, decl.version, &inst.params, &hashes);
-                match self.cached(&key) {
-                    Ok(Some(m)) => {
-                        let _ = self.store.set_last_key(&self.pipeline, &inst.id, &key);
-                        let r = mk(i, Status::Cached, Some(key.clone()), None, Some(&m));
-                        (Slot::Done(Box::new(m)), r)
-                    }
-                    cached => {
-                        let reason = match cached {
-                            Err(why) => format!("cached result unusable: {why}"),
-                            _ => self.stale_reason(&inst.id, &inst.params, &hashes, decl.version),
-                        };
-                        let threads = (self.threads_total / running.min(jobs).max(1)).max(1);
-                        let stage_exec = &plan.stages[inst.stage].executor;
-                        if opts.dry_run {
-                            let mut r =
-                                mk(i, Status::WouldRun, Some(key.clone()), Some(reason), None);
-                            if let Executor::Slurm(so) = &opts.executor {
-                                let so = so.with_overrides(stage_exec);
-                                r.script = Some(super::slurm::sbatch_script(
-                                    &self.store.root,
-                                    &key,
-                                    &inst.id,
-                                    &so,
-                                ));
-                            }
-                            (Slot::Unknown, r)
-                        } else {
-                            let result = match &opts.executor {
-                                Executor::Local => self.execute(
-                                    &inst.id,
-                                    &inst.uses,
-                                    &inst.params,
-                                    inputs,
-                                    &hashes,
-                                    keys,
-                                    &key,
-                                    threads,
-                                ),
-                                Executor::Slurm(so) => {
-                                    let job = self.job_spec(
-                                        &inst.id,
-                                        &inst.uses,
-                                        &inst.params,
-                                        &inputs,
-                                        &hashes,
-                                        &keys,
-                                        &key,
-                                        threads,
-                                    );
-                                    let so = so.with_overrides(stage_exec);
-                                    super::slurm::run_job(self.store, &job, &so).and_then(|()| {
-                                        self.store
-                                            .read_manifest(&key)
-                                            .map_err(|e| StageError::failed(e.to_string()))?
-                                            .ok_or_else(|| StageError::failed(format!("SLURM job for `{}` finished without publishing its manifest", inst.id)))
-                                    })
-                                }
-                            };
-                            match result {
-                                Ok(m) => {
-                                    let _ = self.store.set_last_key(&self.pipeline, &inst.id, &key);
-                                    let r = mk(
-                                        i,
-                                        Status::Ran,
-                                        Some(key.clone()),
-                                        Some(reason),
-                                        Some(&m),
-                                    );
-                                    (Slot::Done(Box::new(m)), r)
-                                }
-                                Err(e) => {
-                                    let kind = if matches!(e, StageError::BadInput(_)) {
-                                        "bad input"
-                                    } else {
-                                        "failed"
-                                    };
-                                    (
-                                        Slot::Failed,
-                                        mk(
-                                            i,
-                                            Status::Failed,
-                                            Some(key.clone()),
-                                            Some(format!("{kind}: {e}")),
-                                            None,
-                                        ),
-                                    )
-                                }
-                            }
-                        }
-                    }
-                }
-            };
-            let (slot, report) = std::panic::catch_unwind(std::panic::AssertUnwindSafe(process))
-                .unwrap_or_else(|payload| {
-                    (
-                        Slot::Failed,
-                        mk(
-                            i,
-                            Status::Failed,
-                            None,
-                            Some(format!(
-                                "failed: instance `{}` panicked: {}",
-                                plan.instances[i].id,
-                                panic_message(payload.as_ref())
-                            )),
-                            None,
-                        ),
-                    )
-                });
-            let mut guard = guard;
-            guard.armed = false;
-            settle(i, slot, report);
-        };
-        std::thread::scope(|s| {
-            for _ in 0..jobs {
-                s.spawn(worker);
-            }
-        });
-        self.ui.clear();
-        let stages = reports
-            .into_iter()
-            .map(|r| {
-                r.into_inner()
-                    .unwrap_or_else(std::sync::PoisonError::into_inner)
-                    .expect("every instance reported")
-            })
-            .collect();
-        Ok(RunReport {
-            pipeline: plan.name.clone(),
-            stages,
-            wall_s: t0.elapsed().as_secs_f64(),
-        })
-    }
-
-    /// The job spec of an instance (for a worker process).
-    #[allow(clippy::too_many_arguments)]
-    pub fn job_spec(
-        &self,
-        id: &str,
-        uses: &str,
-        params: &serde_json::Map<String, Json>,
-        inputs: &BTreeMap<String, Vec<InputRef>>,
-        hashes: &BTreeMap<String, Vec<String>>,
-        input_keys: &BTreeMap<String, Vec<String>>,
-        key: &str,
-        threads: usize,
-    ) -> JobSpec {
-        let decl = self.catalogue.get(uses).expect("declared stage type");
-        let embedded = super::catalogue::EMBEDDED
-            .iter()
-            .any(|(f, _)| *f == decl.file);
-        JobSpec {
-            key: key.to_string(),
-            id: id.to_string(),
-            uses: uses.to_string(),
-            pipeline: self.pipeline.clone(),
-            params: params.clone(),
-            inputs: inputs
-                .iter()
-                .map(|(k, v)| {
-                    (
-                        k.clone(),
-                        v.iter()
-                            .map(|r| {
-                                (
-                                    r.key.clone(),
-                                    r.id.clone(),
-                                    r.outputs.keys().cloned().collect(),
-                                )
-                            })
-                            .collect(),
-                    )
-                })
-                .collect(),
-            hashes: hashes.clone(),
-            input_keys: input_keys.clone(),
-            local_stage: if embedded {
-                None
-            } else {
-                Some(decl.source.clone())
-            },
-            threads,
-            base_dir: std::fs::canonicalize(&self.base_dir)
-                .unwrap_or_else(|_| self.base_dir.clone())
-                .display()
-                .to_string(),
-        }
-    }
-
-    /// Run a job spec in this process (the worker side of `exec-instance`).
-    pub fn execute_job(&self, job: &JobSpec) -> Result<Manifest, StageError> {
-        if let Ok(Some(m)) = self.cached(&job.key) {
-            return Ok(m);
-        }
-        let mut inputs = BTreeMap::new();
-        for (name, list) in &job.inputs {
-            let mut refs = Vec::new();
-            for (key, id, outs) in list {
-                let mut r = self.instance(key)?;
-                r.id = id.clone();
-                r.outputs.retain(|o, _| outs.contains(o));
-                refs.push(r);
-            }
-            inputs.insert(name.clone(), refs);
-        }
-        self.execute(
-            &job.id,
-            &job.uses,
-            &job.params,
-            inputs,
-            &job.hashes,
-            job.input_keys.clone(),
-            &job.key,
-            job.threads,
-        )
     }
 
     fn lock(&self, wait: bool) -> Result<std::fs::File, StoreError> {
@@ -946,74 +675,87 @@ impl<'a> Engine<'a> {
     }
 }
 
-impl DynamicRunner for Engine<'_> {
-    fn instance(&self, key: &str) -> Result<InputRef, StageError> {
-        match self.cached(key) {
-            Ok(Some(m)) => Ok(self.input_ref(&m.instance, &m, None)),
-            Ok(None) => Err(StageError::failed(format!(
-                "instance {key} is not in the store"
-            ))),
-            Err(why) => Err(StageError::failed(format!("instance {key}: {why}"))),
+/// What differs between an instance's last manifest and its recipe now.
+fn changes(
+    old: &Manifest,
+    params: &serde_json::Map<String, Json>,
+    hashes: &BTreeMap<String, Vec<String>>,
+    version: u32,
+) -> Vec<super::outcome::Change> {
+    use super::outcome::Change;
+    let mut why = Vec::new();
+    if old.version != version {
+        why.push(Change::Version {
+            from: old.version,
+            to: version,
+        });
+    }
+    for (k, v) in params {
+        match old.params.get(k) {
+            Some(o) if o == v => {}
+            Some(o) => why.push(Change::Param {
+                name: k.clone(),
+                from: o.clone(),
+                to: v.clone(),
+            }),
+            None => why.push(Change::ParamNew {
+                name: k.clone(),
+                value: v.clone(),
+            }),
         }
     }
+    for k in old.params.keys() {
+        if !params.contains_key(k) {
+            why.push(Change::ParamRemoved { name: k.clone() });
+        }
+    }
+    for (k, v) in hashes {
+        if old.inputs.get(k) != Some(v) {
+            why.push(Change::Input { name: k.clone() });
+        }
+    }
+    why
+}
 
-    fn run_dynamic(
-        &self,
-        uses: &str,
-        given: serde_json::Map<String, Json>,
-        inputs: BTreeMap<String, Vec<InputRef>>,
-    ) -> Result<(InputRef, bool), StageError> {
-        let decl = self
-            .catalogue
-            .get(uses)
-            .ok_or_else(|| StageError::bad(format!("unknown stage type `{uses}`")))?;
-        // Same parameter resolution as a declared instance.
-        let mut params = serde_json::Map::new();
-        for (k, v) in &given {
-            let pd = decl.param(k).ok_or_else(|| {
-                StageError::bad(format!("dynamic {uses}: unknown parameter `{k}`"))
-            })?;
-            params.insert(
-                k.clone(),
-                check_value(pd, v)
-                    .map_err(|m| StageError::bad(format!("dynamic {uses}: `{k}`: {m}")))?,
-            );
+/// Content hashes (what the key is made of) and keys (provenance) of an
+/// instance's inputs, per input name.
+#[allow(clippy::type_complexity)]
+fn input_hashes(
+    sources: &Sources,
+) -> (BTreeMap<String, Vec<String>>, BTreeMap<String, Vec<String>>) {
+    let mut hashes = BTreeMap::new();
+    let mut keys = BTreeMap::new();
+    for (name, list) in sources {
+        let mut hv = Vec::new();
+        for (_, only, m) in list {
+            let selected = m
+                .outputs
+                .iter()
+                .filter(|(n, _)| only.as_deref().is_none_or(|o| o == n.as_str()));
+            hv.extend(selected.map(|(_, o)| o.content.clone()));
         }
-        for (k, pd) in &decl.params {
-            if !params.contains_key(k) {
-                let d = default_value(pd)
-                    .ok_or_else(|| StageError::bad(format!("dynamic {uses}: missing `{k}`")))?;
-                params.insert(k.clone(), d);
-            }
-        }
-        let imp = crate::stages::implementation(decl)
-            .ok_or_else(|| StageError::bad(format!("no stage `{uses}`")))?;
-        imp.validate(&params)?;
-        let mut hashes = BTreeMap::new();
-        let mut keys = BTreeMap::new();
-        for (name, refs) in &inputs {
-            let mut hv = Vec::new();
-            for r in refs {
-                for p in r.outputs.values() {
-                    hv.push(
-                        super::store::hash_file(p)
-                            .map_err(|e| StageError::failed(e.to_string()))?,
-                    );
-                }
-            }
-            hashes.insert(name.clone(), hv);
-            keys.insert(name.clone(), refs.iter().map(|r| r.key.clone()).collect());
-        }
-        add_source_files(&self.base_dir, decl, &params, &mut hashes).map_err(StageError::bad)?;
-        let key = instance_key(uses, decl.version, &params, &hashes);
-        if let Ok(Some(m)) = self.cached(&key) {
-            return Ok((self.input_ref("dynamic", &m, None), false));
-        }
-        let threads = rayon::current_num_threads();
-        let id = format!("{uses}@{}", &key[..12]);
-        let m = self.execute(&id, uses, &params, inputs, &hashes, keys, &key, threads)?;
-        Ok((self.input_ref("dynamic", &m, None), true))
+        hashes.insert(name.clone(), hv);
+        keys.insert(
+            name.clone(),
+            list.iter().map(|(_, _, m)| m.key.clone()).collect(),
+        );
     }
+    (hashes, keys)
+}
+
+/// A settled instance's manifest for one of its readers; the slot lets go
+/// of it once the last reader has it.
+fn take_reader(slot: &Mutex<Slot>) -> Arc<Manifest> {
+    let mut s = relock(slot);
+    let Slot::Done { manifest, readers } = &mut *s else {
+        unreachable!("inputs are read only from settled instances");
+    };
+    let m = manifest.clone().expect("kept while it has readers");
+    *readers = readers.saturating_sub(1);
+    if *readers == 0 {
+        *manifest = None;
+    }
+    m
 }
 
 /// A mutex's guard even when a panicking thread poisoned it (the engine's
@@ -1030,6 +772,12 @@ struct Settle<'s> {
     fail: &'s (dyn Fn(usize) + Sync),
 }
 
+impl Settle<'_> {
+    fn disarm(mut self) {
+        self.armed = false;
+    }
+}
+
 impl Drop for Settle<'_> {
     fn drop(&mut self) {
         if self.armed {
@@ -1038,31 +786,41 @@ impl Drop for Settle<'_> {
     }
 }
 
-/// Fault injection for the tests of panic containment: with
-/// `BPMCAL_INJECT_PANIC=STAGE_TYPE`, every instance of that stage type
-/// panics where its stage would run.
-pub const INJECT_PANIC_ENV: &str = "BPMCAL_INJECT_PANIC";
-
-fn inject_panic(uses: &str) {
-    if std::env::var_os(INJECT_PANIC_ENV).is_some_and(|v| v == uses) {
-        panic!("{INJECT_PANIC_ENV}={uses}: injected panic");
+/// Instances named by `names` (a stage name or an instance id each), for
+/// `flag`; an unknown name is an error naming the stages.
+fn named_set(plan: &Plan, names: &[String], flag: &str) -> Result<Vec<bool>, String> {
+    let mut set = vec![false; plan.instances.len()];
+    for i in named(plan, names, flag)? {
+        set[i] = true;
     }
+    Ok(set)
 }
 
-/// The text of a panic's payload.
-pub fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
-    if let Some(s) = payload.downcast_ref::<&str>() {
-        (*s).to_string()
-    } else if let Some(s) = payload.downcast_ref::<String>() {
-        s.clone()
-    } else {
-        "(no message)".into()
+fn named(plan: &Plan, names: &[String], flag: &str) -> Result<Vec<usize>, String> {
+    let mut out = Vec::new();
+    for t in names {
+        let before = out.len();
+        out.extend(
+            plan.instances
+                .iter()
+                .enumerate()
+                .filter(|(_, i)| &plan.stages[i.stage].name == t || &i.id == t)
+                .map(|(k, _)| k),
+        );
+        if out.len() == before {
+            let names: Vec<&str> = plan.stages.iter().map(|s| s.name.as_str()).collect();
+            return Err(format!(
+                "{flag} {t}: no stage named `{t}` (stages: {})",
+                names.join(", ")
+            ));
+        }
     }
+    Ok(out)
 }
 
 /// Source files named by `path` parameters enter the key (and the
 /// artifacts' provenance) by content: input `file:PARAM` -> [blake3].
-fn add_source_files(
+pub(super) fn add_source_files(
     base: &std::path::Path,
     decl: &super::catalogue::Stage,
     params: &serde_json::Map<String, Json>,
@@ -1115,24 +873,7 @@ pub fn needed_set(plan: &Plan, targets: &[String]) -> Result<Vec<bool>, String> 
         return Ok(vec![true; n]);
     }
     let mut needed = vec![false; n];
-    let mut stack = Vec::new();
-    for t in targets {
-        let hits: Vec<usize> = plan
-            .instances
-            .iter()
-            .enumerate()
-            .filter(|(_, i)| &plan.stages[i.stage].name == t || &i.id == t)
-            .map(|(k, _)| k)
-            .collect();
-        if hits.is_empty() {
-            let names: Vec<&str> = plan.stages.iter().map(|s| s.name.as_str()).collect();
-            return Err(format!(
-                "--target {t}: no stage named `{t}` (stages: {})",
-                names.join(", ")
-            ));
-        }
-        stack.extend(hits);
-    }
+    let mut stack = named(plan, targets, "--target")?;
     while let Some(i) = stack.pop() {
         if needed[i] {
             continue;

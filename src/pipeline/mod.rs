@@ -2,11 +2,15 @@
 //! Parquet files and store paths. Physics modules never do I/O.
 
 pub mod catalogue;
+pub mod dynamic;
 pub mod engine;
+pub mod execute;
 pub mod key;
 pub mod limits;
 pub mod lineage;
+pub mod outcome;
 pub mod progress;
+pub mod queue;
 pub mod slurm;
 pub mod spec;
 pub mod stage;

@@ -1,0 +1,267 @@
+//! The scheduler's state as a data structure (in the manner of cargo's job
+//! queue): for every instance the number of upstream instances not yet
+//! settled, its dependents, and a ready queue served lowest plan index
+//! first, so the order instances start in is deterministic. Taking and
+//! settling an instance cost O(log n + its dependents): a run is linear in
+//! the size of the plan, never a rescan of it.
+
+use std::cmp::Reverse;
+use std::collections::BinaryHeap;
+use std::sync::{Condvar, Mutex};
+
+use super::spec::Plan;
+
+/// Dependency counts, dependents and the ready queue of one run.
+#[derive(Debug, Clone)]
+pub struct JobQueue {
+    /// Upstream instances of each instance not yet settled.
+    waiting_on: Vec<u32>,
+    /// Instances that read each instance (each listed once).
+    dependents: Vec<Vec<u32>>,
+    settled: Vec<bool>,
+    ready: BinaryHeap<Reverse<u32>>,
+    running: usize,
+    unsettled: usize,
+}
+
+impl JobQueue {
+    /// A queue over `upstreams[i]`, the instances instance `i` reads (in any
+    /// order, repeats allowed). Every index must be below `upstreams.len()`
+    /// and the graph acyclic (the spec checks it).
+    pub fn new<I>(upstreams: impl ExactSizeIterator<Item = I>) -> Self
+    where
+        I: IntoIterator<Item = usize>,
+    {
+        let n = upstreams.len();
+        let mut waiting_on = vec![0u32; n];
+        let mut dependents: Vec<Vec<u32>> = vec![Vec::new(); n];
+        let mut ups = Vec::new();
+        for (i, list) in upstreams.enumerate() {
+            ups.clear();
+            ups.extend(list);
+            ups.sort_unstable();
+            ups.dedup();
+            waiting_on[i] = ups.len() as u32;
+            for &u in &ups {
+                dependents[u].push(i as u32);
+            }
+        }
+        let ready = (0..n)
+            .filter(|&i| waiting_on[i] == 0)
+            .map(|i| Reverse(i as u32))
+            .collect();
+        JobQueue {
+            waiting_on,
+            dependents,
+            settled: vec![false; n],
+            ready,
+            running: 0,
+            unsettled: n,
+        }
+    }
+
+    /// The queue of a plan's instances.
+    pub fn for_plan(plan: &Plan) -> Self {
+        JobQueue::new(
+            plan.instances
+                .iter()
+                .map(|inst| inst.inputs.values().flatten().map(|(u, _)| *u)),
+        )
+    }
+
+    /// The ready instance with the lowest index, now counted as running.
+    pub fn pop(&mut self) -> Option<usize> {
+        let Reverse(i) = self.ready.pop()?;
+        self.running += 1;
+        Some(i as usize)
+    }
+
+    /// Record that instance `i` (taken with [`JobQueue::pop`]) is settled and
+    /// make the dependents whose inputs are now all settled ready. Settling
+    /// an instance twice changes nothing (the drop guard may settle one
+    /// whose outcome was already recorded).
+    pub fn settle(&mut self, i: usize) {
+        if std::mem::replace(&mut self.settled[i], true) {
+            return;
+        }
+        self.running -= 1;
+        self.unsettled -= 1;
+        for &d in &self.dependents[i] {
+            let w = &mut self.waiting_on[d as usize];
+            *w -= 1;
+            if *w == 0 {
+                self.ready.push(Reverse(d));
+            }
+        }
+    }
+
+    /// Instances taken and not yet settled.
+    pub fn running(&self) -> usize {
+        self.running
+    }
+
+    /// Every instance is settled.
+    pub fn finished(&self) -> bool {
+        self.unsettled == 0
+    }
+
+    /// How many instances read instance `i`.
+    pub fn dependent_count(&self, i: usize) -> usize {
+        self.dependents[i].len()
+    }
+}
+
+/// A [`JobQueue`] shared by the workers of a run.
+pub struct SharedQueue {
+    queue: Mutex<JobQueue>,
+    wake: Condvar,
+}
+
+impl SharedQueue {
+    pub fn new(queue: JobQueue) -> Self {
+        SharedQueue {
+            queue: Mutex::new(queue),
+            wake: Condvar::new(),
+        }
+    }
+
+    /// Blocks until an instance is ready, then returns it with the number of
+    /// instances running (itself included); `None` once every instance is
+    /// settled.
+    pub fn next(&self) -> Option<(usize, usize)> {
+        let mut q = self.lock();
+        loop {
+            if let Some(i) = q.pop() {
+                return Some((i, q.running()));
+            }
+            if q.finished() {
+                self.wake.notify_all();
+                return None;
+            }
+            // Nothing ready while instances run: a settle wakes us. (With
+            // nothing running and nothing ready the plan would have a
+            // cycle, which the spec refuses.)
+            debug_assert!(q.running() > 0, "a plan with a cycle reached the queue");
+            q = self
+                .wake
+                .wait(q)
+                .unwrap_or_else(std::sync::PoisonError::into_inner);
+        }
+    }
+
+    /// Settle instance `i` and wake the waiting workers.
+    pub fn settle(&self, i: usize) {
+        self.lock().settle(i);
+        self.wake.notify_all();
+    }
+
+    pub fn dependent_count(&self, i: usize) -> usize {
+        self.lock().dependent_count(i)
+    }
+
+    /// Instances running now.
+    pub fn running(&self) -> usize {
+        self.lock().running()
+    }
+
+    /// The queue even when a panicking thread poisoned its mutex (every
+    /// update leaves it consistent).
+    fn lock(&self) -> std::sync::MutexGuard<'_, JobQueue> {
+        self.queue
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn queue(ups: &[&[usize]]) -> JobQueue {
+        JobQueue::new(ups.iter().map(|l| l.iter().copied()))
+    }
+
+    #[test]
+    fn ready_instances_come_lowest_index_first_and_dependents_wait_for_all_inputs() {
+        // 0, 1 sources; 2 reads 0 and 1; 3 reads 1 (twice); 4 reads 2 and 3.
+        let mut q = queue(&[&[], &[], &[0, 1], &[1, 1], &[3, 2]]);
+        assert_eq!(q.pop(), Some(0));
+        assert_eq!(q.pop(), Some(1));
+        assert_eq!(q.pop(), None, "2 and 3 wait for their inputs");
+        q.settle(1);
+        assert_eq!(q.pop(), Some(3), "3 reads only 1; the repeat counts once");
+        assert_eq!(q.pop(), None, "2 still waits for 0");
+        q.settle(0);
+        q.settle(3);
+        assert_eq!(q.pop(), Some(2));
+        assert_eq!(q.pop(), None, "4 waits for 2");
+        q.settle(2);
+        assert_eq!(q.pop(), Some(4));
+        assert!(!q.finished());
+        q.settle(4);
+        assert!(q.finished());
+        assert_eq!(q.running(), 0);
+    }
+
+    #[test]
+    fn settling_twice_is_harmless() {
+        let mut q = queue(&[&[], &[0], &[0]]);
+        assert_eq!(q.pop(), Some(0));
+        q.settle(0);
+        q.settle(0);
+        assert_eq!(q.running(), 0);
+        assert_eq!((q.pop(), q.pop(), q.pop()), (Some(1), Some(2), None));
+        q.settle(1);
+        q.settle(2);
+        q.settle(2);
+        assert!(q.finished());
+    }
+
+    #[test]
+    fn a_million_instance_chain_and_fan_settle_in_linear_time() {
+        // A fan of n sources into one gather, then a chain of n: O(n log n)
+        // total work, which a rescanning scheduler (O(n²)) cannot do here.
+        let n = 500_000;
+        let mut ups: Vec<Vec<usize>> = (0..n).map(|_| Vec::new()).collect();
+        ups.push((0..n).collect());
+        for k in 0..n {
+            ups.push(vec![n + k]);
+        }
+        let t = std::time::Instant::now();
+        let mut q = JobQueue::new(ups.into_iter());
+        let mut order = Vec::new();
+        while let Some(i) = q.pop() {
+            order.push(i);
+            q.settle(i);
+        }
+        assert!(q.finished());
+        assert_eq!(order, (0..2 * n + 1).collect::<Vec<_>>());
+        assert!(t.elapsed().as_secs_f64() < 5.0, "{:?}", t.elapsed());
+    }
+
+    #[test]
+    fn shared_queue_workers_settle_every_instance_exactly_once() {
+        let n = 2000;
+        let ups: Vec<Vec<usize>> = (0..n)
+            .map(|i| if i < 10 { vec![] } else { vec![i % 10, i - 1] })
+            .collect();
+        let q = SharedQueue::new(JobQueue::new(ups.into_iter()));
+        let seen: Vec<std::sync::atomic::AtomicUsize> = (0..n)
+            .map(|_| std::sync::atomic::AtomicUsize::new(0))
+            .collect();
+        std::thread::scope(|s| {
+            for _ in 0..4 {
+                s.spawn(|| {
+                    while let Some((i, running)) = q.next() {
+                        assert!(running >= 1);
+                        seen[i].fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        q.settle(i);
+                    }
+                });
+            }
+        });
+        assert!(seen
+            .iter()
+            .all(|c| c.load(std::sync::atomic::Ordering::Relaxed) == 1));
+    }
+}
