@@ -1,4 +1,5 @@
-//! Engine overhead: the no-op rerun of fully cached pipelines.
+//! Engine overhead: the no-op rerun of fully cached pipelines, and how the
+//! no-op rerun and the dry run grow with the instance count (10³ … 10⁵).
 
 use std::path::Path;
 use std::time::Instant;
@@ -91,6 +92,136 @@ pub fn run(quick: bool, rows: &mut Vec<Row>) -> Result<(), String> {
         });
         let _ = std::fs::remove_dir_all(&dir);
         rows.push(snakemake_peer(n, chain, reduce, what, median(&noop), quick));
+    }
+    scale(quick, &exe, rows)
+}
+
+/// An n-way sweep of the cheapest built-in instance: a one-disk lattice
+/// packing per seed (the seed does not change a lattice, so every instance
+/// computes the same few bytes, under its own key).
+pub fn sweep_text(n: usize) -> String {
+    let seeds: Vec<String> = (0..n).map(|i| i.to_string()).collect();
+    format!(
+        "stages:\n  p:\n    uses: packing\n    with: {{method: lattice, lattice: square, nx: 1, ny: 1, radius: 1.0e-3}}\n    sweep: {{seed: [{}]}}\n",
+        seeds.join(", ")
+    )
+}
+
+/// `bpmcal run p.yaml ARGS` in `dir` (stdout and stderr to files there, as
+/// from a batch job): its wall time, and its peak RSS in bytes when
+/// `sample_rss` (VmHWM from /proc, sampled every 2 ms until it exits).
+fn timed_run(dir: &Path, exe: &Path, args: &[&str], sample_rss: bool) -> Result<(f64, u64), String> {
+    let file = |n: &str| std::fs::File::create(dir.join(n)).map_err(|e| e.to_string());
+    let t = Instant::now();
+    let mut child = std::process::Command::new(exe)
+        .arg("run")
+        .arg("p.yaml")
+        .args(args)
+        .current_dir(dir)
+        .env_remove("BPMCAL_STORE")
+        .stdout(file("stdout.txt")?)
+        .stderr(file("stderr.txt")?)
+        .spawn()
+        .map_err(|e| e.to_string())?;
+    let status_path = format!("/proc/{}/status", child.id());
+    let mut hwm = 0u64;
+    let status = if sample_rss {
+        loop {
+            if let Some(s) = child.try_wait().map_err(|e| e.to_string())? {
+                break s;
+            }
+            if let Some(kb) = std::fs::read_to_string(&status_path).ok().and_then(|t| {
+                t.lines()
+                    .find(|l| l.starts_with("VmHWM:"))
+                    .and_then(|l| l.split_whitespace().nth(1)?.parse::<u64>().ok())
+            }) {
+                hwm = hwm.max(kb * 1024);
+            }
+            std::thread::sleep(std::time::Duration::from_millis(2));
+        }
+    } else {
+        child.wait().map_err(|e| e.to_string())?
+    };
+    let wall = t.elapsed().as_secs_f64();
+    if !status.success() {
+        let err = std::fs::read_to_string(dir.join("stderr.txt")).unwrap_or_default();
+        return Err(format!("bpmcal run {}: {status}: {err}", args.join(" ")));
+    }
+    Ok((wall, hwm))
+}
+
+/// No-op rerun and dry run of 10³, 10⁴ (and, in the full bench, 10⁵)
+/// instance sweeps: time, time per instance, growth over the size ten times
+/// smaller, peak RSS and memory per instance.
+fn scale(quick: bool, exe: &Path, rows: &mut Vec<Row>) -> Result<(), String> {
+    let sizes: &[usize] = if quick {
+        &[1_000, 10_000]
+    } else {
+        &[1_000, 10_000, 100_000]
+    };
+    let mut prev: Option<(usize, f64, f64, u64)> = None;
+    for &n in sizes {
+        let dir = tempfile_dir()?;
+        std::fs::write(dir.join("p.yaml"), sweep_text(n)).map_err(|e| e.to_string())?;
+        let (cold, _) = timed_run(&dir, exe, &[], false)?;
+        let reps = if n >= 100_000 { 3 } else { 5 };
+        let noop: Vec<f64> = (0..reps)
+            .map(|_| timed_run(&dir, exe, &[], false).map(|r| r.0))
+            .collect::<Result<_, _>>()?;
+        let dry: Vec<f64> = (0..reps)
+            .map(|_| timed_run(&dir, exe, &["--dry-run"], false).map(|r| r.0))
+            .collect::<Result<_, _>>()?;
+        let (_, rss) = timed_run(&dir, exe, &[], true)?;
+        let done = std::fs::read_to_string(dir.join("stdout.txt")).unwrap_or_default();
+        let _ = std::fs::remove_dir_all(&dir);
+        if !done.contains(&format!("0 ran, {n} cached")) {
+            return Err(format!("{n}-instance no-op rerun was not all cached: {}", done.lines().last().unwrap_or("")));
+        }
+        let (t_noop, t_dry) = (median(&noop), median(&dry));
+        let growth = |now: f64, before: Option<f64>| {
+            before.map_or(String::new(), |b| format!("{:.1}× the time of 10× fewer instances; ", now / b))
+        };
+        let per_instance = match prev {
+            Some((m, _, _, r)) if rss > r => format!(
+                "; {:.1} KiB per instance (peak RSS difference to {m} instances)",
+                (rss - r) as f64 / (n - m) as f64 / 1024.0
+            ),
+            _ => String::new(),
+        };
+        rows.push(Row {
+            stage: "engine".into(),
+            case: format!("{n}-instance sweep, no-op rerun"),
+            resolution: format!("{n} instances"),
+            time_s: t_noop,
+            error: None,
+            reference: "all cached; wall time of `bpmcal run` as a process (stdout to a file), median of runs".into(),
+            note: super::note(
+                &format!(
+                    "{:.1} µs per instance; {}peak RSS {:.0} MiB{per_instance}; cold run {cold:.1} s",
+                    t_noop / n as f64 * 1e6,
+                    growth(t_noop, prev.map(|p| p.1)),
+                    rss as f64 / (1 << 20) as f64
+                ),
+                f64::NAN,
+            ),
+        });
+        rows.push(Row {
+            stage: "engine".into(),
+            case: format!("{n}-instance sweep, dry run"),
+            resolution: format!("{n} instances"),
+            time_s: t_dry,
+            error: None,
+            reference: "`bpmcal run --dry-run` on the cached store, median of runs".into(),
+            note: super::note(
+                &format!(
+                    "{:.1} µs per instance; {}",
+                    t_dry / n as f64 * 1e6,
+                    growth(t_dry, prev.map(|p| p.2)).trim_end_matches("; ")
+                ),
+                f64::NAN,
+            ),
+        });
+        prev = Some((n, t_noop, t_dry, rss));
     }
     Ok(())
 }

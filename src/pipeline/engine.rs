@@ -234,34 +234,49 @@ impl<'a> Engine<'a> {
     }
 
     /// Every instance's parameters through its stage's own checks, then the
-    /// checks against its planned upstream instances.
+    /// checks against its planned upstream instances; the first failing
+    /// instance in plan order is named. Instances are checked in parallel
+    /// (each check is pure).
     fn validate(&self, plan: &Plan) -> Result<(), EngineError> {
+        use rayon::prelude::*;
         let bad = |inst: &super::spec::Instance, e: StageError| {
             EngineError::BadInput(format!(
                 "{}: stage `{}`: {e}",
                 plan.file, plan.stages[inst.stage].name
             ))
         };
-        for inst in &plan.instances {
+        let first_error = |check: &(dyn Fn(usize) -> Result<(), EngineError> + Sync)| {
+            match (0..plan.instances.len())
+                .into_par_iter()
+                .map(check)
+                .find_first(Result::is_err)
+            {
+                Some(Err(e)) => Err(e),
+                _ => Ok(()),
+            }
+        };
+        let decl = |k: usize| {
+            let inst = &plan.instances[k];
             let decl = self
                 .catalogue
                 .get(&inst.uses)
                 .expect("spec checked stage types");
+            (inst, decl)
+        };
+        first_error(&|k| {
+            let (inst, decl) = decl(k);
             let imp = crate::stages::implementation(decl).ok_or_else(|| {
                 EngineError::BadInput(format!("stage type `{}` has no implementation", inst.uses))
             })?;
-            imp.validate(&inst.params).map_err(|e| bad(inst, e))?;
-        }
-        for (k, inst) in plan.instances.iter().enumerate() {
-            let decl = self
-                .catalogue
-                .get(&inst.uses)
-                .expect("spec checked stage types");
-            if let Some(imp) = crate::stages::implementation(decl) {
-                imp.validate_plan(plan, k).map_err(|e| bad(inst, e))?;
+            imp.validate(&inst.params).map_err(|e| bad(inst, e))
+        })?;
+        first_error(&|k| {
+            let (inst, decl) = decl(k);
+            match crate::stages::implementation(decl) {
+                Some(imp) => imp.validate_plan(plan, k).map_err(|e| bad(inst, e)),
+                None => Ok(()),
             }
-        }
-        Ok(())
+        })
     }
 
     /// Run the workers (and, in line mode, the heartbeat) until every

@@ -15,7 +15,7 @@
 
 use std::collections::BTreeMap;
 
-use serde_json::{json, Value as Json};
+use serde_json::Value as Json;
 
 pub const KEY_DOMAIN: &str = "bpmcal-instance-key/1\n";
 
@@ -26,22 +26,80 @@ pub fn canonical(v: &Json) -> String {
     serde_json::to_string(v).expect("JSON values serialise")
 }
 
+/// The key document, its fields in sorted order: serialised straight into
+/// the hasher it gives the same bytes as `canonical` of the equivalent
+/// JSON object, without copying the parameters into a temporary value
+/// (every instance of every run is keyed, and every manifest read re-keys).
+#[derive(serde::Serialize)]
+struct KeyDoc<'a> {
+    inputs: &'a BTreeMap<String, Vec<String>>,
+    params: &'a serde_json::Map<String, Json>,
+    stage: &'a str,
+    version: u32,
+}
+
 pub fn instance_key(
     stage: &str,
     version: u32,
     params: &serde_json::Map<String, Json>,
     inputs: &BTreeMap<String, Vec<String>>,
 ) -> String {
-    let doc = json!({ "stage": stage, "version": version, "params": params, "inputs": inputs });
     let mut h = blake3::Hasher::new();
     h.update(KEY_DOMAIN.as_bytes());
-    h.update(canonical(&doc).as_bytes());
+    let doc = KeyDoc {
+        inputs,
+        params,
+        stage,
+        version,
+    };
+    serde_json::to_writer(&mut h, &doc).expect("JSON values serialise");
     h.finalize().to_hex().to_string()
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use serde_json::json;
+
+    /// The recipe as documented: canonical JSON of one object.
+    fn reference_key(
+        stage: &str,
+        version: u32,
+        params: &serde_json::Map<String, Json>,
+        inputs: &BTreeMap<String, Vec<String>>,
+    ) -> String {
+        let doc = json!({ "stage": stage, "version": version, "params": params, "inputs": inputs });
+        let mut h = blake3::Hasher::new();
+        h.update(KEY_DOMAIN.as_bytes());
+        h.update(canonical(&doc).as_bytes());
+        h.finalize().to_hex().to_string()
+    }
+
+    #[test]
+    fn streamed_key_equals_the_canonical_json_recipe() {
+        let params: serde_json::Map<String, Json> = serde_json::from_value(json!({
+            "z": 3.0e10, "a": "hex \"quoted\" ünïcode", "m": [1, 2.5, -0.0, true, null],
+            "nested": {"b": 1, "a": {"y": 1e-300, "x": 123456789012345u64}},
+            "": 0, "seed": 7
+        }))
+        .unwrap();
+        let mut inputs = BTreeMap::new();
+        inputs.insert("packing".to_string(), vec!["ab".repeat(32), "cd".repeat(32)]);
+        inputs.insert("file:path".to_string(), vec!["ef".repeat(32)]);
+        for (stage, version) in [("packing", 4), ("gf_calibration", 0), ("x\ny", u32::MAX)] {
+            for ins in [BTreeMap::new(), inputs.clone()] {
+                assert_eq!(
+                    instance_key(stage, version, &params, &ins),
+                    reference_key(stage, version, &params, &ins)
+                );
+            }
+        }
+        let empty = serde_json::Map::new();
+        assert_eq!(
+            instance_key("relay", 1, &empty, &BTreeMap::new()),
+            reference_key("relay", 1, &empty, &BTreeMap::new())
+        );
+    }
 
     #[test]
     fn key_ignores_map_order_and_changes_with_values() {

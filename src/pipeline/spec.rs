@@ -600,7 +600,7 @@ pub fn parse(
         };
 
         // Fan-out: a single (non-many) input referring to a multi-instance stage.
-        let mut fan: Option<(String, Vec<usize>)> = None;
+        let mut fan: Option<(String, Vec<(usize, Option<String>)>)> = None;
         let mut fixed: BTreeMap<String, Vec<(usize, Option<String>)>> = BTreeMap::new();
         for (iname, srcs) in &edges[si] {
             let idecl = decl.input(iname).unwrap();
@@ -619,14 +619,15 @@ pub fn parse(
                         "only one input may fan out over a sweep",
                     ));
                 }
-                fan = Some((iname.clone(), all.iter().map(|(i, _)| *i).collect()));
-                fixed.insert(iname.clone(), all);
+                // Each member gets its own source below: cloning the
+                // whole list per member would make a fan-out quadratic.
+                fan = Some((iname.clone(), all));
             } else {
                 fixed.insert(iname.clone(), all);
             }
         }
-        let fan_members: Vec<Option<usize>> = match &fan {
-            Some((_, m)) => m.iter().map(|&i| Some(i)).collect(),
+        let fan_members: Vec<Option<&(usize, Option<String>)>> = match &fan {
+            Some((_, m)) => m.iter().map(Some).collect(),
             None => vec![None],
         };
         let total = combos.len() * fan_members.len();
@@ -641,14 +642,8 @@ pub fn parse(
                 }
                 let params = resolve_params(&cx, &name, decl, params, &shared)?;
                 let mut inputs = fixed.clone();
-                if let (Some((iname, _)), Some(m)) = (&fan, member) {
-                    let out = inputs[iname]
-                        .iter()
-                        .find(|(i, _)| i == m)
-                        .unwrap()
-                        .1
-                        .clone();
-                    inputs.insert(iname.clone(), vec![(*m, out)]);
+                if let (Some((iname, _)), Some((m, out))) = (&fan, member) {
+                    inputs.insert(iname.clone(), vec![(*m, out.clone())]);
                     if sweep_values.is_empty() {
                         sweep_values.insert(iname.clone(), Json::String(instances[*m].id.clone()));
                     }
