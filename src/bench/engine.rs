@@ -110,7 +110,12 @@ pub fn sweep_text(n: usize) -> String {
 /// `bpmcal run p.yaml ARGS` in `dir` (stdout and stderr to files there, as
 /// from a batch job): its wall time, and its peak RSS in bytes when
 /// `sample_rss` (VmHWM from /proc, sampled every 2 ms until it exits).
-fn timed_run(dir: &Path, exe: &Path, args: &[&str], sample_rss: bool) -> Result<(f64, u64), String> {
+fn timed_run(
+    dir: &Path,
+    exe: &Path,
+    args: &[&str],
+    sample_rss: bool,
+) -> Result<(f64, u64), String> {
     let file = |n: &str| std::fs::File::create(dir.join(n)).map_err(|e| e.to_string());
     let t = Instant::now();
     let mut child = std::process::Command::new(exe)
@@ -175,11 +180,16 @@ fn scale(quick: bool, exe: &Path, rows: &mut Vec<Row>) -> Result<(), String> {
         let done = std::fs::read_to_string(dir.join("stdout.txt")).unwrap_or_default();
         let _ = std::fs::remove_dir_all(&dir);
         if !done.contains(&format!("0 ran, {n} cached")) {
-            return Err(format!("{n}-instance no-op rerun was not all cached: {}", done.lines().last().unwrap_or("")));
+            return Err(format!(
+                "{n}-instance no-op rerun was not all cached: {}",
+                done.lines().last().unwrap_or("")
+            ));
         }
         let (t_noop, t_dry) = (median(&noop), median(&dry));
         let growth = |now: f64, before: Option<f64>| {
-            before.map_or(String::new(), |b| format!("{:.1}× the time of 10× fewer instances; ", now / b))
+            before.map_or(String::new(), |b| {
+                format!("{:.1}× the time of 10× fewer instances; ", now / b)
+            })
         };
         let per_instance = match prev {
             Some((m, _, _, r)) if rss > r => format!(
@@ -213,11 +223,12 @@ fn scale(quick: bool, exe: &Path, rows: &mut Vec<Row>) -> Result<(), String> {
             error: None,
             reference: "`bpmcal run --dry-run` on the cached store, median of runs".into(),
             note: super::note(
-                &format!(
+                format!(
                     "{:.1} µs per instance; {}",
                     t_dry / n as f64 * 1e6,
-                    growth(t_dry, prev.map(|p| p.2)).trim_end_matches("; ")
-                ),
+                    growth(t_dry, prev.map(|p| p.2))
+                )
+                .trim_end_matches("; "),
                 f64::NAN,
             ),
         });

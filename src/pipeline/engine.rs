@@ -245,15 +245,14 @@ impl<'a> Engine<'a> {
                 plan.file, plan.stages[inst.stage].name
             ))
         };
-        let first_error = |check: &(dyn Fn(usize) -> Result<(), EngineError> + Sync)| {
-            match (0..plan.instances.len())
-                .into_par_iter()
-                .map(check)
-                .find_first(Result::is_err)
-            {
-                Some(Err(e)) => Err(e),
-                _ => Ok(()),
-            }
+        let first_error = |check: &(dyn Fn(usize) -> Result<(), EngineError> + Sync)| match (0
+            ..plan.instances.len())
+            .into_par_iter()
+            .map(check)
+            .find_first(Result::is_err)
+        {
+            Some(Err(e)) => Err(e),
+            _ => Ok(()),
         };
         let decl = |k: usize| {
             let inst = &plan.instances[k];

@@ -84,7 +84,10 @@ mod tests {
         }))
         .unwrap();
         let mut inputs = BTreeMap::new();
-        inputs.insert("packing".to_string(), vec!["ab".repeat(32), "cd".repeat(32)]);
+        inputs.insert(
+            "packing".to_string(),
+            vec!["ab".repeat(32), "cd".repeat(32)],
+        );
         inputs.insert("file:path".to_string(), vec!["ef".repeat(32)]);
         for (stage, version) in [("packing", 4), ("gf_calibration", 0), ("x\ny", u32::MAX)] {
             for ins in [BTreeMap::new(), inputs.clone()] {

@@ -600,7 +600,7 @@ pub fn parse(
         };
 
         // Fan-out: a single (non-many) input referring to a multi-instance stage.
-        let mut fan: Option<(String, Vec<(usize, Option<String>)>)> = None;
+        let mut fan: Option<(String, Vec<_>)> = None;
         let mut fixed: BTreeMap<String, Vec<(usize, Option<String>)>> = BTreeMap::new();
         for (iname, srcs) in &edges[si] {
             let idecl = decl.input(iname).unwrap();
