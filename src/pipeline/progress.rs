@@ -88,12 +88,25 @@ fn say(line: &str) {
 /// A summary value as a short word (numbers to 4 significant digits).
 fn short(v: &Json) -> Option<String> {
     match v {
-        Json::Number(n) if n.is_f64() => n.as_f64().map(|x| format!("{x:.4}")),
+        Json::Number(n) if n.is_f64() => n.as_f64().map(four_digits),
         Json::Number(n) => Some(n.to_string()),
         Json::Bool(b) => Some(b.to_string()),
         Json::String(s) if s.len() <= 40 => Some(s.clone()),
         _ => None,
     }
+}
+
+/// `x` to 4 significant digits (scientific outside 1e-3 … 1e9).
+fn four_digits(x: f64) -> String {
+    let a = x.abs();
+    if a == 0.0 || !a.is_finite() {
+        return format!("{x}");
+    }
+    if !(1e-3..1e9).contains(&a) {
+        return format!("{x:.3e}");
+    }
+    let decimals = (3 - a.log10().floor() as i32).max(0) as usize;
+    format!("{x:.decimals$}")
 }
 
 impl ProgressUi {
@@ -263,4 +276,25 @@ fn is_stop(r: &InstanceReport) -> bool {
     r.reason
         .as_deref()
         .is_some_and(|m| m.starts_with("not started"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn summary_values_are_shown_to_four_significant_digits() {
+        assert_eq!(four_digits(5.123456), "5.123");
+        assert_eq!(four_digits(31.52611e9), "3.153e10");
+        assert_eq!(four_digits(0.0123456), "0.01235");
+        assert_eq!(four_digits(1234.5678), "1235");
+        assert_eq!(four_digits(-0.5), "-0.5000");
+        assert_eq!(four_digits(0.0), "0");
+        assert_eq!(short(&Json::from(420)).as_deref(), Some("420"));
+        assert_eq!(
+            short(&Json::from("exact_specimen")).as_deref(),
+            Some("exact_specimen")
+        );
+        assert_eq!(short(&serde_json::json!([1, 2])), None);
+    }
 }
