@@ -58,9 +58,10 @@ pub enum Command {
         /// Store directory (default: $BPMCAL_STORE, else .bpmcal).
         #[arg(long)]
         store: Option<PathBuf>,
-        /// Independent instances run at once (default: the core count).
-        #[arg(long)]
-        jobs: Option<usize>,
+        /// Independent instances run at once, 1 to 4096 (default: the core
+        /// count; never more workers than instances to run).
+        #[arg(long, value_parser = clap::value_parser!(u16).range(1..=4096))]
+        jobs: Option<u16>,
         /// Threads for stage work in total (default: $RAYON_NUM_THREADS, else
         /// the core count); recorded in each manifest, never in a key.
         #[arg(long)]
@@ -469,7 +470,7 @@ pub fn main_with(cli: Cli) -> Result<(), Exit> {
                 engine.set_threads(n);
             }
             let opts = RunOptions {
-                jobs: jobs.unwrap_or_else(crate::pipeline::engine::default_jobs),
+                jobs: jobs.map_or_else(crate::pipeline::engine::default_jobs, usize::from),
                 targets: target,
                 dry_run,
                 show_progress,
@@ -479,7 +480,11 @@ pub fn main_with(cli: Cli) -> Result<(), Exit> {
                 keep_going,
             };
             let opts = RunOptions {
-                jobs: if slurm { jobs.unwrap_or(64) } else { opts.jobs },
+                jobs: if slurm {
+                    jobs.map_or(64, usize::from)
+                } else {
+                    opts.jobs
+                },
                 ..opts
             };
             let report = engine.run(&plan, &opts).map_err(|e| match e {

@@ -468,3 +468,22 @@ fn an_unknown_bench_group_is_exit_2() {
     assert!(stderr(&o).contains("unknown bench group"));
     assert!(!dir.path().join("b").exists(), "nothing written");
 }
+
+#[test]
+fn jobs_outside_1_to_4096_is_exit_2_and_4096_jobs_on_one_instance_start_one_worker() {
+    let dir = tempfile::tempdir().unwrap();
+    write(
+        dir.path(),
+        "p.yaml",
+        &one_stage("packing", "{method: lattice, nx: 5, ny: 5, radius: 1.0e-3}"),
+    );
+    for j in ["0", "1000000", "4097"] {
+        let o = cli_within(dir.path(), &["run", "p.yaml", "--jobs", j], 10);
+        assert_eq!(o.status.code(), Some(2), "--jobs {j}: {}", stderr(&o));
+        assert!(stderr(&o).contains("--jobs"), "--jobs {j}: {}", stderr(&o));
+    }
+    let t = Instant::now();
+    let o = cli_within(dir.path(), &["run", "p.yaml", "--jobs", "4096"], 30);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(t.elapsed() < Duration::from_secs(10), "{:?}", t.elapsed());
+}

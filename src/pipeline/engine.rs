@@ -281,7 +281,9 @@ impl<'a> Engine<'a> {
     /// Run the workers (and, in line mode, the heartbeat) until every
     /// instance is settled.
     fn drive(&self, run: &RunState) {
-        let jobs = run.opts.jobs.max(1);
+        // never more workers than instances that may run
+        let needed = run.needed.iter().filter(|&&n| n).count();
+        let jobs = run.opts.jobs.clamp(1, needed.max(1));
         let (stop, stopped) = std::sync::mpsc::channel::<()>();
         std::thread::scope(|s| {
             let workers: Vec<_> = (0..jobs).map(|_| s.spawn(|| self.work(run))).collect();
