@@ -487,3 +487,18 @@ fn jobs_outside_1_to_4096_is_exit_2_and_4096_jobs_on_one_instance_start_one_work
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(t.elapsed() < Duration::from_secs(10), "{:?}", t.elapsed());
 }
+
+#[test]
+fn a_sweep_of_a_billion_instances_is_exit_2_before_it_is_expanded() {
+    let list = |n: usize| {
+        let v: Vec<String> = (1..=n).map(|k| k.to_string()).collect();
+        format!("[{}]", v.join(", "))
+    };
+    let yaml = format!(
+        "stages:\n  p:\n    uses: packing\n    with: {{method: lattice, radius: 1.0e-3}}\n    sweep: {{nx: {}, ny: {}, seed: {}}}\n",
+        list(1000),
+        list(1000),
+        list(1000)
+    );
+    refused(&yaml, &[], &["a plan of 1000000000 instances", "`p`"]);
+}

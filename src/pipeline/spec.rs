@@ -441,6 +441,20 @@ pub fn parse_override(s: &str) -> Json {
     }
 }
 
+/// Memory per plan instance, engine state included (measured 8.4 KiB per
+/// instance on a 10⁵-instance no-op rerun).
+const PLAN_BYTES_PER_INSTANCE: f64 = 8.6e3;
+
+/// Refuse a plan that would not fit in memory, before its sweep is expanded.
+fn check_plan_size(cx: &Ctx, stage: &str, instances: f64) -> Result<(), SpecError> {
+    super::limits::check_memory(
+        &format!("a plan of {instances:.0} instances (up to and including the sweep of `{stage}`)"),
+        instances,
+        PLAN_BYTES_PER_INSTANCE,
+    )
+    .map_err(|m| cx.err(Some(stage), Some("sweep"), m))
+}
+
 /// A stage or shared-parameter name: non-empty, no white space, none of
 /// `forbidden` (characters that `--set STAGE.PARAM`, `${NAME}` substitution,
 /// instance names `NAME[k]` or paths give a meaning), not starting with `-`.
@@ -770,7 +784,11 @@ pub fn parse(
             sweep_lists.push(list);
         }
         let combos = match rs.sweep_mode.as_deref().unwrap_or("grid") {
-            "grid" => grid(&sweep_lists),
+            "grid" => {
+                let n: f64 = sweep_lists.iter().map(|l| l.len() as f64).product();
+                check_plan_size(&cx, &name, instances.len() as f64 + n)?;
+                grid(&sweep_lists)
+            }
             "zip" => {
                 let n = sweep_lists.first().map_or(1, Vec::len);
                 if sweep_lists.iter().any(|l| l.len() != n) {
@@ -825,6 +843,11 @@ pub fn parse(
             None => vec![None],
         };
         let total = combos.len() * fan_members.len();
+        check_plan_size(
+            &cx,
+            &name,
+            instances.len() as f64 + combos.len() as f64 * fan_members.len() as f64,
+        )?;
         let mut k = 0;
         for member in &fan_members {
             for combo in &combos {
