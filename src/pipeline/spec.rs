@@ -446,13 +446,12 @@ pub fn parse_override(s: &str) -> Json {
 const PLAN_BYTES_PER_INSTANCE: f64 = 8.6e3;
 
 /// Refuse a plan that would not fit in memory, before its sweep is expanded.
-fn check_plan_size(cx: &Ctx, stage: &str, instances: f64) -> Result<(), SpecError> {
+fn check_plan_size(stage: &str, instances: f64) -> Result<(), String> {
     super::limits::check_memory(
         &format!("a plan of {instances:.0} instances (up to and including the sweep of `{stage}`)"),
         instances,
         PLAN_BYTES_PER_INSTANCE,
     )
-    .map_err(|m| cx.err(Some(stage), Some("sweep"), m))
 }
 
 /// A stage or shared-parameter name: non-empty, no white space, none of
@@ -786,7 +785,8 @@ pub fn parse(
         let combos = match rs.sweep_mode.as_deref().unwrap_or("grid") {
             "grid" => {
                 let n: f64 = sweep_lists.iter().map(|l| l.len() as f64).product();
-                check_plan_size(&cx, &name, instances.len() as f64 + n)?;
+                check_plan_size(&name, instances.len() as f64 + n)
+                    .map_err(|m| cx.err(Some(&name), Some("sweep"), m))?;
                 grid(&sweep_lists)
             }
             "zip" => {
@@ -844,10 +844,10 @@ pub fn parse(
         };
         let total = combos.len() * fan_members.len();
         check_plan_size(
-            &cx,
             &name,
             instances.len() as f64 + combos.len() as f64 * fan_members.len() as f64,
-        )?;
+        )
+        .map_err(|m| cx.err(Some(&name), Some("sweep"), m))?;
         let mut k = 0;
         for member in &fan_members {
             for combo in &combos {
