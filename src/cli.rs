@@ -247,13 +247,17 @@ pub enum Command {
         #[arg(long = "set", value_name = "K=V")]
         set: Vec<String>,
     },
-    /// Print a Parquet artifact as CSV (its provenance as `#` comment lines).
+    /// Print a Parquet artifact as plain CSV (a header line, then the rows:
+    /// what pandas' and polars' default readers expect).
     Export {
         /// A Parquet artifact.
         file: PathBuf,
         /// Only these columns, comma-separated.
         #[arg(long)]
         columns: Option<String>,
+        /// Print the artifact's provenance first, as `# key = value` lines.
+        #[arg(long)]
+        provenance: bool,
     },
     /// Remove scratch directories and artifacts no instance refers to; with
     /// --keep, also every instance the named pipelines' current plans do not
@@ -849,14 +853,20 @@ pub fn main_with(cli: Cli) -> Result<(), Exit> {
             }
             Ok(())
         }
-        Command::Export { file, columns } => {
+        Command::Export {
+            file,
+            columns,
+            provenance,
+        } => {
             let (t, md) = crate::artifact::read_parquet(&file).map_err(|e| bad(e.to_string()))?;
             let want: Vec<String> = match &columns {
                 Some(c) => c.split(',').map(|s| s.trim().to_string()).collect(),
                 None => t.columns.iter().map(|(n, _)| n.clone()).collect(),
             };
-            for (k, v) in &md {
-                println!("# {k} = {v}");
+            if provenance {
+                for (k, v) in &md {
+                    println!("# {k} = {v}");
+                }
             }
             let cols: Vec<&crate::artifact::Column> = want
                 .iter()

@@ -919,3 +919,35 @@ fn stage_types_doc_example_runs_and_its_numbers_match_the_packings() {
     assert_eq!(count(&again, "ran"), 2);
     assert_eq!(stage(&again, "pack[0]")["status"], "cached");
 }
+
+#[test]
+fn export_is_plain_csv_by_default_and_provenance_on_request() {
+    let dir = tempfile::tempdir().unwrap();
+    write(dir.path(), "p.yaml", SWEEP);
+    let doc = run_json(dir.path(), "p.yaml", &[]);
+    let file = stage(&doc, "pack[0]")["outputs"]["particles"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let n = num(stage(&doc, "pack[0]"), "particles") as usize;
+    let plain = ok(&bpmcal(dir.path(), &["export", &file]));
+    let (h, rows) = csv(&plain);
+    assert!(
+        h.contains(&"x".to_string()) && h.contains(&"r".to_string()),
+        "{h:?}"
+    );
+    assert_eq!(rows.len(), n, "one row per particle, nothing else");
+    assert!(!plain.lines().any(|l| l.starts_with('#')), "{plain}");
+    let with = ok(&bpmcal(dir.path(), &["export", &file, "--provenance"]));
+    let key = stage(&doc, "pack[0]")["key"].as_str().unwrap();
+    assert!(
+        with.lines()
+            .take_while(|l| l.starts_with('#'))
+            .any(|l| l.contains(key)),
+        "{with}"
+    );
+    assert!(
+        with.ends_with(&plain),
+        "the same CSV after the provenance lines"
+    );
+}
