@@ -284,11 +284,48 @@ pub struct CompressionResult {
     pub summary: CompressionSummary,
 }
 
-/// Run the compression test. `progress` receives the fraction done (by strain).
+/// Where a running test stands, in the quantities that decide when it ends:
+/// the strain limit, and after the peak the stress drop to `stop_drop`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RunProgress {
+    /// Axial strain now and the strain limit (dimensionless).
+    pub strain: f64,
+    pub max_strain: f64,
+    /// Stress now and the peak so far (Pa).
+    pub stress: f64,
+    pub peak: f64,
+    /// Whether the stress has fallen below the peak after bonds broke.
+    pub past_peak: bool,
+    /// The stop criterion: stress below `stop_drop × peak` past the peak.
+    pub stop_drop: f64,
+    /// Run finished.
+    pub done: bool,
+}
+
+impl RunProgress {
+    /// The fraction done by the criterion that will end the run first: the
+    /// strain towards its limit, and past the peak the larger of that and
+    /// the stress drop towards `stop_drop × peak`.
+    pub fn fraction(&self) -> f64 {
+        if self.done {
+            return 1.0;
+        }
+        let by_strain = (self.strain / self.max_strain).clamp(0.0, 1.0);
+        if !self.past_peak || self.peak <= 0.0 {
+            return by_strain;
+        }
+        let drop =
+            ((self.peak - self.stress) / ((1.0 - self.stop_drop) * self.peak)).clamp(0.0, 1.0);
+        by_strain.max(drop)
+    }
+}
+
+/// Run the compression test. `progress` is told where the run stands at
+/// every measured row (every `output_interval` steps) and once at the end.
 pub fn run_compression(
     spec: &Specimen,
     params: &CompressionParams,
-    progress: &mut dyn FnMut(f64),
+    progress: &mut dyn FnMut(&RunProgress),
 ) -> Result<CompressionResult, DemError> {
     let v = params.platen_velocity;
     check(
@@ -387,7 +424,6 @@ pub fn run_compression(
     let mut nbreak_seen = 0usize;
     let start = Instant::now();
     let bond_steps0 = eng.bond_steps;
-    let mut last_progress = -1.0;
     while eng.step < params.max_steps {
         let strain = disp / h;
         eng.strain_tag = strain;
@@ -437,11 +473,15 @@ pub fn run_compression(
                 boundary_force: sign * eng.group_fy[2] / t,
                 ledger: l,
             });
-            let f = (strain / ms).min(1.0);
-            if f - last_progress >= 0.01 {
-                progress(f);
-                last_progress = f;
-            }
+            progress(&RunProgress {
+                strain,
+                max_strain: ms,
+                stress,
+                peak,
+                past_peak: nbreak_seen > 0 && strain > peak_strain && stress < peak,
+                stop_drop: sd,
+                done: false,
+            });
         }
         disp += dt * vel;
         if finishing {
@@ -456,7 +496,15 @@ pub fn run_compression(
         }
     }
     let wall = start.elapsed().as_secs_f64();
-    progress(1.0);
+    progress(&RunProgress {
+        strain: disp / h,
+        max_strain: ms,
+        stress: 0.0,
+        peak,
+        past_peak: true,
+        stop_drop: sd,
+        done: true,
+    });
     // Elastic constants over the elastic window.
     let broke = !eng.breaks.is_empty();
     let window = |t0: f64| -> Vec<&SeriesRow> {

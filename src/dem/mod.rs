@@ -45,7 +45,7 @@ mod tests;
 
 pub use compression::{
     run_compression, CompressionParams, CompressionResult, CompressionSummary, LoadDirection,
-    SeriesRow, Snapshot, StopReason,
+    RunProgress, SeriesRow, Snapshot, StopReason,
 };
 pub use contact::Contact;
 pub use correction::{rescale_group, CorrectionOutcome};

@@ -1115,3 +1115,30 @@ fn softening_dissipation_is_ac_gf_on_a_mode_changing_path() {
     assert!((work - diss).abs() < 1e-9 * ac_gf);
     assert!(fs_peak < 0.9 * b.coh);
 }
+
+/// The progress fraction follows the criterion that ends the run: the strain
+/// limit before the peak, the stress drop towards `stop_drop × peak` after
+/// it (whichever is further), 1 at the end.
+#[test]
+fn progress_fraction_follows_the_stop_criterion_not_only_the_strain_limit() {
+    use super::RunProgress;
+    let mut r = RunProgress {
+        strain: 2e-4,
+        max_strain: 1e-2,
+        stress: 10e6,
+        peak: 10e6,
+        past_peak: false,
+        stop_drop: 0.7,
+        done: false,
+    };
+    assert!((r.fraction() - 0.02).abs() < 1e-12);
+    // past the peak at 85 % of it: half-way from the peak to the 70 % stop
+    r.past_peak = true;
+    r.stress = 8.5e6;
+    assert!((r.fraction() - 0.5).abs() < 1e-12, "{}", r.fraction());
+    // the strain limit wins when it is nearer
+    r.strain = 0.9e-2;
+    assert!((r.fraction() - 0.9).abs() < 1e-12);
+    r.done = true;
+    assert_eq!(r.fraction(), 1.0);
+}

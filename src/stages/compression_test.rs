@@ -306,12 +306,31 @@ fn run_test(ctx: &StageContext, direction: LoadDirection) -> Result<Map<String, 
     let a = alpha_source::resolve(ctx, &req, ctx.input_opt("alpha_fit"), pin)?;
     let alpha = a.value;
     let cp = p.to_test_params(alpha, direction)?;
-    let mut last = 0u64;
-    let mut progress = |f: f64| {
-        let k = (f * 1000.0) as u64;
-        if k != last {
-            last = k;
-            ctx.progress(k, 1000, "time stepping");
+    // The bar follows the criterion that ends the run (the strain limit,
+    // past the peak the stress drop) and says which, with ε and σ/σ_peak.
+    let mut last = (u64::MAX, false);
+    let mut progress = |r: &dem::RunProgress| {
+        let k = (r.fraction() * 1000.0) as u64;
+        if (k, r.past_peak) != last {
+            last = (k, r.past_peak);
+            let msg = if r.done {
+                "done".to_string()
+            } else if r.past_peak {
+                format!(
+                    "ε {:.3e}, past the peak: σ at {:.0} % of peak, stops at {:.0} %",
+                    r.strain,
+                    100.0 * r.stress / r.peak,
+                    100.0 * r.stop_drop
+                )
+            } else {
+                format!(
+                    "ε {:.3e} of max {:.1e}, before the peak ({:.3} MPa so far)",
+                    r.strain,
+                    r.max_strain,
+                    r.peak / 1e6
+                )
+            };
+            ctx.progress(k, 1000, &msg);
         }
     };
     let r = dem::run_compression(&spec, &cp, &mut progress).map_err(dem_error)?;
