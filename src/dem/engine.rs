@@ -1082,11 +1082,13 @@ impl Engine {
     fn break_bond(&mut self, b: usize) -> Option<f64> {
         let bd = self.bonds[b];
         let (un, us) = bond_strain(&bd, &self.u);
-        let mut slider = 0.0;
+        // (slider force, its stored energy), handed on to the contact
+        let (mut slider, mut e_slider) = (0.0, 0.0);
         let softened = match self.soft.get_mut(b) {
             Some(s) if s.kappa > 0.0 => {
                 let mode = s.mode;
                 s.kappa = 0.0;
+                e_slider = s.slider_energy(bd.ks);
                 slider = std::mem::take(&mut s.friction_force);
                 Some(mode)
             }
@@ -1099,11 +1101,6 @@ impl Engine {
         let (f_n, f_s, mode, e_spring) = match softened {
             Some(mode) => {
                 let uc = un.min(0.0);
-                let e_slider = if bd.ks > 0.0 {
-                    slider * slider / (2.0 * bd.ks)
-                } else {
-                    0.0
-                };
                 (bd.kn * uc, slider, mode, 0.5 * bd.kn * uc * uc + e_slider)
             }
             None => {
