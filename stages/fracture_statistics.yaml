@@ -14,7 +14,7 @@ params:
   grid_ny: {type: int, min: 1, default: 100, doc: cells of the fD grid along y}
   series_points: {type: int, min: 2, default: 200, doc: "strains at which D(ε) is tabulated"}
 inputs:
-  compression: {stage: [compression_test, tension_test], doc: the compression (or tension) test whose break events are analysed}
+  compression: {stage: [compression_test, tension_test, brazilian_test], doc: "the compression, tension or Brazilian test whose break events are analysed"}
 outputs:
   field:
     doc: the fracture field fD on the grid nodes

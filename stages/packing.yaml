@@ -1,11 +1,13 @@
 name: packing
-version: 4
+version: 5
 doc: >-
   Disk packing of a W × H specimen (random dense, hexagonal or square
   lattice, or imported), its bonds d ≤ (r_i + r_j)(1 + tol) and the mean
   neighbour number N_c (docs/method.md, sections 1 and 5).
 params:
   method: {type: enum, values: [random, lattice, file], default: random, doc: "random dense packing, a lattice of equal disks, or an imported file"}
+  shape: {type: enum, values: [rectangle, disc], default: rectangle, doc: "rectangle: a W × H specimen; disc: a disc of diameter D carved from a larger packing (random: a square of side D + 4 r_max; lattice: a lattice centred on a site), for the Brazilian test; every disk lies wholly inside the circle, its bonds are those of the source packing, and top/bottom are all false (the test chooses its jaws) (docs/method.md section 4.4)"}
+  diameter: {type: float, unit: m, min: 0, exclusive_min: true, optional: true, doc: "disc diameter D (shape disc; width and height are then not used)"}
   lattice: {type: enum, values: [hex, square], default: hex, doc: "lattice kind (method lattice)"}
   nx: {type: int, min: 1, optional: true, doc: "disks in an even row (method lattice); the specimen width is 2 r nx"}
   ny: {type: int, min: 1, optional: true, doc: "rows (method lattice)"}
@@ -39,7 +41,7 @@ summary:
   coordination_number_no_rattlers: {doc: "N_c without particles of fewer than 2 bonds"}
   coordination_number_bulk: {doc: "mean bond count of particles more than 4 r̄ from every wall"}
   rattlers: {doc: "particles with fewer than 2 bonds"}
-  packing_fraction: {doc: "φ = Σπr²/(W·H)"}
+  packing_fraction: {doc: "φ = Σπr²/(W·H); for a disc Σπr²/(πD²/4)"}
   quarter_deviation: {doc: "max over quarters of |φ_q/φ − 1|"}
   fabric_anisotropy: {doc: "2(λ1 − λ2)/(λ1 + λ2) of ⟨n⊗n⟩"}
   overlap_mean: {doc: "mean overlap / r̄_ij"}
@@ -47,7 +49,9 @@ summary:
   bottom_particles: {doc: "disks touching the bottom edge"}
   top_particles: {doc: "disks touching the top edge"}
   boundary_fraction: {doc: "share of disks touching any wall"}
-  width: {unit: "m", doc: "specimen width W"}
+  shape: {doc: "rectangle or disc"}
+  diameter: {unit: "m", optional: true, doc: "disc diameter D (shape disc)"}
+  width: {unit: "m", doc: "specimen width W (a disc: D)"}
   height: {unit: "m", doc: "specimen height H"}
   r_min: {unit: "m", doc: "smallest radius"}
   r_max: {unit: "m", doc: "largest radius"}

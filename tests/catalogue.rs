@@ -37,6 +37,7 @@ fn every_declared_stage_has_an_implementation_that_accepts_its_declared_paramete
         "gf_calibration",
         "compression_test",
         "tension_test",
+        "brazilian_test",
         "fracture_statistics",
     ];
     for s in &cat.stages {

@@ -304,6 +304,13 @@ stages:
     uses: fracture_statistics
     inputs: {compression: comp}
     with: {state: end}
+  disc:
+    uses: packing
+    with: {shape: disc, diameter: 0.016, method: random, count: 300, packing_fraction: 0.95}
+  brazil:
+    uses: brazilian_test
+    inputs: {packing: disc}
+    with: {E: "${E}", nu: "${nu}", alpha: 1.2, cohesion: 9.0e6}
   gp:
     uses: packing
     with: {method: random, distribution: uniform, r_min: 0.8e-3, r_max: 1.2e-3, packing_fraction: 0.9, width: 0.03, height: 0.03, seed: 5}

@@ -149,6 +149,38 @@ pub struct CompressionParams {
     pub output_interval: u64,
     /// Axial strains at which snapshots are taken (ascending).
     pub snapshot_strains: Vec<f64>,
+    /// Stop when a crack spans this band (the Brazilian disc's split);
+    /// `None`: no such stop.
+    pub crack_band: Option<CrackBand>,
+}
+
+/// A vertical band a crack must span to end the run: the band
+/// |x − x_c| ≤ `half_width`, y ∈ [`y_from`, `y_to`] (m, where the broken
+/// bonds' contact points were when they broke) is cut into bins of height
+/// `bin_height`; the crack spans it when every bin holds a broken bond.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CrackBand {
+    pub x_centre: f64,
+    pub half_width: f64,
+    pub y_from: f64,
+    pub y_to: f64,
+    pub bin_height: f64,
+}
+
+impl CrackBand {
+    fn bins(&self) -> usize {
+        // A whole number of bins up to round-off is that number, not one
+        // more bin that only the band's edge can fall in.
+        let n = (self.y_to - self.y_from) / self.bin_height;
+        ((n * (1.0 - 1e-9)).ceil() as usize).max(1)
+    }
+
+    /// The bin a break at `point` falls in, if it is in the band.
+    fn bin(&self, point: [f64; 2]) -> Option<usize> {
+        let inside = (point[0] - self.x_centre).abs() <= self.half_width
+            && (self.y_from..=self.y_to).contains(&point[1]);
+        inside.then(|| (((point[1] - self.y_from) / self.bin_height) as usize).min(self.bins() - 1))
+    }
 }
 
 impl Default for CompressionParams {
@@ -164,6 +196,7 @@ impl Default for CompressionParams {
             max_steps: 10_000_000,
             output_interval: 100,
             snapshot_strains: Vec::new(),
+            crack_band: None,
         }
     }
 }
@@ -211,6 +244,8 @@ pub struct Snapshot {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum StopReason {
     PostPeakDrop,
+    /// A crack spans the [`CrackBand`].
+    CrackSpan,
     StrainLimit,
     StepLimit,
 }
@@ -422,6 +457,7 @@ pub fn run_compression(
     let mut area_t = 0.0;
     let mut area_s = 0.0;
     let mut nbreak_seen = 0usize;
+    let mut band_hit = params.crack_band.map(|b| vec![false; b.bins()]);
     let start = Instant::now();
     let bond_steps0 = eng.bond_steps;
     while eng.step < params.max_steps {
@@ -445,6 +481,11 @@ pub fn run_compression(
             match e.mode {
                 BreakMode::Tension => area_t += e.contact_area,
                 BreakMode::Shear => area_s += e.contact_area,
+            }
+            if let (Some(band), Some(hit)) = (&params.crack_band, band_hit.as_mut()) {
+                if let Some(k) = band.bin(e.point) {
+                    hit[k] = true;
+                }
             }
         }
         nbreak_seen = eng.breaks.len();
@@ -489,6 +530,9 @@ pub fn run_compression(
         }
         if nbreak_seen > 0 && strain > peak_strain && stress < sd * peak {
             stop = StopReason::PostPeakDrop;
+            finishing = true;
+        } else if band_hit.as_ref().is_some_and(|h| h.iter().all(|&x| x)) {
+            stop = StopReason::CrackSpan;
             finishing = true;
         } else if disp / h >= ms {
             stop = StopReason::StrainLimit;

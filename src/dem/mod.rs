@@ -33,8 +33,10 @@
 //!
 //! Modules: [`engine`] (integrator, breakage, ledger), [`contact`] (cell grid,
 //! Verlet list, frictional contacts), [`correction`] (eqs 9–11 group
-//! rescaling), [`compression`] (the uniaxial test driver).
+//! rescaling), [`compression`] (the uniaxial test driver), [`brazilian`] (the
+//! Brazilian disc test on that driver).
 
+pub mod brazilian;
 pub mod compression;
 pub mod contact;
 pub mod correction;
@@ -43,9 +45,10 @@ pub mod engine;
 #[cfg(test)]
 mod tests;
 
+pub use brazilian::{run_brazilian, BrazilianParams, BrazilianResult, BrazilianSummary};
 pub use compression::{
-    run_compression, CompressionParams, CompressionResult, CompressionSummary, LoadDirection,
-    RunProgress, SeriesRow, Snapshot, StopReason,
+    run_compression, CompressionParams, CompressionResult, CompressionSummary, CrackBand,
+    LoadDirection, RunProgress, SeriesRow, Snapshot, StopReason,
 };
 pub use contact::Contact;
 pub use correction::{rescale_group, CorrectionOutcome};

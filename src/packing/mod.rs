@@ -8,6 +8,8 @@
 //!   (area-stratified random placement, then FIRE relaxation of the harmonic
 //!   overlap energy on a cell grid).
 //! * [`lattice`]: hexagonal and square lattices of equal disks.
+//! * [`disc`]: disc specimens carved from a larger packing (the Brazilian
+//!   test).
 //! * [`points`]: validation of imported packings (`from_points`).
 //! * [`grid`]: the uniform cell grid used for every neighbour search (O(N)).
 //! * [`bonds`]: bond detection d ≤ (r_i + r_j)(1 + tol), edge flags and
@@ -19,6 +21,7 @@
 //! fixed floating-point summation order).
 
 pub mod bonds;
+pub mod disc;
 pub mod grid;
 pub mod lattice;
 pub mod points;

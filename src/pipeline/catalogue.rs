@@ -26,6 +26,7 @@ pub const EMBEDDED: &[(&str, &str)] = &[
     declaration!("gf_calibration"),
     declaration!("compression_test"),
     declaration!("tension_test"),
+    declaration!("brazilian_test"),
     declaration!("fracture_statistics"),
 ];
 

@@ -42,6 +42,18 @@ choice! {
 }
 
 choice! {
+    /// The bond force law of the DEM tests (method sections 2.2 and 2.4).
+    BondLawParam {
+        /// The paper's linear brittle bond, with the kinetic correction
+        /// when `fracture_energy` is given.
+        Brittle = "brittle",
+        /// Linear to the strength envelope, then softening so that the bond
+        /// dissipates a_c·G_f.
+        Softening = "softening",
+    }
+}
+
+choice! {
     /// The section convention (method section 1.3).
     SectionKind {
         /// a_c = π r_s², t = 2 r̄.
@@ -138,6 +150,16 @@ choice! {
         Random = "random",
         Lattice = "lattice",
         File = "file",
+    }
+}
+
+choice! {
+    /// The specimen's outline (method section 4.4).
+    SpecimenShape {
+        /// W × H, for compression, tension and the elastic runs.
+        Rectangle = "rectangle",
+        /// A disc of diameter D, for the Brazilian test.
+        Disc = "disc",
     }
 }
 
@@ -316,6 +338,10 @@ mod tests {
         });
         check("packing", "method", &|v| names(v, PackingMethod::name));
         check("packing", "lattice", &|v| names(v, LatticeKind::name));
+        check("packing", "shape", &|v| names(v, SpecimenShape::name));
+        for s in ["compression_test", "tension_test", "brazilian_test"] {
+            check(s, "bond_law", &|v| names(v, BondLawParam::name));
+        }
         check("packing", "distribution", &|v| {
             names(v, DistributionKind::name)
         });

@@ -3,7 +3,7 @@
 //! files). The two share their parameters and outputs; they differ in the
 //! platen's direction (docs/method.md, section 4).
 
-use super::choices::{AlphaLaw, SectionKind, StiffnessFormula};
+use super::choices::{AlphaLaw, BondLawParam, SectionKind, StiffnessFormula};
 use std::fmt::Write as _;
 
 use serde::Deserialize;
@@ -124,20 +124,9 @@ impl CompressionStageParams {
             max_steps: self.max_steps,
             output_interval: self.output_interval,
             snapshot_strains: self.snapshot_strains.clone(),
+            crack_band: None,
         })
     }
-}
-
-/// The `bond_law` parameter (docs/method.md, sections 2.2 and 2.4).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum BondLawParam {
-    /// The paper's linear brittle bond, with the kinetic correction when
-    /// `fracture_energy` is given.
-    Brittle,
-    /// Linear to the strength envelope, then softening so that the bond
-    /// dissipates a_c·G_f.
-    Softening,
 }
 
 pub struct CompressionTestStage;
@@ -186,7 +175,7 @@ pub fn quasi_static_warning(sm: &dem::CompressionSummary) -> Option<String> {
     })
 }
 
-fn dem_error(e: dem::DemError) -> StageError {
+pub(super) fn dem_error(e: dem::DemError) -> StageError {
     let msg = e.to_string();
     if matches!(e, dem::DemError::InvalidParameter { .. }) {
         StageError::bad(msg)
@@ -250,7 +239,11 @@ pub struct TensionTestStage;
 const SERIES_ROW_BYTES: f64 = 19.0 * 8.0;
 
 fn validate_test(stage: &str, params: &Map<String, Json>) -> Result<(), StageError> {
-    let p: CompressionStageParams = typed_params(stage, params)?;
+    check_test_params(&typed_params(stage, params)?)
+}
+
+/// The checks of a test's parameters that need no input.
+pub(super) fn check_test_params(p: &CompressionStageParams) -> Result<(), StageError> {
     // The series holds at most max_steps / output_interval rows.
     crate::pipeline::limits::check_memory(
         "series rows (max_steps / output_interval)",
@@ -306,10 +299,41 @@ fn run_test(ctx: &StageContext, direction: LoadDirection) -> Result<Map<String, 
     let a = alpha_source::resolve(ctx, &req, ctx.input_opt("alpha_fit"), pin)?;
     let alpha = a.value;
     let cp = p.to_test_params(alpha, direction)?;
-    // The bar follows the criterion that ends the run (the strain limit,
-    // past the peak the stress drop) and says which, with ε and σ/σ_peak.
+    let mut progress = progress_reporter(ctx);
+    let r = dem::run_compression(&spec, &cp, &mut progress).map_err(dem_error)?;
+    write_test_outputs(ctx, &spec, &r)?;
+    let mut m = summary(&p, &a, &spec, &r.summary);
+    insert_break_modes(&mut m, &r.breaks);
+    Ok(m)
+}
+
+/// The series, breaks and snapshots of a test run.
+pub(super) fn write_test_outputs(
+    ctx: &StageContext,
+    spec: &Specimen,
+    r: &dem::CompressionResult,
+) -> Result<(), StageError> {
+    write_series(ctx, &r.series)?;
+    write_breaks(ctx, &r.breaks)?;
+    write_snapshots(ctx, spec, &r.snapshots)
+}
+
+/// `breaks_tension` and `breaks_shear`: the breaks by mode.
+pub(super) fn insert_break_modes(m: &mut Map<String, Json>, breaks: &[dem::BreakEvent]) {
+    let tension = breaks
+        .iter()
+        .filter(|e| e.mode == dem::BreakMode::Tension)
+        .count();
+    m.insert("breaks_tension".into(), json!(tension));
+    m.insert("breaks_shear".into(), json!(breaks.len() - tension));
+}
+
+/// The progress of a test run: the bar follows the criterion that ends the
+/// run (the strain limit, past the peak the stress drop) and says which,
+/// with ε and σ/σ_peak.
+pub(super) fn progress_reporter<'a>(ctx: &'a StageContext) -> impl FnMut(&dem::RunProgress) + 'a {
     let mut last = (u64::MAX, false);
-    let mut progress = |r: &dem::RunProgress| {
+    move |r: &dem::RunProgress| {
         let k = (r.fraction() * 1000.0) as u64;
         if (k, r.past_peak) != last {
             last = (k, r.past_peak);
@@ -332,20 +356,7 @@ fn run_test(ctx: &StageContext, direction: LoadDirection) -> Result<Map<String, 
             };
             ctx.progress(k, 1000, &msg);
         }
-    };
-    let r = dem::run_compression(&spec, &cp, &mut progress).map_err(dem_error)?;
-    write_series(ctx, &r.series)?;
-    write_breaks(ctx, &r.breaks)?;
-    write_snapshots(ctx, &spec, &r.snapshots)?;
-    let mut m = summary(&p, &a, &spec, &r.summary);
-    let tension = r
-        .breaks
-        .iter()
-        .filter(|e| e.mode == dem::BreakMode::Tension)
-        .count();
-    m.insert("breaks_tension".into(), json!(tension));
-    m.insert("breaks_shear".into(), json!(r.breaks.len() - tension));
-    Ok(m)
+    }
 }
 
 /// The `series` output: one row per output interval.
@@ -475,7 +486,7 @@ fn write_snapshots(
 
 /// The summary: the model's elastic constants against the calibration's
 /// target, strength, fracture degree, ledger, quasi-static check, run facts.
-fn summary(
+pub(super) fn summary(
     p: &CompressionStageParams,
     a: &alpha_source::Alpha,
     spec: &Specimen,

@@ -4,6 +4,7 @@
 
 pub mod alpha_fit;
 pub mod alpha_source;
+pub mod brazilian_test;
 pub mod choices;
 pub mod command;
 pub mod compression_test;
@@ -24,6 +25,7 @@ pub fn builtin(name: &str) -> Option<&'static dyn Stage> {
         "alpha_fit" => Some(&alpha_fit::AlphaFitStage),
         "compression_test" => Some(&compression_test::CompressionTestStage),
         "tension_test" => Some(&compression_test::TensionTestStage),
+        "brazilian_test" => Some(&brazilian_test::BrazilianTestStage),
         "fracture_statistics" => Some(&fracture_statistics::FractureStatisticsStage),
         "gf_calibration" => Some(&gf_calibration::GfCalibrationStage),
         _ => None,

@@ -1,6 +1,6 @@
 //! `packing` stage: adapts [`crate::packing`] to artifacts.
 
-use super::choices::{DistributionKind, LatticeKind, PackingMethod};
+use super::choices::{DistributionKind, LatticeKind, PackingMethod, SpecimenShape};
 use serde::Deserialize;
 use serde_json::{json, Map, Value as Json};
 
@@ -13,6 +13,9 @@ use crate::pipeline::stage::{typed_params, Stage, StageContext, StageError};
 #[serde(deny_unknown_fields)]
 pub struct PackingParams {
     pub method: PackingMethod,
+    pub shape: SpecimenShape,
+    /// m (shape disc)
+    pub diameter: Option<f64>,
     pub lattice: LatticeKind,
     pub nx: Option<usize>,
     pub ny: Option<usize>,
@@ -47,6 +50,31 @@ fn need<T: Copy>(v: Option<T>, name: &str, why: &str) -> Result<T, StageError> {
 }
 
 impl PackingParams {
+    fn disc_diameter(&self) -> Result<f64, StageError> {
+        need(self.diameter, "diameter", "with shape disc")
+    }
+
+    /// Lattice rows and columns: as given for a rectangle; for a disc, as
+    /// given or (when absent) enough to hold the disc with a row to spare.
+    fn lattice_dims(&self, r: f64) -> Result<(usize, usize), StageError> {
+        match (self.shape, self.nx, self.ny) {
+            (_, Some(nx), Some(ny)) => Ok((nx, ny)),
+            (SpecimenShape::Disc, nx, ny) => {
+                let d = self.disc_diameter()?;
+                let (row, col) = match self.lattice {
+                    LatticeKind::Hex => (3f64.sqrt() * r, 2.0 * r),
+                    LatticeKind::Square => (2.0 * r, 2.0 * r),
+                };
+                let fit = |n: f64| crate::pipeline::limits::finite_count(n.ceil() + 4.0) as usize;
+                Ok((nx.unwrap_or(fit(d / col)), ny.unwrap_or(fit(d / row))))
+            }
+            (SpecimenShape::Rectangle, nx, ny) => Ok((
+                need(nx, "nx", "with method lattice")?,
+                need(ny, "ny", "with method lattice")?,
+            )),
+        }
+    }
+
     fn distribution(&self) -> Result<RadiusDistribution, StageError> {
         Ok(match self.distribution {
             DistributionKind::Constant => {
@@ -89,11 +117,41 @@ impl PackingParams {
     }
 
     fn random_params(&self) -> Result<RandomParams, StageError> {
+        let radii = self.distribution()?;
+        let size = self.size()?;
+        let (width, height, size) = match self.shape {
+            SpecimenShape::Rectangle => (self.width, self.height, size),
+            SpecimenShape::Disc => {
+                let d = self.disc_diameter()?;
+                // With count and φ both given the radii are scaled to them:
+                // the largest radius is that of the scaled distribution.
+                let r_max = match size {
+                    Size::CountAndFraction { count, fraction } => {
+                        let disc_area = 0.25 * std::f64::consts::PI * d * d;
+                        let mean_square =
+                            fraction * disc_area / (count as f64 * std::f64::consts::PI);
+                        radii.bounds().1 * (mean_square / radii.mean_square()).sqrt()
+                    }
+                    _ => radii.bounds().1,
+                };
+                let side = packing::disc::source_side(d, r_max);
+                let scaled = |n| packing::disc::source_count(n, d, side);
+                let size = match size {
+                    Size::Count(n) => Size::Count(scaled(n)),
+                    Size::CountAndFraction { count, fraction } => Size::CountAndFraction {
+                        count: scaled(count),
+                        fraction,
+                    },
+                    f @ Size::Fraction(_) => f,
+                };
+                (side, side, size)
+            }
+        };
         Ok(RandomParams {
-            width: self.width,
-            height: self.height,
-            radii: self.distribution()?,
-            size: self.size()?,
+            width,
+            height,
+            radii,
+            size,
             seed: self.seed,
             tol: self.tol,
             relax: RelaxParams {
@@ -214,9 +272,8 @@ impl PackingStage {
         let mut extra = Map::new();
         let spec = match p.method {
             PackingMethod::Lattice => {
-                let nx = need(p.nx, "nx", "with method lattice")?;
-                let ny = need(p.ny, "ny", "with method lattice")?;
                 let r = need(p.radius, "radius", "with method lattice")?;
+                let (nx, ny) = p.lattice_dims(r)?;
                 match p.lattice {
                     LatticeKind::Hex => packing::hexagonal(nx, ny, r, p.tol),
                     LatticeKind::Square => packing::square(nx, ny, r, p.tol),
@@ -243,8 +300,42 @@ impl PackingStage {
                 s
             }
         };
+        let spec = match p.shape {
+            SpecimenShape::Rectangle => spec,
+            SpecimenShape::Disc => carve(p, &spec)?,
+        };
         Ok((spec, extra))
     }
+}
+
+/// The disc of a `shape: disc` packing carved from its source: centred on
+/// the lattice site nearest the lattice's centre, or on the centre of a
+/// random or imported packing's box.
+fn carve(p: &PackingParams, source: &Specimen) -> Result<Specimen, StageError> {
+    let d = p.disc_diameter()?;
+    let mid = [0.5 * source.width, 0.5 * source.height];
+    let centre = match p.method {
+        PackingMethod::Lattice => {
+            let k = packing::disc::nearest_particle(source, mid)
+                .ok_or_else(|| StageError::bad("the lattice has no disk"))?;
+            [source.x[k], source.y[k]]
+        }
+        PackingMethod::Random | PackingMethod::File => mid,
+    };
+    if d > source.width.min(source.height) {
+        return Err(StageError::bad(format!(
+            "parameter `diameter` = {d} m: larger than the {} × {} m packing it is carved from (with method file, width and height are the file's box)",
+            source.width, source.height
+        )));
+    }
+    let disc = packing::disc::carve_disc(source, centre, d).map_err(bad)?;
+    if disc.len() < 2 {
+        return Err(StageError::bad(format!(
+            "parameter `diameter` = {d} m holds {} disk(s): a disc specimen needs at least 2",
+            disc.len()
+        )));
+    }
+    Ok(disc)
 }
 
 /// Memory per disk of a packing (particles and bonds tables, relaxation
@@ -330,12 +421,14 @@ impl Stage for PackingStage {
                 check_length(name, x)?;
             }
         }
+        if p.shape == SpecimenShape::Disc {
+            check_length("diameter", p.disc_diameter()?)?;
+        }
         match p.method {
             PackingMethod::Lattice => {
-                need(p.nx, "nx", "with method lattice")?;
-                need(p.ny, "ny", "with method lattice")?;
-                need(p.radius, "radius", "with method lattice")?;
-                let (nx, ny) = (p.nx.unwrap_or(1) as f64, p.ny.unwrap_or(1) as f64);
+                let r = need(p.radius, "radius", "with method lattice")?;
+                let (nx, ny) = p.lattice_dims(r)?;
+                let (nx, ny) = (nx as f64, ny as f64);
                 check_disks(&format!("a {nx} × {ny} lattice (`nx` × `ny`)"), nx * ny)?;
             }
             PackingMethod::File => {
@@ -346,23 +439,21 @@ impl Stage for PackingStage {
             PackingMethod::Random => {
                 let d = p.distribution()?;
                 d.validate().map_err(bad)?;
-                let size = p.size()?;
-                let n =
-                    packing::radius::particle_count(&d, size, p.width, p.height).map_err(bad)?;
+                let rp = p.random_params()?;
+                let (size, width, height) = (rp.size, rp.width, rp.height);
+                let n = packing::radius::particle_count(&d, size, width, height).map_err(bad)?;
                 let what = match size {
                     Size::Fraction(_) => format!(
-                        "`packing_fraction` in a {} × {} m box (derives {n} disks)",
-                        p.width, p.height
+                        "`packing_fraction` in a {width} × {height} m box (derives {n} disks)"
                     ),
                     _ => format!("`count` = {n} disks"),
                 };
                 check_disks(&what, n as f64)?;
                 let (_, rmax) = d.bounds();
                 if let Size::Count(_) = size {
-                    if 2.0 * rmax > p.width.min(p.height) {
+                    if 2.0 * rmax > width.min(height) {
                         return Err(StageError::bad(format!(
-                            "specimen width × height = {} × {} is too small for one particle of radius {rmax}",
-                            p.width, p.height
+                            "specimen width × height = {width} × {height} is too small for one particle of radius {rmax}"
                         )));
                     }
                 }
@@ -424,7 +515,17 @@ impl Stage for PackingStage {
             json!(st.coordination_number_bulk),
         );
         m.insert("rattlers".into(), json!(st.rattlers));
-        m.insert("packing_fraction".into(), json!(st.packing_fraction));
+        m.insert(
+            "packing_fraction".into(),
+            json!(match p.shape {
+                SpecimenShape::Rectangle => st.packing_fraction,
+                SpecimenShape::Disc => packing::disc::disc_packing_fraction(&s),
+            }),
+        );
+        m.insert("shape".into(), json!(p.shape.name()));
+        if p.shape == SpecimenShape::Disc {
+            m.insert("diameter".into(), json!(s.width));
+        }
         m.insert("quarter_deviation".into(), json!(st.quarter_deviation));
         m.insert("fabric_anisotropy".into(), json!(st.fabric_anisotropy));
         m.insert("overlap_mean".into(), json!(st.overlap_mean));
