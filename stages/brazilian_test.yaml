@@ -41,6 +41,7 @@ params:
 inputs:
   packing: {stage: [packing], doc: "the disc specimen (packing with shape disc)"}
   alpha_fit: {stage: [alpha_fit], optional: true, doc: "a calibration whose α law gives α at this packing"}
+  material: {stage: [model_calibration], optional: true, doc: "a model calibration's micro-parameters: they replace E, nu, alpha, tensile_strength, cohesion, friction_angle, density, section and slab_thickness (stiffness eq6), so the lineage reaches the lab sheet"}
 outputs:
   series:
     doc: one row per output interval
@@ -99,6 +100,7 @@ summary:
   height: {unit: "m", doc: "specimen height"}
   particles: {doc: "disks"}
   bonds: {doc: "bonds at the start"}
+  material_source: {optional: true, doc: "the model calibration whose material input set the micro-parameters"}
   tensile_strength_measured: {unit: "Pa", doc: "σ_t = 2 P_max / (π D t) (ISRM)"}
   peak_load: {unit: "N", doc: "P_max, the largest jaw force for the section thickness t"}
   diameter: {unit: "m", doc: "disc diameter D"}

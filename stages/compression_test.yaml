@@ -38,6 +38,7 @@ params:
 inputs:
   packing: {stage: [packing], doc: the specimen}
   alpha_fit: {stage: [alpha_fit], optional: true, doc: "a calibration whose α law gives α at this packing"}
+  material: {stage: [model_calibration], optional: true, doc: "a model calibration's micro-parameters: they replace E, nu, alpha, tensile_strength, cohesion, friction_angle, density, section and slab_thickness (stiffness eq6), so the lineage reaches the lab sheet"}
 outputs:
   series:
     doc: one row per output interval
@@ -103,3 +104,4 @@ summary:
   height: {unit: "m", doc: "specimen height"}
   particles: {doc: "disks"}
   bonds: {doc: "bonds at the start"}
+  material_source: {optional: true, doc: "the model calibration whose material input set the micro-parameters"}

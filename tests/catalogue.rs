@@ -35,6 +35,7 @@ fn every_declared_stage_has_an_implementation_that_accepts_its_declared_paramete
         "elastic_run",
         "alpha_fit",
         "gf_calibration",
+        "model_calibration",
         "compression_test",
         "tension_test",
         "brazilian_test",

@@ -304,6 +304,10 @@ stages:
     uses: fracture_statistics
     inputs: {compression: comp}
     with: {state: end}
+  cal:
+    uses: model_calibration
+    inputs: {compression: rpack}
+    with: {target_youngs_modulus: 20.0e9, packings: 1}
   disc:
     uses: packing
     with: {shape: disc, diameter: 0.016, method: random, count: 300, packing_fraction: 0.95}

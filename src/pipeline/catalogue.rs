@@ -24,6 +24,7 @@ pub const EMBEDDED: &[(&str, &str)] = &[
     declaration!("elastic_run"),
     declaration!("alpha_fit"),
     declaration!("gf_calibration"),
+    declaration!("model_calibration"),
     declaration!("compression_test"),
     declaration!("tension_test"),
     declaration!("brazilian_test"),

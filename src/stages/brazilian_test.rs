@@ -12,8 +12,8 @@ use crate::pipeline::stage::{typed_params, Stage, StageContext, StageError};
 
 use super::alpha_source::{self, AlphaRequest, PLATEN_ROLLER};
 use super::compression_test::{
-    check_test_params, dem_error, insert_break_modes, progress_reporter, summary,
-    write_test_outputs, CompressionStageParams,
+    apply_material, check_test_params, dem_error, insert_break_modes, insert_material,
+    progress_reporter, summary, write_test_outputs, CompressionStageParams,
 };
 use super::packing::load_specimen;
 
@@ -72,7 +72,8 @@ impl Stage for BrazilianTestStage {
     }
 
     fn run(&self, ctx: &StageContext) -> Result<Map<String, Json>, StageError> {
-        let p = BrazilianStageParams::parse(ctx.params)?;
+        let mut p = BrazilianStageParams::parse(ctx.params)?;
+        let material = apply_material(ctx, &mut p.test)?;
         let pin = ctx.input("packing")?;
         if pin.summary_str("shape") != Some("disc") {
             return Err(StageError::bad(
@@ -115,6 +116,7 @@ impl Stage for BrazilianTestStage {
         );
         insert_break_modes(&mut m, &r.test.breaks);
         insert_brazilian(&mut m, &r);
+        insert_material(&mut m, &material);
         Ok(m)
     }
 }

@@ -106,6 +106,16 @@ choice! {
 }
 
 choice! {
+    /// Which tensile test a model calibration measures σ_t with.
+    TensileTest {
+        /// `brazilian_test` on disc packings.
+        Brazilian = "brazilian",
+        /// `tension_test` on the rectangular packings.
+        Direct = "direct",
+    }
+}
+
+choice! {
     /// The FEM reference's plane condition.
     PlaneKind {
         Strain = "strain",
@@ -234,6 +244,15 @@ impl From<PlaneKind> for crate::fem::Plane {
     }
 }
 
+impl From<PlaneKind> for crate::calibration::lab::Plane {
+    fn from(k: PlaneKind) -> Self {
+        match k {
+            PlaneKind::Strain => crate::calibration::lab::Plane::Strain,
+            PlaneKind::Stress => crate::calibration::lab::Plane::Stress,
+        }
+    }
+}
+
 impl From<ElementsKind> for crate::fem::ElementKind {
     fn from(k: ElementsKind) -> Self {
         match k {
@@ -339,6 +358,10 @@ mod tests {
         check("packing", "method", &|v| names(v, PackingMethod::name));
         check("packing", "lattice", &|v| names(v, LatticeKind::name));
         check("packing", "shape", &|v| names(v, SpecimenShape::name));
+        check("model_calibration", "tensile_test", &|v| {
+            names(v, TensileTest::name)
+        });
+        check("model_calibration", "plane", &|v| names(v, PlaneKind::name));
         for s in ["compression_test", "tension_test", "brazilian_test"] {
             check(s, "bond_law", &|v| names(v, BondLawParam::name));
         }

@@ -287,7 +287,8 @@ impl Stage for TensionTestStage {
 
 /// Run the uniaxial test in `direction` and write its artifacts.
 fn run_test(ctx: &StageContext, direction: LoadDirection) -> Result<Map<String, Json>, StageError> {
-    let p: CompressionStageParams = ctx.typed()?;
+    let mut p: CompressionStageParams = ctx.typed()?;
+    let material = apply_material(ctx, &mut p)?;
     let pin = ctx.input("packing")?;
     let spec = load_specimen(pin)?;
     let req = AlphaRequest {
@@ -304,7 +305,65 @@ fn run_test(ctx: &StageContext, direction: LoadDirection) -> Result<Map<String, 
     write_test_outputs(ctx, &spec, &r)?;
     let mut m = summary(&p, &a, &spec, &r.summary);
     insert_break_modes(&mut m, &r.breaks);
+    insert_material(&mut m, &material);
     Ok(m)
+}
+
+/// A `material` input's micro-parameters (a model calibration's) replace
+/// the stage's own E, ν, α, strengths, friction angle, density and section;
+/// returns where they came from and whether that calibration converged.
+pub(super) fn apply_material(
+    ctx: &StageContext,
+    p: &mut CompressionStageParams,
+) -> Result<Option<(String, bool)>, StageError> {
+    let Some(input) = ctx.input_opt("material") else {
+        return Ok(None);
+    };
+    let path = input.output("material")?;
+    let ps = path.display().to_string();
+    let t = input.table("material")?;
+    let one = |name: &str| -> Result<f64, StageError> {
+        t.f64s(&ps, name)?
+            .first()
+            .copied()
+            .ok_or_else(|| StageError::failed(format!("{ps}: `{name}` has no row")))
+    };
+    p.E = one("E")?;
+    p.nu = one("nu")?;
+    p.alpha = Some(one("alpha")?);
+    p.tensile_strength = one("tensile_strength")?;
+    p.cohesion = one("cohesion")?;
+    p.friction_angle = one("friction_angle")?;
+    p.density = one("density")?;
+    p.slab_thickness = one("slab_thickness")?;
+    p.stiffness = StiffnessFormula::Eq6;
+    p.section = match t.strs(&ps, "section")?.first().map(String::as_str) {
+        Some("slab") => SectionKind::Slab,
+        Some("paper") => SectionKind::Paper,
+        other => {
+            return Err(StageError::failed(format!(
+                "{ps}: `section` = {other:?}: paper or slab expected"
+            )))
+        }
+    };
+    let converged = t.bools(&ps, "converged")?.first().copied().unwrap_or(false);
+    Ok(Some((input.id.clone(), converged)))
+}
+
+/// `material_source` and, for a calibration that did not converge, a
+/// warning that says so.
+pub(super) fn insert_material(m: &mut Map<String, Json>, material: &Option<(String, bool)>) {
+    if let Some((id, converged)) = material {
+        m.insert("material_source".into(), json!(id));
+        if !converged {
+            let w = format!("the material of `{id}` did not meet its targets (its `converged` is false; see its `conflict`)");
+            let prev = m.get("warning").and_then(Json::as_str).map(str::to_string);
+            m.insert(
+                "warning".into(),
+                json!(prev.map_or(w.clone(), |p| format!("{p}; {w}"))),
+            );
+        }
+    }
 }
 
 /// The series, breaks and snapshots of a test run.

@@ -12,6 +12,7 @@ pub mod elastic_run;
 pub mod fem_reference;
 pub mod fracture_statistics;
 pub mod gf_calibration;
+pub mod model_calibration;
 pub mod packing;
 
 use crate::pipeline::stage::Stage;
@@ -28,6 +29,7 @@ pub fn builtin(name: &str) -> Option<&'static dyn Stage> {
         "brazilian_test" => Some(&brazilian_test::BrazilianTestStage),
         "fracture_statistics" => Some(&fracture_statistics::FractureStatisticsStage),
         "gf_calibration" => Some(&gf_calibration::GfCalibrationStage),
+        "model_calibration" => Some(&model_calibration::ModelCalibrationStage),
         _ => None,
     }
 }

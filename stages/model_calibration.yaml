@@ -1,0 +1,93 @@
+name: model_calibration
+version: 1
+doc: >-
+  Calibrates the bond model's micro-parameters to a rock's lab sheet
+  (docs/method.md, section 4.5): the stiffness formula's ν to the Poisson's
+  ratio and α to the Young's modulus (elastic compression runs, bonds
+  unbreakable), then the bond tensile strength and cohesion jointly to the
+  uniaxial compressive strength and the tensile strength (a root find on
+  c/σ_b for the ratio UCS/σ_t, then the scale of both for σ_t, corrected to
+  a fixed point). Every evaluation is an ensemble of cached dynamic
+  compression_test and brazilian_test (or tension_test) runs, one per
+  packing. When a target pair cannot be met with this bond model, the stage
+  says which targets conflict, the closest reachable values and what would
+  change it (converged = false) instead of compromising silently. Writes the
+  micro-parameters as a `material` artifact the tests accept as an input.
+params:
+  target_youngs_modulus: {type: float, unit: Pa, min: 0, exclusive_min: true, optional: true, example: 20.0e9, doc: "the lab's Young's modulus E (3D; mapped to the model's in-plane modulus by `plane`)"}
+  target_poisson_ratio: {type: float, min: -1, exclusive_min: true, max: 0.5, exclusive_max: true, optional: true, doc: "the lab's Poisson's ratio ν (3D, dimensionless; mapped by `plane`)"}
+  target_ucs: {type: float, unit: Pa, min: 0, exclusive_min: true, optional: true, doc: "uniaxial compressive strength (the compression test's peak stress)"}
+  target_tensile_strength: {type: float, unit: Pa, min: 0, exclusive_min: true, optional: true, doc: "tensile strength, Brazilian or direct by `tensile_test`"}
+  tensile_test: {type: enum, values: [brazilian, direct], default: brazilian, doc: "brazilian: σ_t from brazilian_test on the `brazilian` disc packings; direct: from tension_test on the `compression` packings"}
+  plane: {type: enum, values: [strain, stress], default: stress, doc: "how the lab's E and ν map onto the 2D model: stress: in-plane E and ν; strain: E/(1−ν²) and ν/(1−ν)"}
+  youngs_modulus_tolerance: {type: float, min: 0, exclusive_min: true, default: 0.02, doc: "relative tolerance of the ensemble-mean modulus (dimensionless)"}
+  poisson_ratio_tolerance: {type: float, min: 0, exclusive_min: true, default: 0.02, doc: "relative tolerance of the ensemble-mean Poisson's ratio (dimensionless)"}
+  ucs_tolerance: {type: float, min: 0, exclusive_min: true, default: 0.02, doc: "relative tolerance of the ensemble-mean UCS (dimensionless)"}
+  tensile_strength_tolerance: {type: float, min: 0, exclusive_min: true, default: 0.02, doc: "relative tolerance of the ensemble-mean tensile strength (dimensionless)"}
+  packings: {type: int, min: 1, max: 64, default: 3, doc: "ensemble size: the first `packings` instances of each of the `compression` and `brazilian` inputs (a sweep's instances)"}
+  E: {type: float, unit: Pa, min: 0, exclusive_min: true, max: 1.0e15, optional: true, doc: "the stiffness formula's E (kn = α E a_c/(r_s + r_l)); null: target_youngs_modulus, else 30 GPa; α carries the calibration"}
+  alpha_start: {type: float, min: 0, exclusive_min: true, default: 1.0, doc: "α of the first evaluation (dimensionless)"}
+  nu_start: {type: float, min: -1, exclusive_min: true, max: 0.5, exclusive_max: true, default: 0.2, doc: "the stiffness formula's ν (ks/kn = 1/(2(1+ν))) when no Poisson's ratio is targeted, and the start otherwise"}
+  nu_min: {type: float, min: -1, exclusive_min: true, max: 0.5, exclusive_max: true, default: -0.9, doc: "lower end of the stiffness formula's ν searched (ks/kn = 5)"}
+  nu_max: {type: float, min: -1, exclusive_min: true, max: 0.5, exclusive_max: true, default: 0.49, doc: "upper end of the stiffness formula's ν searched (ks/kn = 0.336)"}
+  tensile_strength_start: {type: float, unit: Pa, min: 0, exclusive_min: true, optional: true, doc: "bond tensile strength σ_b of the first evaluation; null: 3 × target_tensile_strength (else 3 × target_ucs / 10)"}
+  cohesion_ratio_start: {type: float, min: 0, exclusive_min: true, default: 1.0, doc: "c/σ_b when only one strength is targeted (dimensionless)"}
+  cohesion_ratio_min: {type: float, min: 0, exclusive_min: true, default: 0.25, doc: "lower end of c/σ_b searched (dimensionless)"}
+  cohesion_ratio_max: {type: float, min: 0, exclusive_min: true, default: 8.0, doc: "upper end of c/σ_b searched (dimensionless)"}
+  ratio_samples: {type: int, min: 2, max: 20, default: 5, doc: "c/σ_b points (geometric, both ends) at which UCS/σ_t is sampled before the root find: it is not monotone, so the samples give the reachable range and the brackets"}
+  max_evaluations: {type: int, min: 2, max: 100, default: 16, doc: "cap on the evaluations of each phase (Poisson's ratio, modulus, strengths); each is one run per packing and test"}
+  density: {type: float, unit: kg/m³, default: 2500.0, min: 0, exclusive_min: true, doc: particle density ρ}
+  friction_angle: {type: float, unit: deg, default: 30.0, min: 0, max: 90, exclusive_max: true, doc: "friction angle φ of the bonds' Mohr–Coulomb criterion and of the contacts (fixed: the strengths' ratio is searched at this φ)"}
+  section: {type: enum, values: [paper, slab], default: paper, doc: "paper: a_c = π r_s², t = 2 r̄; slab: a_c = 2 r_s t"}
+  slab_thickness: {type: float, unit: m, default: 1.0, min: 0, exclusive_min: true, doc: slab thickness t (section slab)}
+  platen_velocity: {type: float, unit: m/s, default: 0.0025, min: 0, exclusive_min: true, max: 10.0, doc: "platen (and jaw) speed of every test"}
+  loading_arc: {type: float, unit: deg, default: 15.0, min: 0, exclusive_min: true, max: 90, doc: "the Brazilian jaws' loading arc 2α"}
+  elastic_strain: {type: float, default: 2.0e-4, min: 0, exclusive_min: true, doc: "axial strain of the elastic runs (bonds unbreakable; dimensionless)"}
+inputs:
+  compression: {stage: [packing], many: true, doc: "rectangular specimen packings (a sweep is the ensemble): the compression (and, with tensile_test direct, tension) specimens"}
+  brazilian: {stage: [packing], many: true, optional: true, doc: "disc packings (shape disc), required with tensile_test brazilian and a tensile-strength target"}
+outputs:
+  material:
+    doc: "one row: the calibrated micro-parameters, accepted by compression_test, tension_test and brazilian_test as their `material` input"
+    columns: {E: "f64, Pa: the stiffness formula's E", nu: "f64: the stiffness formula's ν", alpha: "f64", tensile_strength: "f64, Pa: bond σ_b", cohesion: "f64, Pa: bond c", friction_angle: "f64, deg", density: "f64, kg/m³", section: "string: paper | slab", slab_thickness: "f64, m", converged: "bool: every target met"}
+  history:
+    doc: one row per evaluation, in order
+    columns: {evaluation: u32, phase: "string: poisson_ratio | youngs_modulus | strengths", alpha: f64, nu: f64, tensile_strength: "f64, Pa", cohesion: "f64, Pa", youngs_modulus: "f64, Pa (ensemble mean, NaN when not measured)", poisson_ratio: "f64", ucs: "f64, Pa", tensile_strength_measured: "f64, Pa", youngs_modulus_error: "f64 (relative, NaN without that target)", poisson_ratio_error: f64, ucs_error: f64, tensile_strength_error: f64, runs: "u32: DEM runs of the evaluation", ran: "u32: of which not cached"}
+summary:
+  converged: {doc: "true when every given target is within its tolerance"}
+  conflict: {optional: true, doc: "the targets that cannot be met together with this bond model, the closest reachable values and what would change it"}
+  dem_runs: {doc: "DEM runs of every evaluation (cached ones included)"}
+  dem_runs_ran: {doc: "of which ran in this calibration (not cached)"}
+  evaluations: {doc: "ensemble evaluations"}
+  packings: {doc: "ensemble size"}
+  wall_s: {unit: "s", doc: "wall time of the calibration (a run fact)"}
+  alpha: {doc: "calibrated α"}
+  alpha_std: {optional: true, doc: "its standard deviation from the ensemble's standard error of the modulus"}
+  nu: {doc: "calibrated stiffness-formula ν (ks/kn = 1/(2(1+ν)))"}
+  nu_std: {optional: true, doc: "its standard deviation from the ensemble's standard error of the Poisson's ratio and the local slope"}
+  E: {unit: "Pa", doc: "the stiffness formula's E"}
+  tensile_strength: {unit: "Pa", optional: true, doc: "calibrated bond tensile strength σ_b"}
+  tensile_strength_std: {unit: "Pa", optional: true, doc: "its standard deviation (from the standard error of σ_t)"}
+  cohesion: {unit: "Pa", optional: true, doc: "calibrated bond cohesion c"}
+  cohesion_std: {unit: "Pa", optional: true, doc: "its standard deviation (from the standard errors of σ_t and UCS/σ_t)"}
+  cohesion_ratio: {optional: true, doc: "c/σ_b"}
+  strength_ratio_reachable: {optional: true, doc: "[low, high] UCS/σ_t of this bond model sampled over [cohesion_ratio_min, cohesion_ratio_max] at the friction angle"}
+  strength_ratio_noise: {optional: true, doc: "mean standard error of the sampled UCS/σ_t (the ensemble's realisation noise)"}
+  cohesion_ratio_identifiable: {optional: true, doc: "false when the sampled UCS/σ_t changes by less than 3 of its standard errors over the c/σ_b range: UCS/σ_t then does not identify c/σ_b, and the closest sample is kept"}
+  strength_ratio_brackets: {optional: true, doc: "present when more than one c/σ_b interval brackets the target ratio (the smallest c/σ_b is taken): the strengths are not unique"}
+  youngs_modulus_target: {unit: "Pa", optional: true, doc: "the in-plane modulus aimed at"}
+  youngs_modulus_achieved: {unit: "Pa", optional: true, doc: "ensemble-mean modulus of the calibrated model"}
+  youngs_modulus_achieved_std: {unit: "Pa", optional: true, doc: "its ensemble standard deviation"}
+  youngs_modulus_error: {optional: true, doc: "achieved / target − 1"}
+  poisson_ratio_target: {optional: true, doc: "the in-plane Poisson's ratio aimed at"}
+  poisson_ratio_achieved: {optional: true, doc: "ensemble-mean Poisson's ratio of the calibrated model"}
+  poisson_ratio_achieved_std: {optional: true, doc: "its ensemble standard deviation"}
+  poisson_ratio_error: {optional: true, doc: "achieved / target − 1"}
+  ucs_target: {unit: "Pa", optional: true, doc: "the UCS aimed at"}
+  ucs_achieved: {unit: "Pa", optional: true, doc: "ensemble-mean UCS of the calibrated model"}
+  ucs_achieved_std: {unit: "Pa", optional: true, doc: "its ensemble standard deviation"}
+  ucs_error: {optional: true, doc: "achieved / target − 1"}
+  tensile_strength_target: {unit: "Pa", optional: true, doc: "the tensile strength aimed at"}
+  tensile_strength_achieved: {unit: "Pa", optional: true, doc: "ensemble-mean tensile strength of the calibrated model"}
+  tensile_strength_achieved_std: {unit: "Pa", optional: true, doc: "its ensemble standard deviation"}
+  tensile_strength_error: {optional: true, doc: "achieved / target − 1"}

@@ -1,0 +1,171 @@
+//! The model calibration to a lab sheet (docs/method.md, section 4.5),
+//! judged by the calibrated model: a twin whose "lab" is another set of
+//! packings than the model's, the calibrated material run on the lab's
+//! packings, and a granite sheet this bond model cannot meet.
+
+mod common;
+use common::*;
+
+use serde_json::Value;
+
+/// Six 1.5 × 3 cm rectangles (≈ 690 disks) and six 2 cm discs (≈ 445
+/// disks) from `seeds`, the platen at 0.01 m/s (quasi-static here: no
+/// warning), and the twin's micro-parameters unless `material` is given.
+fn specimens(seeds: &str, prefix: &str) -> String {
+    format!(
+        "  {prefix}rect:\n    uses: packing\n    with: {{method: random, distribution: uniform, r_min: 0.3e-3, r_max: 0.55e-3, packing_fraction: 0.895, width: 0.015, height: 0.03}}\n    sweep: {{seed: [{seeds}]}}\n  {prefix}disc:\n    uses: packing\n    with: {{shape: disc, diameter: 0.02, method: random, distribution: uniform, r_min: 0.3e-3, r_max: 0.55e-3, packing_fraction: 0.895}}\n    sweep: {{seed: [{seeds}]}}\n"
+    )
+}
+
+const LAB: &str = "1, 2, 3, 4, 5, 6";
+const MODEL: &str = "11, 12, 13, 14, 15, 16";
+
+/// The chosen micro-parameters.
+const ALPHA: f64 = 1.0;
+const NU: f64 = 0.2;
+const SIGMA_B: f64 = 5.0e6;
+const COHESION: f64 = 10.0e6;
+
+fn tests(inputs: &str, with: &str) -> String {
+    format!(
+        "  ucs:\n    uses: compression_test\n    inputs: {{packing: rect{inputs}}}\n    with: {{platen_velocity: 0.01{with}}}\n  brazil:\n    uses: brazilian_test\n    inputs: {{packing: disc{inputs}}}\n    with: {{platen_velocity: 0.01{with}}}\n"
+    )
+}
+
+/// Mean and standard error of `key` over the instances of `stage`.
+fn ensemble(doc: &Value, stage: &str, key: &str) -> (f64, f64) {
+    let v: Vec<f64> = doc["stages"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|s| {
+            s["instance"]
+                .as_str()
+                .unwrap()
+                .starts_with(&format!("{stage}["))
+        })
+        .map(|s| num(s, key))
+        .collect();
+    let n = v.len() as f64;
+    let mean = v.iter().sum::<f64>() / n;
+    let var = v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0);
+    (mean, (var / n).sqrt())
+}
+
+#[test]
+fn twin_calibration_meets_its_targets_and_transfers_to_the_lab_packings() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    // The "lab": the chosen micro-parameters on the lab's packings.
+    let micro = format!(
+        ", alpha: {ALPHA}, nu: {NU}, tensile_strength: {SIGMA_B:e}, cohesion: {COHESION:e}"
+    );
+    write(
+        d,
+        "lab.yaml",
+        &format!("stages:\n{}{}", specimens(LAB, ""), tests("", &micro)),
+    );
+    let lab = run_json(d, "lab.yaml", &[]);
+    let (e, e_sem) = ensemble(&lab, "ucs", "youngs_modulus");
+    let (nu, nu_sem) = ensemble(&lab, "ucs", "poisson_ratio");
+    let (ucs, ucs_sem) = ensemble(&lab, "ucs", "peak_stress");
+    let (st, st_sem) = ensemble(&lab, "brazil", "tensile_strength_measured");
+    // Calibrate on the model's packings, then run the calibrated material
+    // on the lab's. UCS/σ_t is known to about 4 % on six packings of this
+    // size (strength_ratio_noise), so the UCS tolerance is 5 %.
+    let cal = format!(
+        "  cal:\n    uses: model_calibration\n    inputs: {{compression: mrect, brazilian: mdisc}}\n    with: {{target_youngs_modulus: {e:e}, target_poisson_ratio: {nu}, target_ucs: {ucs:e}, target_tensile_strength: {st:e}, ucs_tolerance: 0.05, E: 30.0e9, packings: 6, platen_velocity: 0.01}}\n"
+    );
+    write(
+        d,
+        "cal.yaml",
+        &format!(
+            "stages:\n{}{}{cal}{}",
+            specimens(LAB, ""),
+            specimens(MODEL, "m"),
+            tests(", material: cal", "")
+        ),
+    );
+    let doc = run_json(d, "cal.yaml", &[]);
+    let c = stage(&doc, "cal");
+    let s = &c["summary"];
+    eprintln!("calibration: {s}");
+    assert_eq!(s["converged"], true, "{s}");
+    for (name, tol) in [
+        ("youngs_modulus", 0.02),
+        ("poisson_ratio", 0.02),
+        ("ucs", 0.05),
+        ("tensile_strength", 0.02),
+    ] {
+        let err = num(c, &format!("{name}_error"));
+        assert!(
+            err.abs() <= tol,
+            "{name}: error {err:+.4} on the model's packings"
+        );
+    }
+    // α is identified to a fraction of a per cent by the modulus.
+    assert!(
+        rel(num(c, "alpha"), ALPHA) < 0.10,
+        "α = {}",
+        num(c, "alpha")
+    );
+    // Transfer: the calibrated model on the lab's packings. The two
+    // ensembles' standard errors bound what a calibration on six packings
+    // can promise; three of them are allowed.
+    let mut lines = Vec::new();
+    for (stage_name, key, target, sem) in [
+        ("ucs", "youngs_modulus", e, e_sem),
+        ("ucs", "poisson_ratio", nu, nu_sem),
+        ("ucs", "peak_stress", ucs, ucs_sem),
+        ("brazil", "tensile_strength_measured", st, st_sem),
+    ] {
+        let (got, got_sem) = ensemble(&doc, stage_name, key);
+        let err = got / target - 1.0;
+        let bound = 3.0 * ((sem / target).powi(2) + (got_sem / got).powi(2)).sqrt();
+        lines.push(format!(
+            "{key}: {got:.4e} vs {target:.4e} ({:+.1} %, bound {:.1} %)",
+            100.0 * err,
+            100.0 * bound
+        ));
+        assert!(
+            err.abs() <= bound,
+            "{key} transfers with {:+.1} % (bound {:.1} %)",
+            100.0 * err,
+            100.0 * bound
+        );
+    }
+    eprintln!("transfer to the lab's packings:\n{}", lines.join("\n"));
+    // Every downstream result names the calibration it came from.
+    assert_eq!(stage(&doc, "ucs[0]")["summary"]["material_source"], "cal");
+    // A rerun runs nothing.
+    assert_eq!(count(&run_json(d, "cal.yaml", &[]), "ran"), 0);
+}
+
+#[test]
+fn a_granite_sheet_is_refused_with_the_conflict_and_the_closest_reachable_values() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    write(
+        d,
+        "granite.yaml",
+        &format!(
+            "stages:\n{}  cal:\n    uses: model_calibration\n    inputs: {{compression: mrect, brazilian: mdisc}}\n    with: {{target_youngs_modulus: 50.0e9, target_poisson_ratio: 0.25, target_ucs: 150.0e6, target_tensile_strength: 10.0e6, packings: 3, platen_velocity: 0.01, ratio_samples: 3}}\n",
+            specimens("11, 12, 13", "m")
+        ),
+    );
+    let doc = run_json(d, "granite.yaml", &[]);
+    let c = stage(&doc, "cal");
+    let s = &c["summary"];
+    eprintln!("granite: {s}");
+    assert_eq!(s["converged"], false);
+    let why = s["conflict"].as_str().expect("a conflict is named");
+    assert!(why.contains("UCS/σ_t = 15.00"), "{why}");
+    assert!(why.contains("closest reachable"), "{why}");
+    let [lo, hi] = [0, 1].map(|k| s["strength_ratio_reachable"][k].as_f64().unwrap());
+    assert!(lo < hi && hi < 10.0, "reachable UCS/σ_t [{lo}, {hi}]");
+    // The tensile strength is still met; the UCS is the ratio's casualty.
+    assert!(num(c, "tensile_strength_error").abs() <= 0.02);
+    assert!(num(c, "ucs_error") < -0.3);
+    // The elastic targets are independent of the conflict.
+    assert!(num(c, "youngs_modulus_error").abs() <= 0.02);
+}
