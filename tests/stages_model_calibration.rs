@@ -149,7 +149,7 @@ fn a_granite_sheet_is_refused_with_the_conflict_and_the_closest_reachable_values
         d,
         "granite.yaml",
         &format!(
-            "stages:\n{}  cal:\n    uses: model_calibration\n    inputs: {{compression: mrect, brazilian: mdisc}}\n    with: {{target_youngs_modulus: 50.0e9, target_poisson_ratio: 0.25, target_ucs: 150.0e6, target_tensile_strength: 10.0e6, packings: 3, platen_velocity: 0.01, ratio_samples: 3}}\n",
+            "stages:\n{}  cal:\n    uses: model_calibration\n    inputs: {{compression: mrect, brazilian: mdisc}}\n    with: {{target_youngs_modulus: 50.0e9, target_poisson_ratio: 0.25, target_ucs: 150.0e6, target_tensile_strength: 10.0e6, packings: 3, platen_velocity: 0.01, ratio_samples: 3}}\n  ucs:\n    uses: compression_test\n    inputs: {{packing: mrect, material: cal}}\n    with: {{platen_velocity: 0.01}}\n",
             specimens("11, 12, 13", "m")
         ),
     );
@@ -168,4 +168,17 @@ fn a_granite_sheet_is_refused_with_the_conflict_and_the_closest_reachable_values
     assert!(num(c, "ucs_error") < -0.3);
     // The elastic targets are independent of the conflict.
     assert!(num(c, "youngs_modulus_error").abs() <= 0.02);
+    // A test on the closest reachable material says it is one.
+    let w = stage(&doc, "ucs[0]")["summary"]["warning"]
+        .as_str()
+        .unwrap_or("");
+    assert!(w.contains("did not meet its targets"), "{w}");
+    // One changed target reruns only what it must: the elastic runs and
+    // the strength samples at the same scale are cached.
+    let again = run_json(d, "granite.yaml", &["--set", "cal.target_ucs=140.0e6"]);
+    let c2 = stage(&again, "cal");
+    let (runs, ran) = (num(c2, "dem_runs"), num(c2, "dem_runs_ran"));
+    eprintln!("changed UCS target: {ran} of {runs} DEM runs ran");
+    assert!(ran < 0.5 * runs, "{ran} of {runs} runs ran again");
+    assert!(num(c2, "ucs_error") < -0.3);
 }
