@@ -8,29 +8,7 @@ use common::*;
 
 use serde_json::Value;
 
-/// Six 1.5 × 3 cm rectangles (≈ 690 disks) and six 2 cm discs (≈ 445
-/// disks) from `seeds`, the platen at 0.01 m/s (quasi-static here: no
-/// warning), and the twin's micro-parameters unless `material` is given.
-fn specimens(seeds: &str, prefix: &str) -> String {
-    format!(
-        "  {prefix}rect:\n    uses: packing\n    with: {{method: random, distribution: uniform, r_min: 0.3e-3, r_max: 0.55e-3, packing_fraction: 0.895, width: 0.015, height: 0.03}}\n    sweep: {{seed: [{seeds}]}}\n  {prefix}disc:\n    uses: packing\n    with: {{shape: disc, diameter: 0.02, method: random, distribution: uniform, r_min: 0.3e-3, r_max: 0.55e-3, packing_fraction: 0.895}}\n    sweep: {{seed: [{seeds}]}}\n"
-    )
-}
-
-const LAB: &str = "1, 2, 3, 4, 5, 6";
-const MODEL: &str = "11, 12, 13, 14, 15, 16";
-
-/// The chosen micro-parameters.
-const ALPHA: f64 = 1.0;
-const NU: f64 = 0.2;
-const SIGMA_B: f64 = 5.0e6;
-const COHESION: f64 = 10.0e6;
-
-fn tests(inputs: &str, with: &str) -> String {
-    format!(
-        "  ucs:\n    uses: compression_test\n    inputs: {{packing: rect{inputs}}}\n    with: {{platen_velocity: 0.01{with}}}\n  brazil:\n    uses: brazilian_test\n    inputs: {{packing: disc{inputs}}}\n    with: {{platen_velocity: 0.01{with}}}\n"
-    )
-}
+use bpmcal::bench::calibration::{calibration_pipeline, lab_pipeline, specimens, TWIN_MICRO};
 
 /// Mean and standard error of `key` over the instances of `stage`.
 fn ensemble(doc: &Value, stage: &str, key: &str) -> (f64, f64) {
@@ -56,15 +34,9 @@ fn ensemble(doc: &Value, stage: &str, key: &str) -> (f64, f64) {
 fn twin_calibration_meets_its_targets_and_transfers_to_the_lab_packings() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    // The "lab": the chosen micro-parameters on the lab's packings.
-    let micro = format!(
-        ", alpha: {ALPHA}, nu: {NU}, tensile_strength: {SIGMA_B:e}, cohesion: {COHESION:e}"
-    );
-    write(
-        d,
-        "lab.yaml",
-        &format!("stages:\n{}{}", specimens(LAB, ""), tests("", &micro)),
-    );
+    // The "lab": the chosen micro-parameters on the lab's packings
+    // (the pipelines are the calibration bench's).
+    write(d, "lab.yaml", &lab_pipeline());
     let lab = run_json(d, "lab.yaml", &[]);
     let (e, e_sem) = ensemble(&lab, "ucs", "youngs_modulus");
     let (nu, nu_sem) = ensemble(&lab, "ucs", "poisson_ratio");
@@ -73,19 +45,7 @@ fn twin_calibration_meets_its_targets_and_transfers_to_the_lab_packings() {
     // Calibrate on the model's packings, then run the calibrated material
     // on the lab's. UCS/σ_t is known to about 4 % on six packings of this
     // size (strength_ratio_noise), so the UCS tolerance is 5 %.
-    let cal = format!(
-        "  cal:\n    uses: model_calibration\n    inputs: {{compression: mrect, brazilian: mdisc}}\n    with: {{target_youngs_modulus: {e:e}, target_poisson_ratio: {nu}, target_ucs: {ucs:e}, target_tensile_strength: {st:e}, ucs_tolerance: 0.05, E: 30.0e9, packings: 6, platen_velocity: 0.01}}\n"
-    );
-    write(
-        d,
-        "cal.yaml",
-        &format!(
-            "stages:\n{}{}{cal}{}",
-            specimens(LAB, ""),
-            specimens(MODEL, "m"),
-            tests(", material: cal", "")
-        ),
-    );
+    write(d, "cal.yaml", &calibration_pipeline([e, nu, ucs, st]));
     let doc = run_json(d, "cal.yaml", &[]);
     let c = stage(&doc, "cal");
     let s = &c["summary"];
@@ -105,7 +65,7 @@ fn twin_calibration_meets_its_targets_and_transfers_to_the_lab_packings() {
     }
     // α is identified to a fraction of a per cent by the modulus.
     assert!(
-        rel(num(c, "alpha"), ALPHA) < 0.10,
+        rel(num(c, "alpha"), TWIN_MICRO.0) < 0.10,
         "α = {}",
         num(c, "alpha")
     );

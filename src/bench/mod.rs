@@ -5,6 +5,7 @@
 //! and the reference the error is measured against. Hardware and thread
 //! count head the report.
 
+pub mod calibration;
 pub mod compression;
 pub mod elastic;
 pub mod engine;
@@ -165,6 +166,7 @@ pub const GROUPS: &[&str] = &[
     "fem",
     "elastic",
     "compression",
+    "calibration",
     "skips",
     "stress",
     "fuzz",
@@ -279,6 +281,7 @@ pub fn run_with_plots(
             "elastic" => elastic::run(quick, &mut rows),
             "packing" => packing::run(quick, &mut rows),
             "compression" => compression::run(quick, &mut rows),
+            "calibration" => calibration::run_group(quick, &mut rows),
             "skips" => skips::run(quick, &mut rows),
             "stress" => stress::run(quick, &mut stress_rows),
             "fuzz" => fuzz::run(quick, &mut rows),

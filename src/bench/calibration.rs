@@ -1,0 +1,174 @@
+//! The cost of a model calibration (docs/method.md, section 4.5): the twin
+//! of `tests/stages_model_calibration.rs` through the real CLI, cold, then
+//! a rerun, then one changed target; DEM runs and wall time per row, the
+//! largest target error on the calibration's own packings as the error.
+
+use std::path::Path;
+
+use super::{timed, Row};
+
+/// The twin's chosen micro-parameters: α, the stiffness formula's ν, σ_b
+/// (Pa), c (Pa).
+pub const TWIN_MICRO: (f64, f64, f64, f64) = (1.0, 0.2, 5.0e6, 10.0e6);
+
+/// The lab's packings and the model's (seeds).
+pub const LAB_SEEDS: &str = "1, 2, 3, 4, 5, 6";
+pub const MODEL_SEEDS: &str = "11, 12, 13, 14, 15, 16";
+
+/// Six 1.5 × 3 cm rectangles (≈ 690 disks) and six 2 cm discs (≈ 445 disks)
+/// from `seeds`, named `{prefix}rect` and `{prefix}disc`.
+pub fn specimens(seeds: &str, prefix: &str) -> String {
+    format!(
+        "  {prefix}rect:\n    uses: packing\n    with: {{method: random, distribution: uniform, r_min: 0.3e-3, r_max: 0.55e-3, packing_fraction: 0.895, width: 0.015, height: 0.03}}\n    sweep: {{seed: [{seeds}]}}\n  {prefix}disc:\n    uses: packing\n    with: {{shape: disc, diameter: 0.02, method: random, distribution: uniform, r_min: 0.3e-3, r_max: 0.55e-3, packing_fraction: 0.895}}\n    sweep: {{seed: [{seeds}]}}\n"
+    )
+}
+
+/// A compression test `ucs` on `rect` and a Brazilian test `brazil` on
+/// `disc` at 0.01 m/s, with extra `inputs` and `with` entries.
+pub fn tests(inputs: &str, with: &str) -> String {
+    format!(
+        "  ucs:\n    uses: compression_test\n    inputs: {{packing: rect{inputs}}}\n    with: {{platen_velocity: 0.01{with}}}\n  brazil:\n    uses: brazilian_test\n    inputs: {{packing: disc{inputs}}}\n    with: {{platen_velocity: 0.01{with}}}\n"
+    )
+}
+
+/// The lab pipeline: the chosen micro-parameters on the lab's packings.
+pub fn lab_pipeline() -> String {
+    let (a, nu, sb, c) = TWIN_MICRO;
+    format!(
+        "stages:\n{}{}",
+        specimens(LAB_SEEDS, ""),
+        tests(
+            "",
+            &format!(", alpha: {a}, nu: {nu}, tensile_strength: {sb:e}, cohesion: {c:e}")
+        )
+    )
+}
+
+/// The calibration on the model's packings to `targets` (E, ν, UCS, σ_t),
+/// and its material run on the lab's packings.
+pub fn calibration_pipeline(targets: [f64; 4]) -> String {
+    let [e, nu, ucs, st] = targets;
+    format!(
+        "stages:\n{}{}  cal:\n    uses: model_calibration\n    inputs: {{compression: mrect, brazilian: mdisc}}\n    with: {{target_youngs_modulus: {e:e}, target_poisson_ratio: {nu}, target_ucs: {ucs:e}, target_tensile_strength: {st:e}, ucs_tolerance: 0.05, E: 30.0e9, packings: 6, platen_velocity: 0.01}}\n{}",
+        specimens(LAB_SEEDS, ""),
+        specimens(MODEL_SEEDS, "m"),
+        tests(", material: cal", "")
+    )
+}
+
+/// `bpmcal run p.yaml --json` in `dir` with `args`: the document and the
+/// process wall time.
+fn run(dir: &Path, file: &str, args: &[&str]) -> Result<(serde_json::Value, f64), String> {
+    let exe = super::exe()?;
+    let (o, wall, _) = timed(|| {
+        std::process::Command::new(&exe)
+            .args(["run", file, "--json", "--store", "store"])
+            .args(args)
+            .current_dir(dir)
+            .output()
+    });
+    let o = o.map_err(|e| e.to_string())?;
+    if !o.status.success() {
+        return Err(format!(
+            "bpmcal run {file} {args:?}: {}",
+            String::from_utf8_lossy(&o.stderr).trim()
+        ));
+    }
+    let doc = serde_json::from_slice(&o.stdout).map_err(|e| e.to_string())?;
+    Ok((doc, wall))
+}
+
+/// The ensemble mean of summary `key` over the instances of `stage`.
+fn mean(doc: &serde_json::Value, stage: &str, key: &str) -> f64 {
+    let v: Vec<f64> = doc["stages"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .filter(|s| {
+            s["instance"]
+                .as_str()
+                .is_some_and(|i| i.starts_with(&format!("{stage}[")))
+        })
+        .filter_map(|s| s["summary"][key].as_f64())
+        .collect();
+    v.iter().sum::<f64>() / v.len().max(1) as f64
+}
+
+/// The summary of instance `id`.
+fn summary<'a>(doc: &'a serde_json::Value, id: &str) -> &'a serde_json::Value {
+    doc["stages"]
+        .as_array()
+        .and_then(|a| a.iter().find(|s| s["instance"] == id))
+        .map_or(&serde_json::Value::Null, |s| &s["summary"])
+}
+
+fn row(case: &str, time_s: f64, error: Option<f64>, note: String) -> Row {
+    Row {
+        stage: "calibration".into(),
+        case: case.into(),
+        resolution: "6 + 6 packings (690-disk rectangles, 445-disk discs)".into(),
+        time_s,
+        error,
+        reference: "the lab ensemble's E, ν, UCS, σ_t (largest relative error, own packings)"
+            .into(),
+        note,
+    }
+}
+
+pub fn run_group(_quick: bool, rows: &mut Vec<Row>) -> Result<(), String> {
+    let dir = super::engine::tempfile_dir()?;
+    let w = |f: &str, t: &str| std::fs::write(dir.join(f), t).map_err(|e| e.to_string());
+    w("lab.yaml", &lab_pipeline())?;
+    let (lab, _) = run(&dir, "lab.yaml", &[])?;
+    let targets = [
+        mean(&lab, "ucs", "youngs_modulus"),
+        mean(&lab, "ucs", "poisson_ratio"),
+        mean(&lab, "ucs", "peak_stress"),
+        mean(&lab, "brazil", "tensile_strength_measured"),
+    ];
+    w("cal.yaml", &calibration_pipeline(targets))?;
+    let (doc, cold) = run(&dir, "cal.yaml", &["--target", "cal"])?;
+    let s = summary(&doc, "cal");
+    let worst = ["youngs_modulus", "poisson_ratio", "ucs", "tensile_strength"]
+        .iter()
+        .filter_map(|k| s[format!("{k}_error")].as_f64())
+        .fold(0.0f64, |a, e| a.max(e.abs()));
+    let f = |k: &str| s[k].as_f64().unwrap_or(f64::NAN);
+    rows.push(row(
+        "twin calibration, cold",
+        cold,
+        Some(worst),
+        format!(
+            "converged {}, {} evaluations, {} DEM runs ({} ran); α {:.3}, ν {:.3}, σ_b {:.3} MPa, c {:.2} MPa (chosen 1, 0.2, 5, 10)",
+            s["converged"],
+            s["evaluations"],
+            s["dem_runs"],
+            s["dem_runs_ran"],
+            f("alpha"),
+            f("nu"),
+            f("tensile_strength") / 1e6,
+            f("cohesion") / 1e6
+        ),
+    ));
+    let (_, warm) = run(&dir, "cal.yaml", &["--target", "cal"])?;
+    rows.push(row(
+        "twin calibration, rerun",
+        warm,
+        None,
+        "every instance cached: no DEM run".into(),
+    ));
+    let set = format!("cal.target_ucs={:e}", 1.02 * targets[2]);
+    let (doc, changed) = run(&dir, "cal.yaml", &["--target", "cal", "--set", &set])?;
+    let s = summary(&doc, "cal");
+    rows.push(row(
+        "twin calibration, UCS target +2 %",
+        changed,
+        None,
+        format!(
+            "{} of {} DEM runs ran (the elastic runs and the strength samples are cached)",
+            s["dem_runs_ran"], s["dem_runs"]
+        ),
+    ));
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok(())
+}
