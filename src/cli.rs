@@ -46,64 +46,7 @@ pub enum Command {
     #[command(
         after_help = "Environment: BPMCAL_STORE (the store, default .bpmcal), BPMCAL_MEMORY_LIMIT (memory a run may plan for, e.g. 512G; default the physical memory), BPMCAL_MAX_INPUT_BYTES (largest file a path parameter may name, default 4G), RAYON_NUM_THREADS (threads)."
     )]
-    Run {
-        /// The pipeline file (default: the embedded pipelines/default.yaml).
-        pipeline: Option<PathBuf>,
-        /// Override a parameter: STAGE.PARAM=VALUE or SHARED=VALUE (repeatable).
-        #[arg(long = "set", value_name = "K=V")]
-        set: Vec<String>,
-        /// Run only what these stages need (repeatable).
-        #[arg(long = "target")]
-        target: Vec<String>,
-        /// Store directory (default: $BPMCAL_STORE, else .bpmcal).
-        #[arg(long)]
-        store: Option<PathBuf>,
-        /// Independent instances run at once, 1 to 4096 (default: the core
-        /// count; never more workers than instances to run).
-        #[arg(long, value_parser = clap::value_parser!(u16).range(1..=4096))]
-        jobs: Option<u16>,
-        /// Threads for stage work in total (default: $RAYON_NUM_THREADS, else
-        /// the core count); recorded in each manifest, never in a key.
-        #[arg(long)]
-        threads: Option<usize>,
-        /// Print the plan (what would run, what is cached, and why) and run nothing.
-        #[arg(long)]
-        dry_run: bool,
-        /// One JSON document on stdout, no progress bars.
-        #[arg(long)]
-        json: bool,
-        /// Refuse instead of waiting when another run holds the store.
-        #[arg(long)]
-        no_wait: bool,
-        /// Rerun this stage's instances (a stage name or an instance id;
-        /// repeatable) even when cached: the reason says "forced". Downstream
-        /// instances rerun only if its output changed (early cutoff).
-        #[arg(long = "force", value_name = "STAGE")]
-        force: Vec<String>,
-        /// After an instance fails, go on starting the instances that do not
-        /// depend on it (the default). `--keep-going=false` starts nothing new
-        /// after the first failure: running instances finish, the rest are
-        /// reported `skipped` ("not started"). Instances downstream of a
-        /// failure never run. The exit code is 1 (2 for bad input) either way.
-        #[arg(long, value_name = "BOOL", num_args = 0..=1, require_equals = true, default_value_t = true, default_missing_value = "true", action = clap::ArgAction::Set)]
-        keep_going: bool,
-        /// Where instances run: local (default) or slurm (one sbatch job each).
-        #[arg(long, default_value = "local")]
-        executor: String,
-        /// SLURM partition.
-        #[arg(long)]
-        partition: Option<String>,
-        /// SLURM time limit per job (sbatch syntax).
-        #[arg(long)]
-        time: Option<String>,
-        /// SLURM CPUs per task (also the job's thread count).
-        #[arg(long)]
-        cpus_per_task: Option<usize>,
-        /// After the run, copy every output of every instance that ran or was
-        /// cached to DIR/INSTANCE/OUTPUT.FORMAT (temporary file, then rename).
-        #[arg(long, value_name = "DIR")]
-        out: Option<PathBuf>,
-    },
+    Run(RunArgs),
     /// Worker side of the SLURM executor: run one instance by key.
     ExecInstance {
         /// The instance key (its job spec is STORE/jobs/KEY.json).
@@ -277,6 +220,68 @@ pub enum Command {
     },
 }
 
+// The flags of `bpmcal run` (a plain comment: a doc comment here would
+// replace the subcommand's help text).
+#[derive(clap::Args, Debug)]
+pub struct RunArgs {
+    /// The pipeline file (default: the embedded pipelines/default.yaml).
+    pub pipeline: Option<PathBuf>,
+    /// Override a parameter: STAGE.PARAM=VALUE or SHARED=VALUE (repeatable).
+    #[arg(long = "set", value_name = "K=V")]
+    pub set: Vec<String>,
+    /// Run only what these stages need (repeatable).
+    #[arg(long = "target")]
+    pub target: Vec<String>,
+    /// Store directory (default: $BPMCAL_STORE, else .bpmcal).
+    #[arg(long)]
+    pub store: Option<PathBuf>,
+    /// Independent instances run at once, 1 to 4096 (default: the core
+    /// count; never more workers than instances to run).
+    #[arg(long, value_parser = clap::value_parser!(u16).range(1..=4096))]
+    pub jobs: Option<u16>,
+    /// Threads for stage work in total (default: $RAYON_NUM_THREADS, else
+    /// the core count); recorded in each manifest, never in a key.
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Print the plan (what would run, what is cached, and why) and run nothing.
+    #[arg(long)]
+    pub dry_run: bool,
+    /// One JSON document on stdout, no progress bars.
+    #[arg(long)]
+    pub json: bool,
+    /// Refuse instead of waiting when another run holds the store.
+    #[arg(long)]
+    pub no_wait: bool,
+    /// Rerun this stage's instances (a stage name or an instance id;
+    /// repeatable) even when cached: the reason says "forced". Downstream
+    /// instances rerun only if its output changed (early cutoff).
+    #[arg(long = "force", value_name = "STAGE")]
+    pub force: Vec<String>,
+    /// After an instance fails, go on starting the instances that do not
+    /// depend on it (the default). `--keep-going=false` starts nothing new
+    /// after the first failure: running instances finish, the rest are
+    /// reported `skipped` ("not started"). Instances downstream of a
+    /// failure never run. The exit code is 1 (2 for bad input) either way.
+    #[arg(long, value_name = "BOOL", num_args = 0..=1, require_equals = true, default_value_t = true, default_missing_value = "true", action = clap::ArgAction::Set)]
+    pub keep_going: bool,
+    /// Where instances run: local (default) or slurm (one sbatch job each).
+    #[arg(long, default_value = "local")]
+    pub executor: String,
+    /// SLURM partition.
+    #[arg(long)]
+    pub partition: Option<String>,
+    /// SLURM time limit per job (sbatch syntax).
+    #[arg(long)]
+    pub time: Option<String>,
+    /// SLURM CPUs per task (also the job's thread count).
+    #[arg(long)]
+    pub cpus_per_task: Option<usize>,
+    /// After the run, copy every output of every instance that ran or was
+    /// cached to DIR/INSTANCE/OUTPUT.FORMAT (temporary file, then rename).
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+}
+
 /// An error with its exit code.
 pub struct Exit {
     pub code: i32,
@@ -428,143 +433,12 @@ fn publish_results(
 pub fn main_with(cli: Cli) -> Result<(), Exit> {
     let catalogue = Catalogue::embedded();
     match cli.command {
-        Command::Run {
-            pipeline,
-            set,
-            target,
-            store,
-            jobs,
-            threads,
-            dry_run,
-            json,
-            no_wait,
-            force,
-            keep_going,
-            executor,
-            partition,
-            time,
-            cpus_per_task,
-            out,
-        } => {
-            let executor = match executor.as_str() {
-                "local" => crate::pipeline::engine::Executor::Local,
-                "slurm" => {
-                    crate::pipeline::engine::Executor::Slurm(crate::pipeline::slurm::SlurmOptions {
-                        partition,
-                        time,
-                        cpus_per_task,
-                        ..Default::default()
-                    })
-                }
-                other => return Err(bad(format!("--executor {other}: expected local or slurm"))),
-            };
-            let slurm = matches!(executor, crate::pipeline::engine::Executor::Slurm(_));
-            let plan = load_plan(pipeline.as_deref(), &set, &catalogue)?;
-            let store = open_store(store.as_deref())?;
-            let show_progress = !json && std::io::stdout().is_terminal();
-            let mut engine = Engine::new(&plan.catalogue, &store, &plan.name, show_progress);
-            engine.base_dir = base_dir(pipeline.as_deref());
-            if !json && !show_progress {
-                engine.set_progress(crate::pipeline::progress::ProgressMode::Lines);
-            }
-            if let Some(n) = threads {
-                if n == 0 {
-                    return Err(bad("--threads 0: expected at least 1".to_string()));
-                }
-                engine.set_threads(n);
-            }
-            let opts = RunOptions {
-                jobs: jobs.map_or_else(crate::pipeline::engine::default_jobs, usize::from),
-                targets: target,
-                dry_run,
-                show_progress,
-                wait_lock: !no_wait,
-                executor,
-                force,
-                keep_going,
-            };
-            let opts = RunOptions {
-                jobs: if slurm {
-                    jobs.map_or(64, usize::from)
-                } else {
-                    opts.jobs
-                },
-                ..opts
-            };
-            let report = engine.run(&plan, &opts).map_err(|e| match e {
-                crate::pipeline::engine::EngineError::BadInput(m) => bad(m),
-                other => failed(other.to_string()),
-            })?;
-            if json {
-                println!(
-                    "{}",
-                    serde_json::to_string_pretty(&report_json(&report)).unwrap()
-                );
-            } else {
-                print_run(&report, dry_run);
-                for s in &report.stages {
-                    if let Some(script) = &s.script {
-                        println!("\n# sbatch script for {}:\n{script}", s.instance);
-                    }
-                }
-            }
-            if !dry_run {
-                publish_results(&plan, &report, pipeline.as_deref(), out.as_deref(), json)?;
-            }
-            if let Some(f) = report.first_failure() {
-                let reason = f.reason.clone().unwrap_or_default();
-                let code = if reason.starts_with("bad input") {
-                    2
-                } else {
-                    1
-                };
-                return Err(Exit {
-                    code,
-                    message: format!("stage `{}` ({}) failed: {reason}", f.instance, f.uses),
-                });
-            }
-            Ok(())
-        }
+        Command::Run(args) => cmd_run(args, &catalogue),
         Command::ExecInstance { key, store } => {
-            let store = open_store(store.as_deref())?;
-            let p = store.root.join("jobs").join(format!("{key}.json"));
-            let bytes = std::fs::read(&p).map_err(|e| bad(format!("{}: {e}", p.display())))?;
-            let job: crate::pipeline::engine::JobSpec =
-                serde_json::from_slice(&bytes).map_err(|e| bad(format!("{}: {e}", p.display())))?;
-            let mut cat = catalogue.clone();
-            if let Some(src) = &job.local_stage {
-                let local = Catalogue::parse(&[("job spec", src.as_str())]).map_err(bad)?;
-                cat.stages.extend(local.stages);
-            }
-            let mut engine = Engine::new(&cat, &store, &job.pipeline, false);
-            engine.base_dir = PathBuf::from(&job.base_dir);
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(job.threads.max(1))
-                .build()
-                .map_err(|e| failed(e.to_string()))?;
-            let m = pool
-                .install(|| engine.execute_job(&job))
-                .map_err(|e| match e {
-                    crate::pipeline::stage::StageError::BadInput(m) => bad(m),
-                    crate::pipeline::stage::StageError::Failed(m) => failed(m),
-                })?;
-            println!(
-                "{} {} published {} outputs",
-                m.instance,
-                m.key,
-                m.outputs.len()
-            );
-            Ok(())
+            cmd_exec_instance(&key, store.as_deref(), &catalogue)
         }
         Command::Stages { json } => {
-            if json {
-                println!(
-                    "{}",
-                    serde_json::to_string_pretty(&stages::to_json(&catalogue)).unwrap()
-                );
-            } else {
-                print!("{}", stages::to_text(&catalogue));
-            }
+            cmd_stages(json, &catalogue);
             Ok(())
         }
         Command::Show {
@@ -573,54 +447,7 @@ pub fn main_with(cli: Cli) -> Result<(), Exit> {
             store,
             set,
             json,
-        } => {
-            let plan = load_plan(Some(&pipeline), &set, &catalogue)?;
-            let store = open_store(store.as_deref())?;
-            let mut engine = Engine::new(&plan.catalogue, &store, &plan.name, false);
-            engine.base_dir = base_dir(Some(&pipeline));
-            let opts = RunOptions {
-                dry_run: true,
-                targets: vec![stage.clone()],
-                ..RunOptions::default()
-            };
-            let r = engine.run(&plan, &opts).map_err(|e| bad(e.to_string()))?;
-            let rows: Vec<_> = r
-                .stages
-                .iter()
-                .filter(|s| s.name == stage || s.instance == stage)
-                .collect();
-            if rows.iter().any(|s| s.status != Status::Cached) {
-                let missing: Vec<&str> = rows
-                    .iter()
-                    .filter(|s| s.status != Status::Cached)
-                    .map(|s| s.instance.as_str())
-                    .collect();
-                return Err(failed(format!(
-                    "no stored result for {} (run `bpmcal run {}` first)",
-                    missing.join(", "),
-                    pipeline.display()
-                )));
-            }
-            if json {
-                println!("{}", serde_json::to_string_pretty(&json!(rows)).unwrap());
-            } else {
-                for s in rows {
-                    println!(
-                        "{} ({}) key {}",
-                        s.instance,
-                        s.uses,
-                        s.key.as_deref().unwrap_or("-")
-                    );
-                    for (k, v) in &s.summary {
-                        println!("  {k}: {v}");
-                    }
-                    for (k, v) in &s.outputs {
-                        println!("  output {k}: {v}");
-                    }
-                }
-            }
-            Ok(())
-        }
+        } => cmd_show(&pipeline, &stage, store.as_deref(), &set, json, &catalogue),
         Command::Table {
             pipeline,
             stage,
@@ -628,34 +455,15 @@ pub fn main_with(cli: Cli) -> Result<(), Exit> {
             output,
             store,
             set,
-        } => {
-            let state = table::PlanState::load(
-                &pipeline,
-                &set,
-                store.as_deref(),
-                vec![stage.clone()],
-                &catalogue,
-            )?;
-            let grid = table::build(&state, &stage)?;
-            let not_run = grid
-                .rows
-                .iter()
-                .filter(|r| r[1] == Json::String("not run".into()))
-                .count();
-            let provenance = vec![
-                ("bpmcal.table.pipeline".to_string(), state.plan.file.clone()),
-                ("bpmcal.table.stage".to_string(), stage.clone()),
-            ];
-            table::emit(&grid, format, output.as_deref(), &provenance)?;
-            if not_run > 0 {
-                eprintln!(
-                    "bpmcal: {not_run} of {} instances of `{stage}` not run (`bpmcal run {}` computes them)",
-                    grid.rows.len(),
-                    pipeline.display()
-                );
-            }
-            Ok(())
-        }
+        } => cmd_table(
+            &pipeline,
+            &stage,
+            format,
+            output.as_deref(),
+            store.as_deref(),
+            &set,
+            &catalogue,
+        ),
         Command::Diff {
             pipeline,
             a,
@@ -663,311 +471,647 @@ pub fn main_with(cli: Cli) -> Result<(), Exit> {
             store,
             set,
             json,
-        } => {
-            let state =
-                table::PlanState::load(&pipeline, &set, store.as_deref(), vec![], &catalogue)?;
-            let rows = diff::compare(&state, &a, &b)?;
-            if json {
-                println!(
-                    "{}",
-                    serde_json::to_string_pretty(&diff::to_json(&a, &b, &rows)).unwrap()
-                );
-            } else {
-                print!("{}", diff::to_text(&a, &b, &rows));
-            }
-            Ok(())
-        }
+        } => cmd_diff(
+            &pipeline,
+            (&a, &b),
+            store.as_deref(),
+            &set,
+            json,
+            &catalogue,
+        ),
         Command::Status {
             pipeline,
             store,
             set,
             json,
-        } => {
-            let plan = load_plan(pipeline.as_deref(), &set, &catalogue)?;
-            let store = open_store(store.as_deref())?;
-            let mut engine = Engine::new(&plan.catalogue, &store, &plan.name, false);
-            engine.base_dir = base_dir(pipeline.as_deref());
-            let opts = RunOptions {
-                dry_run: true,
-                ..RunOptions::default()
-            };
-            let r = engine.run(&plan, &opts).map_err(|e| bad(e.to_string()))?;
-            let rows: Vec<Json> = r
-                .stages
-                .iter()
-                .map(|s| {
-                    let state = match (s.status, store.last_key(&plan.name, &s.instance)) {
-                        (Status::Cached, _) => "fresh",
-                        (_, Some(_)) => "stale",
-                        _ => "missing",
-                    };
-                    json!({"instance": s.instance, "uses": s.uses, "state": state, "key": s.key, "reason": s.reason})
-                })
-                .collect();
-            if json {
-                println!(
-                    "{}",
-                    serde_json::to_string_pretty(&json!({"pipeline": plan.name, "stages": rows}))
-                        .unwrap()
-                );
-            } else {
-                for row in rows {
-                    println!(
-                        "{:<8} {:<28} {}",
-                        row["state"].as_str().unwrap(),
-                        row["instance"].as_str().unwrap(),
-                        row["reason"].as_str().unwrap_or("")
-                    );
-                }
-            }
-            Ok(())
-        }
+        } => cmd_status(
+            pipeline.as_deref(),
+            store.as_deref(),
+            &set,
+            json,
+            &catalogue,
+        ),
         Command::Lineage {
             file,
             store,
             json,
             full,
-        } => {
-            let store = open_store(store.as_deref())?;
-            let tree = crate::pipeline::lineage::lineage(&store, &file).map_err(bad)?;
-            if json {
-                println!("{}", serde_json::to_string_pretty(&tree).unwrap());
-            } else if full {
-                crate::pipeline::lineage::print_tree(&tree, 0);
-            } else {
-                print!(
-                    "{}",
-                    crate::pipeline::lineage::compact_tree(&tree, &catalogue)
-                );
-            }
-            Ok(())
-        }
-        Command::Dag { pipeline, format } => {
-            let plan = load_plan(pipeline.as_deref(), &[], &catalogue)?;
-            print!(
-                "{}",
-                crate::pipeline::lineage::dag_text(&plan, matches!(format, DagFormat::Mermaid))
-            );
-            Ok(())
-        }
-        Command::Verify { store, json } => {
-            let store = open_store(store.as_deref())?;
-            let (ms, untrusted) = store.scan_manifests().map_err(|e| failed(e.to_string()))?;
-            let mut bad_rows = Vec::new();
-            let mut n = 0;
-            for m in &ms {
-                for (name, why) in store.outputs_intact(m) {
-                    bad_rows.push(json!({"instance": m.instance, "stage": m.stage, "key": m.key, "output": name, "problem": why}));
-                }
-                n += m.outputs.len();
-            }
-            let bad_manifests: Vec<Json> = untrusted
-                .iter()
-                .map(|b| json!({"manifest": b.path.display().to_string(), "problem": b.problem}))
-                .collect();
-            if json {
-                println!(
-                    "{}",
-                    serde_json::to_string_pretty(&json!({"artifacts": n, "manifests": ms.len(), "corrupt": bad_rows, "corrupt_manifests": bad_manifests}))
-                        .unwrap()
-                );
-            } else {
-                for b in &bad_manifests {
-                    println!(
-                        "CORRUPT MANIFEST {}: {}",
-                        b["manifest"].as_str().unwrap(),
-                        b["problem"].as_str().unwrap()
-                    );
-                }
-                for b in &bad_rows {
-                    println!(
-                        "CORRUPT {} ({}) output `{}`: {}",
-                        b["instance"].as_str().unwrap(),
-                        b["stage"].as_str().unwrap(),
-                        b["output"].as_str().unwrap(),
-                        b["problem"].as_str().unwrap()
-                    );
-                }
-                println!(
-                    "verified {} manifests and {n} artifacts of {} instances: {} corrupt manifests, {} corrupt artifacts",
-                    ms.len() + bad_manifests.len(),
-                    ms.len(),
-                    bad_manifests.len(),
-                    bad_rows.len()
-                );
-            }
-            if bad_rows.is_empty() && bad_manifests.is_empty() {
-                Ok(())
-            } else {
-                Err(failed(format!(
-                    "{} corrupt manifest(s), {} corrupt artifact(s); `bpmcal run` recomputes them",
-                    bad_manifests.len(),
-                    bad_rows.len()
-                )))
-            }
-        }
-        Command::Bench { quick, only, out } => {
-            crate::bench::check_groups(&only).map_err(bad)?;
-            let dir = out
-                .parent()
-                .map(Path::to_path_buf)
-                .unwrap_or_else(|| PathBuf::from("."));
-            std::fs::create_dir_all(&dir).map_err(|e| failed(format!("{}: {e}", dir.display())))?;
-            let report = crate::bench::run_with_plots(quick, &only, Some(&dir)).map_err(failed)?;
-            if let Some(d) = out.parent() {
-                std::fs::create_dir_all(d).map_err(|e| failed(format!("{}: {e}", d.display())))?;
-            }
-            crate::pipeline::store::write_atomic(&out, report.as_bytes())
-                .map_err(|e| failed(e.to_string()))?;
-            print!("{report}");
-            eprintln!("wrote {}", out.display());
-            Ok(())
-        }
+        } => cmd_lineage(&file, store.as_deref(), json, full, &catalogue),
+        Command::Dag { pipeline, format } => cmd_dag(pipeline.as_deref(), format, &catalogue),
+        Command::Verify { store, json } => cmd_verify(store.as_deref(), json),
+        Command::Bench { quick, only, out } => cmd_bench(quick, &only, &out),
         Command::Report {
             pipeline,
             store,
             out,
             set,
-        } => {
-            let plan = load_plan(pipeline.as_deref(), &set, &catalogue)?;
-            let store = open_store(store.as_deref())?;
-            let show = std::io::stdout().is_terminal();
-            let r = crate::report::run_with_base(
-                &plan,
-                &plan.catalogue,
-                &store,
-                &out,
-                &base_dir(pipeline.as_deref()),
-                show,
-            )
-            .map_err(failed)?;
-            println!(
-                "report: {} instances ran, {} cached; wrote {} files under {}",
-                r.ran,
-                r.cached,
-                r.files.len(),
-                out.display()
-            );
-            for f in &r.files {
-                println!("  {}", f.display());
-            }
-            Ok(())
-        }
+        } => cmd_report(
+            pipeline.as_deref(),
+            store.as_deref(),
+            &out,
+            &set,
+            &catalogue,
+        ),
         Command::Export {
             file,
             columns,
             provenance,
-        } => {
-            let (t, md) = crate::artifact::read_parquet(&file).map_err(|e| bad(e.to_string()))?;
-            let want: Vec<String> = match &columns {
-                Some(c) => c.split(',').map(|s| s.trim().to_string()).collect(),
-                None => t.columns.iter().map(|(n, _)| n.clone()).collect(),
-            };
-            if provenance {
-                for (k, v) in &md {
-                    println!("# {k} = {v}");
-                }
-            }
-            let cols: Vec<&crate::artifact::Column> = want
-                .iter()
-                .map(|n| {
-                    t.column(n)
-                        .ok_or_else(|| bad(format!("{}: no column `{n}`", file.display())))
-                })
-                .collect::<Result<_, _>>()?;
-            println!("{}", want.join(","));
-            use crate::artifact::Column as C;
-            for r in 0..t.rows() {
-                let row: Vec<String> = cols
-                    .iter()
-                    .map(|c| match c {
-                        C::F64(v) => format!("{:?}", v[r]),
-                        C::I64(v) => v[r].to_string(),
-                        C::U32(v) => v[r].to_string(),
-                        C::Bool(v) => v[r].to_string(),
-                        C::Str(v) => v[r].clone(),
-                    })
-                    .collect();
-                println!("{}", row.join(","));
-            }
-            Ok(())
-        }
+        } => cmd_export(&file, columns.as_deref(), provenance),
         Command::Gc {
             store,
             keep,
             dry_run,
-        } => {
-            let root = Store::default_root(store.as_deref()).map_err(|e| bad(e.to_string()))?;
-            // Never creates a store, and checks the layout before taking the
-            // lock (which creates LOCK).
-            let store = Store::open_existing(&root).map_err(|e| bad(e.to_string()))?;
-            store.check_layout().map_err(|e| bad(e.to_string()))?;
-            let keep_set = if keep.is_empty() {
-                None
-            } else {
-                Some(gc::keep_set(&store, &keep, &catalogue)?)
-            };
-            let _lock = if dry_run {
-                None
-            } else {
-                Some(store.lock(false).map_err(|e| failed(e.to_string()))?)
-            };
-            let r = store
-                .gc_with(keep_set.as_ref(), dry_run)
-                .map_err(|e| match e {
-                    crate::pipeline::store::StoreError::Layout { .. } => bad(e.to_string()),
-                    other => failed(other.to_string()),
-                })?;
-            for b in &r.untrusted {
-                eprintln!(
-                    "bpmcal: warning: {}: {} (kept every object it mentions)",
-                    b.path.display(),
-                    b.problem
-                );
+        } => cmd_gc(store.as_deref(), &keep, dry_run, &catalogue),
+    }
+}
+
+/// `bpmcal run`: plan, run, print, publish, and exit by the first failure.
+fn cmd_run(a: RunArgs, catalogue: &Catalogue) -> Result<(), Exit> {
+    let executor = run_executor(&a)?;
+    let plan = load_plan(a.pipeline.as_deref(), &a.set, catalogue)?;
+    let store = open_store(a.store.as_deref())?;
+    let show_progress = !a.json && std::io::stdout().is_terminal();
+    let mut engine = Engine::new(&plan.catalogue, &store, &plan.name, show_progress);
+    engine.base_dir = base_dir(a.pipeline.as_deref());
+    if !a.json && !show_progress {
+        engine.set_progress(crate::pipeline::progress::ProgressMode::Lines);
+    }
+    if let Some(n) = a.threads {
+        if n == 0 {
+            return Err(bad("--threads 0: expected at least 1".to_string()));
+        }
+        engine.set_threads(n);
+    }
+    let opts = run_options(&a, executor, show_progress);
+    let report = engine.run(&plan, &opts).map_err(|e| match e {
+        crate::pipeline::engine::EngineError::BadInput(m) => bad(m),
+        other => failed(other.to_string()),
+    })?;
+    print_run_report(&report, a.json, a.dry_run);
+    if !a.dry_run {
+        publish_results(
+            &plan,
+            &report,
+            a.pipeline.as_deref(),
+            a.out.as_deref(),
+            a.json,
+        )?;
+    }
+    first_failure_exit(&report)
+}
+
+/// The executor `--executor` names, with the SLURM flags.
+fn run_executor(a: &RunArgs) -> Result<crate::pipeline::engine::Executor, Exit> {
+    match a.executor.as_str() {
+        "local" => Ok(crate::pipeline::engine::Executor::Local),
+        "slurm" => Ok(crate::pipeline::engine::Executor::Slurm(
+            crate::pipeline::slurm::SlurmOptions {
+                partition: a.partition.clone(),
+                time: a.time.clone(),
+                cpus_per_task: a.cpus_per_task,
+                ..Default::default()
+            },
+        )),
+        other => Err(bad(format!("--executor {other}: expected local or slurm"))),
+    }
+}
+
+/// The engine's options from the flags (SLURM defaults to 64 jobs).
+fn run_options(
+    a: &RunArgs,
+    executor: crate::pipeline::engine::Executor,
+    show_progress: bool,
+) -> RunOptions {
+    let slurm = matches!(executor, crate::pipeline::engine::Executor::Slurm(_));
+    let jobs = if slurm {
+        a.jobs.map_or(64, usize::from)
+    } else {
+        a.jobs
+            .map_or_else(crate::pipeline::engine::default_jobs, usize::from)
+    };
+    RunOptions {
+        jobs,
+        targets: a.target.clone(),
+        dry_run: a.dry_run,
+        show_progress,
+        wait_lock: !a.no_wait,
+        executor,
+        force: a.force.clone(),
+        keep_going: a.keep_going,
+    }
+}
+
+/// The run's report on stdout: one JSON document, or the lines and any
+/// sbatch scripts.
+fn print_run_report(report: &RunReport, json: bool, dry_run: bool) {
+    if json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&report_json(report)).unwrap()
+        );
+    } else {
+        print_run(report, dry_run);
+        for s in &report.stages {
+            if let Some(script) = &s.script {
+                println!("\n# sbatch script for {}:\n{script}", s.instance);
             }
-            let rel = |p: &Path| {
-                p.strip_prefix(&store.root)
-                    .unwrap_or(p)
-                    .display()
-                    .to_string()
-            };
-            if dry_run {
-                for m in &r.removed_manifests {
-                    println!(
-                        "would remove {} {} ({} bytes)",
-                        rel(&m.path),
-                        m.what,
-                        m.bytes
-                    );
-                }
-                for o in &r.removed_objects {
-                    println!("would remove {} ({} bytes)", rel(&o.path), o.bytes);
-                }
-                println!(
-                    "would remove {} manifests, {} artifacts ({} bytes) and {} scratch directories",
-                    r.manifests, r.objects, r.bytes, r.scratch
-                );
-            } else {
-                let sum = |v: &[crate::pipeline::store::GcItem]| -> u64 {
-                    v.iter().map(|i| i.bytes).sum()
-                };
-                if keep_set.is_some() {
-                    println!(
-                        "removed {} manifests ({} bytes) the kept pipelines do not reference",
-                        r.manifests,
-                        sum(&r.removed_manifests)
-                    );
-                }
-                println!(
-                    "removed {} unreferenced artifacts ({} bytes) and {} scratch directories",
-                    r.objects,
-                    sum(&r.removed_objects),
-                    r.scratch
-                );
-            }
-            Ok(())
         }
     }
+}
+
+/// Exit 2 when the first failed instance had bad input, 1 for another
+/// failure, 0 when nothing failed.
+fn first_failure_exit(report: &RunReport) -> Result<(), Exit> {
+    if let Some(f) = report.first_failure() {
+        let reason = f.reason.clone().unwrap_or_default();
+        let code = if reason.starts_with("bad input") {
+            2
+        } else {
+            1
+        };
+        return Err(Exit {
+            code,
+            message: format!("stage `{}` ({}) failed: {reason}", f.instance, f.uses),
+        });
+    }
+    Ok(())
+}
+
+/// `bpmcal exec-instance`: run one instance from its job spec in the store.
+fn cmd_exec_instance(key: &str, store: Option<&Path>, catalogue: &Catalogue) -> Result<(), Exit> {
+    let store = open_store(store)?;
+    let p = store.root.join("jobs").join(format!("{key}.json"));
+    let bytes = std::fs::read(&p).map_err(|e| bad(format!("{}: {e}", p.display())))?;
+    let job: crate::pipeline::engine::JobSpec =
+        serde_json::from_slice(&bytes).map_err(|e| bad(format!("{}: {e}", p.display())))?;
+    let mut cat = catalogue.clone();
+    if let Some(src) = &job.local_stage {
+        let local = Catalogue::parse(&[("job spec", src.as_str())]).map_err(bad)?;
+        cat.stages.extend(local.stages);
+    }
+    let mut engine = Engine::new(&cat, &store, &job.pipeline, false);
+    engine.base_dir = PathBuf::from(&job.base_dir);
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(job.threads.max(1))
+        .build()
+        .map_err(|e| failed(e.to_string()))?;
+    let m = pool
+        .install(|| engine.execute_job(&job))
+        .map_err(|e| match e {
+            crate::pipeline::stage::StageError::BadInput(m) => bad(m),
+            crate::pipeline::stage::StageError::Failed(m) => failed(m),
+        })?;
+    println!(
+        "{} {} published {} outputs",
+        m.instance,
+        m.key,
+        m.outputs.len()
+    );
+    Ok(())
+}
+
+/// `bpmcal stages`: the catalogue as text or JSON.
+fn cmd_stages(json: bool, catalogue: &Catalogue) {
+    if json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&stages::to_json(catalogue)).unwrap()
+        );
+    } else {
+        print!("{}", stages::to_text(catalogue));
+    }
+}
+
+/// `bpmcal show`: the stored summaries and outputs of a stage's instances.
+fn cmd_show(
+    pipeline: &Path,
+    stage: &str,
+    store: Option<&Path>,
+    set: &[String],
+    json: bool,
+    catalogue: &Catalogue,
+) -> Result<(), Exit> {
+    let plan = load_plan(Some(pipeline), set, catalogue)?;
+    let store = open_store(store)?;
+    let mut engine = Engine::new(&plan.catalogue, &store, &plan.name, false);
+    engine.base_dir = base_dir(Some(pipeline));
+    let opts = RunOptions {
+        dry_run: true,
+        targets: vec![stage.to_string()],
+        ..RunOptions::default()
+    };
+    let r = engine.run(&plan, &opts).map_err(|e| bad(e.to_string()))?;
+    let rows: Vec<_> = r
+        .stages
+        .iter()
+        .filter(|s| s.name == stage || s.instance == stage)
+        .collect();
+    if rows.iter().any(|s| s.status != Status::Cached) {
+        let missing: Vec<&str> = rows
+            .iter()
+            .filter(|s| s.status != Status::Cached)
+            .map(|s| s.instance.as_str())
+            .collect();
+        return Err(failed(format!(
+            "no stored result for {} (run `bpmcal run {}` first)",
+            missing.join(", "),
+            pipeline.display()
+        )));
+    }
+    if json {
+        println!("{}", serde_json::to_string_pretty(&json!(rows)).unwrap());
+    } else {
+        for s in rows {
+            println!(
+                "{} ({}) key {}",
+                s.instance,
+                s.uses,
+                s.key.as_deref().unwrap_or("-")
+            );
+            for (k, v) in &s.summary {
+                println!("  {k}: {v}");
+            }
+            for (k, v) in &s.outputs {
+                println!("  output {k}: {v}");
+            }
+        }
+    }
+    Ok(())
+}
+
+/// `bpmcal table`: one row per instance of a stage, and a note on stderr
+/// about the instances not run.
+fn cmd_table(
+    pipeline: &Path,
+    stage: &str,
+    format: table::TableFormat,
+    output: Option<&Path>,
+    store: Option<&Path>,
+    set: &[String],
+    catalogue: &Catalogue,
+) -> Result<(), Exit> {
+    let state = table::PlanState::load(pipeline, set, store, vec![stage.to_string()], catalogue)?;
+    let grid = table::build(&state, stage)?;
+    let not_run = grid
+        .rows
+        .iter()
+        .filter(|r| r[1] == Json::String("not run".into()))
+        .count();
+    let provenance = vec![
+        ("bpmcal.table.pipeline".to_string(), state.plan.file.clone()),
+        ("bpmcal.table.stage".to_string(), stage.to_string()),
+    ];
+    table::emit(&grid, format, output, &provenance)?;
+    if not_run > 0 {
+        eprintln!(
+            "bpmcal: {not_run} of {} instances of `{stage}` not run (`bpmcal run {}` computes them)",
+            grid.rows.len(),
+            pipeline.display()
+        );
+    }
+    Ok(())
+}
+
+/// `bpmcal diff`: two instances side by side.
+fn cmd_diff(
+    pipeline: &Path,
+    (a, b): (&str, &str),
+    store: Option<&Path>,
+    set: &[String],
+    json: bool,
+    catalogue: &Catalogue,
+) -> Result<(), Exit> {
+    let state = table::PlanState::load(pipeline, set, store, vec![], catalogue)?;
+    let rows = diff::compare(&state, a, b)?;
+    if json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&diff::to_json(a, b, &rows)).unwrap()
+        );
+    } else {
+        print!("{}", diff::to_text(a, b, &rows));
+    }
+    Ok(())
+}
+
+/// `bpmcal status`: fresh / stale / missing for every instance.
+fn cmd_status(
+    pipeline: Option<&Path>,
+    store: Option<&Path>,
+    set: &[String],
+    json: bool,
+    catalogue: &Catalogue,
+) -> Result<(), Exit> {
+    let plan = load_plan(pipeline, set, catalogue)?;
+    let store = open_store(store)?;
+    let mut engine = Engine::new(&plan.catalogue, &store, &plan.name, false);
+    engine.base_dir = base_dir(pipeline);
+    let opts = RunOptions {
+        dry_run: true,
+        ..RunOptions::default()
+    };
+    let r = engine.run(&plan, &opts).map_err(|e| bad(e.to_string()))?;
+    let rows: Vec<Json> = r
+        .stages
+        .iter()
+        .map(|s| {
+            let state = match (s.status, store.last_key(&plan.name, &s.instance)) {
+                (Status::Cached, _) => "fresh",
+                (_, Some(_)) => "stale",
+                _ => "missing",
+            };
+            json!({"instance": s.instance, "uses": s.uses, "state": state, "key": s.key, "reason": s.reason})
+        })
+        .collect();
+    if json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&json!({"pipeline": plan.name, "stages": rows})).unwrap()
+        );
+    } else {
+        for row in rows {
+            println!(
+                "{:<8} {:<28} {}",
+                row["state"].as_str().unwrap(),
+                row["instance"].as_str().unwrap(),
+                row["reason"].as_str().unwrap_or("")
+            );
+        }
+    }
+    Ok(())
+}
+
+/// `bpmcal lineage`: an artifact's provenance tree.
+fn cmd_lineage(
+    file: &Path,
+    store: Option<&Path>,
+    json: bool,
+    full: bool,
+    catalogue: &Catalogue,
+) -> Result<(), Exit> {
+    let store = open_store(store)?;
+    let tree = crate::pipeline::lineage::lineage(&store, file).map_err(bad)?;
+    if json {
+        println!("{}", serde_json::to_string_pretty(&tree).unwrap());
+    } else if full {
+        crate::pipeline::lineage::print_tree(&tree, 0);
+    } else {
+        print!(
+            "{}",
+            crate::pipeline::lineage::compact_tree(&tree, catalogue)
+        );
+    }
+    Ok(())
+}
+
+/// `bpmcal dag`: the pipeline's DAG as dot or Mermaid.
+fn cmd_dag(pipeline: Option<&Path>, format: DagFormat, catalogue: &Catalogue) -> Result<(), Exit> {
+    let plan = load_plan(pipeline, &[], catalogue)?;
+    print!(
+        "{}",
+        crate::pipeline::lineage::dag_text(&plan, matches!(format, DagFormat::Mermaid))
+    );
+    Ok(())
+}
+
+/// `bpmcal verify`: re-hash every stored artifact; exit 1 naming the
+/// corrupt ones.
+fn cmd_verify(store: Option<&Path>, json: bool) -> Result<(), Exit> {
+    let store = open_store(store)?;
+    let (ms, untrusted) = store.scan_manifests().map_err(|e| failed(e.to_string()))?;
+    let mut bad_rows = Vec::new();
+    let mut n = 0;
+    for m in &ms {
+        for (name, why) in store.outputs_intact(m) {
+            bad_rows.push(json!({"instance": m.instance, "stage": m.stage, "key": m.key, "output": name, "problem": why}));
+        }
+        n += m.outputs.len();
+    }
+    let bad_manifests: Vec<Json> = untrusted
+        .iter()
+        .map(|b| json!({"manifest": b.path.display().to_string(), "problem": b.problem}))
+        .collect();
+    if json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&json!({"artifacts": n, "manifests": ms.len(), "corrupt": bad_rows, "corrupt_manifests": bad_manifests}))
+                .unwrap()
+        );
+    } else {
+        print_verify(&bad_manifests, &bad_rows, ms.len(), n);
+    }
+    if bad_rows.is_empty() && bad_manifests.is_empty() {
+        Ok(())
+    } else {
+        Err(failed(format!(
+            "{} corrupt manifest(s), {} corrupt artifact(s); `bpmcal run` recomputes them",
+            bad_manifests.len(),
+            bad_rows.len()
+        )))
+    }
+}
+
+/// `bpmcal verify`'s text: one line per corrupt manifest and artifact, then
+/// the counts.
+fn print_verify(bad_manifests: &[Json], bad_rows: &[Json], manifests: usize, artifacts: usize) {
+    for b in bad_manifests {
+        println!(
+            "CORRUPT MANIFEST {}: {}",
+            b["manifest"].as_str().unwrap(),
+            b["problem"].as_str().unwrap()
+        );
+    }
+    for b in bad_rows {
+        println!(
+            "CORRUPT {} ({}) output `{}`: {}",
+            b["instance"].as_str().unwrap(),
+            b["stage"].as_str().unwrap(),
+            b["output"].as_str().unwrap(),
+            b["problem"].as_str().unwrap()
+        );
+    }
+    println!(
+        "verified {} manifests and {artifacts} artifacts of {manifests} instances: {} corrupt manifests, {} corrupt artifacts",
+        manifests + bad_manifests.len(),
+        bad_manifests.len(),
+        bad_rows.len()
+    );
+}
+
+/// `bpmcal bench`: run the benchmarks and write their report.
+fn cmd_bench(quick: bool, only: &[String], out: &Path) -> Result<(), Exit> {
+    crate::bench::check_groups(only).map_err(bad)?;
+    let dir = out
+        .parent()
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| PathBuf::from("."));
+    std::fs::create_dir_all(&dir).map_err(|e| failed(format!("{}: {e}", dir.display())))?;
+    let report = crate::bench::run_with_plots(quick, only, Some(&dir)).map_err(failed)?;
+    if let Some(d) = out.parent() {
+        std::fs::create_dir_all(d).map_err(|e| failed(format!("{}: {e}", d.display())))?;
+    }
+    crate::pipeline::store::write_atomic(out, report.as_bytes())
+        .map_err(|e| failed(e.to_string()))?;
+    print!("{report}");
+    eprintln!("wrote {}", out.display());
+    Ok(())
+}
+
+/// `bpmcal report`: the paper's figures and REPORT.md under `out`.
+fn cmd_report(
+    pipeline: Option<&Path>,
+    store: Option<&Path>,
+    out: &Path,
+    set: &[String],
+    catalogue: &Catalogue,
+) -> Result<(), Exit> {
+    let plan = load_plan(pipeline, set, catalogue)?;
+    let store = open_store(store)?;
+    let show = std::io::stdout().is_terminal();
+    let r = crate::report::run_with_base(
+        &plan,
+        &plan.catalogue,
+        &store,
+        out,
+        &base_dir(pipeline),
+        show,
+    )
+    .map_err(failed)?;
+    println!(
+        "report: {} instances ran, {} cached; wrote {} files under {}",
+        r.ran,
+        r.cached,
+        r.files.len(),
+        out.display()
+    );
+    for f in &r.files {
+        println!("  {}", f.display());
+    }
+    Ok(())
+}
+
+/// `bpmcal export`: an artifact as plain CSV on stdout.
+fn cmd_export(file: &Path, columns: Option<&str>, provenance: bool) -> Result<(), Exit> {
+    let (t, md) = crate::artifact::read_parquet(file).map_err(|e| bad(e.to_string()))?;
+    let want: Vec<String> = match columns {
+        Some(c) => c.split(',').map(|s| s.trim().to_string()).collect(),
+        None => t.columns.iter().map(|(n, _)| n.clone()).collect(),
+    };
+    if provenance {
+        for (k, v) in &md {
+            println!("# {k} = {v}");
+        }
+    }
+    let cols: Vec<&crate::artifact::Column> = want
+        .iter()
+        .map(|n| {
+            t.column(n)
+                .ok_or_else(|| bad(format!("{}: no column `{n}`", file.display())))
+        })
+        .collect::<Result<_, _>>()?;
+    println!("{}", want.join(","));
+    use crate::artifact::Column as C;
+    for r in 0..t.rows() {
+        let row: Vec<String> = cols
+            .iter()
+            .map(|c| match c {
+                C::F64(v) => format!("{:?}", v[r]),
+                C::I64(v) => v[r].to_string(),
+                C::U32(v) => v[r].to_string(),
+                C::Bool(v) => v[r].to_string(),
+                C::Str(v) => v[r].clone(),
+            })
+            .collect();
+        println!("{}", row.join(","));
+    }
+    Ok(())
+}
+
+/// `bpmcal gc`: remove unreferenced artifacts, scratch directories and (with
+/// `--keep`) the manifests the kept pipelines do not reference.
+fn cmd_gc(
+    store: Option<&Path>,
+    keep: &[PathBuf],
+    dry_run: bool,
+    catalogue: &Catalogue,
+) -> Result<(), Exit> {
+    let root = Store::default_root(store).map_err(|e| bad(e.to_string()))?;
+    // Never creates a store, and checks the layout before taking the
+    // lock (which creates LOCK).
+    let store = Store::open_existing(&root).map_err(|e| bad(e.to_string()))?;
+    store.check_layout().map_err(|e| bad(e.to_string()))?;
+    let keep_set = if keep.is_empty() {
+        None
+    } else {
+        Some(gc::keep_set(&store, keep, catalogue)?)
+    };
+    let _lock = if dry_run {
+        None
+    } else {
+        Some(store.lock(false).map_err(|e| failed(e.to_string()))?)
+    };
+    let r = store
+        .gc_with(keep_set.as_ref(), dry_run)
+        .map_err(|e| match e {
+            crate::pipeline::store::StoreError::Layout { .. } => bad(e.to_string()),
+            other => failed(other.to_string()),
+        })?;
+    for b in &r.untrusted {
+        eprintln!(
+            "bpmcal: warning: {}: {} (kept every object it mentions)",
+            b.path.display(),
+            b.problem
+        );
+    }
+    if dry_run {
+        print_gc_plan(&store, &r);
+    } else {
+        print_gc_done(&r, keep_set.is_some());
+    }
+    Ok(())
+}
+
+/// `bpmcal gc --dry-run`'s lines: what would be removed, then the counts.
+fn print_gc_plan(store: &Store, r: &crate::pipeline::store::GcReport) {
+    let rel = |p: &Path| {
+        p.strip_prefix(&store.root)
+            .unwrap_or(p)
+            .display()
+            .to_string()
+    };
+    for m in &r.removed_manifests {
+        println!(
+            "would remove {} {} ({} bytes)",
+            rel(&m.path),
+            m.what,
+            m.bytes
+        );
+    }
+    for o in &r.removed_objects {
+        println!("would remove {} ({} bytes)", rel(&o.path), o.bytes);
+    }
+    println!(
+        "would remove {} manifests, {} artifacts ({} bytes) and {} scratch directories",
+        r.manifests, r.objects, r.bytes, r.scratch
+    );
+}
+
+/// `bpmcal gc`'s lines: what was removed (the manifests only with `--keep`).
+fn print_gc_done(r: &crate::pipeline::store::GcReport, kept: bool) {
+    let sum = |v: &[crate::pipeline::store::GcItem]| -> u64 { v.iter().map(|i| i.bytes).sum() };
+    if kept {
+        println!(
+            "removed {} manifests ({} bytes) the kept pipelines do not reference",
+            r.manifests,
+            sum(&r.removed_manifests)
+        );
+    }
+    println!(
+        "removed {} unreferenced artifacts ({} bytes) and {} scratch directories",
+        r.objects,
+        sum(&r.removed_objects),
+        r.scratch
+    );
 }
 
 pub fn main() -> i32 {
