@@ -487,19 +487,105 @@ pub fn parse(
     overrides: &[(String, Json)],
 ) -> Result<Plan, SpecError> {
     let cx = Ctx { file, text };
-    let raw: RawPipeline = serde_yaml_ng::from_str(text).map_err(|e| {
+    let raw = read_raw(&cx)?;
+    let catalogue = &local_stage_types(&cx, &raw, base)?;
+    let (shared, stage_over) = shared_params(&cx, &raw, overrides)?;
+    let (stages, raws) = declared_stages(&cx, &raw, catalogue, &stage_over)?;
+    let by_name = StageIndex {
+        catalogue,
+        stages: &stages,
+        index: stages
+            .iter()
+            .enumerate()
+            .map(|(i, s)| (s.name.as_str(), i))
+            .collect(),
+    };
+    let edges = input_edges(&cx, &by_name, &raws)?;
+    let order = topo_order(&stages, &edges).map_err(|cycle| {
+        cx.err(
+            Some(&cycle[0]),
+            Some("inputs"),
+            format!("the inputs form a cycle: {}", cycle.join(" -> ")),
+        )
+    })?;
+    let declared = Declared {
+        by_name: &by_name,
+        raws: &raws,
+        edges: &edges,
+        shared: &shared,
+        stage_over: &stage_over,
+    };
+    let instances = expand_instances(&cx, &declared, &order)?;
+    let publish = parse_publish(file, text, &raw.publish, &stages, catalogue, |si| {
+        instances.iter().filter(|i| i.stage == si).count()
+    })?;
+    Ok(Plan {
+        publish,
+        catalogue: catalogue.clone(),
+        file: file.to_string(),
+        name: raw.name.unwrap_or_else(|| {
+            std::path::Path::new(file)
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default()
+        }),
+        doc: raw.doc,
+        stages,
+        instances,
+    })
+}
+
+/// `--set` overrides of stage parameters: (stage, parameter) -> value.
+type StageOverrides = HashMap<(String, String), Json>;
+
+/// Per declared stage, its inputs with their sources, in declaration order.
+type Edges = Vec<Vec<(String, Vec<InputSource>)>>;
+
+/// The (instance index, output) pairs an input reads.
+type Sources = Vec<(usize, Option<String>)>;
+
+/// Per input, the sources it reads.
+type InputMap = BTreeMap<String, Sources>;
+
+/// The declared stages by name, with the catalogue that types them.
+struct StageIndex<'a> {
+    catalogue: &'a Catalogue,
+    stages: &'a [StageSpec],
+    index: HashMap<&'a str, usize>,
+}
+
+/// What expanding the declared stages into instances reads.
+struct Declared<'a> {
+    by_name: &'a StageIndex<'a>,
+    raws: &'a [RawStage],
+    edges: &'a Edges,
+    shared: &'a serde_json::Map<String, Json>,
+    stage_over: &'a StageOverrides,
+}
+
+/// The YAML document, with its location on a syntax or schema error.
+#[allow(clippy::result_large_err)]
+fn read_raw(cx: &Ctx) -> Result<RawPipeline, SpecError> {
+    serde_yaml_ng::from_str(cx.text).map_err(|e| {
         let loc = e.location();
         SpecError {
-            file: file.to_string(),
+            file: cx.file.to_string(),
             line: loc.as_ref().map(|l| l.line()),
             column: loc.as_ref().map(|l| l.column()),
             stage: None,
             key: None,
             message: e.to_string(),
         }
-    })?;
+    })
+}
 
-    // Pipeline-local stage types.
+/// The catalogue extended by the pipeline-local stage types.
+#[allow(clippy::result_large_err)]
+fn local_stage_types(
+    cx: &Ctx,
+    raw: &RawPipeline,
+    base: &Catalogue,
+) -> Result<Catalogue, SpecError> {
     let mut catalogue = base.clone();
     for (k, v) in &raw.stage_types {
         let name = k.as_str().unwrap_or_default().to_string();
@@ -513,7 +599,7 @@ pub fn parse(
         }
         let text = serde_yaml_ng::to_string(&decl).unwrap_or_default();
         let parsed =
-            Catalogue::parse(&[(file, &text)]).map_err(|m| cx.err(None, Some(&name), m))?;
+            Catalogue::parse(&[(cx.file, &text)]).map_err(|m| cx.err(None, Some(&name), m))?;
         let st = parsed.stages.into_iter().next().unwrap();
         if st.command.is_none() {
             return Err(cx.err(
@@ -531,9 +617,17 @@ pub fn parse(
         }
         catalogue.stages.push(st);
     }
-    let catalogue = &catalogue;
+    Ok(catalogue)
+}
 
-    // Shared params, then overrides of shared params.
+/// Shared params with the overrides of shared params applied, and the
+/// overrides of stage parameters.
+#[allow(clippy::result_large_err)]
+fn shared_params(
+    cx: &Ctx,
+    raw: &RawPipeline,
+    overrides: &[(String, Json)],
+) -> Result<(serde_json::Map<String, Json>, StageOverrides), SpecError> {
     let mut shared = serde_json::Map::new();
     for (k, v) in &raw.params {
         let k = k
@@ -544,7 +638,7 @@ pub fn parse(
         }
         shared.insert(k.to_string(), yaml_to_json(v));
     }
-    let mut stage_over: HashMap<(String, String), Json> = HashMap::new();
+    let mut stage_over: StageOverrides = HashMap::new();
     for (k, v) in overrides {
         match k.split_once('.') {
             Some((s, p)) if s.is_empty() || p.is_empty() => {
@@ -569,8 +663,18 @@ pub fn parse(
             }
         }
     }
+    Ok((shared, stage_over))
+}
 
-    // Declared stages.
+/// The declared stages (names, types and executor settings checked), and
+/// every `--set STAGE.PARAM` naming one of them.
+#[allow(clippy::result_large_err)]
+fn declared_stages(
+    cx: &Ctx,
+    raw: &RawPipeline,
+    catalogue: &Catalogue,
+    stage_over: &StageOverrides,
+) -> Result<(Vec<StageSpec>, Vec<RawStage>), SpecError> {
     let mut stages = Vec::new();
     let mut raws = Vec::new();
     let mut seen = HashMap::new();
@@ -619,17 +723,16 @@ pub fn parse(
             ));
         }
     }
+    Ok((stages, raws))
+}
 
-    // Input edges, validated, and topological order of declared stages.
-    let index: HashMap<&str, usize> = stages
-        .iter()
-        .enumerate()
-        .map(|(i, s)| (s.name.as_str(), i))
-        .collect();
-    let mut edges: Vec<Vec<(String, Vec<InputSource>)>> = Vec::new();
+/// Every declared stage's input edges, validated against the stage types.
+#[allow(clippy::result_large_err)]
+fn input_edges(cx: &Ctx, by_name: &StageIndex, raws: &[RawStage]) -> Result<Edges, SpecError> {
+    let mut edges: Edges = Vec::new();
     for (si, rs) in raws.iter().enumerate() {
-        let name = &stages[si].name;
-        let decl = catalogue.get(&rs.uses).unwrap();
+        let name = &by_name.stages[si].name;
+        let decl = by_name.catalogue.get(&rs.uses).unwrap();
         let mut ins = Vec::new();
         for (k, v) in &rs.inputs {
             let iname = k.as_str().unwrap_or_default().to_string();
@@ -645,71 +748,10 @@ pub fn parse(
                     ),
                 ));
             };
-            let refs: Vec<String> = match v {
-                serde_yaml_ng::Value::String(s) => vec![s.clone()],
-                serde_yaml_ng::Value::Sequence(seq) => seq
-                    .iter()
-                    .filter_map(|e| e.as_str().map(str::to_string))
-                    .collect(),
-                _ => {
-                    return Err(cx.err(
-                        Some(name),
-                        Some(&iname),
-                        "expected STAGE, STAGE.OUTPUT or a list of them",
-                    ))
-                }
-            };
-            if refs.len() > 1 && !idecl.many {
-                return Err(cx.err(
-                    Some(name),
-                    Some(&iname),
-                    "this input takes one stage, a list was given",
-                ));
-            }
+            let refs = input_refs(cx, name, &iname, v, idecl)?;
             let mut srcs = Vec::new();
             for r in refs {
-                let (s, o) = match r.split_once('.') {
-                    Some((s, o)) => (s.to_string(), Some(o.to_string())),
-                    None => (r.clone(), None),
-                };
-                let Some(&up) = index.get(s.as_str()) else {
-                    return Err(cx.err(
-                        Some(name),
-                        Some(&iname),
-                        format!("input refers to `{r}`, but no stage is named `{s}`"),
-                    ));
-                };
-                let up_decl = catalogue.get(&stages[up].uses).unwrap();
-                if !idecl.stage.iter().any(|t| t == &up_decl.name) {
-                    return Err(cx.err(
-                        Some(name),
-                        Some(&iname),
-                        format!(
-                            "input `{iname}` takes a {} stage, `{s}` is a {}",
-                            idecl.stage.join(" or "),
-                            up_decl.name
-                        ),
-                    ));
-                }
-                if let Some(o) = &o {
-                    if up_decl.output(o).is_none() {
-                        let outs: Vec<&str> =
-                            up_decl.outputs.iter().map(|(n, _)| n.as_str()).collect();
-                        return Err(cx.err(
-                            Some(name),
-                            Some(&iname),
-                            format!(
-                                "stage `{s}` ({}) produces no output `{o}` (outputs: {})",
-                                up_decl.name,
-                                outs.join(", ")
-                            ),
-                        ));
-                    }
-                }
-                srcs.push(InputSource {
-                    stage: s,
-                    output: o,
-                });
+                srcs.push(input_source(cx, by_name, name, &iname, idecl, r)?);
             }
             ins.push((iname, srcs));
         }
@@ -728,178 +770,312 @@ pub fn parse(
         }
         edges.push(ins);
     }
-    let order = topo_order(&stages, &edges).map_err(|cycle| {
-        cx.err(
-            Some(&cycle[0]),
-            Some("inputs"),
-            format!("the inputs form a cycle: {}", cycle.join(" -> ")),
-        )
-    })?;
+    Ok(edges)
+}
 
-    // Instances, in topological order of their declared stage.
+/// The references an input gives (`STAGE`, `STAGE.OUTPUT` or a list), a
+/// list only for an input that takes many.
+#[allow(clippy::result_large_err)]
+fn input_refs(
+    cx: &Ctx,
+    name: &str,
+    iname: &str,
+    v: &serde_yaml_ng::Value,
+    idecl: &super::catalogue::InputDecl,
+) -> Result<Vec<String>, SpecError> {
+    let refs: Vec<String> = match v {
+        serde_yaml_ng::Value::String(s) => vec![s.clone()],
+        serde_yaml_ng::Value::Sequence(seq) => seq
+            .iter()
+            .filter_map(|e| e.as_str().map(str::to_string))
+            .collect(),
+        _ => {
+            return Err(cx.err(
+                Some(name),
+                Some(iname),
+                "expected STAGE, STAGE.OUTPUT or a list of them",
+            ))
+        }
+    };
+    if refs.len() > 1 && !idecl.many {
+        return Err(cx.err(
+            Some(name),
+            Some(iname),
+            "this input takes one stage, a list was given",
+        ));
+    }
+    Ok(refs)
+}
+
+/// One reference of input `iname` of stage `name`, checked: the stage
+/// exists, has a type the input takes, and produces the output named.
+#[allow(clippy::result_large_err)]
+fn input_source(
+    cx: &Ctx,
+    by_name: &StageIndex,
+    name: &str,
+    iname: &str,
+    idecl: &super::catalogue::InputDecl,
+    r: String,
+) -> Result<InputSource, SpecError> {
+    let (s, o) = match r.split_once('.') {
+        Some((s, o)) => (s.to_string(), Some(o.to_string())),
+        None => (r.clone(), None),
+    };
+    let Some(&up) = by_name.index.get(s.as_str()) else {
+        return Err(cx.err(
+            Some(name),
+            Some(iname),
+            format!("input refers to `{r}`, but no stage is named `{s}`"),
+        ));
+    };
+    let up_decl = by_name.catalogue.get(&by_name.stages[up].uses).unwrap();
+    if !idecl.stage.iter().any(|t| t == &up_decl.name) {
+        return Err(cx.err(
+            Some(name),
+            Some(iname),
+            format!(
+                "input `{iname}` takes a {} stage, `{s}` is a {}",
+                idecl.stage.join(" or "),
+                up_decl.name
+            ),
+        ));
+    }
+    if let Some(o) = &o {
+        if up_decl.output(o).is_none() {
+            let outs: Vec<&str> = up_decl.outputs.iter().map(|(n, _)| n.as_str()).collect();
+            return Err(cx.err(
+                Some(name),
+                Some(iname),
+                format!(
+                    "stage `{s}` ({}) produces no output `{o}` (outputs: {})",
+                    up_decl.name,
+                    outs.join(", ")
+                ),
+            ));
+        }
+    }
+    Ok(InputSource {
+        stage: s,
+        output: o,
+    })
+}
+
+/// The plan's instances, in topological order of their declared stage.
+#[allow(clippy::result_large_err)]
+fn expand_instances(cx: &Ctx, d: &Declared, order: &[usize]) -> Result<Vec<Instance>, SpecError> {
     let mut instances: Vec<Instance> = Vec::new();
-    let mut of_stage: Vec<Vec<usize>> = vec![Vec::new(); stages.len()];
-    for &si in &order {
-        let rs = &raws[si];
-        let name = stages[si].name.clone();
-        let decl = catalogue.get(&rs.uses).unwrap();
-        let mut given = serde_json::Map::new();
-        for (k, v) in &rs.with {
-            let k = k.as_str().unwrap_or_default().to_string();
-            given.insert(k, yaml_to_json(v));
-        }
-        for ((s, p), v) in &stage_over {
-            if s == &name {
-                given.insert(p.clone(), v.clone());
+    let mut of_stage: Vec<Vec<usize>> = vec![Vec::new(); d.by_name.stages.len()];
+    for &si in order {
+        expand_stage(cx, d, si, &mut instances, &mut of_stage)?;
+    }
+    Ok(instances)
+}
+
+/// The swept parameters of a stage and the value combinations its
+/// instances take (one empty combination without a sweep).
+struct Sweep {
+    keys: Vec<String>,
+    combos: Vec<Vec<Json>>,
+}
+
+/// The inputs of a stage's instances: at most one input fanning out over
+/// a multi-instance upstream stage (one instance per member), the rest fixed.
+struct FanOut {
+    fan: Option<(String, Sources)>,
+    fixed: InputMap,
+}
+
+/// Append the instances of declared stage `si`: every sweep combination for
+/// every fan-out member.
+#[allow(clippy::result_large_err)]
+fn expand_stage(
+    cx: &Ctx,
+    d: &Declared,
+    si: usize,
+    instances: &mut Vec<Instance>,
+    of_stage: &mut [Vec<usize>],
+) -> Result<(), SpecError> {
+    let rs = &d.raws[si];
+    let name = d.by_name.stages[si].name.clone();
+    let decl = d.by_name.catalogue.get(&rs.uses).unwrap();
+    let given = given_params(d, rs, &name);
+    let sweep = sweep(cx, d, rs, &name, &given, instances.len())?;
+    let FanOut { fan, fixed } = fan_out(cx, d, si, &name, decl, of_stage)?;
+    let combos = &sweep.combos;
+    let fan_members: Vec<Option<&(usize, Option<String>)>> = match &fan {
+        Some((_, m)) => m.iter().map(Some).collect(),
+        None => vec![None],
+    };
+    let total = combos.len() * fan_members.len();
+    check_plan_size(
+        &name,
+        instances.len() as f64 + combos.len() as f64 * fan_members.len() as f64,
+    )
+    .map_err(|m| cx.err(Some(&name), Some("sweep"), m))?;
+    let mut k = 0;
+    for member in &fan_members {
+        for combo in combos {
+            let mut params = given.clone();
+            let mut sweep_values = serde_json::Map::new();
+            for (key, val) in sweep.keys.iter().zip(combo) {
+                params.insert(key.clone(), val.clone());
+                sweep_values.insert(key.clone(), val.clone());
             }
-        }
-        // Sweep combinations.
-        let mut sweep_keys = Vec::new();
-        let mut sweep_lists = Vec::new();
-        for (k, v) in &rs.sweep {
-            let k = k.as_str().unwrap_or_default().to_string();
-            let list = match yaml_to_json(v) {
-                Json::Array(a) if !a.is_empty() => a,
-                _ => {
-                    return Err(cx.err(
-                        Some(&name),
-                        Some(&k),
-                        "a sweep takes a non-empty list of values",
-                    ))
+            let params = resolve_params(cx, &name, decl, params, d.shared)?;
+            let mut inputs = fixed.clone();
+            if let (Some((iname, _)), Some((m, out))) = (&fan, member) {
+                inputs.insert(iname.clone(), vec![(*m, out.clone())]);
+                if sweep_values.is_empty() {
+                    sweep_values.insert(iname.clone(), Json::String(instances[*m].id.clone()));
                 }
+            }
+            let id = if total == 1 {
+                name.clone()
+            } else {
+                format!("{name}[{k}]")
             };
-            if stage_over.contains_key(&(name.clone(), k.clone())) {
-                // `--set` of a swept parameter replaces the sweep.
-                continue;
-            }
-            if given.contains_key(&k) {
-                return Err(cx.err(
-                    Some(&name),
-                    Some(&k),
-                    "parameter is both set under `with:` and swept",
-                ));
-            }
-            sweep_keys.push(k);
-            sweep_lists.push(list);
+            of_stage[si].push(instances.len());
+            instances.push(Instance {
+                id,
+                stage: si,
+                uses: rs.uses.clone(),
+                params,
+                inputs,
+                sweep_values,
+            });
+            k += 1;
         }
-        let combos = match rs.sweep_mode.as_deref().unwrap_or("grid") {
-            "grid" => {
-                let n: f64 = sweep_lists.iter().map(|l| l.len() as f64).product();
-                check_plan_size(&name, instances.len() as f64 + n)
-                    .map_err(|m| cx.err(Some(&name), Some("sweep"), m))?;
-                grid(&sweep_lists)
-            }
-            "zip" => {
-                let n = sweep_lists.first().map_or(1, Vec::len);
-                if sweep_lists.iter().any(|l| l.len() != n) {
-                    return Err(cx.err(
-                        Some(&name),
-                        Some("sweep"),
-                        "sweep_mode zip needs lists of equal length",
-                    ));
-                }
-                (0..n)
-                    .map(|i| sweep_lists.iter().map(|l| l[i].clone()).collect())
-                    .collect()
-            }
-            other => {
+    }
+    Ok(())
+}
+
+/// The parameters a stage sets under `with:`, with its `--set` overrides.
+fn given_params(d: &Declared, rs: &RawStage, name: &str) -> serde_json::Map<String, Json> {
+    let mut given = serde_json::Map::new();
+    for (k, v) in &rs.with {
+        let k = k.as_str().unwrap_or_default().to_string();
+        given.insert(k, yaml_to_json(v));
+    }
+    for ((s, p), v) in d.stage_over {
+        if s == name {
+            given.insert(p.clone(), v.clone());
+        }
+    }
+    given
+}
+
+/// The stage's sweep: its lists checked (a `--set` of a swept parameter
+/// replaces the sweep), combined by `sweep_mode`; `planned` instances
+/// precede it.
+#[allow(clippy::result_large_err)]
+fn sweep(
+    cx: &Ctx,
+    d: &Declared,
+    rs: &RawStage,
+    name: &str,
+    given: &serde_json::Map<String, Json>,
+    planned: usize,
+) -> Result<Sweep, SpecError> {
+    let mut sweep_keys = Vec::new();
+    let mut sweep_lists = Vec::new();
+    for (k, v) in &rs.sweep {
+        let k = k.as_str().unwrap_or_default().to_string();
+        let list = match yaml_to_json(v) {
+            Json::Array(a) if !a.is_empty() => a,
+            _ => {
                 return Err(cx.err(
-                    Some(&name),
-                    Some("sweep_mode"),
-                    format!("expected grid | zip, found {other:?}"),
+                    Some(name),
+                    Some(&k),
+                    "a sweep takes a non-empty list of values",
                 ))
             }
         };
-
-        // Fan-out: a single (non-many) input referring to a multi-instance stage.
-        let mut fan: Option<(String, Vec<_>)> = None;
-        let mut fixed: BTreeMap<String, Vec<(usize, Option<String>)>> = BTreeMap::new();
-        for (iname, srcs) in &edges[si] {
-            let idecl = decl.input(iname).unwrap();
-            let mut all = Vec::new();
-            for src in srcs {
-                let up = index[src.stage.as_str()];
-                for &inst in &of_stage[up] {
-                    all.push((inst, src.output.clone()));
-                }
+        if d.stage_over.contains_key(&(name.to_string(), k.clone())) {
+            // `--set` of a swept parameter replaces the sweep.
+            continue;
+        }
+        if given.contains_key(&k) {
+            return Err(cx.err(
+                Some(name),
+                Some(&k),
+                "parameter is both set under `with:` and swept",
+            ));
+        }
+        sweep_keys.push(k);
+        sweep_lists.push(list);
+    }
+    let combos = match rs.sweep_mode.as_deref().unwrap_or("grid") {
+        "grid" => {
+            let n: f64 = sweep_lists.iter().map(|l| l.len() as f64).product();
+            check_plan_size(name, planned as f64 + n)
+                .map_err(|m| cx.err(Some(name), Some("sweep"), m))?;
+            grid(&sweep_lists)
+        }
+        "zip" => {
+            let n = sweep_lists.first().map_or(1, Vec::len);
+            if sweep_lists.iter().any(|l| l.len() != n) {
+                return Err(cx.err(
+                    Some(name),
+                    Some("sweep"),
+                    "sweep_mode zip needs lists of equal length",
+                ));
             }
-            if !idecl.many && all.len() > 1 {
-                if fan.is_some() {
-                    return Err(cx.err(
-                        Some(&name),
-                        Some(iname),
-                        "only one input may fan out over a sweep",
-                    ));
-                }
-                // Each member gets its own source below: cloning the
-                // whole list per member would make a fan-out quadratic.
-                fan = Some((iname.clone(), all));
-            } else {
-                fixed.insert(iname.clone(), all);
+            (0..n)
+                .map(|i| sweep_lists.iter().map(|l| l[i].clone()).collect())
+                .collect()
+        }
+        other => {
+            return Err(cx.err(
+                Some(name),
+                Some("sweep_mode"),
+                format!("expected grid | zip, found {other:?}"),
+            ))
+        }
+    };
+    Ok(Sweep {
+        keys: sweep_keys,
+        combos,
+    })
+}
+
+/// Fan-out: a single (non-many) input referring to a multi-instance stage.
+#[allow(clippy::result_large_err)]
+fn fan_out(
+    cx: &Ctx,
+    d: &Declared,
+    si: usize,
+    name: &str,
+    decl: &super::catalogue::Stage,
+    of_stage: &[Vec<usize>],
+) -> Result<FanOut, SpecError> {
+    let mut fan: Option<(String, Vec<_>)> = None;
+    let mut fixed: InputMap = BTreeMap::new();
+    for (iname, srcs) in &d.edges[si] {
+        let idecl = decl.input(iname).unwrap();
+        let mut all = Vec::new();
+        for src in srcs {
+            let up = d.by_name.index[src.stage.as_str()];
+            for &inst in &of_stage[up] {
+                all.push((inst, src.output.clone()));
             }
         }
-        let fan_members: Vec<Option<&(usize, Option<String>)>> = match &fan {
-            Some((_, m)) => m.iter().map(Some).collect(),
-            None => vec![None],
-        };
-        let total = combos.len() * fan_members.len();
-        check_plan_size(
-            &name,
-            instances.len() as f64 + combos.len() as f64 * fan_members.len() as f64,
-        )
-        .map_err(|m| cx.err(Some(&name), Some("sweep"), m))?;
-        let mut k = 0;
-        for member in &fan_members {
-            for combo in &combos {
-                let mut params = given.clone();
-                let mut sweep_values = serde_json::Map::new();
-                for (key, val) in sweep_keys.iter().zip(combo) {
-                    params.insert(key.clone(), val.clone());
-                    sweep_values.insert(key.clone(), val.clone());
-                }
-                let params = resolve_params(&cx, &name, decl, params, &shared)?;
-                let mut inputs = fixed.clone();
-                if let (Some((iname, _)), Some((m, out))) = (&fan, member) {
-                    inputs.insert(iname.clone(), vec![(*m, out.clone())]);
-                    if sweep_values.is_empty() {
-                        sweep_values.insert(iname.clone(), Json::String(instances[*m].id.clone()));
-                    }
-                }
-                let id = if total == 1 {
-                    name.clone()
-                } else {
-                    format!("{name}[{k}]")
-                };
-                of_stage[si].push(instances.len());
-                instances.push(Instance {
-                    id,
-                    stage: si,
-                    uses: rs.uses.clone(),
-                    params,
-                    inputs,
-                    sweep_values,
-                });
-                k += 1;
+        if !idecl.many && all.len() > 1 {
+            if fan.is_some() {
+                return Err(cx.err(
+                    Some(name),
+                    Some(iname),
+                    "only one input may fan out over a sweep",
+                ));
             }
+            // Each member gets its own source below: cloning the
+            // whole list per member would make a fan-out quadratic.
+            fan = Some((iname.clone(), all));
+        } else {
+            fixed.insert(iname.clone(), all);
         }
     }
-    let publish = parse_publish(file, text, &raw.publish, &stages, catalogue, |si| {
-        instances.iter().filter(|i| i.stage == si).count()
-    })?;
-    Ok(Plan {
-        publish,
-        catalogue: catalogue.clone(),
-        file: file.to_string(),
-        name: raw.name.unwrap_or_else(|| {
-            std::path::Path::new(file)
-                .file_stem()
-                .map(|s| s.to_string_lossy().into_owned())
-                .unwrap_or_default()
-        }),
-        doc: raw.doc,
-        stages,
-        instances,
-    })
+    Ok(FanOut { fan, fixed })
 }
 
 fn grid(lists: &[Vec<Json>]) -> Vec<Vec<Json>> {
