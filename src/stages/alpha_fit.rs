@@ -172,51 +172,93 @@ impl Stage for AlphaFitStage {
             })
             .ok_or_else(|| StageError::failed("the FEM reference has no energy in its summary"))?;
         let runs = ctx.inputs_all("elastic");
-        if runs.len() < 3 {
+        check_runs(runs, fem)?;
+        let fit = Fit::new(runs, le)?;
+        let verification = if p.verify {
+            verify(ctx, runs, &fit)?
+        } else {
+            Verification::none(runs.len())
+        };
+        let in_subset = in_subset(runs, &p);
+        write_packings(ctx, runs, &fit, &verification, &in_subset)?;
+        write_candidates(ctx, &fit)?;
+        let m = summary(&p, runs, &fit, &verification, &in_subset);
+        ctx.progress(1, 1, "done");
+        Ok(m)
+    }
+}
+
+/// The elastic runs can be fitted together: at least 3, uncorrected (α = 1),
+/// under the FEM reference's boundary conditions, one material and one load.
+fn check_runs(runs: &[InputRef], fem: &InputRef) -> Result<(), StageError> {
+    if runs.len() < 3 {
+        return Err(StageError::bad(format!(
+            "input `elastic`: the fit needs at least 3 elastic runs, {} given",
+            runs.len()
+        )));
+    }
+    for r in runs {
+        if r.summary_f64("alpha")
+            .is_some_and(|a| (a - 1.0).abs() > 1e-12)
+        {
             return Err(StageError::bad(format!(
-                "input `elastic`: the fit needs at least 3 elastic runs, {} given",
-                runs.len()
+                "input `elastic`: run `{}` used α ≠ 1; the fit takes uncorrected runs",
+                r.id
             )));
         }
-        for r in runs {
-            if r.summary_f64("alpha")
-                .is_some_and(|a| (a - 1.0).abs() > 1e-12)
-            {
-                return Err(StageError::bad(format!(
-                    "input `elastic`: run `{}` used α ≠ 1; the fit takes uncorrected runs",
-                    r.id
-                )));
-            }
-            for k in ["bottom", "load"] {
-                if let (Some(a), Some(b)) = (r.summary.get(k), fem.summary.get(k)) {
-                    if k == "bottom" && a != b {
-                        return Err(StageError::bad(format!(
-                            "elastic run `{}` has bottom {a} but the FEM reference has bottom {b}: compare L_p only with an FEM reference under the same boundary conditions",
-                            r.id
-                        )));
-                    }
-                }
-            }
-        }
-        // One fit, one material: every run shares E, ν, stiffness formula,
-        // section and boundary conditions with the first.
-        for r in &runs[1..] {
-            super::alpha_source::check_material(
-                &runs[0].params,
-                &r.params,
-                "`elastic`",
-                "another elastic run",
-            )?;
-            for k in ["load", "bottom", "pressure"] {
-                if r.params.get(k) != runs[0].params.get(k) {
+        for k in ["bottom", "load"] {
+            if let (Some(a), Some(b)) = (r.summary.get(k), fem.summary.get(k)) {
+                if k == "bottom" && a != b {
                     return Err(StageError::bad(format!(
-                        "input `elastic`: `{k}` differs between the elastic runs ({} and {}): one α fit takes runs under one load",
-                        runs[0].params.get(k).map(Json::to_string).unwrap_or_default(),
-                        r.params.get(k).map(Json::to_string).unwrap_or_default()
+                        "elastic run `{}` has bottom {a} but the FEM reference has bottom {b}: compare L_p only with an FEM reference under the same boundary conditions",
+                        r.id
                     )));
                 }
             }
         }
+    }
+    // One fit, one material: every run shares E, ν, stiffness formula,
+    // section and boundary conditions with the first.
+    for r in &runs[1..] {
+        super::alpha_source::check_material(
+            &runs[0].params,
+            &r.params,
+            "`elastic`",
+            "another elastic run",
+        )?;
+        for k in ["load", "bottom", "pressure"] {
+            if r.params.get(k) != runs[0].params.get(k) {
+                return Err(StageError::bad(format!(
+                    "input `elastic`: `{k}` differs between the elastic runs ({} and {}): one α fit takes runs under one load",
+                    runs[0].params.get(k).map(Json::to_string).unwrap_or_default(),
+                    r.params.get(k).map(Json::to_string).unwrap_or_default()
+                )));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The α fit of the elastic runs against the FEM energy L_e: the power law
+/// of eq 8, the paper's law and the best leave-one-out candidate.
+struct Fit {
+    le: f64,
+    rows: Vec<Descriptors>,
+    lp: Vec<f64>,
+    nc: Vec<f64>,
+    alpha_exact: Vec<f64>,
+    fit_log: alpha::PowerLawFit,
+    fit_nl: Option<alpha::PowerLawFit>,
+    law: alpha::AlphaLaw,
+    paper_law: FittedLaw,
+    reports: Vec<alpha::LooReport>,
+    best: alpha::LooReport,
+    best_law: FittedLaw,
+}
+
+impl Fit {
+    /// Fit every law to the runs' descriptors and exact α_i = L_p/L_e.
+    fn new(runs: &[InputRef], le: f64) -> Result<Self, StageError> {
         let rows: Vec<Descriptors> = runs.iter().map(|r| descriptors(&r.summary)).collect();
         let lp: Vec<f64> = runs
             .iter()
@@ -232,245 +274,331 @@ impl Stage for AlphaFitStage {
             .map_err(|e| StageError::failed(e.to_string()))?;
         let reports = alpha::compare(&CANDIDATES, &rows, &alpha_exact);
         let best = alpha::best(&reports)
-            .ok_or_else(|| StageError::failed("no candidate law could be fitted"))?;
+            .ok_or_else(|| StageError::failed("no candidate law could be fitted"))?
+            .clone();
         let best_law = alpha::fit_law(best.candidate, &rows, &alpha_exact)
             .map_err(|e| StageError::failed(e.to_string()))?;
-        // Energy deviation of a held-out prediction: L_p/L_e − 1 = α_i/α̂_i − 1.
-        let energy_dev = |d: f64| 1.0 / (1.0 + d) - 1.0;
-
-        // Verification: rerun every packing with the calibrated α.
-        let mut ratio_paper = vec![f64::NAN; runs.len()];
-        let mut ratio_best = vec![f64::NAN; runs.len()];
-        let mut dynamic_ran = 0;
-        if p.verify {
-            for (k, r) in runs.iter().enumerate() {
-                ctx.progress(
-                    k as u64,
-                    runs.len() as u64,
-                    "verifying calibrated stiffness",
-                );
-                let pkey = r
-                    .input_keys
-                    .get("packing")
-                    .and_then(|v| v.first())
-                    .ok_or_else(|| StageError::failed("elastic run without a packing"))?;
-                let packing = ctx.instance(pkey)?;
-                for (lawx, out) in [(&paper_law, &mut ratio_paper), (&best_law, &mut ratio_best)] {
-                    let mut params = r.params.clone();
-                    params.insert("alpha".into(), json!(lawx.alpha(&rows[k])));
-                    let mut inputs = BTreeMap::new();
-                    inputs.insert("packing".to_string(), vec![packing.clone()]);
-                    let (res, ran) = ctx.run_dynamic("elastic_run", params, inputs)?;
-                    dynamic_ran += usize::from(ran);
-                    out[k] = f(&res.summary, "strain_energy") / le;
-                }
-            }
-        }
-        let in_subset: Vec<bool> = runs
-            .iter()
-            .map(|r| {
-                r.summary.get("packing_method").and_then(Json::as_str) == Some("random")
-                    && f(&r.summary, "polydispersity") < 1e-9
-                    && f(&r.summary, "particles") >= p.subset_min_particles as f64
-                    && f(&r.summary, "packing_fraction") >= p.subset_min_fraction
-            })
-            .collect();
-        let worst = |v: &[f64], mask: &dyn Fn(usize) -> bool| {
-            v.iter()
-                .enumerate()
-                .filter(|(i, x)| mask(*i) && x.is_finite())
-                .map(|(_, x)| (x - 1.0).abs())
-                .fold(0.0f64, f64::max)
-        };
-        let loo_best: Vec<f64> = best.deviations.iter().map(|&d| energy_dev(d)).collect();
-
-        ctx.write_table(
-            "packings",
-            &Table::new()
-                .with(
-                    "instance",
-                    Column::Str(
-                        runs.iter()
-                            .map(|r| format!("packing@{}", &packing_key(r)[..12]))
-                            .collect(),
-                    ),
-                )
-                .with("case", Column::Str(runs.iter().map(content_case).collect()))
-                .with(
-                    "packing_key",
-                    Column::Str(runs.iter().map(packing_key).collect()),
-                )
-                .with(
-                    "particles",
-                    Column::U32(
-                        runs.iter()
-                            .map(|r| f(&r.summary, "particles") as u32)
-                            .collect(),
-                    ),
-                )
-                .with(
-                    "packing_fraction",
-                    Column::F64(
-                        runs.iter()
-                            .map(|r| f(&r.summary, "packing_fraction"))
-                            .collect(),
-                    ),
-                )
-                .with("coordination_number", Column::F64(nc.clone()))
-                .with(
-                    "coordination_number_bulk",
-                    Column::F64(rows.iter().map(|d| d.bulk_nc).collect()),
-                )
-                .with(
-                    "polydispersity",
-                    Column::F64(rows.iter().map(|d| d.polydispersity).collect()),
-                )
-                .with(
-                    "boundary_fraction",
-                    Column::F64(rows.iter().map(|d| d.boundary_fraction).collect()),
-                )
-                .with("strain_energy", Column::F64(lp.clone()))
-                .with("alpha_exact", Column::F64(alpha_exact.clone()))
-                .with(
-                    "alpha_paper_law",
-                    Column::F64(rows.iter().map(|d| paper_law.alpha(d)).collect()),
-                )
-                .with(
-                    "alpha_best_law",
-                    Column::F64(rows.iter().map(|d| best_law.alpha(d)).collect()),
-                )
-                .with("calibrated_ratio_paper", Column::F64(ratio_paper.clone()))
-                .with("calibrated_ratio_best", Column::F64(ratio_best.clone()))
-                .with("loo_deviation_best", Column::F64(loo_best.clone()))
-                .with("in_subset", Column::Bool(in_subset.clone())),
-        )?;
-        let cand_rows: Vec<(String, f64, f64, String)> = reports
-            .iter()
-            .map(|rep| {
-                let coef = alpha::fit_law(rep.candidate, &rows, &alpha_exact)
-                    .map(|l| format!("{:?}", l.coef))
-                    .unwrap_or_default();
-                let w = rep
-                    .deviations
-                    .iter()
-                    .map(|&d| energy_dev(d).abs())
-                    .fold(0.0f64, f64::max);
-                let mut abs: Vec<f64> = rep
-                    .deviations
-                    .iter()
-                    .map(|&d| energy_dev(d).abs())
-                    .collect();
-                abs.sort_by(f64::total_cmp);
-                (
-                    rep.candidate.name().to_string(),
-                    w,
-                    abs[abs.len() / 2],
-                    coef,
-                )
-            })
-            .collect();
-        ctx.write_table(
-            "candidates",
-            &Table::new()
-                .with(
-                    "law",
-                    Column::Str(cand_rows.iter().map(|c| c.0.clone()).collect()),
-                )
-                .with(
-                    "worst",
-                    Column::F64(cand_rows.iter().map(|c| c.1).collect()),
-                )
-                .with(
-                    "median",
-                    Column::F64(cand_rows.iter().map(|c| c.2).collect()),
-                )
-                .with(
-                    "coefficients",
-                    Column::Str(cand_rows.iter().map(|c| c.3.clone()).collect()),
-                ),
-        )?;
-        let range = |v: &[f64]| {
-            json!([
-                v.iter().cloned().fold(f64::INFINITY, f64::min),
-                v.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
-            ])
-        };
-        let mut exact_map = Map::new();
-        for (r, a) in runs.iter().zip(&alpha_exact) {
-            if let Some(k) = r.input_keys.get("packing").and_then(|v| v.first()) {
-                exact_map.insert(k.clone(), json!(a));
-            }
-        }
-        let mut m = Map::new();
-        m.insert("a".into(), json!(fit_log.a));
-        m.insert("b".into(), json!(fit_log.b));
-        m.insert("r".into(), json!(fit_log.r));
-        m.insert("se_a".into(), json!(fit_log.se_a));
-        m.insert("se_b".into(), json!(fit_log.se_b));
-        if let Some(nl) = &fit_nl {
-            m.insert("a_nonlinear".into(), json!(nl.a));
-            m.insert("b_nonlinear".into(), json!(nl.b));
-            m.insert("r_nonlinear".into(), json!(nl.r));
-        }
-        m.insert("energy_fem".into(), json!(le));
-        m.insert("alpha_c".into(), json!(law.c));
-        m.insert(
-            "nc_at_alpha_1".into(),
-            law.nc_at_alpha_1().map(Json::from).unwrap_or(Json::Null),
-        );
-        m.insert("alpha_at_nc_5".into(), json!(law.alpha(5.0)));
-        m.insert("packings".into(), json!(runs.len()));
-        m.insert(
-            "nc_min".into(),
-            json!(nc.iter().cloned().fold(f64::INFINITY, f64::min)),
-        );
-        m.insert(
-            "nc_max".into(),
-            json!(nc.iter().cloned().fold(f64::NEG_INFINITY, f64::max)),
-        );
-        if p.verify {
-            m.insert(
-                "worst_calibrated_deviation".into(),
-                json!(worst(&ratio_paper, &|_| true)),
-            );
-            m.insert(
-                "worst_calibrated_deviation_subset".into(),
-                json!(worst(&ratio_paper, &|i| in_subset[i])),
-            );
-            m.insert(
-                "worst_calibrated_deviation_best_law".into(),
-                json!(worst(&ratio_best, &|_| true)),
-            );
-            m.insert("verification_runs".into(), json!(dynamic_ran));
-        }
-        m.insert(
-            "subset_packings".into(),
-            json!(in_subset.iter().filter(|&&b| b).count()),
-        );
-        m.insert("best_predictor".into(), json!(best.candidate.name()));
-        m.insert(
-            "worst_deviation_best".into(),
-            json!(loo_best.iter().map(|d| d.abs()).fold(0.0f64, f64::max)),
-        );
-        m.insert("paper_law".into(), law_json(&paper_law));
-        m.insert("best_law".into(), law_json(&best_law));
-        m.insert(
-            "validated_range".into(),
-            json!({
-                "coordination_number": range(&nc),
-                "polydispersity": range(&rows.iter().map(|d| d.polydispersity).collect::<Vec<_>>()),
-            }),
-        );
-        m.insert("exact_alpha".into(), Json::Object(exact_map));
-        m.insert(
-            "elastic_params".into(),
-            Json::Object(runs[0].params.clone()),
-        );
-        m.insert(
-            "paper".into(),
-            json!({"a": PAPER_A, "b": PAPER_B, "r": PAPER_R, "alpha_c": PAPER_ALPHA_C, "alpha_at_nc_5": PAPER_ALPHA_C * 5f64.powf(-PAPER_B), "energy_fem": PAPER_FEM}),
-        );
-        ctx.progress(1, 1, "done");
-        Ok(m)
+        Ok(Fit {
+            le,
+            rows,
+            lp,
+            nc,
+            alpha_exact,
+            fit_log,
+            fit_nl,
+            law,
+            paper_law,
+            reports,
+            best,
+            best_law,
+        })
     }
+
+    /// The best law's held-out energy deviations.
+    fn loo_best(&self) -> Vec<f64> {
+        self.best
+            .deviations
+            .iter()
+            .map(|&d| energy_dev(d))
+            .collect()
+    }
+}
+
+/// Energy deviation of a held-out prediction: L_p/L_e − 1 = α_i/α̂_i − 1.
+fn energy_dev(d: f64) -> f64 {
+    1.0 / (1.0 + d) - 1.0
+}
+
+/// L_p/L_e of every packing rerun with the calibrated α (NaN: not rerun).
+struct Verification {
+    ratio_paper: Vec<f64>,
+    ratio_best: Vec<f64>,
+    /// Dynamic instances that ran (the others were cached).
+    dynamic_ran: usize,
+}
+
+impl Verification {
+    /// No reruns (`verify: false`).
+    fn none(n: usize) -> Self {
+        Verification {
+            ratio_paper: vec![f64::NAN; n],
+            ratio_best: vec![f64::NAN; n],
+            dynamic_ran: 0,
+        }
+    }
+}
+
+/// Verification: rerun every packing with the paper's and the best law's α.
+fn verify(ctx: &StageContext, runs: &[InputRef], fit: &Fit) -> Result<Verification, StageError> {
+    let mut v = Verification::none(runs.len());
+    for (k, r) in runs.iter().enumerate() {
+        ctx.progress(
+            k as u64,
+            runs.len() as u64,
+            "verifying calibrated stiffness",
+        );
+        let pkey = r
+            .input_keys
+            .get("packing")
+            .and_then(|v| v.first())
+            .ok_or_else(|| StageError::failed("elastic run without a packing"))?;
+        let packing = ctx.instance(pkey)?;
+        for (lawx, out) in [
+            (&fit.paper_law, &mut v.ratio_paper),
+            (&fit.best_law, &mut v.ratio_best),
+        ] {
+            let mut params = r.params.clone();
+            params.insert("alpha".into(), json!(lawx.alpha(&fit.rows[k])));
+            let mut inputs = BTreeMap::new();
+            inputs.insert("packing".to_string(), vec![packing.clone()]);
+            let (res, ran) = ctx.run_dynamic("elastic_run", params, inputs)?;
+            v.dynamic_ran += usize::from(ran);
+            out[k] = f(&res.summary, "strain_energy") / fit.le;
+        }
+    }
+    Ok(v)
+}
+
+/// Which runs are single-size random packings with at least
+/// `subset_min_particles` particles and `subset_min_fraction` packing fraction.
+fn in_subset(runs: &[InputRef], p: &AlphaFitParams) -> Vec<bool> {
+    runs.iter()
+        .map(|r| {
+            r.summary.get("packing_method").and_then(Json::as_str) == Some("random")
+                && f(&r.summary, "polydispersity") < 1e-9
+                && f(&r.summary, "particles") >= p.subset_min_particles as f64
+                && f(&r.summary, "packing_fraction") >= p.subset_min_fraction
+        })
+        .collect()
+}
+
+/// The largest |x − 1| over the finite entries `mask` selects.
+fn worst(v: &[f64], mask: &dyn Fn(usize) -> bool) -> f64 {
+    v.iter()
+        .enumerate()
+        .filter(|(i, x)| mask(*i) && x.is_finite())
+        .map(|(_, x)| (x - 1.0).abs())
+        .fold(0.0f64, f64::max)
+}
+
+/// `[min, max]` of the values.
+fn min_max(v: &[f64]) -> Json {
+    json!([
+        v.iter().cloned().fold(f64::INFINITY, f64::min),
+        v.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
+    ])
+}
+
+/// The `packings` output: one row per elastic run.
+fn write_packings(
+    ctx: &StageContext,
+    runs: &[InputRef],
+    fit: &Fit,
+    v: &Verification,
+    in_subset: &[bool],
+) -> Result<(), StageError> {
+    let rows = &fit.rows;
+    ctx.write_table(
+        "packings",
+        &Table::new()
+            .with(
+                "instance",
+                Column::Str(
+                    runs.iter()
+                        .map(|r| format!("packing@{}", &packing_key(r)[..12]))
+                        .collect(),
+                ),
+            )
+            .with("case", Column::Str(runs.iter().map(content_case).collect()))
+            .with(
+                "packing_key",
+                Column::Str(runs.iter().map(packing_key).collect()),
+            )
+            .with(
+                "particles",
+                Column::U32(
+                    runs.iter()
+                        .map(|r| f(&r.summary, "particles") as u32)
+                        .collect(),
+                ),
+            )
+            .with(
+                "packing_fraction",
+                Column::F64(
+                    runs.iter()
+                        .map(|r| f(&r.summary, "packing_fraction"))
+                        .collect(),
+                ),
+            )
+            .with("coordination_number", Column::F64(fit.nc.clone()))
+            .with(
+                "coordination_number_bulk",
+                Column::F64(rows.iter().map(|d| d.bulk_nc).collect()),
+            )
+            .with(
+                "polydispersity",
+                Column::F64(rows.iter().map(|d| d.polydispersity).collect()),
+            )
+            .with(
+                "boundary_fraction",
+                Column::F64(rows.iter().map(|d| d.boundary_fraction).collect()),
+            )
+            .with("strain_energy", Column::F64(fit.lp.clone()))
+            .with("alpha_exact", Column::F64(fit.alpha_exact.clone()))
+            .with(
+                "alpha_paper_law",
+                Column::F64(rows.iter().map(|d| fit.paper_law.alpha(d)).collect()),
+            )
+            .with(
+                "alpha_best_law",
+                Column::F64(rows.iter().map(|d| fit.best_law.alpha(d)).collect()),
+            )
+            .with("calibrated_ratio_paper", Column::F64(v.ratio_paper.clone()))
+            .with("calibrated_ratio_best", Column::F64(v.ratio_best.clone()))
+            .with("loo_deviation_best", Column::F64(fit.loo_best()))
+            .with("in_subset", Column::Bool(in_subset.to_vec())),
+    )
+}
+
+/// The `candidates` output: every candidate law's held-out worst and median
+/// energy deviation and its coefficients.
+fn write_candidates(ctx: &StageContext, fit: &Fit) -> Result<(), StageError> {
+    let cand_rows: Vec<(String, f64, f64, String)> = fit
+        .reports
+        .iter()
+        .map(|rep| {
+            let coef = alpha::fit_law(rep.candidate, &fit.rows, &fit.alpha_exact)
+                .map(|l| format!("{:?}", l.coef))
+                .unwrap_or_default();
+            let w = rep
+                .deviations
+                .iter()
+                .map(|&d| energy_dev(d).abs())
+                .fold(0.0f64, f64::max);
+            let mut abs: Vec<f64> = rep
+                .deviations
+                .iter()
+                .map(|&d| energy_dev(d).abs())
+                .collect();
+            abs.sort_by(f64::total_cmp);
+            (
+                rep.candidate.name().to_string(),
+                w,
+                abs[abs.len() / 2],
+                coef,
+            )
+        })
+        .collect();
+    ctx.write_table(
+        "candidates",
+        &Table::new()
+            .with(
+                "law",
+                Column::Str(cand_rows.iter().map(|c| c.0.clone()).collect()),
+            )
+            .with(
+                "worst",
+                Column::F64(cand_rows.iter().map(|c| c.1).collect()),
+            )
+            .with(
+                "median",
+                Column::F64(cand_rows.iter().map(|c| c.2).collect()),
+            )
+            .with(
+                "coefficients",
+                Column::Str(cand_rows.iter().map(|c| c.3.clone()).collect()),
+            ),
+    )
+}
+
+/// The stage's summary: the fit, the verification, the laws, the validated
+/// range and the paper's values.
+fn summary(
+    p: &AlphaFitParams,
+    runs: &[InputRef],
+    fit: &Fit,
+    v: &Verification,
+    in_subset: &[bool],
+) -> Map<String, Json> {
+    let (fit_log, law, nc) = (&fit.fit_log, &fit.law, &fit.nc);
+    let mut exact_map = Map::new();
+    for (r, a) in runs.iter().zip(&fit.alpha_exact) {
+        if let Some(k) = r.input_keys.get("packing").and_then(|v| v.first()) {
+            exact_map.insert(k.clone(), json!(a));
+        }
+    }
+    let mut m = Map::new();
+    m.insert("a".into(), json!(fit_log.a));
+    m.insert("b".into(), json!(fit_log.b));
+    m.insert("r".into(), json!(fit_log.r));
+    m.insert("se_a".into(), json!(fit_log.se_a));
+    m.insert("se_b".into(), json!(fit_log.se_b));
+    if let Some(nl) = &fit.fit_nl {
+        m.insert("a_nonlinear".into(), json!(nl.a));
+        m.insert("b_nonlinear".into(), json!(nl.b));
+        m.insert("r_nonlinear".into(), json!(nl.r));
+    }
+    m.insert("energy_fem".into(), json!(fit.le));
+    m.insert("alpha_c".into(), json!(law.c));
+    m.insert(
+        "nc_at_alpha_1".into(),
+        law.nc_at_alpha_1().map(Json::from).unwrap_or(Json::Null),
+    );
+    m.insert("alpha_at_nc_5".into(), json!(law.alpha(5.0)));
+    m.insert("packings".into(), json!(runs.len()));
+    m.insert(
+        "nc_min".into(),
+        json!(nc.iter().cloned().fold(f64::INFINITY, f64::min)),
+    );
+    m.insert(
+        "nc_max".into(),
+        json!(nc.iter().cloned().fold(f64::NEG_INFINITY, f64::max)),
+    );
+    if p.verify {
+        m.insert(
+            "worst_calibrated_deviation".into(),
+            json!(worst(&v.ratio_paper, &|_| true)),
+        );
+        m.insert(
+            "worst_calibrated_deviation_subset".into(),
+            json!(worst(&v.ratio_paper, &|i| in_subset[i])),
+        );
+        m.insert(
+            "worst_calibrated_deviation_best_law".into(),
+            json!(worst(&v.ratio_best, &|_| true)),
+        );
+        m.insert("verification_runs".into(), json!(v.dynamic_ran));
+    }
+    m.insert(
+        "subset_packings".into(),
+        json!(in_subset.iter().filter(|&&b| b).count()),
+    );
+    m.insert("best_predictor".into(), json!(fit.best.candidate.name()));
+    m.insert(
+        "worst_deviation_best".into(),
+        json!(fit
+            .loo_best()
+            .iter()
+            .map(|d| d.abs())
+            .fold(0.0f64, f64::max)),
+    );
+    m.insert("paper_law".into(), law_json(&fit.paper_law));
+    m.insert("best_law".into(), law_json(&fit.best_law));
+    m.insert(
+        "validated_range".into(),
+        json!({
+            "coordination_number": min_max(nc),
+            "polydispersity": min_max(&fit.rows.iter().map(|d| d.polydispersity).collect::<Vec<_>>()),
+        }),
+    );
+    m.insert("exact_alpha".into(), Json::Object(exact_map));
+    m.insert(
+        "elastic_params".into(),
+        Json::Object(runs[0].params.clone()),
+    );
+    m.insert(
+        "paper".into(),
+        json!({"a": PAPER_A, "b": PAPER_B, "r": PAPER_R, "alpha_c": PAPER_ALPHA_C, "alpha_at_nc_5": PAPER_ALPHA_C * 5f64.powf(-PAPER_B), "energy_fem": PAPER_FEM}),
+    );
+    m
 }
