@@ -126,165 +126,179 @@ fn table(out: &mut String, head: &[&str], rows: &[Vec<String>]) {
     out.push('\n');
 }
 
-fn comparison_rows(ctx: &Ctx) -> Vec<Row> {
-    let mut rows = Vec::new();
-    let alpha = ctx.alpha();
-    let fem = ctx.fem();
-    let comp = ctx.compression();
-    let frac = ctx.fracture();
-    let gf = ctx.gf();
-    let n = |i: usize, k: &str| ctx.num(i, k);
+/// Where a row of the paper-versus-bpmcal table reads its value.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Source {
+    /// Every FEM reference, the α fit's own first; `describe`: the quantity
+    /// names the instance, its plane and bottom.
+    EachFem {
+        describe: bool,
+    },
+    AlphaFit,
+    GfCalibration,
+    /// The compression test behind the fracture statistics (else the first).
+    Compression,
+    FractureStatistics,
+}
 
-    // FEM energy: the α fit's reference first, then any other FEM instance.
-    let mut fems = vec![fem.clone()];
-    for k in ctx.all_of("fem_reference") {
-        if !matches!(fem, Found::Ok(f) if f == k) {
-            fems.push(ctx.classify(k));
+impl Source {
+    /// The stage type (named when the pipeline has none).
+    fn stage(self) -> &'static str {
+        match self {
+            Source::EachFem { .. } => "fem_reference",
+            Source::AlphaFit => "alpha_fit",
+            Source::GfCalibration => "gf_calibration",
+            Source::Compression => "compression_test",
+            Source::FractureStatistics => "fracture_statistics",
         }
     }
-    for (k, f) in fems.iter().enumerate() {
-        let label = match f {
-            Found::Ok(i) => {
-                let p = &ctx.plan.instances[*i].params;
-                let s = |k: &str| p.get(k).and_then(|v| v.as_str()).unwrap_or("?").to_string();
-                format!(
-                    "FEM energy L_e, specimen (`{}`: plane {}, bottom {})",
-                    ctx.reports[*i].instance,
-                    s("plane"),
-                    s("bottom")
-                )
-            }
-            _ => "FEM energy L_e, specimen".to_string(),
-        };
-        let paper = if k == 0 {
-            "0.151 N·m (91 612 triangles)"
-        } else {
-            "0.151 N·m"
-        };
-        rows.push(summary_row(
-            ctx,
-            f,
-            "fem_reference",
-            &label,
-            paper,
-            &["energy_sample", "energy_sample_extrapolated", "triangles"],
-            |i| {
-                let e = n(i, "energy_sample")?;
-                let mut s = format!("{} N·m", num(e, 5));
-                if let Some(x) = n(i, "energy_sample_extrapolated") {
-                    let _ = write!(s, " (extrapolated {})", num(x, 5));
-                }
-                if let Some(t) = n(i, "triangles") {
-                    let _ = write!(s, ", {t:.0} triangles");
-                }
-                Some(s)
-            },
-        ));
-        rows.push(summary_row(
-            ctx,
-            f,
-            "fem_reference",
-            "FEM energy, specimen + plates",
-            "–",
-            &["energy_total"],
-            |i| n(i, "energy_total").map(|e| format!("{} N·m", num(e, 5))),
-        ));
+
+    /// The instance a single-instance source reads.
+    fn found(self, ctx: &Ctx) -> Found {
+        match self {
+            Source::EachFem { .. } => ctx.fem(),
+            Source::AlphaFit => ctx.alpha(),
+            Source::GfCalibration => ctx.gf(),
+            Source::Compression => ctx.compression(),
+            Source::FractureStatistics => ctx.fracture(),
+        }
     }
-    let fit = |q: &str, paper: &str, key: &'static str, sig: usize| {
-        summary_row(ctx, &alpha, "alpha_fit", q, paper, &[key], move |i| {
-            n(i, key).map(|v| num(v, sig))
-        })
-    };
-    rows.push(summary_row(
-        ctx,
-        &alpha,
-        "alpha_fit",
-        "fit L_p = a·N_c^−b: a",
-        &format!("{PAPER_A} N·m"),
-        &["a", "se_a"],
-        |i| {
-            let a = n(i, "a")?;
-            Some(match n(i, "se_a") {
-                Some(s) => format!("{} N·m (± {})", num(a, 4), num(s, 2)),
-                None => format!("{} N·m", num(a, 4)),
-            })
-        },
-    ));
-    rows.push(summary_row(
-        ctx,
-        &alpha,
-        "alpha_fit",
-        "fit exponent b",
-        &format!("{PAPER_B}"),
-        &["b", "se_b"],
-        |i| {
-            let b = n(i, "b")?;
-            Some(match n(i, "se_b") {
-                Some(s) => format!("{} (± {})", num(b, 4), num(s, 2)),
-                None => num(b, 4),
-            })
-        },
-    ));
-    rows.push(fit("fit correlation R", "0.967", "r", 4));
-    rows.push(fit(
-        "α(N_c) = c·N_c^−b: coefficient c",
-        &format!("{PAPER_ALPHA_C}"),
-        "alpha_c",
-        4,
-    ));
-    rows.push(fit("N_c at α = 1", "≈ 5.03 (paper: 5)", "nc_at_alpha_1", 4));
-    rows.push(fit(
-        "α(5)",
-        &format!("≈ 1.0 ({})", num(PAPER_ALPHA_C * 5f64.powf(-PAPER_B), 3)),
-        "alpha_at_nc_5",
-        4,
-    ));
-    rows.push(summary_row(
-        ctx,
-        &alpha,
-        "alpha_fit",
-        "worst |L_p/L_e − 1| after calibration, paper's law, all packings",
-        "within 5 % (one law for every case)",
-        &["worst_calibrated_deviation"],
-        |i| n(i, "worst_calibrated_deviation").map(pct),
-    ));
-    rows.push(summary_row(
-        ctx,
-        &alpha,
-        "alpha_fit",
-        "the same, single-size random packings N ≥ 2000, φ ≥ 0.9",
-        "–",
-        &["worst_calibrated_deviation_subset", "subset_packings"],
-        |i| {
-            let v = n(i, "worst_calibrated_deviation_subset")?;
-            Some(match n(i, "subset_packings") {
-                Some(k) => format!("{} ({k:.0} packings)", pct(v)),
-                None => pct(v),
-            })
-        },
-    ));
-    rows.push(summary_row(
-        ctx,
-        &alpha,
-        "alpha_fit",
-        "best predictor (leave-one-out) and its worst deviation",
-        "power law in N_c",
-        &["best_predictor", "worst_deviation_best"],
-        |i| {
-            let name = ctx.text(i, "best_predictor")?;
-            Some(format!(
-                "{name}: {}",
-                pct(n(i, "worst_deviation_best").unwrap_or(f64::NAN))
-            ))
-        },
-    ));
-    rows.push(summary_row(
-        ctx,
-        &gf,
-        "gf_calibration",
-        "fracture energy G_f (root of f = A_1 − A_f)",
-        "– (method only)",
-        &[
+}
+
+/// What the paper reports for a quantity.
+#[derive(Debug, Clone, Copy)]
+enum Paper {
+    /// As stated.
+    Text(&'static str),
+    /// A published constant followed by its unit (`""`: none).
+    Value(f64, &'static str),
+    /// α at N_c = 5 by the published law.
+    AlphaAtNc5,
+    /// A value and, for the α fit's own FEM reference only, the mesh.
+    WithMesh(&'static str, &'static str),
+}
+
+impl Paper {
+    /// The table cell; `first`: the row of the α fit's FEM reference.
+    fn cell(self, first: bool) -> String {
+        match self {
+            Paper::Text(t) => t.to_string(),
+            Paper::Value(v, unit) => format!("{v}{unit}"),
+            Paper::AlphaAtNc5 => format!("≈ 1.0 ({})", num(PAPER_ALPHA_C * 5f64.powf(-PAPER_B), 3)),
+            Paper::WithMesh(v, mesh) if first => format!("{v} ({mesh})"),
+            Paper::WithMesh(v, _) => v.to_string(),
+        }
+    }
+}
+
+/// How bpmcal's value is shown.
+#[derive(Clone, Copy)]
+enum Shown {
+    /// The first key's number with this many significant digits.
+    Num(usize),
+    /// The first key's number as a percentage.
+    Pct,
+    /// Formatted from the instance's summary (None: the value is missing).
+    With(fn(&Ctx, usize) -> Option<String>),
+}
+
+/// One row of the paper-versus-bpmcal table.
+struct Comparison {
+    source: Source,
+    quantity: &'static str,
+    paper: Paper,
+    /// The summary keys the source link names (the first is the value's).
+    keys: &'static [&'static str],
+    shown: Shown,
+}
+
+/// The paper-versus-bpmcal table, in order: the quantities, the paper's
+/// values (section 2 for the FEM energy and α, section 4 for G_f, sections 5
+/// and 6 for the compression test and the fracture statistics) and where
+/// bpmcal's values come from.
+const COMPARISONS: [Comparison; 18] = [
+    Comparison {
+        source: Source::EachFem { describe: true },
+        quantity: "FEM energy L_e, specimen",
+        paper: Paper::WithMesh("0.151 N·m", "91 612 triangles"),
+        keys: &["energy_sample", "energy_sample_extrapolated", "triangles"],
+        shown: Shown::With(fem_energy),
+    },
+    Comparison {
+        source: Source::EachFem { describe: false },
+        quantity: "FEM energy, specimen + plates",
+        paper: Paper::Text("–"),
+        keys: &["energy_total"],
+        shown: Shown::With(fem_energy_total),
+    },
+    Comparison {
+        source: Source::AlphaFit,
+        quantity: "fit L_p = a·N_c^−b: a",
+        paper: Paper::Value(PAPER_A, " N·m"),
+        keys: &["a", "se_a"],
+        shown: Shown::With(fit_a),
+    },
+    Comparison {
+        source: Source::AlphaFit,
+        quantity: "fit exponent b",
+        paper: Paper::Value(PAPER_B, ""),
+        keys: &["b", "se_b"],
+        shown: Shown::With(fit_b),
+    },
+    Comparison {
+        source: Source::AlphaFit,
+        quantity: "fit correlation R",
+        paper: Paper::Text("0.967"),
+        keys: &["r"],
+        shown: Shown::Num(4),
+    },
+    Comparison {
+        source: Source::AlphaFit,
+        quantity: "α(N_c) = c·N_c^−b: coefficient c",
+        paper: Paper::Value(PAPER_ALPHA_C, ""),
+        keys: &["alpha_c"],
+        shown: Shown::Num(4),
+    },
+    Comparison {
+        source: Source::AlphaFit,
+        quantity: "N_c at α = 1",
+        paper: Paper::Text("≈ 5.03 (paper: 5)"),
+        keys: &["nc_at_alpha_1"],
+        shown: Shown::Num(4),
+    },
+    Comparison {
+        source: Source::AlphaFit,
+        quantity: "α(5)",
+        paper: Paper::AlphaAtNc5,
+        keys: &["alpha_at_nc_5"],
+        shown: Shown::Num(4),
+    },
+    Comparison {
+        source: Source::AlphaFit,
+        quantity: "worst |L_p/L_e − 1| after calibration, paper's law, all packings",
+        paper: Paper::Text("within 5 % (one law for every case)"),
+        keys: &["worst_calibrated_deviation"],
+        shown: Shown::Pct,
+    },
+    Comparison {
+        source: Source::AlphaFit,
+        quantity: "the same, single-size random packings N ≥ 2000, φ ≥ 0.9",
+        paper: Paper::Text("–"),
+        keys: &["worst_calibrated_deviation_subset", "subset_packings"],
+        shown: Shown::With(subset_deviation),
+    },
+    Comparison {
+        source: Source::AlphaFit,
+        quantity: "best predictor (leave-one-out) and its worst deviation",
+        paper: Paper::Text("power law in N_c"),
+        keys: &["best_predictor", "worst_deviation_best"],
+        shown: Shown::With(best_predictor),
+    },
+    Comparison {
+        source: Source::GfCalibration,
+        quantity: "fracture energy G_f (root of f = A_1 − A_f)",
+        paper: Paper::Text("– (method only)"),
+        keys: &[
             "gf",
             "gf_std",
             "f_noise",
@@ -292,125 +306,252 @@ fn comparison_rows(ctx: &Ctx) -> Vec<Row> {
             "bracket_high",
             "evaluations",
         ],
-        |i| {
-            let g = n(i, "gf")?;
-            let mut s = format!("{} J/m²", num(g, 4));
-            if let Some(sd) = n(i, "gf_std") {
-                let _ = write!(s, " ± {} (1σ)", num(sd, 2));
-            }
-            if let Some(runs) = n(i, "dem_runs") {
-                let _ = write!(s, ", {runs:.0} DEM runs");
-            }
-            if let Some(z) = n(i, "f_noise") {
-                let _ = write!(s, ", noise of f {} J/m³", num(z, 3));
-                if let Some(a1) = n(i, "a_1") {
-                    let _ = write!(s, " ({} of A_1)", pct(z / a1));
-                }
-            }
-            if let (Some(a), Some(b)) = (n(i, "bracket_low"), n(i, "bracket_high")) {
-                let _ = write!(s, "; bracket [{}, {}]", num(a, 3), num(b, 3));
-            }
-            if let Some(e) = n(i, "evaluations") {
-                let _ = write!(s, "; {e:.0} evaluations");
-            }
-            Some(s)
-        },
-    ));
-    rows.push(summary_row(
-        ctx,
-        &comp,
-        "compression_test",
-        "peak axial stress (strain at the peak)",
-        "fig. 5 (not stated)",
-        &["peak_stress", "peak_strain"],
-        |i| {
-            let s = n(i, "peak_stress")?;
-            let e = n(i, "peak_strain").unwrap_or(f64::NAN);
-            Some(format!(
-                "{} MPa (at {} µε)",
-                num(s * 1e-6, 4),
-                num(e * 1e6, 4)
-            ))
-        },
-    ));
-    rows.push(summary_row(
-        ctx,
-        &frac,
-        "fracture_statistics",
-        "state of the fracture statistics (axial strain)",
-        "258 µε post-peak (P1)",
-        &["state_strain"],
-        |i| n(i, "state_strain").map(|s| format!("{} µε", num(s * 1e6, 4))),
-    ));
-    rows.push(summary_row(
-        ctx,
-        &frac,
-        "fracture_statistics",
-        "fracture degree D (tension, shear)",
-        "4.2 %",
-        &[
+        shown: Shown::With(fracture_energy),
+    },
+    Comparison {
+        source: Source::Compression,
+        quantity: "peak axial stress (strain at the peak)",
+        paper: Paper::Text("fig. 5 (not stated)"),
+        keys: &["peak_stress", "peak_strain"],
+        shown: Shown::With(peak_stress),
+    },
+    Comparison {
+        source: Source::FractureStatistics,
+        quantity: "state of the fracture statistics (axial strain)",
+        paper: Paper::Text("258 µε post-peak (P1)"),
+        keys: &["state_strain"],
+        shown: Shown::With(state_strain),
+    },
+    Comparison {
+        source: Source::FractureStatistics,
+        quantity: "fracture degree D (tension, shear)",
+        paper: Paper::Text("4.2 %"),
+        keys: &[
             "fracture_degree",
             "fracture_degree_tension",
             "fracture_degree_shear",
         ],
-        |i| {
-            let d = n(i, "fracture_degree")?;
-            Some(format!(
-                "{} ({}, {})",
-                pct(d),
-                pct(n(i, "fracture_degree_tension").unwrap_or(f64::NAN)),
-                pct(n(i, "fracture_degree_shear").unwrap_or(f64::NAN))
-            ))
-        },
-    ));
-    rows.push(summary_row(
-        ctx,
-        &frac,
-        "fracture_statistics",
-        "fracture gradient DD = (DD_x, DD_y), eq 15",
-        "(7.53, 7.69) 1/m²",
-        &["dd_x", "dd_y"],
-        |i| {
-            Some(format!(
-                "({}, {}) 1/m²",
-                num(n(i, "dd_x")?, 4),
-                num(n(i, "dd_y")?, 4)
-            ))
-        },
-    ));
-    rows.push(summary_row(
-        ctx,
-        &frac,
-        "fracture_statistics",
-        "fracture direction nDD = (nDD_x, nDD_y), eq 16 (its angle)",
-        "(0.44, 0.90) (63.9°)",
-        &["ndd_x", "ndd_y"],
-        |i| {
-            let (x, y) = (n(i, "ndd_x")?, n(i, "ndd_y")?);
-            Some(format!(
-                "({}, {}) ({}°)",
-                num(x, 4),
-                num(y, 4),
-                num(y.atan2(x).to_degrees(), 3)
-            ))
-        },
-    ));
-    rows.push(summary_row(
-        ctx,
-        &frac,
-        "fracture_statistics",
-        "crack angle to the x axis (covariance of broken contacts; anisotropy)",
-        "64° or 116° (from nDD)",
-        &["crack_angle_deg", "anisotropy"],
-        |i| {
-            let a = n(i, "crack_angle_deg")?;
-            Some(match n(i, "anisotropy") {
-                Some(s) => format!("{}° (anisotropy {})", num(a, 4), num(s, 3)),
-                None => format!("{}°", num(a, 4)),
-            })
-        },
-    ));
+        shown: Shown::With(fracture_degree),
+    },
+    Comparison {
+        source: Source::FractureStatistics,
+        quantity: "fracture gradient DD = (DD_x, DD_y), eq 15",
+        paper: Paper::Text("(7.53, 7.69) 1/m²"),
+        keys: &["dd_x", "dd_y"],
+        shown: Shown::With(fracture_gradient),
+    },
+    Comparison {
+        source: Source::FractureStatistics,
+        quantity: "fracture direction nDD = (nDD_x, nDD_y), eq 16 (its angle)",
+        paper: Paper::Text("(0.44, 0.90) (63.9°)"),
+        keys: &["ndd_x", "ndd_y"],
+        shown: Shown::With(fracture_direction),
+    },
+    Comparison {
+        source: Source::FractureStatistics,
+        quantity: "crack angle to the x axis (covariance of broken contacts; anisotropy)",
+        paper: Paper::Text("64° or 116° (from nDD)"),
+        keys: &["crack_angle_deg", "anisotropy"],
+        shown: Shown::With(crack_angle),
+    },
+];
+
+/// The paper-versus-bpmcal rows: the FEM rows for every FEM reference, then
+/// the others, as [`COMPARISONS`] lists them.
+fn comparison_rows(ctx: &Ctx) -> Vec<Row> {
+    let each_fem = |c: &&Comparison| matches!(c.source, Source::EachFem { .. });
+    let mut rows = Vec::new();
+    for (k, f) in fem_instances(ctx).iter().enumerate() {
+        for c in COMPARISONS.iter().filter(each_fem) {
+            rows.push(comparison_row(ctx, c, f, k == 0));
+        }
+    }
+    for c in COMPARISONS.iter().filter(|c| !each_fem(c)) {
+        rows.push(comparison_row(ctx, c, &c.source.found(ctx), false));
+    }
     rows
+}
+
+/// The FEM references: the α fit's first, then any other FEM instance.
+fn fem_instances(ctx: &Ctx) -> Vec<Found> {
+    let fem = ctx.fem();
+    let mut fems = vec![fem.clone()];
+    for k in ctx.all_of("fem_reference") {
+        if !matches!(fem, Found::Ok(f) if f == k) {
+            fems.push(ctx.classify(k));
+        }
+    }
+    fems
+}
+
+/// One row of the table from `found`; `first`: the α fit's FEM reference.
+fn comparison_row(ctx: &Ctx, c: &Comparison, found: &Found, first: bool) -> Row {
+    let quantity = match (c.source, found) {
+        (Source::EachFem { describe: true }, Found::Ok(i)) => {
+            let p = &ctx.plan.instances[*i].params;
+            let s = |k: &str| p.get(k).and_then(|v| v.as_str()).unwrap_or("?").to_string();
+            format!(
+                "{} (`{}`: plane {}, bottom {})",
+                c.quantity,
+                ctx.reports[*i].instance,
+                s("plane"),
+                s("bottom")
+            )
+        }
+        _ => c.quantity.to_string(),
+    };
+    let key = c.keys[0];
+    summary_row(
+        ctx,
+        found,
+        c.source.stage(),
+        &quantity,
+        &c.paper.cell(first),
+        c.keys,
+        |i| match c.shown {
+            Shown::Num(sig) => ctx.num(i, key).map(|v| num(v, sig)),
+            Shown::Pct => ctx.num(i, key).map(pct),
+            Shown::With(f) => f(ctx, i),
+        },
+    )
+}
+
+/// FEM energy of the specimen, extrapolated value and mesh size.
+fn fem_energy(ctx: &Ctx, i: usize) -> Option<String> {
+    let e = ctx.num(i, "energy_sample")?;
+    let mut s = format!("{} N·m", num(e, 5));
+    if let Some(x) = ctx.num(i, "energy_sample_extrapolated") {
+        let _ = write!(s, " (extrapolated {})", num(x, 5));
+    }
+    if let Some(t) = ctx.num(i, "triangles") {
+        let _ = write!(s, ", {t:.0} triangles");
+    }
+    Some(s)
+}
+
+/// FEM energy of the specimen and the plates.
+fn fem_energy_total(ctx: &Ctx, i: usize) -> Option<String> {
+    ctx.num(i, "energy_total")
+        .map(|e| format!("{} N·m", num(e, 5)))
+}
+
+/// The fit's coefficient a with its standard error.
+fn fit_a(ctx: &Ctx, i: usize) -> Option<String> {
+    let a = ctx.num(i, "a")?;
+    Some(match ctx.num(i, "se_a") {
+        Some(s) => format!("{} N·m (± {})", num(a, 4), num(s, 2)),
+        None => format!("{} N·m", num(a, 4)),
+    })
+}
+
+/// The fit's exponent b with its standard error.
+fn fit_b(ctx: &Ctx, i: usize) -> Option<String> {
+    let b = ctx.num(i, "b")?;
+    Some(match ctx.num(i, "se_b") {
+        Some(s) => format!("{} (± {})", num(b, 4), num(s, 2)),
+        None => num(b, 4),
+    })
+}
+
+/// The worst calibrated deviation over the validated subset and its size.
+fn subset_deviation(ctx: &Ctx, i: usize) -> Option<String> {
+    let v = ctx.num(i, "worst_calibrated_deviation_subset")?;
+    Some(match ctx.num(i, "subset_packings") {
+        Some(k) => format!("{} ({k:.0} packings)", pct(v)),
+        None => pct(v),
+    })
+}
+
+/// The best leave-one-out predictor and its worst deviation.
+fn best_predictor(ctx: &Ctx, i: usize) -> Option<String> {
+    let name = ctx.text(i, "best_predictor")?;
+    Some(format!(
+        "{name}: {}",
+        pct(ctx.num(i, "worst_deviation_best").unwrap_or(f64::NAN))
+    ))
+}
+
+/// G_f with its uncertainty, runs, noise, bracket and evaluations.
+fn fracture_energy(ctx: &Ctx, i: usize) -> Option<String> {
+    let n = |k: &str| ctx.num(i, k);
+    let g = n("gf")?;
+    let mut s = format!("{} J/m²", num(g, 4));
+    if let Some(sd) = n("gf_std") {
+        let _ = write!(s, " ± {} (1σ)", num(sd, 2));
+    }
+    if let Some(runs) = n("dem_runs") {
+        let _ = write!(s, ", {runs:.0} DEM runs");
+    }
+    if let Some(z) = n("f_noise") {
+        let _ = write!(s, ", noise of f {} J/m³", num(z, 3));
+        if let Some(a1) = n("a_1") {
+            let _ = write!(s, " ({} of A_1)", pct(z / a1));
+        }
+    }
+    if let (Some(a), Some(b)) = (n("bracket_low"), n("bracket_high")) {
+        let _ = write!(s, "; bracket [{}, {}]", num(a, 3), num(b, 3));
+    }
+    if let Some(e) = n("evaluations") {
+        let _ = write!(s, "; {e:.0} evaluations");
+    }
+    Some(s)
+}
+
+/// Peak axial stress in MPa and the strain at the peak in µε.
+fn peak_stress(ctx: &Ctx, i: usize) -> Option<String> {
+    let s = ctx.num(i, "peak_stress")?;
+    let e = ctx.num(i, "peak_strain").unwrap_or(f64::NAN);
+    Some(format!(
+        "{} MPa (at {} µε)",
+        num(s * 1e-6, 4),
+        num(e * 1e6, 4)
+    ))
+}
+
+/// The axial strain of the fracture statistics' state in µε.
+fn state_strain(ctx: &Ctx, i: usize) -> Option<String> {
+    ctx.num(i, "state_strain")
+        .map(|s| format!("{} µε", num(s * 1e6, 4)))
+}
+
+/// Fracture degree D with its tension and shear parts.
+fn fracture_degree(ctx: &Ctx, i: usize) -> Option<String> {
+    let d = ctx.num(i, "fracture_degree")?;
+    Some(format!(
+        "{} ({}, {})",
+        pct(d),
+        pct(ctx.num(i, "fracture_degree_tension").unwrap_or(f64::NAN)),
+        pct(ctx.num(i, "fracture_degree_shear").unwrap_or(f64::NAN))
+    ))
+}
+
+/// The fracture gradient DD (eq 15).
+fn fracture_gradient(ctx: &Ctx, i: usize) -> Option<String> {
+    Some(format!(
+        "({}, {}) 1/m²",
+        num(ctx.num(i, "dd_x")?, 4),
+        num(ctx.num(i, "dd_y")?, 4)
+    ))
+}
+
+/// The fracture direction nDD (eq 16) and its angle.
+fn fracture_direction(ctx: &Ctx, i: usize) -> Option<String> {
+    let (x, y) = (ctx.num(i, "ndd_x")?, ctx.num(i, "ndd_y")?);
+    Some(format!(
+        "({}, {}) ({}°)",
+        num(x, 4),
+        num(y, 4),
+        num(y.atan2(x).to_degrees(), 3)
+    ))
+}
+
+/// The crack angle to the x axis with the anisotropy.
+fn crack_angle(ctx: &Ctx, i: usize) -> Option<String> {
+    let a = ctx.num(i, "crack_angle_deg")?;
+    Some(match ctx.num(i, "anisotropy") {
+        Some(s) => format!("{}° (anisotropy {})", num(a, 4), num(s, 3)),
+        None => format!("{}°", num(a, 4)),
+    })
 }
 
 /// Per-case L_p/L_e rows from the α fit's `packings`.
