@@ -691,8 +691,21 @@ fn calibration_check(ctx: &Ctx, s: &mut String) {
     s.push_str("The target modulus is what the α calibration makes the specimen's strain energy equal to: E/(1−ν²) for a plane-strain calibration (a laterally free specimen under uniaxial in-plane stress), E for plane stress. The model's E is the slope of axial stress against axial strain over the elastic window of the compression test (after the platen ramp, up to half the peak stress). Energy equivalence calibrates E only: the model's in-plane Poisson's ratio is measured from the side particles and reported beside ν/(1−ν), not fitted (docs/method.md, sections 1.4 and 4.2).\n\n");
 }
 
+/// REPORT.md, its sections in order.
 pub(crate) fn report(ctx: &Ctx, figs: &[Fig]) -> String {
     let mut s = String::new();
+    header(ctx, &mut s);
+    calibration_check(ctx, &mut s);
+    paper_versus_bpmcal(ctx, &mut s);
+    candidate_laws(ctx, &mut s);
+    lp_le_per_case(ctx, &mut s);
+    figures(figs, &mut s);
+    instances(ctx, &mut s);
+    s
+}
+
+/// The title, the pipeline's doc and where the report comes from.
+fn header(ctx: &Ctx, s: &mut String) {
     let plan = ctx.plan;
     let _ = writeln!(s, "# bpmcal report: pipeline `{}`\n", plan.name);
     if let Some(d) = &plan.doc {
@@ -705,137 +718,154 @@ pub(crate) fn report(ctx: &Ctx, figs: &[Fig]) -> String {
         plan.file,
         ctx.store.root.display()
     );
+}
 
-    calibration_check(ctx, &mut s);
-
+/// The "Paper versus bpmcal" section.
+fn paper_versus_bpmcal(ctx: &Ctx, s: &mut String) {
     s.push_str("## Paper versus bpmcal\n\n");
     let rows: Vec<Vec<String>> = comparison_rows(ctx)
         .into_iter()
         .map(|r| vec![r.quantity, r.paper, r.value, r.source])
         .collect();
-    table(&mut s, &["quantity", "paper", "bpmcal", "source"], &rows);
+    table(s, &["quantity", "paper", "bpmcal", "source"], &rows);
     s.push_str("The literal DD and nDD (eqs 13–16) measure where the broken bonds lie, not how the cracks run (docs/method.md, section 5); the crack angle is the major axis of the area-weighted covariance of the broken contact points.\n\n");
+}
 
+/// The line saying why the α fit has nothing to show (absent or failed).
+fn no_alpha_fit(found: &Found, s: &mut String) {
+    match found {
+        Found::Absent => {
+            let _ = writeln!(s, "{NOT_IN} (no `alpha_fit` stage).\n");
+        }
+        Found::Failed(m) => {
+            let _ = writeln!(s, "failed: {m}\n");
+        }
+        Found::Ok(_) => {}
+    }
+}
+
+/// The "Candidate laws for α" section, from the α fit's `candidates`.
+fn candidate_laws(ctx: &Ctx, s: &mut String) {
     s.push_str("## Candidate laws for α (leave-one-out)\n\n");
-    match ctx.alpha() {
-        Found::Ok(i) => match ctx.table(i, "candidates") {
-            Ok((t, path)) => {
-                let got = (|| -> Result<Vec<Vec<String>>, String> {
-                    let e = |e: crate::artifact::TableError| e.to_string();
-                    let law = t.strs(&path, "law").map_err(e)?;
-                    let w = t.f64s(&path, "worst").map_err(e)?;
-                    let m = t.f64s(&path, "median").map_err(e)?;
-                    let c = t.strs(&path, "coefficients").unwrap_or_default();
-                    Ok((0..law.len())
-                        .map(|k| {
-                            vec![
-                                format!("`{}`", law[k]),
-                                pct(w[k]),
-                                pct(m[k]),
-                                c.get(k).cloned().unwrap_or_default(),
-                            ]
-                        })
-                        .collect())
-                })();
-                match got {
-                    Ok(rows) => {
-                        table(
-                            &mut s,
-                            &[
-                                "law",
-                                "worst held-out |L_p/L_e − 1|",
-                                "median",
-                                "coefficients",
-                            ],
-                            &rows,
-                        );
-                        let _ = writeln!(
-                            s,
-                            "Source: {}.\n",
-                            src_output(ctx, i, "candidates", "(law, worst, median)")
-                        );
-                    }
-                    Err(e) => {
-                        let _ = writeln!(s, "Unreadable: {e}\n");
-                    }
+    let i = match ctx.alpha() {
+        Found::Ok(i) => i,
+        other => return no_alpha_fit(&other, s),
+    };
+    match ctx.table(i, "candidates") {
+        Ok((t, path)) => {
+            let got = (|| -> Result<Vec<Vec<String>>, String> {
+                let e = |e: crate::artifact::TableError| e.to_string();
+                let law = t.strs(&path, "law").map_err(e)?;
+                let w = t.f64s(&path, "worst").map_err(e)?;
+                let m = t.f64s(&path, "median").map_err(e)?;
+                let c = t.strs(&path, "coefficients").unwrap_or_default();
+                Ok((0..law.len())
+                    .map(|k| {
+                        vec![
+                            format!("`{}`", law[k]),
+                            pct(w[k]),
+                            pct(m[k]),
+                            c.get(k).cloned().unwrap_or_default(),
+                        ]
+                    })
+                    .collect())
+            })();
+            match got {
+                Ok(rows) => {
+                    table(
+                        s,
+                        &[
+                            "law",
+                            "worst held-out |L_p/L_e − 1|",
+                            "median",
+                            "coefficients",
+                        ],
+                        &rows,
+                    );
+                    let _ = writeln!(
+                        s,
+                        "Source: {}.\n",
+                        src_output(ctx, i, "candidates", "(law, worst, median)")
+                    );
+                }
+                Err(e) => {
+                    let _ = writeln!(s, "Unreadable: {e}\n");
                 }
             }
-            Err(e) => {
-                let _ = writeln!(s, "Unreadable: {e}\n");
-            }
-        },
-        Found::Absent => {
-            let _ = writeln!(s, "{NOT_IN} (no `alpha_fit` stage).\n");
         }
-        Found::Failed(m) => {
-            let _ = writeln!(s, "failed: {m}\n");
+        Err(e) => {
+            let _ = writeln!(s, "Unreadable: {e}\n");
         }
     }
+}
 
+/// The "L_p/L_e per case" section and every packing, from the α fit's
+/// `packings`.
+fn lp_le_per_case(ctx: &Ctx, s: &mut String) {
     s.push_str("## L_p/L_e per case\n\n");
-    match ctx.alpha() {
-        Found::Ok(i) => match Packings::read(ctx, i) {
-            Ok(p) => {
-                let after = if p.verified() {
-                    "rerun with the paper's law"
-                } else {
-                    "paper's law, predicted (no reruns)"
-                };
-                table(
-                    &mut s,
-                    &[
-                        "case",
-                        "packings",
-                        "particles",
-                        "N_c",
-                        "L_p/L_e at α = 1",
-                        &format!("L_p/L_e {after}"),
-                        "worst |dev|, paper's law",
-                        "worst |dev|, best law",
-                        "in validated subset",
-                    ],
-                    &per_case(&p),
-                );
-                let _ = writeln!(
-                    s,
-                    "Source: {}.\n",
-                    src_output(
-                        ctx,
-                        i,
-                        "packings",
-                        "(case, coordination_number, alpha_exact, calibrated_ratio_paper, calibrated_ratio_best)"
-                    )
-                );
-                s.push_str("<details><summary>Every packing</summary>\n\n");
-                table(
-                    &mut s,
-                    &[
-                        "packing",
-                        "case",
-                        "N",
-                        "N_c",
-                        "L_p (J/m)",
-                        "α = L_p/L_e",
-                        "L_p/L_e, paper's law",
-                        "L_p/L_e, best law",
-                        "subset",
-                    ],
-                    &per_packing(&p),
-                );
-                s.push_str("</details>\n\n");
-            }
-            Err(e) => {
-                let _ = writeln!(s, "Unreadable: {e}\n");
-            }
-        },
-        Found::Absent => {
-            let _ = writeln!(s, "{NOT_IN} (no `alpha_fit` stage).\n");
+    let i = match ctx.alpha() {
+        Found::Ok(i) => i,
+        other => return no_alpha_fit(&other, s),
+    };
+    let p = match Packings::read(ctx, i) {
+        Ok(p) => p,
+        Err(e) => {
+            let _ = writeln!(s, "Unreadable: {e}\n");
+            return;
         }
-        Found::Failed(m) => {
-            let _ = writeln!(s, "failed: {m}\n");
-        }
-    }
+    };
+    let after = if p.verified() {
+        "rerun with the paper's law"
+    } else {
+        "paper's law, predicted (no reruns)"
+    };
+    table(
+        s,
+        &[
+            "case",
+            "packings",
+            "particles",
+            "N_c",
+            "L_p/L_e at α = 1",
+            &format!("L_p/L_e {after}"),
+            "worst |dev|, paper's law",
+            "worst |dev|, best law",
+            "in validated subset",
+        ],
+        &per_case(&p),
+    );
+    let _ = writeln!(
+        s,
+        "Source: {}.\n",
+        src_output(
+            ctx,
+            i,
+            "packings",
+            "(case, coordination_number, alpha_exact, calibrated_ratio_paper, calibrated_ratio_best)"
+        )
+    );
+    s.push_str("<details><summary>Every packing</summary>\n\n");
+    table(
+        s,
+        &[
+            "packing",
+            "case",
+            "N",
+            "N_c",
+            "L_p (J/m)",
+            "α = L_p/L_e",
+            "L_p/L_e, paper's law",
+            "L_p/L_e, best law",
+            "subset",
+        ],
+        &per_packing(&p),
+    );
+    s.push_str("</details>\n\n");
+}
 
+/// The "Figures" section: each figure's PNG, caption and SVG link, or why
+/// it is missing.
+fn figures(figs: &[Fig], s: &mut String) {
     s.push_str("## Figures\n\n");
     for f in figs {
         let _ = writeln!(s, "### {}\n", f.title);
@@ -860,7 +890,10 @@ pub(crate) fn report(ctx: &Ctx, figs: &[Fig]) -> String {
             }
         }
     }
+}
 
+/// The "Instances" section: every instance not skipped, with its key.
+fn instances(ctx: &Ctx, s: &mut String) {
     s.push_str("## Instances\n\n");
     let inst: Vec<Vec<String>> = ctx
         .reports
@@ -882,8 +915,7 @@ pub(crate) fn report(ctx: &Ctx, figs: &[Fig]) -> String {
             ]
         })
         .collect();
-    table(&mut s, &["instance", "stage", "key"], &inst);
-    s
+    table(s, &["instance", "stage", "key"], &inst);
 }
 
 #[cfg(test)]
