@@ -112,35 +112,66 @@ pub fn build(state: &PlanState, stage: &str) -> Result<Grid, Exit> {
     check_stage(&state.plan, stage)?;
     let plan = &state.plan;
     let members = plan.instances_of(stage);
-    let mut headers: Vec<String> = vec!["instance".into(), "status".into(), "key".into()];
-    let mut rows: Vec<Vec<Json>> = members
-        .iter()
-        .map(|&k| {
-            vec![
-                Json::String(plan.instances[k].id.clone()),
-                Json::String(
-                    if state.done(k).is_some() {
-                        "done"
-                    } else {
-                        "not run"
-                    }
-                    .into(),
-                ),
-                state.key(k).map_or(Json::Null, |s| Json::String(s.into())),
-            ]
-        })
-        .collect();
-    let mut add = |name: &str, prefix: &str, values: Vec<Json>, headers: &mut Vec<String>| {
+    let mut grid = Grid {
+        headers: vec!["instance".into(), "status".into(), "key".into()],
+        rows: members
+            .iter()
+            .map(|&k| {
+                vec![
+                    Json::String(plan.instances[k].id.clone()),
+                    Json::String(
+                        if state.done(k).is_some() {
+                            "done"
+                        } else {
+                            "not run"
+                        }
+                        .into(),
+                    ),
+                    state.key(k).map_or(Json::Null, |s| Json::String(s.into())),
+                ]
+            })
+            .collect(),
+    };
+    let decl = members
+        .first()
+        .and_then(|&k| plan.catalogue.get(&plan.instances[k].uses));
+    input_columns(&mut grid, plan, &members);
+    param_columns(&mut grid, plan, &members, decl);
+    summary_columns(&mut grid, state, &members, decl);
+    Ok(grid)
+}
+
+impl Grid {
+    /// Append a column, named `prefix.name` when `name` is taken.
+    fn push_column(&mut self, name: &str, prefix: &str, values: Vec<Json>) {
         let mut h = name.to_string();
-        if headers.contains(&h) {
+        if self.headers.contains(&h) {
             h = format!("{prefix}.{name}");
         }
-        headers.push(h);
-        for (row, v) in rows.iter_mut().zip(values) {
+        self.headers.push(h);
+        for (row, v) in self.rows.iter_mut().zip(values) {
             row.push(v);
         }
-    };
-    // Inputs whose upstream instances differ.
+    }
+}
+
+/// Names first in the stage type's declared order, then the rest in
+/// alphabetical order.
+fn declared_first<'a>(
+    declared: impl Iterator<Item = &'a String>,
+    names: &BTreeSet<&'a String>,
+) -> Vec<&'a String> {
+    let mut ordered: Vec<&String> = declared.filter(|n| names.contains(n)).collect();
+    for n in names {
+        if !ordered.contains(n) {
+            ordered.push(n);
+        }
+    }
+    ordered
+}
+
+/// The inputs whose upstream instances differ across the rows.
+fn input_columns(grid: &mut Grid, plan: &Plan, members: &[usize]) {
     let input_names: BTreeSet<&String> = members
         .iter()
         .flat_map(|&k| plan.instances[k].inputs.keys())
@@ -162,31 +193,28 @@ pub fn build(state: &PlanState, stage: &str) -> Result<Grid, Exit> {
             })
             .collect();
         if values.windows(2).any(|w| w[0] != w[1]) {
-            add(name, "input", values, &mut headers);
+            grid.push_column(name, "input", values);
         }
     }
-    // Parameters whose values differ.
+}
+
+/// The parameters whose values differ across the rows (non-scalars as
+/// JSON text).
+fn param_columns(
+    grid: &mut Grid,
+    plan: &Plan,
+    members: &[usize],
+    decl: Option<&crate::pipeline::catalogue::Stage>,
+) {
     let param_names: BTreeSet<&String> = members
         .iter()
         .flat_map(|&k| plan.instances[k].params.keys())
         .collect();
-    let decl = members
-        .first()
-        .and_then(|&k| plan.catalogue.get(&plan.instances[k].uses));
-    let mut ordered_params: Vec<&String> = Vec::new();
-    if let Some(d) = decl {
-        ordered_params.extend(
-            d.params
-                .iter()
-                .map(|(n, _)| n)
-                .filter(|n| param_names.contains(n)),
-        );
-    }
-    for n in &param_names {
-        if !ordered_params.contains(n) {
-            ordered_params.push(n);
-        }
-    }
+    let ordered_params = declared_first(
+        decl.into_iter()
+            .flat_map(|d| d.params.iter().map(|(n, _)| n)),
+        &param_names,
+    );
     for name in ordered_params {
         let values: Vec<Json> = members
             .iter()
@@ -206,10 +234,19 @@ pub fn build(state: &PlanState, stage: &str) -> Result<Grid, Exit> {
                     other => Json::String(other.to_string()),
                 })
                 .collect();
-            add(name, "param", values, &mut headers);
+            grid.push_column(name, "param", values);
         }
     }
-    // Scalar summary values: declared order, then the rest alphabetically.
+}
+
+/// Scalar summary values of the instances done: declared order, then the
+/// rest alphabetically.
+fn summary_columns(
+    grid: &mut Grid,
+    state: &PlanState,
+    members: &[usize],
+    decl: Option<&crate::pipeline::catalogue::Stage>,
+) {
     let present: BTreeSet<&String> = members
         .iter()
         .filter_map(|&k| state.done(k))
@@ -220,20 +257,11 @@ pub fn build(state: &PlanState, stage: &str) -> Result<Grid, Exit> {
                 .map(|(n, _)| n)
         })
         .collect();
-    let mut keys: Vec<&String> = Vec::new();
-    if let Some(d) = decl {
-        keys.extend(
-            d.summary
-                .iter()
-                .map(|(n, _)| n)
-                .filter(|n| present.contains(n)),
-        );
-    }
-    for n in &present {
-        if !keys.contains(n) {
-            keys.push(n);
-        }
-    }
+    let keys = declared_first(
+        decl.into_iter()
+            .flat_map(|d| d.summary.iter().map(|(n, _)| n)),
+        &present,
+    );
     for name in keys {
         let values: Vec<Json> = members
             .iter()
@@ -246,9 +274,8 @@ pub fn build(state: &PlanState, stage: &str) -> Result<Grid, Exit> {
                     .unwrap_or(Json::Null)
             })
             .collect();
-        add(name, "summary", values, &mut headers);
+        grid.push_column(name, "summary", values);
     }
-    Ok(Grid { headers, rows })
 }
 
 /// A cell as text (empty for a missing value; numbers in shortest
