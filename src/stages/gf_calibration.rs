@@ -396,15 +396,7 @@ impl Stage for GfCalibrationStage {
         let height = template.summary_f64("height").unwrap_or(f64::NAN);
         let (xs, ys) = read_curve(&p, &ctx.path(&p.curve), width, height)?;
         let a1 = work_to(&xs, &ys, p.final_strain);
-        // The template's own inputs (packing, α fit), by key.
-        let mut inputs = BTreeMap::new();
-        for (name, keys) in &template.input_keys {
-            let refs = keys
-                .iter()
-                .map(|k| ctx.instance(k))
-                .collect::<Result<Vec<_>, _>>()?;
-            inputs.insert(name.clone(), refs);
-        }
+        let inputs = template_inputs(ctx, template)?;
         let problem = Problem {
             ctx,
             template,
@@ -412,115 +404,19 @@ impl Stage for GfCalibrationStage {
             final_strain: p.final_strain,
             a1,
         };
-        let total = p.max_evaluations as u64;
-        let mut evals: Vec<Eval> = Vec::new();
-        let mut run = |gf: f64, role: &'static str| -> Result<(f64, f64), StageError> {
-            if evals.len() >= p.max_evaluations {
-                return Err(StageError::failed(format!(
-                    "no convergence within max_evaluations = {}",
-                    p.max_evaluations
-                )));
-            }
-            ctx.progress(
-                evals.len() as u64,
-                total,
-                &format!("G_f = {gf:.4} ({role})"),
-            );
-            let e = problem.evaluate(gf, role)?;
-            let out = (problem.a1 - e.mean(), e.var());
-            evals.push(e);
-            Ok(out)
+        let mut ev = Evaluator {
+            problem: &problem,
+            max_evaluations: p.max_evaluations,
+            evals: Vec::new(),
         };
-
-        // 1. Sample A_f over the range and decide whether it identifies G_f.
-        let grid = sample_points(p.gf_low, p.gf_high, p.samples);
-        let mut fs = Vec::new();
-        let mut vars = Vec::new();
-        for &g in &grid {
-            let (f, v) = run(g, "sample")?;
-            fs.push(f);
-            vars.push(v);
-        }
-        let means: Vec<f64> = fs.iter().map(|f| a1 - f).collect();
-        let id = identifiability(&means, &vars, p.identifiability_factor);
-        if !id.identifiable {
-            let seen: Vec<String> = grid
-                .iter()
-                .zip(&means)
-                .map(|(g, a)| format!("A_f({g:.4}) = {a:.5e}"))
-                .collect();
-            return Err(StageError::failed(format!(
-                "G_f is not identifiable from this test: A_f changes by {:.4e} J/m³ over G_f ∈ [{}, {}] \
-                 but one packing's A_f scatters by {:.4e} J/m³ (ratio {:.2} < identifiability_factor {}; \
-                 ensemble of {} packings; {}). Change what conditions the inversion: a tension_test \
-                 template (one crack carries the work), bond_law softening (G_f in the force law), a \
-                 larger final_strain past the peak, a larger specimen or more packings, or another G_f range",
-                id.trend,
-                p.gf_low,
-                p.gf_high,
-                id.noise,
-                id.ratio,
-                p.identifiability_factor,
-                p.packings,
-                seen.join(", ")
-            )));
-        }
-        // 2. Bracket between adjacent samples.
-        let (ka, kb) = bracket(&grid, &fs).ok_or_else(|| {
-            let lo = means.iter().cloned().fold(f64::INFINITY, f64::min);
-            let hi = means.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
-            StageError::failed(format!(
-                "the experiment's work A_1 = {a1:.5e} J/m³ lies outside the model's A_f range [{lo:.5e}, {hi:.5e}] J/m³ \
-                 over G_f ∈ [{}, {}]: widen gf_low/gf_high, or check the curve's units and final_strain",
-                p.gf_low, p.gf_high
-            ))
-        })?;
-        let sample_slope = (means[kb] - means[ka]) / (grid[kb] - grid[ka]);
-        // 3. Safeguarded root finding on the ensemble mean; the root is the
-        // linear interpolation of f between the final bracket's ends.
-        let start = Bracket {
-            lo: grid[ka],
-            f_lo: fs[ka],
-            hi: grid[kb],
-            f_hi: fs[kb],
-        };
-        let tol = Tolerance {
-            rel_width: p.gf_tolerance,
-            abs_f: p.f_tolerance * a1.abs(),
-        };
-        let method = match p.method {
-            Method::Bisection => root::Method::Bisection,
-            Method::Illinois => root::Method::Illinois,
-        };
-        let fin =
-            root::refine::<StageError>(method, start, tol, &mut |g| Ok(run(g, "iterate")?.0))?;
-        let (lo, hi) = (fin.lo, fin.hi);
-        let gf = root::interpolate(&fin);
-        // 4. Uncertainty: the experiment is one specimen, so its own
-        // realisation scatter (σ, the spread of one packing's A_f) counts in
-        // full; the ensemble mean adds σ/√n. The scatter grows with G_f (the
-        // post-peak branch scatters more than the pre-peak one), so σ is the
-        // one at the root: pooled over the evaluations inside the bracketing
-        // samples (both samples and every iterate).
-        let n = p.packings as f64;
-        let local = local_noise(&evals, grid[ka], grid[kb]);
-        let f_noise = local * (1.0 + 1.0 / n).sqrt();
-        let gf_std = f_noise / sample_slope.abs();
+        let samples = sample(&mut ev, &p)?;
+        let root = find_root(&mut ev, &p, &samples)?;
+        let evals = ev.evals;
+        let noise = uncertainty(&evals, &p, &samples, &root);
         let nearest = evals
             .iter()
-            .min_by(|a, b| (a.gf - gf).abs().total_cmp(&(b.gf - gf).abs()))
+            .min_by(|a, b| (a.gf - root.gf).abs().total_cmp(&(b.gf - root.gf).abs()))
             .expect("at least the samples");
-
-        // Monotonicity of the sampled A_f (ensemble means).
-        let inc = means.windows(2).all(|w| w[1] >= w[0]);
-        let dec = means.windows(2).all(|w| w[1] <= w[0]);
-        let monotone = if inc {
-            "increasing"
-        } else if dec {
-            "decreasing"
-        } else {
-            "not monotone"
-        };
         write_tables(ctx, &evals, a1, p.packings, nearest, &xs, &ys)?;
         ctx.record_telemetry(
             "evaluation_wall_s",
@@ -530,33 +426,251 @@ impl Stage for GfCalibrationStage {
             "evaluation_cached",
             json!(evals.iter().map(|e| e.cached).collect::<Vec<_>>()),
         );
-        let dem_runs = evals.len() * p.packings;
-        let mut m = Map::new();
-        m.insert("gf".into(), json!(gf));
-        m.insert("gf_std".into(), json!(gf_std));
-        m.insert("identifiable".into(), json!(true));
-        m.insert("evaluations".into(), json!(evals.len()));
-        m.insert("dem_runs".into(), json!(dem_runs));
-        m.insert("packings".into(), json!(p.packings));
-        m.insert("f_noise".into(), json!(f_noise));
-        m.insert("a_noise".into(), json!(local));
-        m.insert("a_noise_range".into(), json!(id.noise));
-        m.insert("a_trend".into(), json!(id.trend));
-        m.insert("trend_over_noise".into(), json!(id.ratio));
-        m.insert("slope".into(), json!(sample_slope));
-        m.insert("bracket_low".into(), json!(lo));
-        m.insert("bracket_high".into(), json!(hi));
-        m.insert("final_bracket".into(), json!([lo, hi]));
-        m.insert("sample_bracket".into(), json!([grid[ka], grid[kb]]));
-        m.insert("f_at_root".into(), json!(a1 - nearest.mean()));
-        m.insert("a_1".into(), json!(a1));
-        m.insert("a_model_at_root".into(), json!(nearest.mean()));
-        m.insert("method".into(), json!(p.method.name()));
-        m.insert("monotonicity".into(), json!(monotone));
-        m.insert("template_stage".into(), json!(template.stage));
-        m.insert("integration".into(), json!("trapezoid rule on the recorded series, linear interpolation at final_strain; work per unit volume ∫σ dε; A_f = mean over the ensemble"));
-        Ok(m)
+        Ok(summary(
+            &p,
+            template,
+            &Calibration {
+                a1,
+                samples,
+                root,
+                noise,
+                evaluations: evals.len(),
+                a_model_at_root: nearest.mean(),
+            },
+        ))
     }
+}
+
+/// The template's own inputs (packing, α fit), by key.
+fn template_inputs(
+    ctx: &StageContext,
+    template: &InputRef,
+) -> Result<BTreeMap<String, Vec<InputRef>>, StageError> {
+    let mut inputs = BTreeMap::new();
+    for (name, keys) in &template.input_keys {
+        let refs = keys
+            .iter()
+            .map(|k| ctx.instance(k))
+            .collect::<Result<Vec<_>, _>>()?;
+        inputs.insert(name.clone(), refs);
+    }
+    Ok(inputs)
+}
+
+/// The evaluations of f(G_f) = A_1 − A_f so far, at most `max_evaluations`.
+struct Evaluator<'a> {
+    problem: &'a Problem<'a>,
+    max_evaluations: usize,
+    evals: Vec<Eval>,
+}
+
+impl Evaluator<'_> {
+    /// f at `gf` and the variance of one packing's A_f there.
+    fn run(&mut self, gf: f64, role: &'static str) -> Result<(f64, f64), StageError> {
+        if self.evals.len() >= self.max_evaluations {
+            return Err(StageError::failed(format!(
+                "no convergence within max_evaluations = {}",
+                self.max_evaluations
+            )));
+        }
+        self.problem.ctx.progress(
+            self.evals.len() as u64,
+            self.max_evaluations as u64,
+            &format!("G_f = {gf:.4} ({role})"),
+        );
+        let e = self.problem.evaluate(gf, role)?;
+        let out = (self.problem.a1 - e.mean(), e.var());
+        self.evals.push(e);
+        Ok(out)
+    }
+}
+
+/// A_f sampled over [gf_low, gf_high]: the points, f at each, the ensemble
+/// means and the trend against the noise.
+struct Samples {
+    grid: Vec<f64>,
+    fs: Vec<f64>,
+    means: Vec<f64>,
+    id: Identifiability,
+}
+
+/// Step 1: sample A_f over the range; exit 1 when it does not identify G_f.
+fn sample(ev: &mut Evaluator, p: &GfParams) -> Result<Samples, StageError> {
+    let a1 = ev.problem.a1;
+    let grid = sample_points(p.gf_low, p.gf_high, p.samples);
+    let mut fs = Vec::new();
+    let mut vars = Vec::new();
+    for &g in &grid {
+        let (f, v) = ev.run(g, "sample")?;
+        fs.push(f);
+        vars.push(v);
+    }
+    let means: Vec<f64> = fs.iter().map(|f| a1 - f).collect();
+    let id = identifiability(&means, &vars, p.identifiability_factor);
+    if !id.identifiable {
+        let seen: Vec<String> = grid
+            .iter()
+            .zip(&means)
+            .map(|(g, a)| format!("A_f({g:.4}) = {a:.5e}"))
+            .collect();
+        return Err(StageError::failed(format!(
+            "G_f is not identifiable from this test: A_f changes by {:.4e} J/m³ over G_f ∈ [{}, {}] \
+             but one packing's A_f scatters by {:.4e} J/m³ (ratio {:.2} < identifiability_factor {}; \
+             ensemble of {} packings; {}). Change what conditions the inversion: a tension_test \
+             template (one crack carries the work), bond_law softening (G_f in the force law), a \
+             larger final_strain past the peak, a larger specimen or more packings, or another G_f range",
+            id.trend,
+            p.gf_low,
+            p.gf_high,
+            id.noise,
+            id.ratio,
+            p.identifiability_factor,
+            p.packings,
+            seen.join(", ")
+        )));
+    }
+    Ok(Samples {
+        grid,
+        fs,
+        means,
+        id,
+    })
+}
+
+/// The root: the bracketing samples `ka`, `kb` and the slope of A_f between
+/// them, the final bracket and G_f in it.
+struct Root {
+    ka: usize,
+    kb: usize,
+    sample_slope: f64,
+    lo: f64,
+    hi: f64,
+    gf: f64,
+}
+
+/// Steps 2 and 3: bracket the root between samples, then refine it.
+fn find_root(ev: &mut Evaluator, p: &GfParams, s: &Samples) -> Result<Root, StageError> {
+    // 2. Bracket between adjacent samples; 3. safeguarded root finding on
+    // the ensemble mean, the root the linear interpolation of f between the
+    // final bracket's ends.
+    let a1 = ev.problem.a1;
+    let (grid, fs, means) = (&s.grid, &s.fs, &s.means);
+    let (ka, kb) = bracket(grid, fs).ok_or_else(|| {
+        let lo = means.iter().cloned().fold(f64::INFINITY, f64::min);
+        let hi = means.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+        StageError::failed(format!(
+            "the experiment's work A_1 = {a1:.5e} J/m³ lies outside the model's A_f range [{lo:.5e}, {hi:.5e}] J/m³ \
+             over G_f ∈ [{}, {}]: widen gf_low/gf_high, or check the curve's units and final_strain",
+            p.gf_low, p.gf_high
+        ))
+    })?;
+    let sample_slope = (means[kb] - means[ka]) / (grid[kb] - grid[ka]);
+    let start = Bracket {
+        lo: grid[ka],
+        f_lo: fs[ka],
+        hi: grid[kb],
+        f_hi: fs[kb],
+    };
+    let tol = Tolerance {
+        rel_width: p.gf_tolerance,
+        abs_f: p.f_tolerance * a1.abs(),
+    };
+    let method = match p.method {
+        Method::Bisection => root::Method::Bisection,
+        Method::Illinois => root::Method::Illinois,
+    };
+    let fin = root::refine::<StageError>(method, start, tol, &mut |g| Ok(ev.run(g, "iterate")?.0))?;
+    Ok(Root {
+        ka,
+        kb,
+        sample_slope,
+        lo: fin.lo,
+        hi: fin.hi,
+        gf: root::interpolate(&fin),
+    })
+}
+
+/// The root's uncertainty: the noise of one packing's A_f near the root,
+/// of f, and G_f's standard deviation.
+struct Uncertainty {
+    local: f64,
+    f_noise: f64,
+    gf_std: f64,
+}
+
+/// Step 4: the uncertainty of the root.
+fn uncertainty(evals: &[Eval], p: &GfParams, s: &Samples, r: &Root) -> Uncertainty {
+    // The experiment is one specimen, so its own realisation scatter (σ, the
+    // spread of one packing's A_f) counts in full; the ensemble mean adds
+    // σ/√n. The scatter grows with G_f (the post-peak branch scatters more
+    // than the pre-peak one), so σ is the one at the root: pooled over the
+    // evaluations inside the bracketing samples (both samples and every
+    // iterate).
+    let n = p.packings as f64;
+    let local = local_noise(evals, s.grid[r.ka], s.grid[r.kb]);
+    let f_noise = local * (1.0 + 1.0 / n).sqrt();
+    let gf_std = f_noise / r.sample_slope.abs();
+    Uncertainty {
+        local,
+        f_noise,
+        gf_std,
+    }
+}
+
+/// Monotonicity of the sampled A_f (ensemble means).
+fn monotonicity(means: &[f64]) -> &'static str {
+    let inc = means.windows(2).all(|w| w[1] >= w[0]);
+    let dec = means.windows(2).all(|w| w[1] <= w[0]);
+    if inc {
+        "increasing"
+    } else if dec {
+        "decreasing"
+    } else {
+        "not monotone"
+    }
+}
+
+/// What the summary reports of a finished calibration.
+struct Calibration {
+    a1: f64,
+    samples: Samples,
+    root: Root,
+    noise: Uncertainty,
+    evaluations: usize,
+    /// A_f of the evaluation nearest the root.
+    a_model_at_root: f64,
+}
+
+/// The stage's summary.
+fn summary(p: &GfParams, template: &InputRef, c: &Calibration) -> Map<String, Json> {
+    let (s, r, u, a1) = (&c.samples, &c.root, &c.noise, c.a1);
+    let (lo, hi) = (r.lo, r.hi);
+    let dem_runs = c.evaluations * p.packings;
+    let mut m = Map::new();
+    m.insert("gf".into(), json!(r.gf));
+    m.insert("gf_std".into(), json!(u.gf_std));
+    m.insert("identifiable".into(), json!(true));
+    m.insert("evaluations".into(), json!(c.evaluations));
+    m.insert("dem_runs".into(), json!(dem_runs));
+    m.insert("packings".into(), json!(p.packings));
+    m.insert("f_noise".into(), json!(u.f_noise));
+    m.insert("a_noise".into(), json!(u.local));
+    m.insert("a_noise_range".into(), json!(s.id.noise));
+    m.insert("a_trend".into(), json!(s.id.trend));
+    m.insert("trend_over_noise".into(), json!(s.id.ratio));
+    m.insert("slope".into(), json!(r.sample_slope));
+    m.insert("bracket_low".into(), json!(lo));
+    m.insert("bracket_high".into(), json!(hi));
+    m.insert("final_bracket".into(), json!([lo, hi]));
+    m.insert("sample_bracket".into(), json!([s.grid[r.ka], s.grid[r.kb]]));
+    m.insert("f_at_root".into(), json!(a1 - c.a_model_at_root));
+    m.insert("a_1".into(), json!(a1));
+    m.insert("a_model_at_root".into(), json!(c.a_model_at_root));
+    m.insert("method".into(), json!(p.method.name()));
+    m.insert("monotonicity".into(), json!(monotonicity(&s.means)));
+    m.insert("template_stage".into(), json!(template.stage));
+    m.insert("integration".into(), json!("trapezoid rule on the recorded series, linear interpolation at final_strain; work per unit volume ∫σ dε; A_f = mean over the ensemble"));
+    m
 }
 
 fn write_tables(
