@@ -104,38 +104,79 @@ impl Graph {
 pub fn prune(n: usize, bonds: &[[u32; 2]], bottom: &[bool]) -> Pruned {
     let nb = bonds.len();
     let g = Graph::new(n, bonds, bottom);
-    let ground = n;
-    let mut alive = vec![true; n + 1];
-    let mut edge = vec![true; g.ends.len()];
-    let mut counts = PruneCounts::default();
-
     // bond degree (ground links excluded)
     let mut deg = vec![0usize; n];
     for &[i, j] in bonds {
         deg[i as usize] += 1;
         deg[j as usize] += 1;
     }
-    let kill = |v: usize, alive: &mut Vec<bool>, edge: &mut Vec<bool>, deg: &mut Vec<usize>| {
-        alive[v] = false;
-        for &(w, e) in g.nbrs(v) {
-            if edge[e as usize] {
-                edge[e as usize] = false;
-                if (e as usize) < nb {
-                    deg[w as usize] -= 1;
-                    deg[v] -= 1;
+    let mut net = Network {
+        g: &g,
+        n,
+        nb,
+        bottom,
+        alive: vec![true; n + 1],
+        edge: vec![true; g.ends.len()],
+        deg,
+        counts: PruneCounts::default(),
+    };
+    loop {
+        let mut changed = net.remove_unsupported();
+        changed |= net.strip_dangling();
+        changed |= net.remove_hanging();
+        if !changed {
+            break;
+        }
+    }
+    let kept: Vec<bool> = net.alive[..n].to_vec();
+    let bond_kept: Vec<bool> = net.edge[..nb].to_vec();
+    let mut counts = net.counts;
+    counts.removed_bonds = bond_kept.iter().filter(|&&b| !b).count();
+    Pruned {
+        kept,
+        bond_kept,
+        counts,
+    }
+}
+
+/// The network while it is pruned: which particles and edges are left, the
+/// particles' bond degrees and what was removed so far.
+struct Network<'a> {
+    g: &'a Graph,
+    /// Particles (node `n` is the ground).
+    n: usize,
+    /// Bonds (edges `nb..` are ground links).
+    nb: usize,
+    bottom: &'a [bool],
+    alive: Vec<bool>,
+    edge: Vec<bool>,
+    deg: Vec<usize>,
+    counts: PruneCounts,
+}
+
+impl Network<'_> {
+    /// Remove particle `v` and its edges.
+    fn kill(&mut self, v: usize) {
+        self.alive[v] = false;
+        for &(w, e) in self.g.nbrs(v) {
+            if self.edge[e as usize] {
+                self.edge[e as usize] = false;
+                if (e as usize) < self.nb {
+                    self.deg[w as usize] -= 1;
+                    self.deg[v] -= 1;
                 }
             }
         }
-    };
+    }
 
-    loop {
+    /// Step 1: remove rattlers and the components not holding the bottom.
+    fn remove_unsupported(&mut self) -> bool {
+        let (g, n, ground) = (self.g, self.n, self.n);
         let mut changed = false;
-
-        // 1. rattlers and components not holding the bottom
         for v in 0..n {
-            if alive[v] && deg[v] == 0 {
-                kill(v, &mut alive, &mut edge, &mut deg);
-                counts.rattlers += 1;
+            if self.alive[v] && self.deg[v] == 0 {
+                self.kill(v);
+                self.counts.rattlers += 1;
                 changed = true;
             }
         }
@@ -145,15 +186,15 @@ pub fn prune(n: usize, bonds: &[[u32; 2]], bottom: &[bool]) -> Pruned {
         while let Some(v) = stack.pop() {
             for &(w, e) in g.nbrs(v) {
                 let w = w as usize;
-                if edge[e as usize] && alive[w] && !seen[w] {
+                if self.edge[e as usize] && self.alive[w] && !seen[w] {
                     seen[w] = true;
                     stack.push(w);
                 }
             }
         }
         for s in 0..n {
-            if alive[s] && !seen[s] {
-                counts.detached_clusters += 1;
+            if self.alive[s] && !seen[s] {
+                self.counts.detached_clusters += 1;
                 let mut members = vec![s];
                 seen[s] = true;
                 let mut k = 0;
@@ -162,70 +203,70 @@ pub fn prune(n: usize, bonds: &[[u32; 2]], bottom: &[bool]) -> Pruned {
                     k += 1;
                     for &(w, e) in g.nbrs(v) {
                         let w = w as usize;
-                        if edge[e as usize] && alive[w] && !seen[w] {
+                        if self.edge[e as usize] && self.alive[w] && !seen[w] {
                             seen[w] = true;
                             members.push(w);
                         }
                     }
                 }
                 for &v in &members {
-                    kill(v, &mut alive, &mut edge, &mut deg);
+                    self.kill(v);
                 }
-                counts.detached_particles += members.len();
+                self.counts.detached_particles += members.len();
                 changed = true;
             }
         }
+        changed
+    }
 
-        // 2. fewer than 2 bonds (bottom particles exempt unless bond-less)
-        let strip = |v: usize, deg: &[usize], alive: &[bool]| {
-            alive[v] && (deg[v] == 0 || (!bottom[v] && deg[v] < 2))
-        };
-        let mut queue: Vec<usize> = (0..n).filter(|&v| strip(v, &deg, &alive)).collect();
+    /// Particle `v` is left with fewer than 2 bonds (a bottom particle only
+    /// when bond-less).
+    fn strippable(&self, v: usize) -> bool {
+        self.alive[v] && (self.deg[v] == 0 || (!self.bottom[v] && self.deg[v] < 2))
+    }
+
+    /// Step 2: strip particles with fewer than 2 bonds, repeatedly.
+    fn strip_dangling(&mut self) -> bool {
+        let (g, n) = (self.g, self.n);
+        let mut changed = false;
+        let mut queue: Vec<usize> = (0..n).filter(|&v| self.strippable(v)).collect();
         while let Some(v) = queue.pop() {
-            if !strip(v, &deg, &alive) {
+            if !self.strippable(v) {
                 continue;
             }
             let nb_of_v: Vec<usize> = g
                 .nbrs(v)
                 .iter()
-                .filter(|&&(w, e)| edge[e as usize] && (w as usize) < n)
+                .filter(|&&(w, e)| self.edge[e as usize] && (w as usize) < n)
                 .map(|&(w, _)| w as usize)
                 .collect();
-            kill(v, &mut alive, &mut edge, &mut deg);
-            counts.dangling += 1;
+            self.kill(v);
+            self.counts.dangling += 1;
             changed = true;
             for w in nb_of_v {
-                if strip(w, &deg, &alive) {
+                if self.strippable(w) {
                     queue.push(w);
                 }
             }
         }
-
-        // 3. clusters hanging by one bond: bridges of the ground-augmented graph
-        let hang = hanging(&g, ground, &alive, &edge);
-        if hang.1 > 0 {
-            counts.hanging_clusters += hang.1;
-            for v in 0..n {
-                if hang.0[v] {
-                    kill(v, &mut alive, &mut edge, &mut deg);
-                    counts.hanging_particles += 1;
-                }
-            }
-            changed = true;
-        }
-
-        if !changed {
-            break;
-        }
+        changed
     }
 
-    let kept: Vec<bool> = alive[..n].to_vec();
-    let bond_kept: Vec<bool> = edge[..nb].to_vec();
-    counts.removed_bonds = bond_kept.iter().filter(|&&b| !b).count();
-    Pruned {
-        kept,
-        bond_kept,
-        counts,
+    /// Step 3: remove the clusters hanging by one bond (bridges of the
+    /// ground-augmented graph).
+    fn remove_hanging(&mut self) -> bool {
+        let hang = hanging(self.g, self.n, &self.alive, &self.edge);
+        if hang.1 == 0 {
+            return false;
+        }
+        self.counts.hanging_clusters += hang.1;
+        for v in 0..self.n {
+            if hang.0[v] {
+                self.kill(v);
+                self.counts.hanging_particles += 1;
+            }
+        }
+        true
     }
 }
 
