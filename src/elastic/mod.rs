@@ -338,15 +338,7 @@ fn solve_once(
     let n = specimen.len();
 
     // docs/method.md, section 1.7: floppy parts go before the solve.
-    let ids: Vec<usize> = (0..specimen.bonds.len()).filter(|&b| active[b]).collect();
-    let sub: Vec<[u32; 2]> = ids.iter().map(|&b| specimen.bonds[b]).collect();
-    let mut pruned = prune::prune(n, &sub, &specimen.bottom);
-    let mut full = vec![false; specimen.bonds.len()];
-    for (k, &b) in ids.iter().enumerate() {
-        full[b] = pruned.bond_kept[k];
-    }
-    pruned.counts.removed_bonds = full.iter().filter(|&&k| !k).count();
-    pruned.bond_kept = full;
+    let pruned = prune_active(specimen, active);
     let kept = pruned.kept;
     let bond_kept = pruned.bond_kept;
     let mut counts = pruned.counts;
@@ -366,74 +358,8 @@ fn solve_once(
             .bond(params.section, params.e, g, params.alpha, ri, rj)
     })?;
 
-    // DOF numbering: 3 per surviving particle, constrained ones FIXED,
-    // platen-tied uy mapped to one shared plate DOF.
-    let mut dof = vec![[FIXED; 3]; n];
-    let mut ndof = 0u32;
-    let leftmost = (0..n)
-        .filter(|&i| kept[i] && specimen.bottom[i])
-        .min_by(|&a, &b| specimen.x[a].total_cmp(&specimen.x[b]).then(a.cmp(&b)));
-    let tie_to_plate = params.load == Load::Platen;
-    let mut tied = vec![false; n];
-    for i in 0..n {
-        if !kept[i] {
-            continue;
-        }
-        let (fix_x, fix_y) = if specimen.bottom[i] {
-            match params.bottom {
-                Bottom::Fixed => (true, true),
-                Bottom::Roller => (Some(i) == leftmost, true),
-            }
-        } else {
-            (false, false)
-        };
-        if !fix_x {
-            dof[i][0] = ndof;
-            ndof += 1;
-        }
-        if !fix_y {
-            if tie_to_plate && specimen.top[i] {
-                tied[i] = true;
-            } else {
-                dof[i][1] = ndof;
-                ndof += 1;
-            }
-        }
-        dof[i][2] = ndof;
-        ndof += 1;
-    }
-    let plate = if tie_to_plate && tied.iter().any(|&b| b) {
-        let p = ndof;
-        ndof += 1;
-        for i in 0..n {
-            if tied[i] {
-                dof[i][1] = p;
-            }
-        }
-        Some(p as usize)
-    } else {
-        None
-    };
-    let dofs = Dofs {
-        dof,
-        ndof: ndof as usize,
-    };
-
-    // Loads: σ W t in total, downward.
-    let mut f = vec![0.0; dofs.ndof];
-    let total = params.pressure * specimen.width * t;
-    match plate {
-        Some(p) => f[p] = -total,
-        None => {
-            let sum_d: f64 = top.iter().map(|&i| 2.0 * specimen.r[i]).sum();
-            for &i in &top {
-                let d = dofs.dof[i][1];
-                if d != FIXED {
-                    f[d as usize] -= total * 2.0 * specimen.r[i] / sum_d;
-                }
-            }
-        }
-    }
+    let (dofs, plate) = number_dofs(specimen, params, &kept);
+    let f = loads(specimen, params.pressure, &dofs, plate, &top, t);
 
     let (u, residual, steps, zero_modes) = match params.solver {
         Solver::Static => {
@@ -507,4 +433,108 @@ fn solve_once(
     let kept_particles = res.kept.iter().filter(|&&k| k).count();
     res.coordination_number = 2.0 * net.bonds.len() as f64 / kept_particles as f64;
     Ok(res)
+}
+
+/// Prune the bonds flagged in `active`; the survivors' bond flags indexed
+/// as the specimen's bonds.
+fn prune_active(specimen: &Specimen, active: &[bool]) -> prune::Pruned {
+    let n = specimen.len();
+    let ids: Vec<usize> = (0..specimen.bonds.len()).filter(|&b| active[b]).collect();
+    let sub: Vec<[u32; 2]> = ids.iter().map(|&b| specimen.bonds[b]).collect();
+    let mut pruned = prune::prune(n, &sub, &specimen.bottom);
+    let mut full = vec![false; specimen.bonds.len()];
+    for (k, &b) in ids.iter().enumerate() {
+        full[b] = pruned.bond_kept[k];
+    }
+    pruned.counts.removed_bonds = full.iter().filter(|&&k| !k).count();
+    pruned.bond_kept = full;
+    pruned
+}
+
+/// Number the DOFs of the `kept` particles; also the shared plate DOF, if any.
+fn number_dofs(
+    specimen: &Specimen,
+    params: &ElasticParams,
+    kept: &[bool],
+) -> (Dofs, Option<usize>) {
+    let n = specimen.len();
+    // DOF numbering: 3 per surviving particle, constrained ones FIXED,
+    // platen-tied uy mapped to one shared plate DOF.
+    let mut dof = vec![[FIXED; 3]; n];
+    let mut ndof = 0u32;
+    let leftmost = (0..n)
+        .filter(|&i| kept[i] && specimen.bottom[i])
+        .min_by(|&a, &b| specimen.x[a].total_cmp(&specimen.x[b]).then(a.cmp(&b)));
+    let tie_to_plate = params.load == Load::Platen;
+    let mut tied = vec![false; n];
+    for i in 0..n {
+        if !kept[i] {
+            continue;
+        }
+        let (fix_x, fix_y) = if specimen.bottom[i] {
+            match params.bottom {
+                Bottom::Fixed => (true, true),
+                Bottom::Roller => (Some(i) == leftmost, true),
+            }
+        } else {
+            (false, false)
+        };
+        if !fix_x {
+            dof[i][0] = ndof;
+            ndof += 1;
+        }
+        if !fix_y {
+            if tie_to_plate && specimen.top[i] {
+                tied[i] = true;
+            } else {
+                dof[i][1] = ndof;
+                ndof += 1;
+            }
+        }
+        dof[i][2] = ndof;
+        ndof += 1;
+    }
+    let plate = if tie_to_plate && tied.iter().any(|&b| b) {
+        let p = ndof;
+        ndof += 1;
+        for i in 0..n {
+            if tied[i] {
+                dof[i][1] = p;
+            }
+        }
+        Some(p as usize)
+    } else {
+        None
+    };
+    let dofs = Dofs {
+        dof,
+        ndof: ndof as usize,
+    };
+    (dofs, plate)
+}
+
+/// The load vector: σ W t in total, downward.
+fn loads(
+    specimen: &Specimen,
+    pressure: f64,
+    dofs: &Dofs,
+    plate: Option<usize>,
+    top: &[usize],
+    t: f64,
+) -> Vec<f64> {
+    let mut f = vec![0.0; dofs.ndof];
+    let total = pressure * specimen.width * t;
+    match plate {
+        Some(p) => f[p] = -total,
+        None => {
+            let sum_d: f64 = top.iter().map(|&i| 2.0 * specimen.r[i]).sum();
+            for &i in top {
+                let d = dofs.dof[i][1];
+                if d != FIXED {
+                    f[d as usize] -= total * 2.0 * specimen.r[i] / sum_d;
+                }
+            }
+        }
+    }
+    f
 }
