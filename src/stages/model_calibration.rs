@@ -526,34 +526,32 @@ fn calibrate_strengths(c: &mut Calibrator, m: &mut Micro) -> Result<PhaseOutcome
     Ok(outcome)
 }
 
-/// The root find of c/σ_b for UCS/σ_t = `target` at the current scale:
-/// `Ok(Ok(std))` found (σ of c/σ_b), `Ok(Err(why))` a conflict.
-fn strength_ratio(
-    c: &mut Calibrator,
-    m: &mut Micro,
-    target: f64,
-    tol: f64,
-) -> Result<Result<f64, String>, StageError> {
-    let sb = m.tensile_strength;
-    let at = |c: &mut Calibrator, rho: f64| -> Result<(f64, Stat, Stat), Stop> {
-        let ms = c.evaluate(
-            Phase::Strengths,
-            Micro {
-                cohesion: rho * sb,
-                ..*m
-            },
-        )?;
-        let (u, t) = (ms.ucs.unwrap(), ms.tensile_strength.unwrap());
-        Ok((u.mean / t.mean, u, t))
-    };
+/// One strength sample: c/σ_b, and UCS/σ_t with the two statistics.
+type RatioSample = (f64, (f64, Stat, Stat));
+
+/// UCS/σ_t at c/σ_b = `rho`, at the scale σ_b of `m`.
+fn ratio_at(c: &mut Calibrator, m: &Micro, rho: f64) -> Result<(f64, Stat, Stat), Stop> {
+    let ms = c.evaluate(
+        Phase::Strengths,
+        Micro {
+            cohesion: rho * m.tensile_strength,
+            ..*m
+        },
+    )?;
+    let (u, t) = (ms.ucs.unwrap(), ms.tensile_strength.unwrap());
+    Ok((u.mean / t.mean, u, t))
+}
+
+/// UCS/σ_t at `ratio_samples` geometric points of [cohesion_ratio_min,
+/// cohesion_ratio_max]. It need not be monotone in c/σ_b (measured: it
+/// dips, then rises and flattens), so the samples give the reachable range
+/// and every bracket of the target.
+fn sample_ratios(c: &mut Calibrator, m: &Micro) -> Result<Vec<RatioSample>, StageError> {
     let (rlo, rhi) = (c.p.cohesion_ratio_min, c.p.cohesion_ratio_max);
-    // UCS/σ_t need not be monotone in c/σ_b (measured: it rises, peaks and
-    // falls), so it is sampled first: the samples give the reachable range
-    // and every bracket of the target.
     let rhos = crate::stages::gf_calibration::sample_points(rlo, rhi, c.p.ratio_samples);
     let mut samples = Vec::with_capacity(rhos.len());
     for &rho in &rhos {
-        match at(c, rho) {
+        match ratio_at(c, m, rho) {
             Ok(q) => samples.push((rho, q)),
             Err(Stop::Failed(e)) => return Err(e),
             Err(Stop::Cap) => {
@@ -563,6 +561,20 @@ fn strength_ratio(
             }
         }
     }
+    Ok(samples)
+}
+
+/// The root find of c/σ_b for UCS/σ_t = `target` at the current scale:
+/// `Ok(Ok(std))` found (σ of c/σ_b), `Ok(Err(why))` a conflict.
+fn strength_ratio(
+    c: &mut Calibrator,
+    m: &mut Micro,
+    target: f64,
+    tol: f64,
+) -> Result<Result<f64, String>, StageError> {
+    let sb = m.tensile_strength;
+    let (rlo, rhi) = (c.p.cohesion_ratio_min, c.p.cohesion_ratio_max);
+    let samples = sample_ratios(c, m)?;
     let (qmin, qmax) = samples
         .iter()
         .fold((f64::INFINITY, f64::NEG_INFINITY), |a, s| {
@@ -618,13 +630,26 @@ fn strength_ratio(
         })
         .collect();
     c.ratio_brackets = brackets.len();
-    let bracket = brackets[0];
+    refine_ratio(c, m, brackets[0], target, tol).map(Ok)
+}
+
+/// Illinois inside `bracket` to half the tolerance (the scale step that
+/// follows adds its own error); sets c of `m` and returns σ of c/σ_b.
+fn refine_ratio(
+    c: &mut Calibrator,
+    m: &mut Micro,
+    bracket: Bracket,
+    target: f64,
+    tol: f64,
+) -> Result<f64, StageError> {
+    let sb = m.tensile_strength;
     // Half the tolerance: the scale step that follows adds its own error.
     let tolerance = Tolerance {
         rel_width: 1e-3,
         abs_f: 0.5 * tol * target,
     };
-    let mut f = |rho: f64| at(c, rho).map(|(q, _, _)| q - target);
+    let scale = *m;
+    let mut f = |rho: f64| ratio_at(c, &scale, rho).map(|(q, _, _)| q - target);
     let b = match root::refine(Method::Illinois, bracket, tolerance, &mut f) {
         Ok(b) => b,
         Err(Stop::Failed(e)) => return Err(e),
@@ -660,7 +685,7 @@ fn strength_ratio(
         })
     })
     .map_or(0.0, |s| s.sem());
-    Ok(Ok(parameter_std(sem, slope)))
+    Ok(parameter_std(sem, slope))
 }
 
 pub struct ModelCalibrationStage;
