@@ -216,3 +216,31 @@ stages:
     assert!(row_value(&md, "crack angle").contains("not in this pipeline"));
     assert!(!d.join("out/fig2_strain_energy.png").exists());
 }
+
+/// A model calibration is shown as a table (targets, micro-parameters, the
+/// cost) and a figure (each target's error over the evaluations).
+#[test]
+fn report_shows_a_model_calibration_as_a_table_and_a_figure() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    write(
+        d,
+        "p.yaml",
+        "name: lab\nstages:\n  rect:\n    uses: packing\n    with: {method: random, count: 300, packing_fraction: 0.95, width: 0.01, height: 0.02}\n    sweep: {seed: [1, 2]}\n  cal:\n    uses: model_calibration\n    inputs: {compression: rect}\n    with: {target_youngs_modulus: 20.0e9, target_poisson_ratio: 0.1, packings: 2}\n",
+    );
+    report(d, &[]);
+    let md = std::fs::read_to_string(d.join("out/REPORT.md")).unwrap();
+    assert!(md.contains("## Calibration to a lab sheet"), "{md}");
+    let row = md
+        .lines()
+        .find(|l| l.starts_with("| Young's modulus (in-plane)"))
+        .unwrap_or_else(|| panic!("no modulus row:\n{md}"));
+    assert!(
+        row.contains("2e10") || row.contains("2.000e10") || row.contains("20"),
+        "{row}"
+    );
+    assert!(md.contains("| α |"), "{md}");
+    assert!(md.contains("Converged: true"), "{md}");
+    assert!(d.join("out/model_calibration.png").exists());
+    assert!(d.join("out/model_calibration.svg").exists());
+}

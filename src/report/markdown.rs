@@ -697,6 +697,7 @@ pub(crate) fn report(ctx: &Ctx, figs: &[Fig]) -> String {
     header(ctx, &mut s);
     calibration_check(ctx, &mut s);
     paper_versus_bpmcal(ctx, &mut s);
+    lab_calibration(ctx, &mut s);
     candidate_laws(ctx, &mut s);
     lp_le_per_case(ctx, &mut s);
     figures(figs, &mut s);
@@ -729,6 +730,105 @@ fn paper_versus_bpmcal(ctx: &Ctx, s: &mut String) {
         .collect();
     table(s, &["quantity", "paper", "bpmcal", "source"], &rows);
     s.push_str("The literal DD and nDD (eqs 13–16) measure where the broken bonds lie, not how the cracks run (docs/method.md, section 5); the crack angle is the major axis of the area-weighted covariance of the broken contact points.\n\n");
+}
+
+/// The "Calibration to a lab sheet" section, when the pipeline has a
+/// model calibration: per target, per unknown, the conflict and the cost.
+fn lab_calibration(ctx: &Ctx, s: &mut String) {
+    let i = match ctx.model_calibration() {
+        Found::Absent => return,
+        Found::Failed(m) => {
+            let _ = writeln!(s, "## Calibration to a lab sheet\n\n{m}\n");
+            return;
+        }
+        Found::Ok(i) => i,
+    };
+    s.push_str("## Calibration to a lab sheet\n\n");
+    let n = |k: &str| ctx.num(i, k);
+    let rows: Vec<Vec<String>> = [
+        ("Young's modulus (in-plane)", "youngs_modulus", "Pa"),
+        ("Poisson's ratio (in-plane)", "poisson_ratio", ""),
+        ("UCS", "ucs", "Pa"),
+        ("tensile strength", "tensile_strength", "Pa"),
+    ]
+    .iter()
+    .filter_map(|&(what, key, unit)| {
+        let target = n(&format!("{key}_target"))?;
+        let achieved = n(&format!("{key}_achieved"))?;
+        let std = n(&format!("{key}_achieved_std")).unwrap_or(f64::NAN);
+        let error = n(&format!("{key}_error"))?;
+        Some(vec![
+            what.to_string(),
+            format!("{} {unit}", num(target, 4)),
+            format!("{} ± {} {unit}", num(achieved, 4), num(std, 2)),
+            pct(error),
+            src_summary(
+                ctx,
+                i,
+                &[&format!("{key}_achieved"), &format!("{key}_error")],
+            ),
+        ])
+    })
+    .collect();
+    table(
+        s,
+        &[
+            "target",
+            "value",
+            "achieved (ensemble mean ± std)",
+            "error",
+            "source",
+        ],
+        &rows,
+    );
+    let unknowns: Vec<Vec<String>> = [
+        ("α", "alpha", "alpha_std"),
+        ("stiffness formula's ν", "nu", "nu_std"),
+        (
+            "bond tensile strength σ_b (Pa)",
+            "tensile_strength",
+            "tensile_strength_std",
+        ),
+        ("bond cohesion c (Pa)", "cohesion", "cohesion_std"),
+    ]
+    .iter()
+    .filter_map(|&(what, key, std)| {
+        let v = n(key)?;
+        let sd = n(std).map_or("–".to_string(), |x| num(x, 2));
+        Some(vec![
+            what.to_string(),
+            num(v, 4),
+            sd,
+            src_summary(ctx, i, &[key]),
+        ])
+    })
+    .collect();
+    table(
+        s,
+        &["micro-parameter", "calibrated", "std", "source"],
+        &unknowns,
+    );
+    let converged = ctx.summary(i).get("converged").and_then(|v| v.as_bool());
+    let _ = writeln!(
+        s,
+        "Converged: {}; {} evaluations, {} DEM runs ({} ran this time), {} s.\n",
+        converged.map_or("–".into(), |c| c.to_string()),
+        n("evaluations").map_or("–".into(), |x| format!("{x:.0}")),
+        n("dem_runs").map_or("–".into(), |x| format!("{x:.0}")),
+        n("dem_runs_ran").map_or("–".into(), |x| format!("{x:.0}")),
+        n("wall_s").map_or("–".into(), |x| format!("{x:.1}")),
+    );
+    if let Some(c) = ctx.text(i, "conflict") {
+        let _ = writeln!(s, "**Conflict:** {c}\n");
+    }
+    if ctx
+        .summary(i)
+        .get("cohesion_ratio_identifiable")
+        .and_then(|v| v.as_bool())
+        == Some(false)
+    {
+        s.push_str("UCS/σ_t did not identify c/σ_b (its sampled range is within three of its standard errors): the closest sample was kept (docs/method.md, section 4.5).\n\n");
+    }
 }
 
 /// The line saying why the α fit has nothing to show (absent or failed).

@@ -37,12 +37,13 @@ pub struct ReportOutcome {
 }
 
 /// Stage types the report reads.
-const REPORTED: [&str; 5] = [
+const REPORTED: [&str; 6] = [
     "alpha_fit",
     "fem_reference",
     "compression_test",
     "fracture_statistics",
     "gf_calibration",
+    "model_calibration",
 ];
 
 /// The directory relative `path` parameters of `plan` resolve against, as
@@ -240,6 +241,10 @@ impl Ctx<'_> {
 
     pub fn gf(&self) -> Found {
         self.first_of("gf_calibration")
+    }
+
+    pub fn model_calibration(&self) -> Found {
+        self.first_of("model_calibration")
     }
 
     pub fn summary(&self, i: usize) -> &serde_json::Map<String, Json> {

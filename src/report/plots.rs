@@ -142,7 +142,64 @@ pub(crate) fn render_all(ctx: &Ctx, files: &mut Vec<PathBuf>) -> Vec<Fig> {
         "gf_calibration",
         &|i| gf_curves(ctx, i),
     );
+    if let Found::Ok(_) = ctx.model_calibration() {
+        push(
+            "model_calibration",
+            "Calibration to a lab sheet: each target's error over the evaluations",
+            ctx.model_calibration(),
+            "model_calibration",
+            &|i| model_calibration_fig(ctx, i),
+        );
+    }
     figs
+}
+
+/// Each target's relative error (%) against the evaluation number, from a
+/// model calibration's `history`.
+fn model_calibration_fig(ctx: &Ctx, i: usize) -> Result<String, String> {
+    let (t, path) = ctx.table(i, "history")?;
+    let e = |e: crate::artifact::TableError| e.to_string();
+    let mut series = Vec::new();
+    for (k, (col, name)) in [
+        ("youngs_modulus_error", "Young's modulus"),
+        ("poisson_ratio_error", "Poisson's ratio"),
+        ("ucs_error", "UCS"),
+        ("tensile_strength_error", "tensile strength"),
+    ]
+    .iter()
+    .enumerate()
+    {
+        let v = t.f64s(&path, col).map_err(e)?;
+        let points: Vec<(f64, f64)> = v
+            .iter()
+            .enumerate()
+            .filter(|(_, x)| x.is_finite())
+            .map(|(n, x)| (n as f64, 100.0 * x))
+            .collect();
+        if !points.is_empty() {
+            series.push(Series {
+                name: name.to_string(),
+                points,
+                style: Style::line_points(PALETTE[k % PALETTE.len()], MARKERS[k % MARKERS.len()]),
+            });
+        }
+    }
+    if series.is_empty() {
+        return Err("the history has no target error".into());
+    }
+    line_chart(
+        &ctx.out_dir.join("model_calibration"),
+        "Calibration to a lab sheet: error of each target",
+        "evaluation",
+        "ensemble mean / target − 1 (%)",
+        &series,
+        None,
+    )
+    .map_err(fe)?;
+    Ok(format!(
+        "The relative error of each target's ensemble mean at every evaluation (the elastic phases measure E and ν, the strength phase UCS and σ_t). Data: `history` of `{}`.",
+        ctx.reports[i].instance
+    ))
 }
 
 /// Columns of the α fit's `packings` output.
