@@ -355,13 +355,8 @@ impl RunProgress {
     }
 }
 
-/// Run the compression test. `progress` is told where the run stands at
-/// every measured row (every `output_interval` steps) and once at the end.
-pub fn run_compression(
-    spec: &Specimen,
-    params: &CompressionParams,
-    progress: &mut dyn FnMut(&RunProgress),
-) -> Result<CompressionResult, DemError> {
+/// The driver's own parameter checks (the engine checks its own).
+fn check_params(spec: &Specimen, params: &CompressionParams) -> Result<(), DemError> {
     let v = params.platen_velocity;
     check(
         "platen_velocity",
@@ -396,7 +391,16 @@ pub fn run_compression(
     let (w, h) = (spec.width, spec.height);
     check("width", w, w > 0.0 && w.is_finite(), "must be positive")?;
     check("height", h, h > 0.0 && h.is_finite(), "must be positive")?;
-    let mut eng = Engine::new(spec, &params.engine)?;
+    Ok(())
+}
+
+/// Prescribe the platen rows (bottom: group 1, top: group 2, both held
+/// vertically) and check the notch fits.
+fn hold_platens(
+    spec: &Specimen,
+    params: &CompressionParams,
+    eng: &mut Engine,
+) -> Result<(), DemError> {
     let n = eng.n;
     let (mut nb, mut nt) = (0, 0);
     for p in 0..n {
@@ -431,6 +435,115 @@ pub fn run_compression(
             });
         }
     }
+    Ok(())
+}
+
+/// The elastic constants and how they were measured.
+struct ElasticConstants {
+    youngs: f64,
+    poisson: f64,
+    window: ElasticWindow,
+    kinetic_ratio: f64,
+}
+
+/// E and ν over the elastic window: rows from `after_transient` (the ramp
+/// plus two transit times; `after_ramp` when that leaves fewer than three
+/// rows) up to the peak, below half the peak stress once a bond broke.
+fn elastic_constants(
+    series: &[SeriesRow],
+    broke: bool,
+    peak: f64,
+    peak_strain: f64,
+    after_transient: f64,
+    after_ramp: f64,
+    sign: f64,
+) -> ElasticConstants {
+    let window = |t0: f64| -> Vec<&SeriesRow> {
+        series
+            .iter()
+            .filter(|r| {
+                r.time >= t0
+                    && r.axial_strain <= peak_strain
+                    && (!broke || r.axial_stress <= 0.5 * peak)
+            })
+            .collect()
+    };
+    let mut win = window(after_transient);
+    if win.len() < 3 {
+        win = window(after_ramp);
+    }
+    let youngs = slope(
+        &win.iter()
+            .map(|r| (r.axial_strain, r.axial_stress))
+            .collect::<Vec<_>>(),
+    );
+    // ν = −ε_lateral/ε_axial with both signed: lateral expansion under
+    // compression, contraction under tension.
+    let poisson = sign
+        * slope(
+            &win.iter()
+                .map(|r| (r.axial_strain, r.lateral_strain))
+                .collect::<Vec<_>>(),
+        );
+    let elastic_window = ElasticWindow {
+        strain_from: win.first().map_or(f64::NAN, |r| r.axial_strain),
+        strain_to: win.last().map_or(f64::NAN, |r| r.axial_strain),
+        rows: win.len(),
+    };
+    let kinetic_ratio = win
+        .iter()
+        .filter(|r| r.ledger.external_work > 0.0)
+        .map(|r| r.ledger.kinetic / r.ledger.external_work)
+        .fold(0.0f64, f64::max);
+    ElasticConstants {
+        youngs,
+        poisson,
+        window: elastic_window,
+        kinetic_ratio,
+    }
+}
+
+/// Secant modulus at half the peak stress and the tangent modulus over
+/// 20–60 % of it, before the peak (Pa).
+fn secant_tangent(series: &[SeriesRow], peak: f64, peak_strain: f64) -> (f64, f64) {
+    let pre: Vec<&SeriesRow> = series
+        .iter()
+        .filter(|r| r.axial_strain <= peak_strain)
+        .collect();
+    let secant = pre
+        .windows(2)
+        .find(|p| p[0].axial_stress < 0.5 * peak && p[1].axial_stress >= 0.5 * peak)
+        .map(|p| {
+            let (a, b) = (p[0], p[1]);
+            let e50 = a.axial_strain
+                + (0.5 * peak - a.axial_stress) / (b.axial_stress - a.axial_stress)
+                    * (b.axial_strain - a.axial_strain);
+            0.5 * peak / e50
+        })
+        .unwrap_or(f64::NAN);
+    let tangent = slope(
+        &pre.iter()
+            .filter(|r| r.axial_stress >= 0.2 * peak && r.axial_stress <= 0.6 * peak)
+            .map(|r| (r.axial_strain, r.axial_stress))
+            .collect::<Vec<_>>(),
+    );
+    (secant, tangent)
+}
+
+/// Run the compression test. `progress` is told where the run stands at
+/// every measured row (every `output_interval` steps) and once at the end.
+pub fn run_compression(
+    spec: &Specimen,
+    params: &CompressionParams,
+    progress: &mut dyn FnMut(&RunProgress),
+) -> Result<CompressionResult, DemError> {
+    check_params(spec, params)?;
+    let v = params.platen_velocity;
+    let (sd, ms) = (params.stop_drop, params.max_strain);
+    let (w, h) = (spec.width, spec.height);
+    let mut eng = Engine::new(spec, &params.engine)?;
+    let n = eng.n;
+    hold_platens(spec, params, &mut eng)?;
     let notched = cut_notch(spec, &mut eng, params.notch_depth);
     let top: Vec<usize> = (0..n).filter(|&p| spec.top[p]).collect();
     let t = eng.thickness;
@@ -549,45 +662,17 @@ pub fn run_compression(
         stop_drop: sd,
         done: true,
     });
-    // Elastic constants over the elastic window.
     let broke = !eng.breaks.is_empty();
-    let window = |t0: f64| -> Vec<&SeriesRow> {
-        series
-            .iter()
-            .filter(|r| {
-                r.time >= t0
-                    && r.axial_strain <= peak_strain
-                    && (!broke || r.axial_stress <= 0.5 * peak)
-            })
-            .collect()
-    };
-    let mut win = window(rt + 2.0 * transit);
-    if win.len() < 3 {
-        win = window(rt);
-    }
-    let youngs = slope(
-        &win.iter()
-            .map(|r| (r.axial_strain, r.axial_stress))
-            .collect::<Vec<_>>(),
+    let el = elastic_constants(
+        &series,
+        broke,
+        peak,
+        peak_strain,
+        rt + 2.0 * transit,
+        rt,
+        sign,
     );
-    // ν = −ε_lateral/ε_axial with both signed: lateral expansion under
-    // compression, contraction under tension.
-    let poisson = sign
-        * slope(
-            &win.iter()
-                .map(|r| (r.axial_strain, r.lateral_strain))
-                .collect::<Vec<_>>(),
-        );
-    let elastic_window = ElasticWindow {
-        strain_from: win.first().map_or(f64::NAN, |r| r.axial_strain),
-        strain_to: win.last().map_or(f64::NAN, |r| r.axial_strain),
-        rows: win.len(),
-    };
-    let kinetic_ratio = win
-        .iter()
-        .filter(|r| r.ledger.external_work > 0.0)
-        .map(|r| r.ledger.kinetic / r.ledger.external_work)
-        .fold(0.0f64, f64::max);
+    let kinetic_ratio = el.kinetic_ratio;
     let overstress = rho_eff
         * wave_speed
         * v
@@ -597,32 +682,12 @@ pub fn run_compression(
             1.0
         }
         / peak;
-    let pre: Vec<&SeriesRow> = series
-        .iter()
-        .filter(|r| r.axial_strain <= peak_strain)
-        .collect();
-    let secant = pre
-        .windows(2)
-        .find(|p| p[0].axial_stress < 0.5 * peak && p[1].axial_stress >= 0.5 * peak)
-        .map(|p| {
-            let (a, b) = (p[0], p[1]);
-            let e50 = a.axial_strain
-                + (0.5 * peak - a.axial_stress) / (b.axial_stress - a.axial_stress)
-                    * (b.axial_strain - a.axial_strain);
-            0.5 * peak / e50
-        })
-        .unwrap_or(f64::NAN);
-    let tangent = slope(
-        &pre.iter()
-            .filter(|r| r.axial_stress >= 0.2 * peak && r.axial_stress <= 0.6 * peak)
-            .map(|r| (r.axial_strain, r.axial_stress))
-            .collect::<Vec<_>>(),
-    );
+    let (secant, tangent) = secant_tangent(&series, peak, peak_strain);
     let last = series.last().copied();
     let summary = CompressionSummary {
-        youngs_modulus: youngs,
-        poisson_ratio: poisson,
-        elastic_window,
+        youngs_modulus: el.youngs,
+        poisson_ratio: el.poisson,
+        elastic_window: el.window,
         secant_modulus: secant,
         tangent_modulus: tangent,
         peak_stress: peak,
