@@ -142,3 +142,32 @@ fn a_granite_sheet_is_refused_with_the_conflict_and_the_closest_reachable_values
     assert!(ran < 0.5 * runs, "{ran} of {runs} runs ran again");
     assert!(num(c2, "ucs_error") < -0.3);
 }
+
+/// With `tensile_test: direct` the tensile strength is the tension test's
+/// peak stress on the rectangles; a single strength target is met by the
+/// scale of σ_b and c at the start ratio, and the material reproduces it.
+#[test]
+fn a_direct_tensile_target_alone_is_met_by_the_scale_of_the_strengths() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    write(
+        d,
+        "direct.yaml",
+        &format!(
+            "stages:\n{}  cal:\n    uses: model_calibration\n    inputs: {{compression: mrect}}\n    with: {{target_tensile_strength: 2.0e6, tensile_test: direct, cohesion_ratio_start: 2.0, packings: 2, platen_velocity: 0.01}}\n  pull:\n    uses: tension_test\n    inputs: {{packing: mrect, material: cal}}\n    with: {{platen_velocity: 0.01}}\n",
+            specimens("11, 12", "m")
+        ),
+    );
+    let doc = run_json(d, "direct.yaml", &[]);
+    let c = stage(&doc, "cal");
+    eprintln!("direct: {}", c["summary"]);
+    assert_eq!(c["summary"]["converged"], true);
+    assert!(num(c, "tensile_strength_error").abs() <= 0.02);
+    assert!(rel(num(c, "cohesion") / num(c, "tensile_strength"), 2.0) < 1e-12);
+    // The material's tension tests are the calibration's own runs.
+    let (mean, _) = ensemble(&doc, "pull", "peak_stress");
+    assert!(
+        rel(mean, num(c, "tensile_strength_achieved")) < 1e-9,
+        "{mean}"
+    );
+}

@@ -245,33 +245,38 @@ impl<'a> Calibrator<'a> {
         let mut out = Measured::default();
         let base = self.test_params(&m);
         if phase == Phase::Strengths {
-            out.ucs = Some(self.ensemble(
-                "compression_test",
-                &base,
-                &self.compression,
-                "peak_stress",
-                &mut count,
-            )?);
-            out.tensile_strength = match self.p.tensile_test {
-                TensileTest::Brazilian => {
-                    let mut b = base.clone();
-                    b.insert("loading_arc".into(), json!(self.p.loading_arc));
-                    Some(self.ensemble(
-                        "brazilian_test",
-                        &b,
-                        &self.brazilian,
-                        "tensile_strength_measured",
-                        &mut count,
-                    )?)
-                }
-                TensileTest::Direct => Some(self.ensemble(
-                    "tension_test",
+            // Only the tests a target needs run.
+            if self.targets.ucs.is_some() {
+                out.ucs = Some(self.ensemble(
+                    "compression_test",
                     &base,
                     &self.compression,
                     "peak_stress",
                     &mut count,
-                )?),
-            };
+                )?);
+            }
+            if self.targets.tensile_strength.is_some() {
+                out.tensile_strength = Some(match self.p.tensile_test {
+                    TensileTest::Brazilian => {
+                        let mut b = base.clone();
+                        b.insert("loading_arc".into(), json!(self.p.loading_arc));
+                        self.ensemble(
+                            "brazilian_test",
+                            &b,
+                            &self.brazilian,
+                            "tensile_strength_measured",
+                            &mut count,
+                        )?
+                    }
+                    TensileTest::Direct => self.ensemble(
+                        "tension_test",
+                        &base,
+                        &self.compression,
+                        "peak_stress",
+                        &mut count,
+                    )?,
+                });
+            }
         } else {
             // Unbreakable: the strengths do not matter, and fixed values
             // keep the elastic runs' keys (and cache) independent of them.
