@@ -3,9 +3,7 @@
 //! a rerun, then one changed target; DEM runs and wall time per row, the
 //! largest target error on the calibration's own packings as the error.
 
-use std::path::Path;
-
-use super::{timed, Row};
+use super::Row;
 
 /// The twin's chosen micro-parameters: α, the stiffness formula's ν, σ_b
 /// (Pa), c (Pa).
@@ -56,28 +54,6 @@ pub fn calibration_pipeline(targets: [f64; 4]) -> String {
     )
 }
 
-/// `bpmcal run p.yaml --json` in `dir` with `args`: the document and the
-/// process wall time.
-fn run(dir: &Path, file: &str, args: &[&str]) -> Result<(serde_json::Value, f64), String> {
-    let exe = super::exe()?;
-    let (o, wall, _) = timed(|| {
-        std::process::Command::new(&exe)
-            .args(["run", file, "--json", "--store", "store"])
-            .args(args)
-            .current_dir(dir)
-            .output()
-    });
-    let o = o.map_err(|e| e.to_string())?;
-    if !o.status.success() {
-        return Err(format!(
-            "bpmcal run {file} {args:?}: {}",
-            String::from_utf8_lossy(&o.stderr).trim()
-        ));
-    }
-    let doc = serde_json::from_slice(&o.stdout).map_err(|e| e.to_string())?;
-    Ok((doc, wall))
-}
-
 /// The ensemble mean of summary `key` over the instances of `stage`.
 fn mean(doc: &serde_json::Value, stage: &str, key: &str) -> f64 {
     let v: Vec<f64> = doc["stages"]
@@ -119,7 +95,7 @@ pub fn run_group(_quick: bool, rows: &mut Vec<Row>) -> Result<(), String> {
     let dir = super::engine::tempfile_dir()?;
     let w = |f: &str, t: &str| std::fs::write(dir.join(f), t).map_err(|e| e.to_string());
     w("lab.yaml", &lab_pipeline())?;
-    let (lab, _) = run(&dir, "lab.yaml", &[])?;
+    let (lab, _) = super::run_cli(&dir, "lab.yaml", &[])?;
     let targets = [
         mean(&lab, "ucs", "youngs_modulus"),
         mean(&lab, "ucs", "poisson_ratio"),
@@ -127,7 +103,7 @@ pub fn run_group(_quick: bool, rows: &mut Vec<Row>) -> Result<(), String> {
         mean(&lab, "brazil", "tensile_strength_measured"),
     ];
     w("cal.yaml", &calibration_pipeline(targets))?;
-    let (doc, cold) = run(&dir, "cal.yaml", &["--target", "cal"])?;
+    let (doc, cold) = super::run_cli(&dir, "cal.yaml", &["--target", "cal"])?;
     let s = summary(&doc, "cal");
     let worst = ["youngs_modulus", "poisson_ratio", "ucs", "tensile_strength"]
         .iter()
@@ -150,7 +126,7 @@ pub fn run_group(_quick: bool, rows: &mut Vec<Row>) -> Result<(), String> {
             f("cohesion") / 1e6
         ),
     ));
-    let (_, warm) = run(&dir, "cal.yaml", &["--target", "cal"])?;
+    let (_, warm) = super::run_cli(&dir, "cal.yaml", &["--target", "cal"])?;
     rows.push(row(
         "twin calibration, rerun",
         warm,
@@ -158,7 +134,7 @@ pub fn run_group(_quick: bool, rows: &mut Vec<Row>) -> Result<(), String> {
         "every instance cached: no DEM run".into(),
     ));
     let set = format!("cal.target_ucs={:e}", 1.02 * targets[2]);
-    let (doc, changed) = run(&dir, "cal.yaml", &["--target", "cal", "--set", &set])?;
+    let (doc, changed) = super::run_cli(&dir, "cal.yaml", &["--target", "cal", "--set", &set])?;
     let s = summary(&doc, "cal");
     rows.push(row(
         "twin calibration, UCS target +2 %",

@@ -60,6 +60,32 @@ pub fn exe() -> Result<std::path::PathBuf, String> {
     .clone()
 }
 
+/// `bpmcal run FILE --json --store store` in `dir` with `args`: the document and the
+/// process wall time.
+pub fn run_cli(
+    dir: &std::path::Path,
+    file: &str,
+    args: &[&str],
+) -> Result<(serde_json::Value, f64), String> {
+    let exe = exe()?;
+    let (o, wall, _) = timed(|| {
+        std::process::Command::new(&exe)
+            .args(["run", file, "--json", "--store", "store"])
+            .args(args)
+            .current_dir(dir)
+            .output()
+    });
+    let o = o.map_err(|e| e.to_string())?;
+    if !o.status.success() {
+        return Err(format!(
+            "bpmcal run {file} {args:?}: {}",
+            String::from_utf8_lossy(&o.stderr).trim()
+        ));
+    }
+    let doc = serde_json::from_slice(&o.stdout).map_err(|e| e.to_string())?;
+    Ok((doc, wall))
+}
+
 /// The 1-minute load average (first field of /proc/loadavg), or "?".
 pub fn loadavg() -> String {
     std::fs::read_to_string("/proc/loadavg")

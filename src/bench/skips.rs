@@ -28,22 +28,7 @@ stages:
 "#;
 
 fn bpmcal(dir: &Path, args: &[&str]) -> Result<f64, String> {
-    let exe = super::exe()?;
-    let (o, wall, _) = timed(|| {
-        std::process::Command::new(&exe)
-            .args(["run", "p.yaml", "--json", "--store", "store"])
-            .args(args)
-            .current_dir(dir)
-            .output()
-    });
-    let o = o.map_err(|e| e.to_string())?;
-    if !o.status.success() {
-        return Err(format!(
-            "bpmcal run {args:?}: {}",
-            String::from_utf8_lossy(&o.stderr).trim()
-        ));
-    }
-    Ok(wall)
+    super::run_cli(dir, "p.yaml", args).map(|(_, wall)| wall)
 }
 
 fn row(case: &str, resolution: &str, time_s: f64, reference: &str, extra: String) -> Row {
