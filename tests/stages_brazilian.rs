@@ -176,3 +176,20 @@ fn brazilian_test_refuses_a_notch_and_a_rectangle() {
     assert!(!o.status.success());
     assert!(stderr(&o).contains("shape: disc"), "{}", stderr(&o));
 }
+
+/// A disc given to a test that loads a rectangle's rows is refused with the
+/// right stage named, not a run that fails on missing platens.
+#[test]
+fn a_disc_is_refused_by_the_compression_test() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    write(
+        d,
+        "p.yaml",
+        "stages:\n  disc:\n    uses: packing\n    with: {shape: disc, diameter: 0.02, method: lattice, radius: 0.5e-3}\n  comp:\n    uses: compression_test\n    inputs: {packing: disc}\n    with: {alpha: 1.0}\n",
+    );
+    let o = bpmcal(d, &["run", "p.yaml"]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("is a disc"), "{}", stderr(&o));
+    assert!(stderr(&o).contains("brazilian_test"), "{}", stderr(&o));
+}

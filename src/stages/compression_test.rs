@@ -290,6 +290,7 @@ fn run_test(ctx: &StageContext, direction: LoadDirection) -> Result<Map<String, 
     let mut p: CompressionStageParams = ctx.typed()?;
     let material = apply_material(ctx, &mut p)?;
     let pin = ctx.input("packing")?;
+    super::packing::require_rectangle(pin, "the compression and tension tests")?;
     let spec = load_specimen(pin)?;
     let req = AlphaRequest {
         alpha: p.alpha,

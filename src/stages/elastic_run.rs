@@ -92,6 +92,7 @@ impl Stage for ElasticRunStage {
     fn run(&self, ctx: &StageContext) -> Result<Map<String, Json>, StageError> {
         let p: ElasticStageParams = ctx.typed()?;
         let pin = ctx.input("packing")?;
+        super::packing::require_rectangle(pin, "elastic_run")?;
         let spec = load_specimen(pin)?;
         let req = AlphaRequest {
             alpha: p.alpha,

@@ -551,6 +551,21 @@ impl Stage for PackingStage {
     }
 }
 
+/// Refuse a disc packing where a rectangle is needed (a disc has no top
+/// and bottom rows to load): `stage` names the consumer.
+pub fn require_rectangle(
+    input: &crate::pipeline::stage::InputRef,
+    stage: &str,
+) -> Result<(), StageError> {
+    if input.summary_str("shape") == Some("disc") {
+        return Err(StageError::bad(format!(
+            "input `packing` ({}) is a disc: {stage} loads a rectangle's top and bottom rows; a disc is for brazilian_test",
+            input.id
+        )));
+    }
+    Ok(())
+}
+
 /// Rebuild the [`Specimen`] from a packing stage's artifacts.
 pub fn load_specimen(input: &crate::pipeline::stage::InputRef) -> Result<Specimen, StageError> {
     let path = input.output("particles")?;
