@@ -624,13 +624,8 @@ fn print_run_report(report: &RunReport, json: bool, dry_run: bool) {
 fn first_failure_exit(report: &RunReport) -> Result<(), Exit> {
     if let Some(f) = report.first_failure() {
         let reason = f.reason.clone().unwrap_or_default();
-        let code = if reason.starts_with("bad input") {
-            2
-        } else {
-            1
-        };
         return Err(Exit {
-            code,
+            code: f.failure.map_or(1, |k| k.exit_code()),
             message: format!("stage `{}` ({}) failed: {reason}", f.instance, f.uses),
         });
     }

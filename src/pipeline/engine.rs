@@ -375,6 +375,7 @@ impl<'a> Engine<'a> {
             summary: serde_json::Map::new(),
             outputs: BTreeMap::new(),
             reason: outcome.reason(),
+            failure: outcome.failure_kind(),
             dynamic: Vec::new(),
             telemetry: serde_json::Map::new(),
             script: None,

@@ -42,6 +42,10 @@ pub struct InstanceReport {
     /// Why the instance ran, would run, was skipped or failed.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub reason: Option<String>,
+    /// What kind of failure (status `failed` only): the exit code comes
+    /// from this, never from the reason's text.
+    #[serde(skip)]
+    pub failure: Option<FailureKind>,
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub dynamic: Vec<String>,
     /// The manifest's telemetry (run facts such as times; never data).
@@ -69,13 +73,35 @@ impl RunReport {
     pub fn instance_with_key(&self, key: &str) -> Option<&InstanceReport> {
         self.stages.iter().find(|r| r.key.as_deref() == Some(key))
     }
+    /// The first instance that failed of its own accord (not because an
+    /// upstream instance failed).
     pub fn first_failure(&self) -> Option<&InstanceReport> {
         self.stages.iter().find(|r| {
             r.status == Status::Failed
-                && r.reason
-                    .as_deref()
-                    .is_some_and(|m| !m.starts_with("upstream"))
+                && r.failure.is_some_and(|k| k != FailureKind::UpstreamFailed)
         })
+    }
+}
+
+/// The kind of an instance's failure, as the exit code sees it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FailureKind {
+    /// The user's input is wrong.
+    BadInput,
+    /// The computation failed or panicked.
+    Failed,
+    /// Not run because an instance it reads failed.
+    UpstreamFailed,
+}
+
+impl FailureKind {
+    /// The process exit code of a run whose first own failure is of this
+    /// kind: 2 for bad input, 1 otherwise.
+    pub fn exit_code(self) -> i32 {
+        match self {
+            FailureKind::BadInput => 2,
+            FailureKind::Failed | FailureKind::UpstreamFailed => 1,
+        }
     }
 }
 
@@ -327,8 +353,94 @@ impl Outcome {
         }
     }
 
+    /// The kind of failure, for `failed` outcomes.
+    pub fn failure_kind(&self) -> Option<FailureKind> {
+        match self {
+            Outcome::Failed {
+                failure: Failure::BadInput(_),
+                ..
+            } => Some(FailureKind::BadInput),
+            Outcome::Failed { .. } => Some(FailureKind::Failed),
+            Outcome::Skipped(SkipReason::UpstreamFailed { .. }) => {
+                Some(FailureKind::UpstreamFailed)
+            }
+            _ => None,
+        }
+    }
+
     /// A real failure of this instance (not one inherited from upstream).
     pub fn is_own_failure(&self) -> bool {
         matches!(self, Outcome::Failed { .. })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn report_of(outcomes: Vec<Outcome>) -> RunReport {
+        let stages = outcomes
+            .iter()
+            .enumerate()
+            .map(|(k, o)| InstanceReport {
+                name: format!("s{k}"),
+                uses: "packing".into(),
+                instance: format!("s{k}"),
+                key: o.key().map(str::to_string),
+                status: o.status(),
+                wall_s: 0.0,
+                summary: serde_json::Map::new(),
+                outputs: BTreeMap::new(),
+                reason: o.reason(),
+                failure: o.failure_kind(),
+                dynamic: Vec::new(),
+                telemetry: serde_json::Map::new(),
+                script: None,
+            })
+            .collect();
+        RunReport {
+            pipeline: "p".into(),
+            stages,
+            wall_s: 0.0,
+        }
+    }
+
+    /// The exit code used to be read off the reason's text: a computation
+    /// failure whose message happened to begin with "bad input" exited 2,
+    /// and an own failure whose message began with "upstream" was skipped.
+    #[test]
+    fn exit_code_comes_from_the_failure_kind_not_the_message_text() {
+        let upstream = Outcome::Skipped(SkipReason::UpstreamFailed {
+            upstream: "a".into(),
+        });
+        let failed = Outcome::Failed {
+            key: None,
+            failure: Failure::Failed("bad input file reached the solver".into()),
+        };
+        let r = report_of(vec![upstream.clone(), failed]);
+        let f = r.first_failure().expect("an own failure");
+        assert_eq!(f.instance, "s1");
+        assert_eq!(f.failure.map(|k| k.exit_code()), Some(1));
+
+        let bad = Outcome::Failed {
+            key: None,
+            failure: Failure::BadInput("upstream parameter `x` is negative".into()),
+        };
+        let r = report_of(vec![upstream, bad]);
+        let f = r.first_failure().expect("an own failure");
+        assert_eq!(f.instance, "s1");
+        assert_eq!(f.failure.map(|k| k.exit_code()), Some(2));
+
+        let panicked = Outcome::Failed {
+            key: None,
+            failure: Failure::Panicked {
+                instance: "s0".into(),
+                message: None,
+            },
+        };
+        assert_eq!(
+            report_of(vec![panicked]).first_failure().unwrap().failure,
+            Some(FailureKind::Failed)
+        );
     }
 }
