@@ -10,12 +10,13 @@ doc: >-
   section, the slab thickness for a slab). Strain is the jaw displacement / D.
 params:
   loading_arc: {type: float, unit: deg, default: 15.0, min: 0, exclusive_min: true, max: 90, doc: "the jaws' loading arc 2α: each jaw holds the rim disks whose centre lies within α of the vertical through the disc's centre (ISRM curved jaws touch about 10–15° at failure)"}
-  density: {type: float, unit: kg/m³, default: 2500.0, min: 0, exclusive_min: true, doc: particle density ρ}
+  density: {type: float, unit: kg/m³, default: 2500.0, min: 0, exclusive_min: true, doc: "particle density ρ: a disk carries the mass of its slice, m = ρ π r² t and I = ½ m r², with t the section thickness (2 r̄ for section paper, slab_thickness for slab); to match a code with spheres of the same density give ρ·(4r/3t) of a typical disk, or match the total mass"}
   E: {type: float, unit: Pa, default: 30.0e9, min: 0, exclusive_min: true, max: 1.0e15, doc: Young's modulus of the material}
-  nu: {type: float, default: 0.22, min: -1, exclusive_min: true, max: 0.5, exclusive_max: true, doc: "Poisson's ratio (dimensionless; the paper's compression test uses 0.22)"}
+  nu: {type: float, default: 0.22, min: -1, exclusive_min: true, max: 0.5, exclusive_max: true, doc: "Poisson's ratio of the material (dimensionless; the paper's compression test uses 0.22): the α calibration's continuum ν, and the bonds' ks/kn = G/E = 1/(2(1+ν)) unless ks_kn is given"}
+  ks_kn: {type: float, min: 0, exclusive_min: true, max: 100, optional: true, doc: "shear-to-normal stiffness ratio ks/kn of every bond instead of 1/(2(1+ν)) (dimensionless; for eqs 1, 5 and 6; YADE JCFpm's and CohFrict's `poisson`, e.g. 0.3, which ν < 0.5 cannot reach); refused with α from an alpha_fit input (its elastic runs used G/E; give alpha) or with a material input"}
   stiffness: {type: enum, values: [eq1, eq5, eq6, explicit], default: eq6, doc: contact stiffness formula}
-  kn: {type: float, unit: N/m, min: 0, exclusive_min: true, max: 1.0e20, optional: true, doc: normal stiffness (stiffness explicit)}
-  ks: {type: float, unit: N/m, min: 0, max: 1.0e20, optional: true, doc: shear stiffness (stiffness explicit)}
+  kn: {type: float, unit: N/m, min: 0, exclusive_min: true, max: 1.0e20, optional: true, doc: "normal stiffness of every bond (stiffness explicit); α still multiplies it (give alpha: 1 to use it as given)"}
+  ks: {type: float, unit: N/m, min: 0, max: 1.0e20, optional: true, doc: "shear stiffness of every bond (stiffness explicit); α still multiplies it"}
   section: {type: enum, values: [paper, slab], default: paper, doc: "paper: a_c = π r_s², t = 2 r̄; slab: a_c = 2 r_s t"}
   slab_thickness: {type: float, unit: m, default: 1.0, min: 0, exclusive_min: true, doc: slab thickness t (section slab)}
   alpha: {type: float, min: 0, exclusive_min: true, optional: true, doc: "energy correction α (dimensionless); null: from the alpha_fit input at this packing, else 1"}
@@ -28,7 +29,8 @@ params:
   unbreakable: {type: bool, default: false, doc: "bonds never break (elastic scene: contact search is skipped)"}
   local_damping: {type: float, default: 0.7, min: 0, max: 1, exclusive_max: true, doc: "PFC-style local non-viscous damping coefficient (dimensionless)"}
   viscous_damping: {type: float, default: 0.0, min: 0, unit: 1/s, doc: "mass-proportional viscous damping rate β (force −β m v on every particle, 1/s; 0 = none)"}
-  safety: {type: float, default: 0.5, min: 0, exclusive_min: true, max: 1, exclusive_max: true, doc: "time step = safety × critical step (dimensionless)"}
+  safety: {type: float, default: 0.5, min: 0, exclusive_min: true, max: 1, exclusive_max: true, doc: "time step = safety × critical step (dimensionless; the critical step is 2/√λ_max of the bond stiffness-to-mass matrix, Gershgorin bound, reported as dt_critical); not used when dt is given"}
+  dt: {type: float, unit: s, min: 0, exclusive_min: true, optional: true, doc: "explicit time step instead of safety × the critical step (e.g. YADE's 0.5 × PWaveTimeStep()); refused, naming both, above the specimen's critical step"}
   mass_scaling: {type: float, default: 1.0, min: 1, max: 1.0e12, doc: "mass and inertia scaling factor (dimensionless, 1 = none); reported"}
   platen_velocity: {type: float, unit: m/s, default: 0.0025, min: 0, exclusive_min: true, max: 10.0, doc: "downward velocity of the top platen; the default is quasi-static: halving it changes the loading modulus by < 0.05 % and the peak stress by 1.5 % (1 916 disks) and 0.4 % (13 097 disks) (docs/method.md section 4.2)"}
   ramp_time: {type: float, unit: s, min: 0, optional: true, doc: "the platen accelerates linearly to its velocity over this time; null = 10 P-wave transit times H/√(E/ρ_eff); 0 = sudden start (an impact)"}
@@ -72,6 +74,7 @@ summary:
   steps: {doc: "time steps run"}
   dt_critical: {unit: "s", doc: "critical time step (Gershgorin bound)"}
   dt: {unit: "s", doc: "time step used"}
+  ks_kn: {doc: "ks/kn of the bonds: the explicit pair's, the ks_kn parameter, or 1/(2(1+ν))"}
   mass_scaling: {doc: "mass scaling factor"}
   loading_time: {unit: "s", doc: "time to reach the end of the run"}
   wave_transit_time: {unit: "s", doc: "P-wave transit time over the specimen height"}

@@ -267,4 +267,60 @@ fn bad_inputs_exit_2_naming_the_parameter() {
     bad("{tensile_strength: 0.0}", &["`tensile_strength`"]);
     bad("{E: .nan}", &["`E`", "NaN"]);
     bad("{fracture_energy: .nan}", &["`fracture_energy`", "NaN"]);
+    // A time step above the specimen's critical step: bad input naming
+    // `dt`, not a failed run.
+    bad("{alpha: 1.0, dt: 1.0}", &["`dt`", "critical time step"]);
+    bad("{ks_kn: 0.0}", &["`ks_kn`"]);
+}
+
+/// `ks_kn` and `dt` as a YADE user gives them: the summary reports the
+/// ratio and the step as given, and a ratio below what ν < 0.5 can reach
+/// makes the specimen softer in shear, so its measured modulus drops.
+#[test]
+fn given_ks_kn_and_dt_are_used_and_reported() {
+    let dir = tempfile::tempdir().unwrap();
+    let pack = "stages:\n  p:\n    uses: packing\n    with: {method: random, count: 300, packing_fraction: 0.95, width: 0.02, height: 0.04, seed: 5}\n";
+    let run =
+        "alpha: 1.0, unbreakable: true, max_strain: 2.0e-4, platen_velocity: 0.05, ramp_time: 0.0";
+    let g = format!(
+        "{pack}  g:\n    uses: compression_test\n    inputs: {{packing: p}}\n    with: {{{run}}}\n"
+    );
+    write(dir.path(), "p.yaml", &g);
+    let doc = run_json(dir.path(), "p.yaml", &[]);
+    let g = stage(&doc, "g").clone();
+    assert!(
+        rel(num(&g, "ks_kn"), 1.0 / (2.0 * 1.22)) < 1e-12,
+        "{}",
+        g["summary"]
+    );
+    assert!(num(&g, "dt") < num(&g, "dt_critical"));
+    // A step below this specimen's critical step with the softer shear
+    // spring (which only raises the critical step).
+    let dt = 0.4 * num(&g, "dt_critical");
+    let y = format!("{pack}  y:\n    uses: compression_test\n    inputs: {{packing: p}}\n    with: {{{run}, ks_kn: 0.1, dt: {dt:e}}}\n");
+    write(dir.path(), "y.yaml", &y);
+    let doc = run_json(dir.path(), "y.yaml", &[]);
+    let y = stage(&doc, "y");
+    assert_eq!(num(y, "ks_kn"), 0.1);
+    assert_eq!(num(y, "dt"), dt);
+    assert!(num(y, "dt_critical") > num(&g, "dt_critical"));
+    let (eg, ey) = (num(&g, "youngs_modulus"), num(y, "youngs_modulus"));
+    assert!(ey < 0.97 * eg, "E with ks/kn 0.1: {ey}, with G/E: {eg}");
+}
+
+/// `ks_kn` beside an α fitted with ks/kn = G/E is refused before anything
+/// runs, naming both.
+#[test]
+fn ks_kn_with_alpha_from_an_alpha_fit_is_refused_at_plan_time() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = bpmcal(
+        dir.path(),
+        &["run", "--set", "compression.ks_kn=0.3", "--dry-run"],
+    );
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    assert!(e.contains("`ks_kn`") && e.contains("alpha_fit"), "{e}");
+    let instances = dir.path().join(".bpmcal/instances");
+    let ran = std::fs::read_dir(&instances).map_or(0, |d| d.count());
+    assert_eq!(ran, 0, "nothing ran");
 }

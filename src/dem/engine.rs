@@ -9,7 +9,7 @@
 use super::contact::{contact_energy, contact_forces, grid_pairs, Contact};
 use super::correction::rescale_group;
 use super::{BondLaw, ContactSearch, DemError, EngineParams};
-use crate::model::{shear_modulus, Specimen};
+use crate::model::Specimen;
 use rayon::prelude::*;
 use std::f64::consts::PI;
 use std::time::Instant;
@@ -478,7 +478,7 @@ impl Engine {
         let mat = &params.material;
         let rbar = spec.mean_radius();
         let t = mat.section.thickness(rbar);
-        let g = shear_modulus(mat.youngs_modulus, mat.poisson_ratio);
+        let g = mat.shear_modulus();
         let ms = params.time_step.mass_scaling;
         let mut mass = Vec::with_capacity(n);
         let mut inertia = Vec::with_capacity(n);
@@ -735,7 +735,7 @@ impl Engine {
         old.sort_by_key(|c| (c.i, c.j));
         let mut oi = 0;
         let mat = self.params.material;
-        let g = shear_modulus(mat.youngs_modulus, mat.poisson_ratio);
+        let g = mat.shear_modulus();
         let mut new = Vec::with_capacity(pairs.len() / 2);
         for (i, j) in pairs {
             let (iu, ju) = (i as usize, j as usize);

@@ -117,6 +117,9 @@ pub struct Material {
     pub youngs_modulus: f64,
     /// Poisson ratio ν (G = E / (2(1+ν))).
     pub poisson_ratio: f64,
+    /// Shear-to-normal stiffness ratio ks/kn of the bonds instead of G/E
+    /// (`None`: ks/kn = G/E = 1/(2(1+ν)), which is ≥ 1/3 for ν < 0.5).
+    pub ks_kn: Option<f64>,
     /// Energy-correction factor α multiplying kn, ks (eq 4).
     pub alpha: f64,
     /// Stiffness formula (eq 6 by default).
@@ -143,6 +146,7 @@ impl Default for Material {
             density: 2500.0,
             youngs_modulus: 30e9,
             poisson_ratio: 0.22,
+            ks_kn: None,
             alpha: 1.0,
             stiffness: Stiffness::Eq6,
             section: Section::Paper,
@@ -156,6 +160,15 @@ impl Default for Material {
 }
 
 impl Material {
+    /// The shear modulus the stiffness formula turns into ks: G = E/(2(1+ν)),
+    /// or ks_kn·E when the ratio is given (then ks/kn = ks_kn for eqs 1, 5, 6).
+    pub fn shear_modulus(&self) -> f64 {
+        match self.ks_kn {
+            Some(ratio) => ratio * self.youngs_modulus,
+            None => crate::model::shear_modulus(self.youngs_modulus, self.poisson_ratio),
+        }
+    }
+
     /// Range checks naming the parameter.
     pub fn validate(&self) -> Result<(), DemError> {
         let d = self.density;
@@ -179,6 +192,14 @@ impl Material {
             nu > -1.0 && nu < 0.5,
             "must lie in (-1, 0.5)",
         )?;
+        if let Some(r) = self.ks_kn {
+            check(
+                "ks_kn",
+                r,
+                r > 0.0 && r.is_finite(),
+                "must be positive and finite",
+            )?;
+        }
         let a = self.alpha;
         check(
             "alpha",

@@ -188,6 +188,9 @@ pub fn check_material(
 /// instance `inst` was fitted with the instance's own material.
 pub fn check_plan(plan: &Plan, inst: usize) -> Result<(), StageError> {
     let me = &plan.instances[inst];
+    check_ks_kn(&me.params, |name| {
+        me.inputs.get(name).is_some_and(|list| !list.is_empty())
+    })?;
     if me.params.get("alpha").is_some_and(|a| !a.is_null()) {
         return Ok(());
     }
@@ -202,6 +205,34 @@ pub fn check_plan(plan: &Plan, inst: usize) -> Result<(), StageError> {
                 &format!("`{}`", me.id),
             )?;
         }
+    }
+    Ok(())
+}
+
+/// A bond ratio `ks_kn` is the stage's own choice of ks: an α calibrated
+/// with the stiffness formula's ks = kn·G/E (an `alpha_fit` input, unless
+/// `alpha` is given) or a model calibration's ν (a `material` input) would
+/// not belong to those bonds, so the pair is refused. `has_input` says
+/// whether the stage has an input of that name.
+pub fn check_ks_kn(
+    params: &Map<String, Json>,
+    has_input: impl Fn(&str) -> bool,
+) -> Result<(), StageError> {
+    if params.get("ks_kn").is_none_or(Json::is_null) {
+        return Ok(());
+    }
+    if has_input("material") {
+        return Err(StageError::bad(
+            "parameter `ks_kn` with a `material` input: the model calibration's ν sets ks/kn; \
+             leave ks_kn out, or drop the material input",
+        ));
+    }
+    let alpha_given = params.get("alpha").is_some_and(|a| !a.is_null());
+    if has_input("alpha_fit") && !alpha_given {
+        return Err(StageError::bad(
+            "parameter `ks_kn` with α from an `alpha_fit` input: that fit's elastic runs used \
+             ks/kn = G/E = 1/(2(1+ν)), not this ratio; give `alpha` explicitly, or leave ks_kn out",
+        ));
     }
     Ok(())
 }
@@ -221,6 +252,10 @@ pub fn resolve(
             plane: Plane::Strain,
         });
     }
+    check_ks_kn(req.params, |name| match name {
+        "alpha_fit" => fit.is_some(),
+        other => ctx.input_opt(other).is_some(),
+    })?;
     let Some(fit) = fit else {
         return Ok(Alpha {
             value: 1.0,

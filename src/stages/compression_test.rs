@@ -30,6 +30,8 @@ pub struct CompressionStageParams {
     /// Pa
     pub E: f64,
     pub nu: f64,
+    /// ks/kn of the bonds instead of G/E (dimensionless)
+    pub ks_kn: Option<f64>,
     pub stiffness: StiffnessFormula,
     /// N/m
     pub kn: Option<f64>,
@@ -55,6 +57,8 @@ pub struct CompressionStageParams {
     pub local_damping: f64,
     pub viscous_damping: f64,
     pub safety: f64,
+    /// s; `None`: safety × the critical step
+    pub dt: Option<f64>,
     pub mass_scaling: f64,
     /// m/s, downward
     pub platen_velocity: f64,
@@ -87,6 +91,7 @@ impl CompressionStageParams {
             density: self.density,
             youngs_modulus: self.E,
             poisson_ratio: self.nu,
+            ks_kn: self.ks_kn,
             alpha,
             stiffness: self.stiffness.stiffness(self.kn, self.ks)?,
             section: self.section.section(self.slab_thickness),
@@ -107,6 +112,7 @@ impl CompressionStageParams {
             },
             time_step: TimeStep {
                 safety: self.safety,
+                dt: self.dt,
                 mass_scaling: self.mass_scaling,
                 ..TimeStep::default()
             },
@@ -177,10 +183,14 @@ pub fn quasi_static_warning(sm: &dem::CompressionSummary) -> Option<String> {
 
 pub(super) fn dem_error(e: dem::DemError) -> StageError {
     let msg = e.to_string();
-    if matches!(e, dem::DemError::InvalidParameter { .. }) {
-        StageError::bad(msg)
-    } else {
-        StageError::failed(msg)
+    match e {
+        dem::DemError::InvalidParameter { .. } => StageError::bad(msg),
+        dem::DemError::UnstableTimeStep { dt, dt_crit } => StageError::bad(format!(
+            "parameter `dt` = {dt:e} s: above this specimen's critical time step {dt_crit:e} s \
+             (the integration would be unstable; give dt ≤ {dt_crit:e} s, or leave dt out and \
+             set `safety` in (0, 1))"
+        )),
+        _ => StageError::failed(msg),
     }
 }
 
@@ -349,6 +359,15 @@ pub(super) fn apply_material(
     };
     let converged = t.bools(&ps, "converged")?.first().copied().unwrap_or(false);
     Ok(Some((input.id.clone(), converged)))
+}
+
+/// The bonds' shear-to-normal stiffness ratio: the explicit pair's, the
+/// `ks_kn` parameter, or G/E = 1/(2(1+ν)) of the stiffness formula.
+fn bond_ks_kn(p: &CompressionStageParams) -> f64 {
+    match (p.stiffness, p.kn, p.ks) {
+        (StiffnessFormula::Explicit, Some(kn), Some(ks)) => ks / kn,
+        _ => p.ks_kn.unwrap_or_else(|| 1.0 / (2.0 * (1.0 + p.nu))),
+    }
 }
 
 /// `material_source` and, for a calibration that did not converge, a
@@ -626,6 +645,7 @@ pub(super) fn summary(
     a.insert_summary(&mut m);
     m.insert("reference_area".into(), json!(reference_area));
     m.insert("section".into(), json!(p.section.name()));
+    m.insert("ks_kn".into(), json!(bond_ks_kn(p)));
     m.insert("width".into(), json!(spec.width));
     m.insert("height".into(), json!(spec.height));
     m.insert("particles".into(), json!(spec.len()));
