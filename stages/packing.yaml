@@ -22,8 +22,9 @@ params:
   count: {type: int, min: 1, optional: true, example: 2000, doc: "particle count (random); with packing_fraction, radii are scaled to hit it exactly"}
   packing_fraction: {type: float, min: 0, exclusive_min: true, max: 1.2, optional: true, example: 1.0, doc: "φ = Σπr²/(W·H) (random); the paper uses 1 (slightly overlapping disks)"}
   seed: {type: int, min: 0, default: 1, doc: "ChaCha8 seed (random)"}
-  tol: {type: float, min: 0, max: 1, exclusive_max: true, default: 0.0, doc: "bond tolerance: bond when d ≤ (r_i + r_j)(1 + tol); N_c depends on it at φ = 1"}
-  file: {type: path, optional: true, doc: "CSV or Parquet with columns x, y, r in metres (method file); its content hash is part of the key"}
+  tol: {type: float, min: 0, max: 1, exclusive_max: true, default: 0.0, doc: "bond tolerance: bond when d ≤ (r_i + r_j)(1 + tol); N_c depends on it at φ = 1; YADE's interactionDetectionFactor minus one (1.02 is tol 0.02)"}
+  file: {type: path, optional: true, doc: "disks in metres (method file): CSV with a header row naming x, y, r; Parquet with columns x, y, r; or whitespace-separated text: YADE's export.text / textClumps sphere file (x y z r [clumpId], or the columns its #format line names; z must be one plane), a PFC ball list (x y r), or a header line naming the columns; its content hash is part of the key"}
+  box: {type: enum, values: [given, bounds], optional: true, doc: "method file: given (absent) takes width × height and the file's coordinates as they are; bounds takes the disks' bounding box, shifting the coordinates so that min(x − r) = min(y − r) = 0 (width and height are then not used), so that the extreme disks touch the platens"}
   slab_thickness: {type: float, unit: m, default: 1.0, min: 0, exclusive_min: true, doc: "thickness t of the slab section, for the a_c column area_slab = 2 r_s t"}
   relax_iterations: {type: int, min: 1, default: 20000, doc: "iteration cap of the overlap relaxation (random)"}
   relax_tolerance: {type: float, min: 0, exclusive_min: true, default: 1.0e-3, doc: "relaxation stops when the RMS unbalanced overlap force is below this many mean radii (dimensionless); 1e-2 is ~4× faster with N_c ~3 % low; 1e-4 is ~3.5× slower, N_c ~0.5 % higher"}

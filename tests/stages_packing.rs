@@ -215,6 +215,73 @@ fn file_method_round_trips_a_csv_and_names_a_missing_column() {
     assert!(stderr(&o).contains("column `r`"), "{}", stderr(&o));
 }
 
+/// A YADE sphere file (`export.textClumps`: `#format x_y_z_r_clumpId`, one
+/// plane z, the packing anywhere in space) imports with `box: bounds` to
+/// the same disks and bonds as the packing it was written from; with the
+/// box given, the disks lie outside it and the error says what to give.
+#[test]
+fn yade_sphere_file_with_box_bounds_imports_the_packing_it_came_from() {
+    let dir = tempfile::tempdir().unwrap();
+    write(
+        dir.path(),
+        "p.yaml",
+        "stages:\n  r:\n    uses: packing\n    with: {method: random, count: 400, packing_fraction: 0.9, width: 0.02, height: 0.03, seed: 11}\n",
+    );
+    let doc = run_json(dir.path(), "p.yaml", &[]);
+    let s = stage(&doc, "r");
+    let p = export(dir.path(), &output(s, "particles"), "x,y,r");
+    // The box the disks span (min(x − r) may be above 0 after relaxation).
+    let lo = |k: usize| p.iter().map(|q| q[k] - q[2]).fold(f64::INFINITY, f64::min);
+    let hi = |k: usize| {
+        p.iter()
+            .map(|q| q[k] + q[2])
+            .fold(f64::NEG_INFINITY, f64::max)
+    };
+    // YADE's coordinates: shifted, in the plane z = 0.25 m.
+    let (sx, sy) = (-0.5, 1.25);
+    let text: String = std::iter::once("#format x_y_z_r_clumpId\n".to_string())
+        .chain(
+            p.iter()
+                .map(|q| format!("{:e} {:e} 0.25 {:e} -1\n", q[0] + sx, q[1] + sy, q[2])),
+        )
+        .collect();
+    write(dir.path(), "pack.spheres", &text);
+    write(
+        dir.path(),
+        "y.yaml",
+        "stages:\n  y:\n    uses: packing\n    with: {method: file, file: pack.spheres, box: bounds}\n",
+    );
+    let y = run_json(dir.path(), "y.yaml", &[]);
+    let y = stage(&y, "y");
+    assert_eq!(num(y, "particles"), p.len() as f64);
+    assert_eq!(num(y, "bonds"), num(s, "bonds"), "{}", y["summary"]);
+    assert!(
+        rel(num(y, "width"), hi(0) - lo(0)) < 1e-9,
+        "{}",
+        y["summary"]
+    );
+    assert!(
+        rel(num(y, "height"), hi(1) - lo(1)) < 1e-9,
+        "{}",
+        y["summary"]
+    );
+    let q = export(dir.path(), &output(y, "particles"), "x,y,r");
+    for (a, b) in p.iter().zip(&q) {
+        assert!((b[0] - (a[0] - lo(0))).abs() < 1e-12, "{a:?} → {b:?}");
+        assert!((b[1] - (a[1] - lo(1))).abs() < 1e-12, "{a:?} → {b:?}");
+        assert_eq!(a[2], b[2]);
+    }
+    assert_eq!(num(y, "coordination_number"), num(s, "coordination_number"));
+    // The same file in the box given by width and height: refused, with
+    // the hint.
+    write(
+        dir.path(),
+        "p.yaml",
+        "stages:\n  a:\n    uses: packing\n    with: {method: file, file: pack.spheres, width: 0.02, height: 0.03}\n",
+    );
+    expect_exit_2(dir.path(), "box given", &["pack.spheres", "box: bounds"]);
+}
+
 /// Run one packing stage with `with`, expect exit 2 and every needle in stderr.
 fn bad(with: &str, needles: &[&str]) {
     let dir = tempfile::tempdir().unwrap();

@@ -33,7 +33,7 @@ pub use bonds::{
     bond_geometry, build_specimen, edge_flags, find_bonds, find_bonds_brute_force, BondGeometry,
 };
 pub use lattice::{hexagonal, square, LatticeKind};
-pub use points::from_points;
+pub use points::{from_points, shift_to_bounds};
 pub use radius::{RadiusDistribution, Size};
 pub use random::{random, random_with_report, RandomParams, RelaxParams, RelaxReport};
 pub use stats::{fabric_anisotropy, statistics, PackingStats};

@@ -41,6 +41,33 @@ pub fn from_points(
     Ok(build_specimen(width, height, x, y, r, tol))
 }
 
+/// Shift disks so that their bounding box starts at the origin,
+/// min(x − r) = min(y − r) = 0, and return its extent (W, H) =
+/// (max(x + r) − min(x − r), max(y + r) − min(y − r)). `None` for no disks
+/// or a non-finite extent (the import's own checks then name the point).
+pub fn shift_to_bounds(x: &mut [f64], y: &mut [f64], r: &[f64]) -> Option<(f64, f64)> {
+    let extent = |c: &[f64]| {
+        let lo = c
+            .iter()
+            .zip(r)
+            .map(|(c, r)| c - r)
+            .fold(f64::INFINITY, f64::min);
+        let hi = c
+            .iter()
+            .zip(r)
+            .map(|(c, r)| c + r)
+            .fold(f64::NEG_INFINITY, f64::max);
+        (lo, hi)
+    };
+    let ((x0, x1), (y0, y1)) = (extent(x), extent(y));
+    if r.is_empty() || ![x0, x1, y0, y1].iter().all(|v| v.is_finite()) {
+        return None;
+    }
+    x.iter_mut().for_each(|v| *v -= x0);
+    y.iter_mut().for_each(|v| *v -= y0);
+    Some((x1 - x0, y1 - y0))
+}
+
 fn check_point(
     k: usize,
     x: f64,

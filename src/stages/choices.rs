@@ -28,6 +28,17 @@ macro_rules! choice {
 }
 
 choice! {
+    /// Where an imported packing's box comes from (`method: file`).
+    PackingBox {
+        /// `width` × `height` as given, coordinates as in the file.
+        Given = "given",
+        /// The disks' bounding box: coordinates shifted so that
+        /// min(x − r) = min(y − r) = 0, W and H its extent.
+        Bounds = "bounds",
+    }
+}
+
+choice! {
     /// The contact stiffness formula (method section 1.1).
     StiffnessFormula {
         /// Uniform disks, eq 1.
@@ -358,6 +369,7 @@ mod tests {
         check("packing", "method", &|v| names(v, PackingMethod::name));
         check("packing", "lattice", &|v| names(v, LatticeKind::name));
         check("packing", "shape", &|v| names(v, SpecimenShape::name));
+        check("packing", "box", &|v| names(v, PackingBox::name));
         check("model_calibration", "tensile_test", &|v| {
             names(v, TensileTest::name)
         });

@@ -112,7 +112,7 @@ pub fn read_curve(
             .map_err(|e| StageError::bad(format!("parameter `curve`: {e}")))?
             .0
     } else {
-        super::packing::read_csv(path)?
+        super::point_file::read_csv(path)?
     };
     let col = |n: &str, key: &str| {
         table

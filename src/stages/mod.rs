@@ -14,6 +14,7 @@ pub mod fracture_statistics;
 pub mod gf_calibration;
 pub mod model_calibration;
 pub mod packing;
+pub mod point_file;
 
 use crate::pipeline::stage::Stage;
 

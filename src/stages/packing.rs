@@ -1,6 +1,7 @@
 //! `packing` stage: adapts [`crate::packing`] to artifacts.
 
-use super::choices::{DistributionKind, LatticeKind, PackingMethod, SpecimenShape};
+use super::choices::{DistributionKind, LatticeKind, PackingBox, PackingMethod, SpecimenShape};
+use super::point_file::read_points;
 use serde::Deserialize;
 use serde_json::{json, Map, Value as Json};
 
@@ -39,6 +40,9 @@ pub struct PackingParams {
     pub seed: u64,
     pub tol: f64,
     pub file: Option<String>,
+    /// absent: given
+    #[serde(rename = "box")]
+    pub box_kind: Option<PackingBox>,
     /// m
     pub slab_thickness: f64,
     pub relax_iterations: usize,
@@ -170,97 +174,6 @@ fn bad(e: packing::PackingError) -> StageError {
     }
 }
 
-/// Centre x, centre y and radius columns (m).
-pub type Points = (Vec<f64>, Vec<f64>, Vec<f64>);
-
-/// Read x, y, r (m) from a CSV (header row) or Parquet file.
-pub fn read_points(path: &str) -> Result<Points, StageError> {
-    let p = std::path::Path::new(path);
-    if !p.exists() {
-        return Err(StageError::bad(format!(
-            "parameter `file`: {path} does not exist"
-        )));
-    }
-    let table = if path.ends_with(".parquet") {
-        read_parquet(p)
-            .map_err(|e| StageError::bad(format!("parameter `file`: {e}")))?
-            .0
-    } else {
-        read_csv(path)?
-    };
-    let col = |n: &str| {
-        table.f64s(path, n).map_err(|e| {
-            StageError::bad(format!(
-                "parameter `file`: {e} (x, y, r in metres are required)"
-            ))
-        })
-    };
-    Ok((col("x")?, col("y")?, col("r")?))
-}
-
-/// A header field as a column name: kept when it looks like one (short,
-/// letters, digits, `_`, `-`, `.`, spaces), else `column N`, so that no
-/// error ever quotes arbitrary file contents.
-fn plain_name(k: usize, s: &str) -> String {
-    let plain = !s.is_empty()
-        && s.len() <= 64
-        && s.chars()
-            .all(|c| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.' | ' '));
-    if plain {
-        s.to_string()
-    } else {
-        format!("column {}", k + 1)
-    }
-}
-
-/// A numeric CSV with a header row.
-pub fn read_csv(path: &str) -> Result<Table, StageError> {
-    let text =
-        std::fs::read_to_string(path).map_err(|e| StageError::bad(format!("{path}: {e}")))?;
-    let mut lines = text
-        .lines()
-        .filter(|l| !l.trim().is_empty() && !l.trim_start().starts_with('#'));
-    let header: Vec<String> = lines
-        .next()
-        .ok_or_else(|| StageError::bad(format!("{path}: empty file (a header row is required)")))?
-        .split(',')
-        .enumerate()
-        .map(|(k, s)| plain_name(k, s.trim()))
-        .collect();
-    let mut cols: Vec<Vec<f64>> = vec![Vec::new(); header.len()];
-    for (n, l) in lines.enumerate() {
-        let f: Vec<&str> = l.split(',').collect();
-        if f.len() != header.len() {
-            return Err(StageError::bad(format!(
-                "{path}: row {}: {} fields, the header has {}",
-                n + 2,
-                f.len(),
-                header.len()
-            )));
-        }
-        for (k, v) in f.iter().enumerate() {
-            // The field itself is never quoted: the file may not be the
-            // user's, and an error message must not disclose it.
-            let x: f64 = v.trim().parse().map_err(|_| {
-                StageError::bad(format!(
-                    "{path}: row {}, column `{}`: not a number ({} characters; a decimal number is expected)",
-                    n + 2,
-                    header[k],
-                    v.trim().chars().count()
-                ))
-            })?;
-            cols[k].push(x);
-        }
-    }
-    Ok(Table {
-        columns: header
-            .into_iter()
-            .zip(cols)
-            .map(|(h, c)| (h, Column::F64(c)))
-            .collect(),
-    })
-}
-
 pub struct PackingStage;
 
 impl PackingStage {
@@ -285,10 +198,23 @@ impl PackingStage {
                     StageError::bad("parameter `file` is required with method file")
                 })?;
                 let full = base.join(f);
-                let (x, y, r) = read_points(&full.display().to_string())?;
-                check_imported(f, &r, p.width, p.height)?;
-                packing::from_points(x, y, r, p.width, p.height, p.tol)
-                    .map_err(|e| StageError::bad(format!("{f}: {e}")))?
+                let (mut x, mut y, r) = read_points(&full.display().to_string())?;
+                let (width, height) = match p.box_kind.unwrap_or(PackingBox::Given) {
+                    PackingBox::Given => (p.width, p.height),
+                    PackingBox::Bounds => packing::shift_to_bounds(&mut x, &mut y, &r)
+                        .ok_or_else(|| StageError::bad(format!("{f}: no disks")))?,
+                };
+                check_imported(f, &r, width, height)?;
+                packing::from_points(x, y, r, width, height, p.tol).map_err(|e| {
+                    let hint = match (p.box_kind, &e) {
+                        (
+                            None | Some(PackingBox::Given),
+                            packing::PackingError::PointOutside { .. },
+                        ) => " (give `box: bounds` to take the box from the file's disks)",
+                        _ => "",
+                    };
+                    StageError::bad(format!("{f}: {e}{hint}"))
+                })?
             }
             PackingMethod::Random => {
                 let (s, rep) = packing::random_with_report(&p.random_params()?).map_err(bad)?;
