@@ -145,6 +145,20 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// A one-page Markdown provenance statement of an artifact (lab data,
+    /// packings, α, bond law, code and stage versions, every instance's key),
+    /// to attach to a paper.
+    Audit {
+        /// A Parquet artifact (in the store or a copy outside it), as for
+        /// `lineage`.
+        artifact: PathBuf,
+        /// Store directory (default: $BPMCAL_STORE, else .bpmcal).
+        #[arg(long)]
+        store: Option<PathBuf>,
+        /// Write to FILE (temporary file, then rename) instead of stdout.
+        #[arg(long, value_name = "FILE")]
+        out: Option<PathBuf>,
+    },
     /// The pipeline's DAG as Graphviz dot or Mermaid.
     Dag {
         /// The pipeline file (default: the embedded pipelines/default.yaml).
@@ -497,6 +511,11 @@ pub fn main_with(cli: Cli) -> Result<(), Exit> {
             json,
             full,
         } => cmd_lineage(&file, store.as_deref(), json, full, &catalogue),
+        Command::Audit {
+            artifact,
+            store,
+            out,
+        } => cmd_audit(&artifact, store.as_deref(), out.as_deref(), &catalogue),
         Command::Dag { pipeline, format } => cmd_dag(pipeline.as_deref(), format, &catalogue),
         Command::Verify { store, json } => cmd_verify(store.as_deref(), json),
         Command::Bench { quick, only, out } => cmd_bench(quick, &only, &out),
@@ -855,6 +874,25 @@ fn cmd_lineage(
             "{}",
             crate::pipeline::lineage::compact_tree(&tree, catalogue)
         );
+    }
+    Ok(())
+}
+
+/// `bpmcal audit`: the artifact's lineage as a Markdown provenance
+/// statement, on stdout or written atomically to `out`.
+fn cmd_audit(
+    artifact: &Path,
+    store: Option<&Path>,
+    out: Option<&Path>,
+    catalogue: &Catalogue,
+) -> Result<(), Exit> {
+    let store = open_store(store)?;
+    let tree = crate::pipeline::lineage::lineage(&store, artifact).map_err(bad)?;
+    let text = crate::pipeline::audit::statement(&tree, catalogue);
+    match out {
+        Some(path) => crate::pipeline::store::write_atomic(path, text.as_bytes())
+            .map_err(|e| bad(format!("--out {}: {e}", path.display())))?,
+        None => print!("{text}"),
     }
     Ok(())
 }

@@ -62,6 +62,7 @@ fn instance_node(
         .collect();
     json!({
         "key": m.key, "stage": m.stage, "version": m.version, "instance": m.instance,
+        "pipeline": m.pipeline, "bpmcal_version": m.bpmcal_version,
         "params": m.params, "summary": m.summary, "finished": m.finished, "ran_on": m.ran_on,
         "inputs": inputs, "dynamic": children,
     })

@@ -1,6 +1,7 @@
 //! The pipeline engine: the only part of bpmcal that knows about YAML,
 //! Parquet files and store paths. Physics modules never do I/O.
 
+pub mod audit;
 pub mod catalogue;
 pub mod dynamic;
 pub mod engine;
