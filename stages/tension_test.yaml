@@ -1,5 +1,5 @@
 name: tension_test
-version: 2
+version: 3
 doc: >-
   Direct tension of the bonded-particle specimen to post-peak
   (docs/method.md, section 4): the compression test's model and parameters
@@ -54,7 +54,7 @@ outputs:
     optional: true
     doc: particle states at the requested strains
     columns: {snapshot: u32, requested_strain: f64, axial_strain: f64, id: u32, x: "f64, m", y: "f64, m", ux: "f64, m", uy: "f64, m", vx: "f64, m/s", vy: "f64, m/s", theta: "f64, rad"}
-  snapshot_0: {format: vtk, optional: true, doc: "first snapshot as a VTK polydata file (particles as points with radius, bonds as lines with a broken flag)"}
+  snapshot_0: {format: vtk, optional: true, doc: "first snapshot as a legacy VTK unstructured grid (particles as vertex cells with radius, displacement and velocity; bonds as line cells with a broken flag)"}
   snapshot_1: {format: vtk, optional: true, doc: second snapshot (VTK)}
   snapshot_2: {format: vtk, optional: true, doc: third snapshot (VTK)}
   snapshot_3: {format: vtk, optional: true, doc: fourth snapshot (VTK)}

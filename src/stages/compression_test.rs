@@ -194,24 +194,35 @@ pub(super) fn dem_error(e: dem::DemError) -> StageError {
     }
 }
 
-/// Legacy-VTK polydata of a snapshot: particles as vertices with radius,
-/// displacement and velocity; bonds as lines with a `broken` flag.
+/// Legacy-VTK unstructured grid of a snapshot: particles as vertex cells
+/// with radius, displacement and velocity; bonds as line cells with a
+/// `broken` flag. An unstructured grid, not polydata, because it is the
+/// legacy dataset every reader takes (ParaView and VTK read both; meshio,
+/// and what builds on it, reads only this one).
 pub fn vtk_snapshot(spec: &Specimen, s: &dem::Snapshot) -> String {
+    const VTK_VERTEX: u8 = 1;
+    const VTK_LINE: u8 = 3;
     let n = s.x.len();
+    let nb = spec.bonds.len();
     let mut t = String::with_capacity(n * 120);
-    let _ = writeln!(t, "# vtk DataFile Version 3.0\nbpmcal snapshot at axial strain {:.6e}\nASCII\nDATASET POLYDATA", s.axial_strain);
+    let _ = writeln!(t, "# vtk DataFile Version 3.0\nbpmcal snapshot at axial strain {:.6e}\nASCII\nDATASET UNSTRUCTURED_GRID", s.axial_strain);
     let _ = writeln!(t, "POINTS {n} double");
     for k in 0..n {
         let _ = writeln!(t, "{:.9e} {:.9e} 0", s.x[k], s.y[k]);
     }
-    let _ = writeln!(t, "VERTICES {n} {}", 2 * n);
+    let _ = writeln!(t, "CELLS {} {}", n + nb, 2 * n + 3 * nb);
     for k in 0..n {
         let _ = writeln!(t, "1 {k}");
     }
-    let nb = spec.bonds.len();
-    let _ = writeln!(t, "LINES {nb} {}", 3 * nb);
     for b in &spec.bonds {
         let _ = writeln!(t, "2 {} {}", b[0], b[1]);
+    }
+    let _ = writeln!(t, "CELL_TYPES {}", n + nb);
+    for _ in 0..n {
+        let _ = writeln!(t, "{VTK_VERTEX}");
+    }
+    for _ in 0..nb {
+        let _ = writeln!(t, "{VTK_LINE}");
     }
     let _ = writeln!(
         t,
