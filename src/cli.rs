@@ -40,6 +40,17 @@ pub enum DagFormat {
     Mermaid,
 }
 
+/// What `bpmcal export` writes.
+#[derive(Debug, Clone, Copy, Default, ValueEnum)]
+pub enum ExportFormat {
+    /// Plain CSV with a header row.
+    #[default]
+    Csv,
+    /// YADE's sphere text (`#format x_y_z_r`, z = 0), for `ymport.text`;
+    /// needs columns x, y, r (a packing's `particles`).
+    Yade,
+}
+
 #[derive(Subcommand, Debug)]
 pub enum Command {
     /// Run a pipeline (the embedded default when PIPELINE is omitted).
@@ -215,6 +226,9 @@ pub enum Command {
         /// Print the artifact's provenance first, as `# key = value` lines.
         #[arg(long)]
         provenance: bool,
+        /// csv (default) or yade (a sphere file for YADE's ymport.text).
+        #[arg(long, value_enum, default_value_t)]
+        format: ExportFormat,
     },
     /// Remove scratch directories and artifacts no instance refers to; with
     /// --keep, also every instance the named pipelines' current plans do not
@@ -535,7 +549,8 @@ pub fn main_with(cli: Cli) -> Result<(), Exit> {
             file,
             columns,
             provenance,
-        } => cmd_export(&file, columns.as_deref(), provenance),
+            format,
+        } => cmd_export(&file, columns.as_deref(), provenance, format),
         Command::Gc {
             store,
             keep,
@@ -1024,8 +1039,38 @@ fn cmd_report(
 }
 
 /// `bpmcal export`: an artifact as plain CSV on stdout.
-fn cmd_export(file: &Path, columns: Option<&str>, provenance: bool) -> Result<(), Exit> {
+fn cmd_export(
+    file: &Path,
+    columns: Option<&str>,
+    provenance: bool,
+    format: ExportFormat,
+) -> Result<(), Exit> {
     let (t, md) = crate::artifact::read_parquet(file).map_err(|e| bad(e.to_string()))?;
+    if let ExportFormat::Yade = format {
+        if columns.is_some() {
+            return Err(bad(
+                "--columns does not apply to --format yade (x, y, r are written)",
+            ));
+        }
+        let name = file.display().to_string();
+        let col = |c: &str| {
+            t.f64s(&name, c).map_err(|e| {
+                bad(format!(
+                    "--format yade: {e} (a table of disks with x, y, r in metres is required, as a packing's `particles`)"
+                ))
+            })
+        };
+        let (x, y, r) = (col("x")?, col("y")?, col("r")?);
+        let key = md
+            .iter()
+            .find(|(k, _)| k == "bpmcal.key")
+            .map(|(_, v)| v.as_str());
+        print!(
+            "{}",
+            crate::stages::point_file::yade_sphere_text(&x, &y, &r, key)
+        );
+        return Ok(());
+    }
     let want: Vec<String> = match columns {
         Some(c) => c.split(',').map(|s| s.trim().to_string()).collect(),
         None => t.columns.iter().map(|(n, _)| n.clone()).collect(),

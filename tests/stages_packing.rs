@@ -272,6 +272,34 @@ fn yade_sphere_file_with_box_bounds_imports_the_packing_it_came_from() {
         assert_eq!(a[2], b[2]);
     }
     assert_eq!(num(y, "coordination_number"), num(s, "coordination_number"));
+    // `export --format yade` of the imported packing reads back to the same
+    // disks, bit for bit, and the same bonds.
+    let o = bpmcal(
+        dir.path(),
+        &["export", &output(y, "particles"), "--format", "yade"],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = stdout(&o);
+    assert!(text.starts_with("#format x_y_z_r\n"), "{text}");
+    write(dir.path(), "back.txt", &text);
+    write(
+        dir.path(),
+        "b.yaml",
+        "stages:\n  b:\n    uses: packing\n    with: {method: file, file: back.txt, box: bounds}\n",
+    );
+    let b = run_json(dir.path(), "b.yaml", &[]);
+    let b = stage(&b, "b");
+    // The second `box: bounds` shift is min(x − r) of the first, which is
+    // 0 only to rounding: equal to 1e-15 m.
+    let back = export(dir.path(), &output(b, "particles"), "x,y,r");
+    assert_eq!(back.len(), q.len());
+    for (a, b) in q.iter().zip(&back) {
+        assert!(
+            a.iter().zip(b).all(|(u, v)| (u - v).abs() < 1e-15),
+            "{a:?} → {b:?}"
+        );
+    }
+    assert_eq!(num(b, "bonds"), num(y, "bonds"));
     // The same file in the box given by width and height: refused, with
     // the hint.
     write(

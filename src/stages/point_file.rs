@@ -2,7 +2,7 @@
 //! header row, a Parquet table, or whitespace-separated text as DEM codes
 //! write it (YADE's `export.text` / `textClumps` sphere files, PFC ball
 //! lists `x y r`). Every error names the file and the row or column, never
-//! the file's contents.
+//! the file's contents. [`yade_sphere_text`] writes the YADE form back.
 
 use crate::artifact::{read_parquet, Column, Table};
 use crate::pipeline::stage::StageError;
@@ -209,6 +209,24 @@ pub fn read_text(path: &str, text: &str) -> Result<Points, StageError> {
     Ok((x, y, r))
 }
 
+/// YADE's sphere text of disks (x, y, r in metres): a `#format x_y_z_r`
+/// line, then `x y 0 r` per disk in shortest round-trip decimals, so the
+/// packing stage reads it back bit for bit and `ymport.text` loads it as
+/// spheres in the plane z = 0. `key`, when known, goes in a comment line.
+pub fn yade_sphere_text(x: &[f64], y: &[f64], r: &[f64], key: Option<&str>) -> String {
+    let mut t = String::with_capacity(64 * r.len() + 128);
+    t.push_str("#format x_y_z_r\n");
+    if let Some(k) = key {
+        t.push_str(&format!(
+            "# bpmcal particles, key {k}; YADE: ymport.text(file)\n"
+        ));
+    }
+    for ((x, y), r) in x.iter().zip(y).zip(r) {
+        t.push_str(&format!("{x:?} {y:?} 0 {r:?}\n"));
+    }
+    t
+}
+
 /// Relative spread of z allowed in one plane (of the largest radius).
 const PLANE_TOLERANCE: f64 = 1e-9;
 
@@ -246,6 +264,21 @@ mod tests {
         // Without the #format line, five columns are YADE's textClumps.
         let bare = text.lines().skip(1).collect::<Vec<_>>().join("\n");
         assert_eq!(read_text("p", &bare).unwrap().2, r);
+    }
+
+    #[test]
+    fn yade_sphere_text_reads_back_bit_for_bit() {
+        let (x, y, r) = (
+            vec![0.1 + 0.2, -1e-300],
+            vec![1.0 / 3.0, 2.5],
+            vec![4e-4, 1e-3],
+        );
+        let t = yade_sphere_text(&x, &y, &r, Some("abc"));
+        assert!(
+            t.starts_with("#format x_y_z_r\n# bpmcal particles, key abc"),
+            "{t}"
+        );
+        assert_eq!(read_text("p.spheres", &t).unwrap(), (x, y, r));
     }
 
     #[test]
