@@ -324,3 +324,41 @@ fn ks_kn_with_alpha_from_an_alpha_fit_is_refused_at_plan_time() {
     let ran = std::fs::read_dir(&instances).map_or(0, |d| d.count());
     assert_eq!(ran, 0, "nothing ran");
 }
+
+/// `ks_kn` against the hexagonal-lattice closed form (docs/method.md, 1.2):
+/// E* ∝ (k_n + k_s)/(3 k_n + k_s) and ν* = (k_n − k_s)/(3 k_n + k_s). The
+/// platens' end effects shift both by a few per cent on a finite lattice,
+/// so the test compares the change from ks/kn = G/E to ks/kn = 0.1, in
+/// which they cancel: measured 0.841 (closed form 0.858) for E and 1.685
+/// (1.677) for ν.
+#[test]
+fn ks_kn_moves_modulus_and_poisson_ratio_as_the_hex_lattice_closed_form() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = "alpha: 1.0, stiffness: eq1, unbreakable: true, max_strain: 2.0e-4, platen_velocity: 0.05, ramp_time: 0.0";
+    write(
+        dir.path(),
+        "p.yaml",
+        &format!("stages:\n  hex:\n    uses: packing\n    with: {{method: lattice, lattice: hex, nx: 30, ny: 34, radius: 1.0e-3, tol: 1.0e-6}}\n  g:\n    uses: compression_test\n    inputs: {{packing: hex}}\n    with: {{{run}}}\n  y:\n    uses: compression_test\n    inputs: {{packing: hex}}\n    with: {{{run}, ks_kn: 0.1}}\n"),
+    );
+    let doc = run_json(dir.path(), "p.yaml", &[]);
+    let (g, y) = (stage(&doc, "g"), stage(&doc, "y"));
+    let e_star = |s: f64| (1.0 + s) / (3.0 + s);
+    let nu_star = |s: f64| (1.0 - s) / (3.0 + s);
+    let (sg, sy) = (num(g, "ks_kn"), num(y, "ks_kn"));
+    assert!(rel(sg, 1.0 / 2.44) < 1e-12 && sy == 0.1);
+    let e_ratio = num(y, "youngs_modulus") / num(g, "youngs_modulus");
+    let nu_ratio = num(y, "poisson_ratio") / num(g, "poisson_ratio");
+    eprintln!(
+        "E ratio {e_ratio} (closed form {}), ν ratio {nu_ratio} (closed form {})",
+        e_star(sy) / e_star(sg),
+        nu_star(sy) / nu_star(sg)
+    );
+    assert!(
+        rel(e_ratio, e_star(sy) / e_star(sg)) < 0.03,
+        "E ratio {e_ratio}"
+    );
+    assert!(
+        rel(nu_ratio, nu_star(sy) / nu_star(sg)) < 0.015,
+        "ν ratio {nu_ratio}"
+    );
+}
