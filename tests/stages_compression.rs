@@ -325,7 +325,7 @@ fn ks_kn_with_alpha_from_an_alpha_fit_is_refused_at_plan_time() {
     assert_eq!(ran, 0, "nothing ran");
 }
 
-/// `ks_kn` against the hexagonal-lattice closed form (docs/method.md, 1.2):
+/// `ks_kn` against the hexagonal-lattice closed form (docs/method.md, 1.4):
 /// E* ∝ (k_n + k_s)/(3 k_n + k_s) and ν* = (k_n − k_s)/(3 k_n + k_s). The
 /// platens' end effects shift both by a few per cent on a finite lattice,
 /// so the test compares the change from ks/kn = G/E to ks/kn = 0.1, in
