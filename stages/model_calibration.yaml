@@ -1,5 +1,5 @@
 name: model_calibration
-version: 1
+version: 2
 doc: >-
   Calibrates the bond model's micro-parameters to a rock's lab sheet
   (docs/method.md, section 4.5): the stiffness formula's ν to the Poisson's
@@ -11,8 +11,13 @@ doc: >-
   compression_test and brazilian_test (or tension_test) runs, one per
   packing. When a target pair cannot be met with this bond model, the stage
   says which targets conflict, the closest reachable values and what would
-  change it (converged = false) instead of compromising silently. Writes the
-  micro-parameters as a `material` artifact the tests accept as an input.
+  change it (converged = false) instead of compromising silently. With a
+  `fracture_curve`, G_f of the softening bond law is calibrated to it by a
+  dynamic gf_calibration of a direct tension test of the `fracture` packing
+  with the calibrated strengths, and the strengths are then recalibrated
+  with that softening bond, to a fixed point (docs/method.md, section 4.5).
+  Writes the micro-parameters as a `material` artifact the tests accept as
+  an input.
 params:
   target_youngs_modulus: {type: float, unit: Pa, min: 0, exclusive_min: true, optional: true, example: 20.0e9, doc: "the lab's Young's modulus E (3D; mapped to the model's in-plane modulus by `plane`)"}
   target_poisson_ratio: {type: float, min: -1, exclusive_min: true, max: 0.5, exclusive_max: true, optional: true, doc: "the lab's Poisson's ratio ν (3D, dimensionless; mapped by `plane`)"}
@@ -43,16 +48,25 @@ params:
   platen_velocity: {type: float, unit: m/s, default: 0.0025, min: 0, exclusive_min: true, max: 10.0, doc: "platen (and jaw) speed of every test"}
   loading_arc: {type: float, unit: deg, default: 15.0, min: 0, exclusive_min: true, max: 90, doc: "the Brazilian jaws' loading arc 2α"}
   elastic_strain: {type: float, default: 2.0e-4, min: 0, exclusive_min: true, doc: "axial strain of the elastic runs (bonds unbreakable; dimensionless)"}
+  fracture_curve: {type: path, optional: true, doc: "the lab's direct tension curve for G_f: CSV (header row) or Parquet with columns strain (dimensionless, tension positive) and stress (Pa), imported by content hash; needs the `fracture` input and fracture_final_strain; null: no G_f, the bonds stay brittle"}
+  fracture_final_strain: {type: float, min: 0, exclusive_min: true, optional: true, doc: "A_1 and A_f are integrated to this axial strain (dimensionless), past the peak of every G_f candidate (gf_calibration's final_strain)"}
+  gf_low: {type: float, unit: J/m², min: 0, exclusive_min: true, default: 5.0, doc: "lower end of the G_f range sampled"}
+  gf_high: {type: float, unit: J/m², min: 0, exclusive_min: true, default: 80.0, doc: "upper end of the G_f range sampled"}
+  gf_samples: {type: int, min: 2, max: 50, default: 4, doc: "G_f points sampled over the range before the root find"}
+  fracture_notch_depth: {type: float, unit: m, default: 0.0, min: 0, doc: "double-edge notch of the G_f tension specimen (tension_test's notch_depth): a notch makes one crack carry the work"}
+  fracture_platen_velocity: {type: float, unit: m/s, default: 0.01, min: 0, exclusive_min: true, max: 10.0, doc: "platen speed of the G_f tension runs"}
+  fracture_rounds: {type: int, min: 1, max: 10, default: 3, doc: "cap on the rounds G_f, then the strengths with the softening bond at that G_f; the rounds stop earlier when the strengths need no change or G_f moves by less than half its σ"}
 inputs:
   compression: {stage: [packing], many: true, doc: "rectangular specimen packings (a sweep is the ensemble): the compression (and, with tensile_test direct, tension) specimens"}
   brazilian: {stage: [packing], many: true, optional: true, doc: "disc packings (shape disc), required with tensile_test brazilian and a tensile-strength target"}
+  fracture: {stage: [packing], optional: true, doc: "one random rectangular packing: the G_f tension specimen (its re-seeded copies are the G_f ensemble of `packings`, at least 2); required with fracture_curve"}
 outputs:
   material:
     doc: "one row: the calibrated micro-parameters, accepted by compression_test, tension_test and brazilian_test as their `material` input"
-    columns: {E: "f64, Pa: the stiffness formula's E", nu: "f64: the stiffness formula's ν", alpha: "f64", tensile_strength: "f64, Pa: bond σ_b", cohesion: "f64, Pa: bond c", friction_angle: "f64, deg", density: "f64, kg/m³", section: "string: paper | slab", slab_thickness: "f64, m", converged: "bool: every target met"}
+    columns: {E: "f64, Pa: the stiffness formula's E", nu: "f64: the stiffness formula's ν", alpha: "f64", tensile_strength: "f64, Pa: bond σ_b", cohesion: "f64, Pa: bond c", friction_angle: "f64, deg", density: "f64, kg/m³", section: "string: paper | slab", slab_thickness: "f64, m", bond_law: "string: brittle | softening (softening when G_f was calibrated)", fracture_energy: "f64, J/m²: the softening bond's G_f (NaN for brittle)", converged: "bool: every target met"}
   history:
     doc: one row per evaluation, in order
-    columns: {evaluation: u32, phase: "string: poisson_ratio | youngs_modulus | strengths", alpha: f64, nu: f64, tensile_strength: "f64, Pa", cohesion: "f64, Pa", youngs_modulus: "f64, Pa (ensemble mean, NaN when not measured)", poisson_ratio: "f64", ucs: "f64, Pa", tensile_strength_measured: "f64, Pa", youngs_modulus_error: "f64 (relative, NaN without that target)", poisson_ratio_error: f64, ucs_error: f64, tensile_strength_error: f64, runs: "u32: DEM runs of the evaluation", ran: "u32: of which not cached"}
+    columns: {evaluation: u32, phase: "string: poisson_ratio | youngs_modulus | strengths | fracture_energy", alpha: f64, nu: f64, tensile_strength: "f64, Pa", cohesion: "f64, Pa", fracture_energy: "f64, J/m²: the softening bond's G_f of the evaluation (NaN: brittle); in a fracture_energy row the calibrated G_f", youngs_modulus: "f64, Pa (ensemble mean, NaN when not measured)", poisson_ratio: "f64", ucs: "f64, Pa", tensile_strength_measured: "f64, Pa", youngs_modulus_error: "f64 (relative, NaN without that target)", poisson_ratio_error: f64, ucs_error: f64, tensile_strength_error: f64, runs: "u32: DEM runs of the evaluation", ran: "u32: of which not cached"}
 summary:
   converged: {doc: "true when every given target is within its tolerance"}
   conflict: {optional: true, doc: "the targets that cannot be met together with this bond model, the closest reachable values and what would change it"}
@@ -61,6 +75,12 @@ summary:
   evaluations: {doc: "ensemble evaluations"}
   packings: {doc: "ensemble size"}
   wall_s: {unit: "s", doc: "wall time of the calibration (a run fact)"}
+  bond_law: {doc: "brittle | softening: the material's bond law (softening when G_f was calibrated)"}
+  fracture_energy: {unit: "J/m²", optional: true, doc: "calibrated G_f of the softening bond law (the last round's gf_calibration)"}
+  fracture_energy_std: {unit: "J/m²", optional: true, doc: "its one standard deviation (gf_calibration's gf_std: the experiment's realisation scatter included)"}
+  fracture_energy_trend_over_noise: {optional: true, doc: "gf_calibration's trend of A_f over the G_f range over its realisation noise (it refuses below its identifiability factor)"}
+  fracture_rounds: {optional: true, doc: "rounds of G_f and then the strengths with the softening bond"}
+  fracture_calibration: {optional: true, doc: "key of the last round's dynamic gf_calibration instance (its history and curves are in the store)"}
   alpha: {doc: "calibrated α"}
   alpha_std: {optional: true, doc: "its standard deviation from the ensemble's standard error of the modulus"}
   nu: {doc: "calibrated stiffness-formula ν (ks/kn = 1/(2(1+ν)))"}

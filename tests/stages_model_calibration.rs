@@ -171,3 +171,131 @@ fn a_direct_tensile_target_alone_is_met_by_the_scale_of_the_strengths() {
         "{mean}"
     );
 }
+
+/// Packings of the G_f twin: 3 × 3 cm, grains 0.3–0.55 mm (≈ 1 380 disks).
+fn fine(name: &str, seed: &str) -> String {
+    format!(
+        "  {name}:\n    uses: packing\n    with: {{method: random, distribution: uniform, r_min: 0.3e-3, r_max: 0.55e-3, packing_fraction: 0.895, width: 0.03, height: 0.03}}\n    sweep: {{seed: [{seed}]}}\n"
+    )
+}
+
+/// The softening bond of the G_f twin's "lab" (σ_b*, c*, G_f*).
+const TRUE_BOND: &str = "alpha: 1.0, nu: 0.2, tensile_strength: 3.0e6, cohesion: 6.0e6, bond_law: softening, fracture_energy: 20.0, platen_velocity: 0.01";
+
+/// A twin of the full calibration with G_f: the "lab" is the softening
+/// model (σ_b* = 3 MPa, c* = 6 MPa, G_f* = 20 J/m²) on packings the
+/// calibration never sees: its direct tensile strength (two packings,
+/// seeds 91, 92) and the curve of a notched direct tension test (seed 99).
+/// The calibration (its own packings 7, 8 and 17; seeds chosen before the
+/// runs) finds σ_b with the brittle bond, G_f with those strengths, the
+/// strengths again with the softening bond and G_f again: G_f* within its
+/// 2σ, σ ≤ 10 % of G_f, σ_b within 10 % of σ_b*, the tensile target met,
+/// and the calibrated material, run on the lab's notched specimen, gives
+/// back its curve's peak and work.
+#[test]
+fn a_twin_with_a_fracture_curve_recovers_gf_and_the_strengths_and_transfers() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let notched = "notch_depth: 0.006, stop_drop: 1.0e-6, max_strain: 9.0e-4";
+    write(
+        d,
+        "lab.yaml",
+        &format!(
+            "stages:\n{}{}  truth:\n    uses: tension_test\n    inputs: {{packing: xpack}}\n    with: {{{TRUE_BOND}, {notched}}}\n  labpull:\n    uses: tension_test\n    inputs: {{packing: labrect}}\n    with: {{{TRUE_BOND}}}\n",
+            fine("xpack", "99"),
+            fine("labrect", "91, 92")
+        ),
+    );
+    let lab = run_json(d, "lab.yaml", &[]);
+    let (target, _) = ensemble(&lab, "labpull", "peak_stress");
+    let truth = stage(&lab, "truth");
+    let o = bpmcal(
+        d,
+        &[
+            "export",
+            truth["outputs"]["series"].as_str().unwrap(),
+            "--columns",
+            "axial_strain,axial_stress",
+        ],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let curve = stdout(&o).replacen("axial_strain,axial_stress", "strain,stress", 1);
+    write(d, "curve.csv", &curve);
+    let a1 = work_to(&curve, 9.0e-4);
+
+    write(
+        d,
+        "cal.yaml",
+        &format!(
+            "stages:\n{}{}  cal:\n    uses: model_calibration\n    inputs: {{compression: mrect, fracture: fpack}}\n    with: {{target_tensile_strength: {target:e}, tensile_test: direct, cohesion_ratio_start: 2.0, nu_start: 0.2, packings: 2, platen_velocity: 0.01, fracture_curve: curve.csv, fracture_final_strain: 9.0e-4, fracture_notch_depth: 0.006, gf_low: 5.0, gf_high: 60.0}}\n  check:\n    uses: tension_test\n    inputs: {{packing: xpack, material: cal}}\n    with: {{platen_velocity: 0.01, {notched}}}\n",
+            fine("mrect", "7, 8"),
+            fine("fpack", "17") + &fine("xpack", "99"),
+        ),
+    );
+    let doc = run_json(d, "cal.yaml", &[]);
+    let c = stage(&doc, "cal");
+    eprintln!("G_f twin: {}", c["summary"]);
+    let (gf, std) = (num(c, "fracture_energy"), num(c, "fracture_energy_std"));
+    assert_eq!(c["summary"]["bond_law"], "softening");
+    assert_eq!(c["summary"]["converged"], true);
+    assert!(
+        (gf - 20.0).abs() <= 2.0 * std,
+        "G_f {gf} ± {std} against 20"
+    );
+    assert!(std <= 0.10 * gf, "σ {std} of G_f {gf}");
+    assert!(
+        rel(num(c, "tensile_strength"), 3.0e6) < 0.10,
+        "σ_b {}",
+        num(c, "tensile_strength")
+    );
+    assert!(num(c, "tensile_strength_error").abs() <= 0.02);
+    assert!(
+        num(c, "fracture_rounds") >= 2.0,
+        "the strengths were recalibrated with G_f"
+    );
+    // The calibrated model on the lab's own notched specimen.
+    let check = stage(&doc, "check");
+    assert_eq!(check["summary"]["material_source"], "cal");
+    let o = bpmcal(
+        d,
+        &[
+            "export",
+            check["outputs"]["series"].as_str().unwrap(),
+            "--columns",
+            "axial_strain,axial_stress",
+        ],
+    );
+    let af = work_to(&stdout(&o), 9.0e-4);
+    let (peak, peak_truth) = (num(check, "peak_stress"), num(truth, "peak_stress"));
+    eprintln!("transfer: peak {peak} against {peak_truth}, work to 9e-4 {af} against {a1}");
+    assert!(
+        rel(peak, peak_truth) < 0.10,
+        "peak {peak} against {peak_truth}"
+    );
+    assert!(rel(af, a1) < 0.10, "A_f {af} against A_1 {a1}");
+}
+
+/// ∫ σ dε of a `strain,stress` CSV (header row) to `end` (trapezoids,
+/// the last one cut at `end`).
+fn work_to(csv: &str, end: f64) -> f64 {
+    let pts: Vec<(f64, f64)> = csv
+        .lines()
+        .skip(1)
+        .filter(|l| !l.is_empty())
+        .map(|l| {
+            let (e, s) = l.split_once(',').unwrap();
+            (e.parse().unwrap(), s.parse().unwrap())
+        })
+        .collect();
+    let mut w = 0.0;
+    for p in pts.windows(2) {
+        let ((e0, s0), (e1, s1)) = (p[0], p[1]);
+        if e0 >= end {
+            break;
+        }
+        let e1c = e1.min(end);
+        let s1c = s0 + (s1 - s0) * (e1c - e0) / (e1 - e0);
+        w += 0.5 * (s0 + s1c) * (e1c - e0);
+    }
+    w
+}

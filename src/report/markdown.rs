@@ -790,6 +790,11 @@ fn lab_calibration(ctx: &Ctx, s: &mut String) {
             "tensile_strength_std",
         ),
         ("bond cohesion c (Pa)", "cohesion", "cohesion_std"),
+        (
+            "G_f of the softening bond (J/m²)",
+            "fracture_energy",
+            "fracture_energy_std",
+        ),
     ]
     .iter()
     .filter_map(|&(what, key, std)| {

@@ -332,7 +332,8 @@ fn run_test(ctx: &StageContext, direction: LoadDirection) -> Result<Map<String, 
 }
 
 /// A `material` input's micro-parameters (a model calibration's) replace
-/// the stage's own E, ν, α, strengths, friction angle, density and section;
+/// the stage's own E, ν, α, strengths, friction angle, density and section,
+/// and, when the calibration found G_f, the bond law (softening) and G_f;
 /// returns where they came from and whether that calibration converged.
 pub(super) fn apply_material(
     ctx: &StageContext,
@@ -368,6 +369,14 @@ pub(super) fn apply_material(
             )))
         }
     };
+    // A calibrated G_f makes the bonds softening with it; a brittle
+    // material leaves the stage's own bond law and G_f.
+    if t.column("bond_law").is_some() {
+        if let Some("softening") = t.strs(&ps, "bond_law")?.first().map(String::as_str) {
+            p.bond_law = BondLawParam::Softening;
+            p.fracture_energy = Some(one("fracture_energy")?);
+        }
+    }
     let converged = t.bools(&ps, "converged")?.first().copied().unwrap_or(false);
     Ok(Some((input.id.clone(), converged)))
 }

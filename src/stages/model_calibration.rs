@@ -9,7 +9,11 @@
 //! 2. α for the modulus (linear in α: a ratio step, then a check);
 //! 3. the bond strengths: c/σ_b for UCS/σ_t (Illinois on a bracket whose
 //!    ends are evaluated first: a ratio outside them is a conflict), then
-//!    the scale of (σ_b, c) for σ_t, to a fixed point.
+//!    the scale of (σ_b, c) for σ_t, to a fixed point;
+//! 4. with a `fracture_curve`: G_f of the softening bond law by a dynamic
+//!    `gf_calibration` of a direct tension test with those strengths, then
+//!    the strengths again with that softening bond, in rounds until the
+//!    strengths need no change or G_f moves by less than half its σ.
 
 use std::collections::BTreeMap;
 use std::time::Instant;
@@ -67,6 +71,18 @@ pub struct ModelCalibrationParams {
     /// degrees
     pub loading_arc: f64,
     pub elastic_strain: f64,
+    pub fracture_curve: Option<String>,
+    pub fracture_final_strain: Option<f64>,
+    /// J/m²
+    pub gf_low: f64,
+    /// J/m²
+    pub gf_high: f64,
+    pub gf_samples: usize,
+    /// m
+    pub fracture_notch_depth: f64,
+    /// m/s
+    pub fracture_platen_velocity: f64,
+    pub fracture_rounds: usize,
 }
 
 /// The targets in the model's (in-plane) terms, with their tolerances.
@@ -110,6 +126,8 @@ struct Micro {
     nu: f64,
     tensile_strength: f64,
     cohesion: f64,
+    /// J/m²: the softening bond's G_f; `None`: the brittle bond.
+    fracture_energy: Option<f64>,
 }
 
 /// What one evaluation measured (ensemble statistics; `None`: not run).
@@ -126,6 +144,7 @@ enum Phase {
     PoissonRatio,
     YoungsModulus,
     Strengths,
+    FractureEnergy,
 }
 
 impl Phase {
@@ -134,6 +153,7 @@ impl Phase {
             Phase::PoissonRatio => "poisson_ratio",
             Phase::YoungsModulus => "youngs_modulus",
             Phase::Strengths => "strengths",
+            Phase::FractureEnergy => "fracture_energy",
         }
     }
 }
@@ -155,7 +175,12 @@ struct Calibrator<'a> {
     targets: Targets,
     compression: Vec<InputRef>,
     brazilian: Vec<InputRef>,
+    /// The G_f tension specimen (empty without a fracture curve).
+    fracture: Vec<InputRef>,
     history: Vec<Evaluation>,
+    /// The last round's G_f calibration and the rounds run.
+    gf: Option<GfOutcome>,
+    gf_rounds: usize,
     /// The final verification is not capped.
     capped: bool,
     /// The sampled UCS/σ_t range, its noise, whether the range exceeds
@@ -199,6 +224,10 @@ impl<'a> Calibrator<'a> {
         t.insert("cohesion".into(), json!(m.cohesion));
         t.insert("friction_angle".into(), json!(p.friction_angle));
         t.insert("platen_velocity".into(), json!(p.platen_velocity));
+        if let Some(g) = m.fracture_energy {
+            t.insert("bond_law".into(), json!("softening"));
+            t.insert("fracture_energy".into(), json!(g));
+        }
         t
     }
 
@@ -281,6 +310,8 @@ impl<'a> Calibrator<'a> {
             // Unbreakable: the strengths do not matter, and fixed values
             // keep the elastic runs' keys (and cache) independent of them.
             let mut e = base;
+            e.remove("bond_law");
+            e.remove("fracture_energy");
             e.insert("tensile_strength".into(), json!(1.0e6));
             e.insert("cohesion".into(), json!(1.0e6));
             e.insert("unbreakable".into(), json!(true));
@@ -693,6 +724,117 @@ fn refine_ratio(
     Ok(parameter_std(sem, slope))
 }
 
+/// The G_f of one round: gf_calibration's estimate and where it is.
+#[derive(Debug, Clone)]
+struct GfOutcome {
+    /// J/m²
+    gf: f64,
+    /// J/m²
+    std: f64,
+    trend_over_noise: Option<f64>,
+    /// Key of the dynamic gf_calibration instance.
+    key: String,
+}
+
+/// Phase 4: rounds of G_f (with the current strengths) and then the
+/// strengths with the softening bond at that G_f. A round ends the loop
+/// when the strengths needed no change (G_f was calibrated with exactly
+/// them) or when G_f moved by less than half its σ (the strengths were
+/// calibrated with a G_f within the noise of the final one); else at
+/// `fracture_rounds`. Returns the last strengths outcome.
+fn calibrate_with_fracture_energy(
+    c: &mut Calibrator,
+    m: &mut Micro,
+    mut strengths: PhaseOutcome,
+) -> Result<PhaseOutcome, StageError> {
+    let strengths_targeted = c.targets.ucs.is_some() || c.targets.tensile_strength.is_some();
+    for _ in 0..c.p.fracture_rounds {
+        c.gf_rounds += 1;
+        let g = calibrate_fracture_energy(c, m)?;
+        let previous = m.fracture_energy.replace(g.gf);
+        let settled = previous.is_some_and(|p| (g.gf - p).abs() <= 0.5 * g.std);
+        c.gf = Some(g);
+        if !strengths_targeted || settled {
+            break;
+        }
+        let before = *m;
+        strengths = calibrate_strengths(c, m)?;
+        let unchanged =
+            (m.tensile_strength, m.cohesion) == (before.tensile_strength, before.cohesion);
+        if unchanged {
+            break;
+        }
+    }
+    Ok(strengths)
+}
+
+/// G_f of the softening bond for the lab's tension curve at the current
+/// micro-parameters: a dynamic `tension_test` template on the `fracture`
+/// packing (a few steps: gf_calibration reads its parameters and packing)
+/// and a dynamic `gf_calibration` of it, which samples A_f over [gf_low,
+/// gf_high] on its ensemble, refuses when the trend does not exceed the
+/// noise, and finds the root.
+fn calibrate_fracture_energy(c: &mut Calibrator, m: &Micro) -> Result<GfOutcome, StageError> {
+    let p = c.p;
+    let (Some(curve), Some(final_strain)) = (&p.fracture_curve, p.fracture_final_strain) else {
+        unreachable!("validate requires fracture_final_strain with fracture_curve")
+    };
+    let mut t = c.test_params(&Micro {
+        fracture_energy: Some(p.gf_low),
+        ..*m
+    });
+    t.insert("notch_depth".into(), json!(p.fracture_notch_depth));
+    t.insert("platen_velocity".into(), json!(p.fracture_platen_velocity));
+    t.insert("max_strain".into(), json!(1.0e-7));
+    let (template, template_ran) = c.run("tension_test", t, &c.fracture[0])?;
+    let mut g = Map::new();
+    g.insert("curve".into(), json!(curve));
+    g.insert("x_unit".into(), json!("1"));
+    g.insert("y_unit".into(), json!("Pa"));
+    g.insert("final_strain".into(), json!(final_strain));
+    g.insert("gf_low".into(), json!(p.gf_low));
+    g.insert("gf_high".into(), json!(p.gf_high));
+    g.insert("samples".into(), json!(p.gf_samples));
+    g.insert("packings".into(), json!(p.packings.max(2)));
+    let mut inputs = BTreeMap::new();
+    inputs.insert("template".to_string(), vec![template]);
+    let what = |e: StageError| {
+        let msg = format!("G_f against `fracture_curve` {curve} (a dynamic gf_calibration): {e}");
+        match e {
+            StageError::BadInput(_) => StageError::bad(msg),
+            StageError::Failed(_) => StageError::failed(msg),
+        }
+    };
+    let (r, gf_ran) = c
+        .ctx
+        .run_dynamic("gf_calibration", g, inputs)
+        .map_err(what)?;
+    let num = |k: &str| {
+        r.summary_f64(k)
+            .ok_or_else(|| StageError::failed(format!("the dynamic gf_calibration wrote no `{k}`")))
+    };
+    let (gf, std) = (num("gf")?, num("gf_std")?);
+    let runs = num("dem_runs")? as usize;
+    c.history.push(Evaluation {
+        phase: Phase::FractureEnergy,
+        micro: Micro {
+            fracture_energy: Some(gf),
+            ..*m
+        },
+        measured: Measured::default(),
+        runs: runs + 1,
+        // A G_f calibration that ran ran its DEM runs: each round has other
+        // strengths than the last, so its runs were never cached before.
+        ran: if gf_ran { runs } else { 0 } + usize::from(template_ran),
+    });
+    Ok(GfOutcome {
+        gf,
+        std,
+        trend_over_noise: r.summary_f64("trend_over_noise"),
+        key: r.key.clone(),
+    })
+}
+
 pub struct ModelCalibrationStage;
 
 impl Stage for ModelCalibrationStage {
@@ -711,6 +853,17 @@ impl Stage for ModelCalibrationStage {
             return Err(StageError::bad(format!(
                 "`nu_min` = {} must be below `nu_max` = {}",
                 p.nu_min, p.nu_max
+            )));
+        }
+        if p.fracture_curve.is_some() && p.fracture_final_strain.is_none() {
+            return Err(StageError::bad(
+                "parameter `fracture_final_strain` is required with `fracture_curve` (the strain to which A_1 and A_f are integrated, past the peak)",
+            ));
+        }
+        if p.gf_low >= p.gf_high {
+            return Err(StageError::bad(format!(
+                "`gf_low` = {} must be below `gf_high` = {}",
+                p.gf_low, p.gf_high
             )));
         }
         if p.cohesion_ratio_min >= p.cohesion_ratio_max {
@@ -736,7 +889,10 @@ impl Stage for ModelCalibrationStage {
                 p.packings,
                 p.tensile_test == TensileTest::Brazilian && p.target_tensile_strength.is_some(),
             )?,
+            fracture: ensemble_inputs(ctx, "fracture", 1, p.fracture_curve.is_some())?,
             history: Vec::new(),
+            gf: None,
+            gf_rounds: 0,
             capped: true,
             reachable_ratio: None,
             ratio_noise: None,
@@ -752,11 +908,16 @@ impl Stage for ModelCalibrationStage {
                 .or(p.target_ucs.map(|u| 0.3 * u))
                 .unwrap_or(3e6),
             cohesion: 0.0,
+            fracture_energy: None,
         };
         m.cohesion = p.cohesion_ratio_start * m.tensile_strength;
         let mut outcomes = vec![calibrate_poisson(&mut c, &mut m)?];
         outcomes.push(calibrate_modulus(&mut c, &mut m)?);
         outcomes.push(calibrate_strengths(&mut c, &mut m)?);
+        if p.fracture_curve.is_some() {
+            let strengths = outcomes.pop().expect("the strengths' outcome");
+            outcomes.push(calibrate_with_fracture_energy(&mut c, &mut m, strengths)?);
+        }
         let achieved = verify(&mut c, m)?;
         let summary = summarise(&c, &m, &achieved, &outcomes, start.elapsed().as_secs_f64());
         let converged = summary["converged"].as_bool().unwrap_or(false);
@@ -849,7 +1010,15 @@ impl Calibrator<'_> {
         self.history
             .iter()
             .rev()
-            .find(|e| same(e) && (e.phase == Phase::Strengths) == strength)
+            .find(|e| {
+                let elastic = matches!(e.phase, Phase::PoissonRatio | Phase::YoungsModulus);
+                same(e)
+                    && if strength {
+                        e.phase == Phase::Strengths
+                    } else {
+                        elastic
+                    }
+            })
             .map(|e| e.measured)
     }
 }
@@ -940,6 +1109,23 @@ fn summarise(
         json!(c.history.iter().map(|e| e.ran).sum::<usize>()),
     );
     s.insert("evaluations".into(), json!(c.history.len()));
+    s.insert(
+        "bond_law".into(),
+        json!(if m.fracture_energy.is_some() {
+            "softening"
+        } else {
+            "brittle"
+        }),
+    );
+    if let Some(g) = &c.gf {
+        s.insert("fracture_energy".into(), json!(g.gf));
+        s.insert("fracture_energy_std".into(), json!(g.std));
+        if let Some(t) = g.trend_over_noise {
+            s.insert("fracture_energy_trend_over_noise".into(), json!(t));
+        }
+        s.insert("fracture_rounds".into(), json!(c.gf_rounds));
+        s.insert("fracture_calibration".into(), json!(g.key));
+    }
     s.insert("packings".into(), json!(c.compression.len()));
     s.insert("wall_s".into(), json!(wall_s));
     s
@@ -965,6 +1151,18 @@ fn write_material(
             .with("density", one(p.density))
             .with("section", Column::Str(vec![p.section.name().to_string()]))
             .with("slab_thickness", one(p.slab_thickness))
+            .with(
+                "bond_law",
+                Column::Str(vec![if m.fracture_energy.is_some() {
+                    "softening".into()
+                } else {
+                    "brittle".into()
+                }]),
+            )
+            .with(
+                "fracture_energy",
+                one(m.fracture_energy.unwrap_or(f64::NAN)),
+            )
             .with("converged", Column::Bool(vec![converged])),
     )
 }
@@ -991,6 +1189,10 @@ fn write_history(ctx: &StageContext, c: &Calibrator) -> Result<(), StageError> {
             .with("nu", col(&|e| e.micro.nu))
             .with("tensile_strength", col(&|e| e.micro.tensile_strength))
             .with("cohesion", col(&|e| e.micro.cohesion))
+            .with(
+                "fracture_energy",
+                col(&|e| e.micro.fracture_energy.unwrap_or(f64::NAN)),
+            )
             .with("youngs_modulus", col(&|e| mean(e.measured.youngs_modulus)))
             .with("poisson_ratio", col(&|e| mean(e.measured.poisson_ratio)))
             .with("ucs", col(&|e| mean(e.measured.ucs)))
