@@ -118,23 +118,128 @@ pub fn run(quick: bool, rows: &mut Vec<Row>) -> Result<(), String> {
             super::loadavg()
         ),
     });
-    let yade = std::process::Command::new("yade")
+    yade_peer(&s, &res, rows);
+    Ok(())
+}
+
+/// The YADE peer's script (see its header).
+const YADE_PEER: &str = include_str!("yade_peer.py");
+
+/// Time steps of the peer comparison (no bond breaks in either code).
+const PEER_STEPS: u64 = 2000;
+
+/// bpmcal against YADE 2023.02a JCFpm on the same packing and bonds, the
+/// same number of time steps, on one and on two threads, back to back:
+/// rows with YADE's loop wall time and the ratio; a skipped row when yade
+/// is not installed or fails.
+fn yade_peer(s: &Specimen, res: &str, rows: &mut Vec<Row>) {
+    let case = |t: usize| format!("peer: YADE JCFpm, {PEER_STEPS} steps, {t} thread(s)");
+    let found = std::process::Command::new("yade")
         .arg("--version")
         .output()
         .map(|o| o.status.success())
         .unwrap_or(false);
-    if yade {
+    if !found {
         rows.push(skipped(
             "compression",
-            "peer: YADE JCFpm bonded compression",
-            "yade is installed but the peer script is not written yet",
+            &case(1),
+            "yade not installed (Debian package `yade`)",
         ));
-    } else {
-        rows.push(skipped(
-            "compression",
-            "peer: YADE JCFpm bonded compression",
-            "yade not installed",
-        ));
+        return;
     }
-    Ok(())
+    let dir = std::env::temp_dir().join(format!("bpmcal-yade-peer-{}", super::unique()));
+    let setup = std::fs::create_dir_all(&dir)
+        .and_then(|_| std::fs::write(dir.join("peer.py"), YADE_PEER))
+        .and_then(|_| {
+            std::fs::write(
+                dir.join("pack.spheres"),
+                crate::stages::point_file::yade_sphere_text(&s.x, &s.y, &s.r, None),
+            )
+        });
+    if let Err(e) = setup {
+        rows.push(skipped(
+            "compression",
+            &case(1),
+            &format!("{}: {e}", dir.display()),
+        ));
+        return;
+    }
+    // bpmcal with YADE's shear-to-normal ratio (JCFpm's `poisson`) and a
+    // fixed step count; the platen's speed as in YADE, no ramp.
+    let mut p = params(0.5, 1.0);
+    p.engine.material.ks_kn = Some(0.3);
+    p.max_steps = PEER_STEPS;
+    p.ramp_time = Some(0.0);
+    for threads in [1usize, 2] {
+        let bpm = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .map_err(|e| e.to_string())
+            .and_then(|pool| {
+                let (r, wall, _) = pool.install(|| timed(|| run_compression(s, &p, &mut |_| {})));
+                r.map(|r| (wall, r.summary.steps))
+                    .map_err(|e| e.to_string())
+            });
+        let yade = std::process::Command::new("yade")
+            .args([
+                "-n",
+                &format!("-j{threads}"),
+                "-x",
+                "peer.py",
+                "pack.spheres",
+            ])
+            .arg(PEER_STEPS.to_string())
+            .arg(p.platen_velocity.to_string())
+            .current_dir(&dir)
+            .output()
+            .map_err(|e| e.to_string())
+            .and_then(|o| {
+                let out = String::from_utf8_lossy(&o.stdout).into_owned();
+                out.lines()
+                    .find_map(|l| l.strip_prefix("RESULT "))
+                    .and_then(|j| serde_json::from_str::<serde_json::Value>(j).ok())
+                    .ok_or_else(|| {
+                        format!(
+                            "no RESULT line (exit {:?}): {}",
+                            o.status.code(),
+                            String::from_utf8_lossy(&o.stderr)
+                                .lines()
+                                .last()
+                                .unwrap_or("")
+                        )
+                    })
+            });
+        match (bpm, yade) {
+            (Ok((bw, steps)), Ok(y)) => {
+                let yw = y["wall_s"].as_f64().unwrap_or(f64::NAN);
+                rows.push(Row {
+                    stage: "compression".into(),
+                    case: case(threads),
+                    resolution: res.to_string(),
+                    time_s: yw,
+                    error: None,
+                    reference: "the same packing and bonds in YADE 2023.02a (JCFpm, walls, damping 0.7), loop time only".into(),
+                    note: format!(
+                        "bpmcal {bw:.2} s for {steps} steps, YADE {yw:.2} s for {}: bpmcal {:.1}× faster per step; bonds {} (bpmcal {}); YADE dt {:.2e} s; {threads} thread(s), load {}",
+                        y["steps"],
+                        (yw / y["steps"].as_f64().unwrap_or(f64::NAN)) / (bw / steps as f64),
+                        y["bonds"],
+                        s.bonds.len(),
+                        y["dt"].as_f64().unwrap_or(f64::NAN),
+                        super::loadavg()
+                    ),
+                });
+            }
+            (b, y) => rows.push(skipped(
+                "compression",
+                &case(threads),
+                &format!(
+                    "peer failed: bpmcal {}, yade {}",
+                    b.err().unwrap_or_else(|| "ok".into()),
+                    y.err().unwrap_or_else(|| "ok".into())
+                ),
+            )),
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
 }
