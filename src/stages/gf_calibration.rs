@@ -170,14 +170,30 @@ pub fn read_curve(
         }
     };
     let end = *strain.last().unwrap();
+    let (mut strain, mut stress) = (strain, stress);
     if p.final_strain > end + 1e-15 {
-        return Err(StageError::bad(format!(
-            "parameter `final_strain` = {} lies beyond the curve's end (strain {end})",
-            p.final_strain
-        )));
+        // A specimen that separated carries no stress past the curve's end:
+        // the same rule as a model run that stops fully broken.
+        let peak = stress.iter().fold(0.0f64, |a, s| a.max(s.abs()));
+        let last = stress.last().map_or(f64::NAN, |s| s.abs());
+        if !(peak > 0.0 && last <= SEPARATED * peak) {
+            return Err(StageError::bad(format!(
+                "parameter `final_strain` = {} lies beyond the curve's end (strain {end}, where the stress is {last:e} Pa, not below {SEPARATED:e} of the peak {peak:e} Pa: the specimen has not separated, so the work beyond is unknown)",
+                p.final_strain
+            )));
+        }
+        strain.push(p.final_strain);
+        stress.push(0.0);
     }
     Ok((strain, stress))
 }
+
+/// A curve whose last stress is below this fraction of its peak ended with
+/// the specimen separated: its stress past the end is taken as zero (a
+/// lab curve's residual below 0.1 % of the peak is its noise; a twin's
+/// curve that stopped at stop_drop 1e-6 ends a few rows early, at a few
+/// 1e-6 of the peak). A compression curve's frictional tail is far above.
+const SEPARATED: f64 = 1e-3;
 
 /// One G_f evaluation: A_f over the ensemble.
 struct Eval {
@@ -759,6 +775,47 @@ mod tests {
         let rising = identifiability(&[1986.0, 3000.0, 4631.0], &[300.0f64.powi(2); 3], 3.0);
         assert!(rising.identifiable, "{rising:?}");
         assert!((rising.ratio - 2645.0 / 300.0).abs() < 1e-9);
+    }
+
+    fn curve_params(final_strain: f64) -> GfParams {
+        typed_params(
+            "gf_calibration",
+            &serde_json::from_value(json!({
+                "curve": "c.csv", "curve_kind": "stress_strain", "x_column": "strain",
+                "y_column": "stress", "x_unit": "1", "y_unit": "Pa", "curve_thickness": null,
+                "final_strain": final_strain, "gf_low": 5.0, "gf_high": 80.0, "samples": 4,
+                "packings": 3, "seed_offset": 1000, "identifiability_factor": 3.0,
+                "method": "illinois", "gf_tolerance": 0.02, "f_tolerance": 0.002,
+                "max_evaluations": 16
+            }))
+            .unwrap(),
+        )
+        .unwrap()
+    }
+
+    /// A twin's "experiment" that separated before final_strain (its run
+    /// stopped fully broken) was refused as "beyond the curve's end",
+    /// although its stress past the end is zero.
+    #[test]
+    fn a_curve_that_ends_separated_is_zero_past_its_end_and_one_that_does_not_is_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let f = dir.path().join("c.csv");
+        std::fs::write(&f, "strain,stress\n0,0\n1e-4,2e6\n3e-4,1e5\n5e-4,1.0\n").unwrap();
+        let (e, s) = read_curve(&curve_params(8e-4), &f, 0.05, 0.05).unwrap();
+        assert_eq!(e.last(), Some(&8e-4));
+        assert_eq!(s.last(), Some(&0.0));
+        assert_eq!(
+            work_to(&e, &s, 8e-4),
+            work_to(&e, &s, 5e-4) + 0.5 * 1.0 * 3e-4
+        );
+        std::fs::write(&f, "strain,stress\n0,0\n1e-4,2e6\n3e-4,1e5\n5e-4,1e4\n").unwrap();
+        let err = read_curve(&curve_params(8e-4), &f, 0.05, 0.05)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("`final_strain`") && err.contains("not separated"),
+            "{err}"
+        );
     }
 
     #[test]
