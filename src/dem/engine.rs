@@ -464,6 +464,171 @@ pub struct Engine {
     ledger: Ledger,
 }
 
+/// Mass and rotational inertia of every disk: the mass of its slice of the
+/// section, m = ρ π r² t (mass-scaled), I = ½ m r² (docs/method.md, 1.3).
+fn particle_masses(
+    spec: &Specimen,
+    params: &EngineParams,
+    t: f64,
+) -> Result<(Vec<f64>, Vec<f64>), DemError> {
+    let mat = &params.material;
+    let ms = params.time_step.mass_scaling;
+    let n = spec.len();
+    let mut mass = Vec::with_capacity(n);
+    let mut inertia = Vec::with_capacity(n);
+    for (k, &r) in spec.r.iter().enumerate() {
+        if !(r > 0.0 && r.is_finite() && spec.x[k].is_finite() && spec.y[k].is_finite()) {
+            return Err(DemError::InvalidSpecimen(format!(
+                "particle {k} has a bad radius or position"
+            )));
+        }
+        let m = ms * mat.density * PI * r * r * t;
+        mass.push(m);
+        inertia.push(0.5 * m * r * r);
+    }
+    Ok((mass, inertia))
+}
+
+/// The bonds as the engine runs them, with their contact areas, initial
+/// lengths and initial stiffnesses.
+struct RuntimeBonds {
+    bonds: Vec<BondRt>,
+    bond_area: Vec<f64>,
+    bond_d0: Vec<f64>,
+    bond_k0: Vec<[f64; 2]>,
+}
+
+/// Every bond's normal, stiffnesses (the stiffness formula, eqs 1, 5, 6,
+/// times α) and strengths (σ_b a_c, c a_c); bad endpoints are refused.
+fn runtime_bonds(spec: &Specimen, params: &EngineParams) -> Result<RuntimeBonds, DemError> {
+    let mat = &params.material;
+    let n = spec.len();
+    let g = mat.shear_modulus();
+    let mut bonds = Vec::with_capacity(spec.bonds.len());
+    let mut bond_area = Vec::with_capacity(spec.bonds.len());
+    let mut bond_d0 = Vec::with_capacity(spec.bonds.len());
+    let mut bond_k0 = Vec::with_capacity(spec.bonds.len());
+    for (b, &[i, j]) in spec.bonds.iter().enumerate() {
+        let (iu, ju) = (i as usize, j as usize);
+        if iu >= n || ju >= n || iu == ju {
+            return Err(DemError::InvalidSpecimen(format!(
+                "bond {b} has bad endpoints"
+            )));
+        }
+        let (dx, dy) = (spec.x[ju] - spec.x[iu], spec.y[ju] - spec.y[iu]);
+        let d = (dx * dx + dy * dy).sqrt();
+        if d <= 0.0 {
+            return Err(DemError::InvalidSpecimen(format!(
+                "bond {b} joins coincident particles"
+            )));
+        }
+        let (ri, rj) = (spec.r[iu], spec.r[ju]);
+        let (kn, ks) = mat
+            .stiffness
+            .bond(mat.section, mat.youngs_modulus, g, mat.alpha, ri, rj);
+        let ac = mat.section.contact_area(ri.min(rj));
+        bonds.push(BondRt {
+            i,
+            j,
+            nx: dx / d,
+            ny: dy / d,
+            kn,
+            ks,
+            ri,
+            rj,
+            fn_max: mat.tensile_strength * ac,
+            coh: mat.cohesion * ac,
+        });
+        bond_area.push(ac);
+        bond_d0.push(d);
+        bond_k0.push([kn, ks]);
+    }
+    Ok(RuntimeBonds {
+        bonds,
+        bond_area,
+        bond_d0,
+        bond_k0,
+    })
+}
+
+/// CSR adjacency: particle → (bond << 1 | side), side 0 = the bond's i.
+fn bond_csr(n: usize, bonds: &[BondRt]) -> (Vec<u32>, Vec<u32>) {
+    // CSR adjacency: particle → (bond << 1 | side), side 0 = bond's i.
+    let mut deg = vec![0u32; n + 1];
+    for b in bonds {
+        deg[b.i as usize + 1] += 1;
+        deg[b.j as usize + 1] += 1;
+    }
+    for k in 0..n {
+        deg[k + 1] += deg[k];
+    }
+    let mut fill = deg.clone();
+    let mut ent = vec![0u32; 2 * bonds.len()];
+    for (bi, b) in bonds.iter().enumerate() {
+        for (side, p) in [(0u32, b.i), (1u32, b.j)] {
+            let s = &mut fill[p as usize];
+            ent[*s as usize] = ((bi as u32) << 1) | side;
+            *s += 1;
+        }
+    }
+    (deg, ent)
+}
+
+/// The critical time step 2/√λ_max, λ_max bounded by Gershgorin's theorem
+/// on M^{-1/2} K M^{-1/2} of the bonds (∞ without bonds).
+fn critical_time_step(bonds: &[BondRt], mass: &[f64], inertia: &[f64]) -> f64 {
+    let n = mass.len();
+    // critical step: Gershgorin bound of M^{-1/2} K M^{-1/2}
+    let mut rows = vec![[0.0f64; 3]; n];
+    for b in bonds {
+        let (i, j) = (b.i as usize, b.j as usize);
+        let bn = [-b.nx, -b.ny, 0.0, b.nx, b.ny, 0.0];
+        let bs = [b.ny, -b.nx, -b.ri, -b.ny, b.nx, -b.rj];
+        let dm = [mass[i], mass[i], inertia[i], mass[j], mass[j], inertia[j]];
+        for a in 0..6 {
+            let mut s = 0.0;
+            for c in 0..6 {
+                let kac = b.kn * bn[a] * bn[c] + b.ks * bs[a] * bs[c];
+                s += kac.abs() / (dm[a] * dm[c]).sqrt();
+            }
+            if a < 3 {
+                rows[i][a] += s;
+            } else {
+                rows[j][a - 3] += s;
+            }
+        }
+    }
+    let lmax = rows
+        .iter()
+        .flat_map(|r| r.iter())
+        .cloned()
+        .fold(0.0, f64::max);
+    if lmax > 0.0 {
+        2.0 / lmax.sqrt()
+    } else {
+        f64::INFINITY
+    }
+}
+
+/// The time step: `dt` as given or `safety` × the critical step, refused
+/// above the critical step (unless `allow_unstable`).
+fn time_step(params: &EngineParams, dt_crit: f64) -> Result<f64, DemError> {
+    let ts = &params.time_step;
+    let dt = match ts.dt {
+        Some(dt) => dt,
+        None => ts.safety * dt_crit,
+    };
+    if !dt.is_finite() {
+        return Err(DemError::InvalidSpecimen(
+            "no bonds: the critical time step is undefined; give an explicit dt".into(),
+        ));
+    }
+    if dt > dt_crit && !ts.allow_unstable {
+        return Err(DemError::UnstableTimeStep { dt, dt_crit });
+    }
+    Ok(dt)
+}
+
 impl Engine {
     /// Build the engine; all DOFs free, velocities zero.
     pub fn new(spec: &Specimen, params: &EngineParams) -> Result<Engine, DemError> {
@@ -478,121 +643,17 @@ impl Engine {
         let mat = &params.material;
         let rbar = spec.mean_radius();
         let t = mat.section.thickness(rbar);
-        let g = mat.shear_modulus();
-        let ms = params.time_step.mass_scaling;
-        let mut mass = Vec::with_capacity(n);
-        let mut inertia = Vec::with_capacity(n);
-        for (k, &r) in spec.r.iter().enumerate() {
-            if !(r > 0.0 && r.is_finite() && spec.x[k].is_finite() && spec.y[k].is_finite()) {
-                return Err(DemError::InvalidSpecimen(format!(
-                    "particle {k} has a bad radius or position"
-                )));
-            }
-            let m = ms * mat.density * PI * r * r * t;
-            mass.push(m);
-            inertia.push(0.5 * m * r * r);
-        }
+        let (mass, inertia) = particle_masses(spec, params, t)?;
         let tan_phi = mat.friction_angle_deg.to_radians().tan();
-        let mut bonds = Vec::with_capacity(spec.bonds.len());
-        let mut bond_area = Vec::with_capacity(spec.bonds.len());
-        let mut bond_d0 = Vec::with_capacity(spec.bonds.len());
-        let mut bond_k0 = Vec::with_capacity(spec.bonds.len());
-        for (b, &[i, j]) in spec.bonds.iter().enumerate() {
-            let (iu, ju) = (i as usize, j as usize);
-            if iu >= n || ju >= n || iu == ju {
-                return Err(DemError::InvalidSpecimen(format!(
-                    "bond {b} has bad endpoints"
-                )));
-            }
-            let (dx, dy) = (spec.x[ju] - spec.x[iu], spec.y[ju] - spec.y[iu]);
-            let d = (dx * dx + dy * dy).sqrt();
-            if d <= 0.0 {
-                return Err(DemError::InvalidSpecimen(format!(
-                    "bond {b} joins coincident particles"
-                )));
-            }
-            let (ri, rj) = (spec.r[iu], spec.r[ju]);
-            let (kn, ks) =
-                mat.stiffness
-                    .bond(mat.section, mat.youngs_modulus, g, mat.alpha, ri, rj);
-            let ac = mat.section.contact_area(ri.min(rj));
-            bonds.push(BondRt {
-                i,
-                j,
-                nx: dx / d,
-                ny: dy / d,
-                kn,
-                ks,
-                ri,
-                rj,
-                fn_max: mat.tensile_strength * ac,
-                coh: mat.cohesion * ac,
-            });
-            bond_area.push(ac);
-            bond_d0.push(d);
-            bond_k0.push([kn, ks]);
-        }
-        // CSR adjacency: particle → (bond << 1 | side), side 0 = bond's i.
-        let mut deg = vec![0u32; n + 1];
-        for b in &bonds {
-            deg[b.i as usize + 1] += 1;
-            deg[b.j as usize + 1] += 1;
-        }
-        for k in 0..n {
-            deg[k + 1] += deg[k];
-        }
-        let mut fill = deg.clone();
-        let mut ent = vec![0u32; 2 * bonds.len()];
-        for (bi, b) in bonds.iter().enumerate() {
-            for (side, p) in [(0u32, b.i), (1u32, b.j)] {
-                let s = &mut fill[p as usize];
-                ent[*s as usize] = ((bi as u32) << 1) | side;
-                *s += 1;
-            }
-        }
-        // critical step: Gershgorin bound of M^{-1/2} K M^{-1/2}
-        let mut rows = vec![[0.0f64; 3]; n];
-        for b in &bonds {
-            let (i, j) = (b.i as usize, b.j as usize);
-            let bn = [-b.nx, -b.ny, 0.0, b.nx, b.ny, 0.0];
-            let bs = [b.ny, -b.nx, -b.ri, -b.ny, b.nx, -b.rj];
-            let dm = [mass[i], mass[i], inertia[i], mass[j], mass[j], inertia[j]];
-            for a in 0..6 {
-                let mut s = 0.0;
-                for c in 0..6 {
-                    let kac = b.kn * bn[a] * bn[c] + b.ks * bs[a] * bs[c];
-                    s += kac.abs() / (dm[a] * dm[c]).sqrt();
-                }
-                if a < 3 {
-                    rows[i][a] += s;
-                } else {
-                    rows[j][a - 3] += s;
-                }
-            }
-        }
-        let lmax = rows
-            .iter()
-            .flat_map(|r| r.iter())
-            .cloned()
-            .fold(0.0, f64::max);
-        let dt_crit = if lmax > 0.0 {
-            2.0 / lmax.sqrt()
-        } else {
-            f64::INFINITY
-        };
-        let ts = &params.time_step;
-        let dt = match ts.dt {
-            Some(dt) => dt,
-            None => ts.safety * dt_crit,
-        };
-        if !dt.is_finite() {
-            return Err(DemError::InvalidSpecimen(
-                "no bonds: the critical time step is undefined; give an explicit dt".into(),
-            ));
-        }
-        if dt > dt_crit && !ts.allow_unstable {
-            return Err(DemError::UnstableTimeStep { dt, dt_crit });
-        }
+        let RuntimeBonds {
+            bonds,
+            bond_area,
+            bond_d0,
+            bond_k0,
+        } = runtime_bonds(spec, params)?;
+        let (deg, ent) = bond_csr(n, &bonds);
+        let dt_crit = critical_time_step(&bonds, &mass, &inertia);
+        let dt = time_step(params, dt_crit)?;
         let contact_search = match params.contact.search {
             ContactSearch::Always => true,
             ContactSearch::Never => false,
@@ -865,9 +926,54 @@ impl Engine {
             self.rebuild_contacts();
         }
         let dt = self.dt;
-        let tan_phi = self.tan_phi;
         let t0 = Instant::now();
-        // ---- bond pass (parallel, fixed chunks) ----
+        let (e_bonds, broken) = self.bond_pass(measure);
+        self.bond_steps += self.intact as u64;
+        let t1 = Instant::now();
+        // ---- breaks (sequential, bond order) ----
+        let mut to_correct: Vec<(u32, f64)> = Vec::new();
+        for &b in &broken {
+            if let Some(l_r) = self.break_bond(b as usize) {
+                to_correct.push((b, l_r));
+            }
+        }
+        let (has_ext, e_contacts) = self.contact_pass();
+        let t2 = Instant::now();
+        let tot = self.particle_pass(measure, has_ext);
+        let t3 = Instant::now();
+        if tot.bad {
+            return Err(self.find_non_finite());
+        }
+        self.group_fy = tot.fy;
+        // the first halves of step 0 belong to the interval before the ledger starts
+        let first = if self.initial.is_none() { 0.0 } else { 1.0 };
+        self.damp += self.pending[0] + first * tot.damp[0];
+        self.wext += self.pending[1] + first * tot.wext[0];
+        self.pending = [tot.damp[1], tot.wext[1]];
+        let (ke, ke_mid) = self.corrections(to_correct, tot.ke, tot.ke_mid);
+        if self.contact_search {
+            self.disp_bound += tot.vmax2.sqrt() * dt;
+        }
+        if measure {
+            self.record_ledger(e_bonds, e_contacts, ke, ke_mid);
+        }
+        let t4 = Instant::now();
+        for (k, (a, b)) in [(t0, t1), (t1, t2), (t2, t3), (t3, t4)]
+            .into_iter()
+            .enumerate()
+        {
+            self.pass_time[k] += (b - a).as_secs_f64();
+        }
+        self.step += 1;
+        self.time += dt;
+        Ok(())
+    }
+
+    /// The bond pass (parallel, fixed chunks): every intact bond's forces
+    /// into `bf`; its elastic energy (with `measure`) and the bonds that
+    /// reached their strength, in bond order.
+    fn bond_pass(&mut self, measure: bool) -> (f64, Vec<u32>) {
+        let tan_phi = self.tan_phi;
         let u = &self.u;
         let mut e_bonds = 0.0;
         let mut broken = Vec::new();
@@ -912,16 +1018,13 @@ impl Engine {
                 broken.extend(p.broken);
             }
         }
-        self.bond_steps += self.intact as u64;
-        let t1 = Instant::now();
-        // ---- breaks (sequential, bond order) ----
-        let mut to_correct: Vec<(u32, f64)> = Vec::new();
-        for &b in &broken {
-            if let Some(l_r) = self.break_bond(b as usize) {
-                to_correct.push((b, l_r));
-            }
-        }
-        // ---- contacts (sequential) ----
+        (e_bonds, broken)
+    }
+
+    /// The frictional contacts (sequential): their forces into `ext`;
+    /// whether there are any, and their elastic energy.
+    fn contact_pass(&mut self) -> (bool, f64) {
+        let (dt, tan_phi) = (self.dt, self.tan_phi);
         let has_ext = !self.contacts.is_empty();
         let mut e_contacts = 0.0;
         if has_ext {
@@ -940,8 +1043,13 @@ impl Engine {
             self.friction += s.friction;
             e_contacts = s.energy;
         }
-        let t2 = Instant::now();
-        // ---- particle pass (parallel gather, kick, drift) ----
+        (has_ext, e_contacts)
+    }
+
+    /// The particle pass (parallel gather, kick, drift) and its sums,
+    /// reduced in chunk order.
+    fn particle_pass(&mut self, measure: bool, has_ext: bool) -> Sums {
+        let dt = self.dt;
         let alpha = self.params.damping.local;
         let beta = self.params.damping.viscous;
         let (bf, off, ent) = (&self.bf, &self.csr_off, &self.csr_ent);
@@ -987,19 +1095,14 @@ impl Engine {
             tot.vmax2 = tot.vmax2.max(s.vmax2);
             tot.bad |= s.bad;
         }
-        let t3 = Instant::now();
-        if tot.bad {
-            return Err(self.find_non_finite());
-        }
-        self.group_fy = tot.fy;
-        // the first halves of step 0 belong to the interval before the ledger starts
-        let first = if self.initial.is_none() { 0.0 } else { 1.0 };
-        self.damp += self.pending[0] + first * tot.damp[0];
-        self.wext += self.pending[1] + first * tot.wext[0];
-        self.pending = [tot.damp[1], tot.wext[1]];
-        // ---- fracture-energy correction (bond order), then debts ----
-        let mut ke = tot.ke;
-        let mut ke_mid = tot.ke_mid;
+        tot
+    }
+
+    /// The fracture-energy correction of this step's breaks (bond order),
+    /// then the debts every `debt_interval` steps (eqs 10–11); returns the
+    /// kinetic energies after them.
+    fn corrections(&mut self, to_correct: Vec<(u32, f64)>, ke: f64, ke_mid: f64) -> (f64, f64) {
+        let (mut ke, mut ke_mid) = (ke, ke_mid);
         for (b, l_r) in to_correct {
             let (i, j) = (self.bonds[b as usize].i, self.bonds[b as usize].j);
             let group = self.correction_group(i as usize, j as usize);
@@ -1027,51 +1130,41 @@ impl Engine {
             debts.retain(|d| d.remaining > 0.0);
             self.debts = debts;
         }
-        if self.contact_search {
-            self.disp_bound += tot.vmax2.sqrt() * dt;
+        (ke, ke_mid)
+    }
+
+    /// The energy ledger at this step (per thickness, J/m) and its closure.
+    fn record_ledger(&mut self, e_bonds: f64, e_contacts: f64, ke: f64, ke_mid: f64) {
+        let it = 1.0 / self.thickness;
+        let u_el = e_bonds + e_contacts;
+        if self.initial.is_none() {
+            self.initial = Some(u_el + ke);
         }
-        if measure {
-            let it = 1.0 / self.thickness;
-            let u_el = e_bonds + e_contacts;
-            if self.initial.is_none() {
-                self.initial = Some(u_el + ke);
-            }
-            let init = self.initial.unwrap_or(0.0);
-            let mut l = Ledger {
-                initial: init * it,
-                external_work: self.wext * it,
-                elastic_bonds: e_bonds * it,
-                elastic_contacts: e_contacts * it,
-                kinetic: ke * it,
-                kinetic_mid: ke_mid * it,
-                damping: self.damp * it,
-                fracture_released: self.frac_rel * it,
-                fracture_correction: self.frac_corr * it,
-                fracture_softening: self.frac_soft * it,
-                friction: self.friction * it,
-                unpaid_debt: self.debts.iter().map(|d| d.remaining).sum::<f64>() * it,
-                closure: 0.0,
-            };
-            let input = l.initial + l.external_work;
-            let stored = l.elastic() + l.kinetic + l.damping + l.fracture() + l.friction;
-            let scale = input.abs().max(stored.abs());
-            l.closure = if scale > 0.0 {
-                (input - stored) / scale
-            } else {
-                0.0
-            };
-            self.ledger = l;
-        }
-        let t4 = Instant::now();
-        for (k, (a, b)) in [(t0, t1), (t1, t2), (t2, t3), (t3, t4)]
-            .into_iter()
-            .enumerate()
-        {
-            self.pass_time[k] += (b - a).as_secs_f64();
-        }
-        self.step += 1;
-        self.time += dt;
-        Ok(())
+        let init = self.initial.unwrap_or(0.0);
+        let mut l = Ledger {
+            initial: init * it,
+            external_work: self.wext * it,
+            elastic_bonds: e_bonds * it,
+            elastic_contacts: e_contacts * it,
+            kinetic: ke * it,
+            kinetic_mid: ke_mid * it,
+            damping: self.damp * it,
+            fracture_released: self.frac_rel * it,
+            fracture_correction: self.frac_corr * it,
+            fracture_softening: self.frac_soft * it,
+            friction: self.friction * it,
+            unpaid_debt: self.debts.iter().map(|d| d.remaining).sum::<f64>() * it,
+            closure: 0.0,
+        };
+        let input = l.initial + l.external_work;
+        let stored = l.elastic() + l.kinetic + l.damping + l.fracture() + l.friction;
+        let scale = input.abs().max(stored.abs());
+        l.closure = if scale > 0.0 {
+            (input - stored) / scale
+        } else {
+            0.0
+        };
+        self.ledger = l;
     }
 
     /// Break bond b now; returns L_r when the correction is on. With the
