@@ -55,11 +55,12 @@ params:
   gf_samples: {type: int, min: 2, max: 50, default: 4, doc: "G_f points sampled over the range before the root find"}
   fracture_notch_depth: {type: float, unit: m, default: 0.0, min: 0, doc: "double-edge notch of the G_f tension specimen (tension_test's notch_depth): a notch makes one crack carry the work"}
   fracture_platen_velocity: {type: float, unit: m/s, default: 0.01, min: 0, exclusive_min: true, max: 10.0, doc: "platen speed of the G_f tension runs"}
+  fracture_packings: {type: int, min: 2, max: 64, default: 3, doc: "ensemble size of the G_f calibration: the `fracture` packing and fracture_packings − 1 re-seeded ones (the realisation noise that goes into G_f's σ is measured from their spread, so two give a poor estimate)"}
   fracture_rounds: {type: int, min: 1, max: 10, default: 3, doc: "cap on the rounds G_f, then the strengths with the softening bond at that G_f; the rounds stop earlier when the strengths need no change or G_f moves by less than half its σ"}
 inputs:
   compression: {stage: [packing], many: true, doc: "rectangular specimen packings (a sweep is the ensemble): the compression (and, with tensile_test direct, tension) specimens"}
   brazilian: {stage: [packing], many: true, optional: true, doc: "disc packings (shape disc), required with tensile_test brazilian and a tensile-strength target"}
-  fracture: {stage: [packing], optional: true, doc: "one random rectangular packing: the G_f tension specimen (its re-seeded copies are the G_f ensemble of `packings`, at least 2); required with fracture_curve"}
+  fracture: {stage: [packing], optional: true, doc: "one random rectangular packing: the G_f tension specimen (it and its re-seeded copies are the G_f ensemble of `fracture_packings`); required with fracture_curve"}
 outputs:
   material:
     doc: "one row: the calibrated micro-parameters, accepted by compression_test, tension_test and brazilian_test as their `material` input"
@@ -79,6 +80,7 @@ summary:
   fracture_energy: {unit: "J/m²", optional: true, doc: "calibrated G_f of the softening bond law (the last round's gf_calibration)"}
   fracture_energy_std: {unit: "J/m²", optional: true, doc: "its one standard deviation (gf_calibration's gf_std: the experiment's realisation scatter included)"}
   fracture_energy_trend_over_noise: {optional: true, doc: "gf_calibration's trend of A_f over the G_f range over its realisation noise (it refuses below its identifiability factor)"}
+  fracture_energy_slope: {unit: "J/m³ per J/m²", optional: true, doc: "dA_f/dG_f at the root (gf_calibration's slope): a G_f error δ changes the work of a specimen by about slope × δ"}
   fracture_rounds: {optional: true, doc: "rounds of G_f and then the strengths with the softening bond"}
   fracture_calibration: {optional: true, doc: "key of the last round's dynamic gf_calibration instance (its history and curves are in the store)"}
   alpha: {doc: "calibrated α"}

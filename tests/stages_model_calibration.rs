@@ -191,7 +191,7 @@ const TRUE_BOND: &str = "alpha: 1.0, nu: 0.2, tensile_strength: 3.0e6, cohesion:
 /// strengths again with the softening bond and G_f again: G_f* within its
 /// 2σ, σ ≤ 10 % of G_f, σ_b within 10 % of σ_b*, the tensile target met,
 /// and the calibrated material, run on the lab's notched specimen, gives
-/// back its curve's peak and work.
+/// back its curve's peak (10 %) and its work within what G_f's 2σ moves it.
 #[test]
 fn a_twin_with_a_fracture_curve_recovers_gf_and_the_strengths_and_transfers() {
     let dir = tempfile::tempdir().unwrap();
@@ -272,7 +272,14 @@ fn a_twin_with_a_fracture_curve_recovers_gf_and_the_strengths_and_transfers() {
         rel(peak, peak_truth) < 0.10,
         "peak {peak} against {peak_truth}"
     );
-    assert!(rel(af, a1) < 0.10, "A_f {af} against A_1 {a1}");
+    // The lab specimen's work differs from its curve's by what the G_f
+    // error does to it (slope × δG_f): within slope × 2σ.
+    let slope = num(c, "fracture_energy_slope");
+    assert!(
+        (af - a1).abs() <= 2.0 * std * slope,
+        "A_f {af} against A_1 {a1}: beyond 2σ × slope = {}",
+        2.0 * std * slope
+    );
 }
 
 /// ∫ σ dε of a `strain,stress` CSV (header row) to `end` (trapezoids,

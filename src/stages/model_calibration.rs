@@ -82,6 +82,7 @@ pub struct ModelCalibrationParams {
     pub fracture_notch_depth: f64,
     /// m/s
     pub fracture_platen_velocity: f64,
+    pub fracture_packings: usize,
     pub fracture_rounds: usize,
 }
 
@@ -732,6 +733,8 @@ struct GfOutcome {
     /// J/m²
     std: f64,
     trend_over_noise: Option<f64>,
+    /// J/m³ per J/m²: dA_f/dG_f at the root.
+    slope: Option<f64>,
     /// Key of the dynamic gf_calibration instance.
     key: String,
 }
@@ -795,7 +798,7 @@ fn calibrate_fracture_energy(c: &mut Calibrator, m: &Micro) -> Result<GfOutcome,
     g.insert("gf_low".into(), json!(p.gf_low));
     g.insert("gf_high".into(), json!(p.gf_high));
     g.insert("samples".into(), json!(p.gf_samples));
-    g.insert("packings".into(), json!(p.packings.max(2)));
+    g.insert("packings".into(), json!(p.fracture_packings));
     let mut inputs = BTreeMap::new();
     inputs.insert("template".to_string(), vec![template]);
     let what = |e: StageError| {
@@ -831,6 +834,7 @@ fn calibrate_fracture_energy(c: &mut Calibrator, m: &Micro) -> Result<GfOutcome,
         gf,
         std,
         trend_over_noise: r.summary_f64("trend_over_noise"),
+        slope: r.summary_f64("slope"),
         key: r.key.clone(),
     })
 }
@@ -1122,6 +1126,9 @@ fn summarise(
         s.insert("fracture_energy_std".into(), json!(g.std));
         if let Some(t) = g.trend_over_noise {
             s.insert("fracture_energy_trend_over_noise".into(), json!(t));
+        }
+        if let Some(k) = g.slope {
+            s.insert("fracture_energy_slope".into(), json!(k));
         }
         s.insert("fracture_rounds".into(), json!(c.gf_rounds));
         s.insert("fracture_calibration".into(), json!(g.key));
