@@ -8,17 +8,6 @@ use common::*;
 
 const PIPELINE: &str = "stages:\n  rpack:\n    uses: packing\n    with: {method: random, count: 300, packing_fraction: 0.95, width: 0.02, height: 0.02, seed: 4242}\n  comp:\n    uses: compression_test\n    inputs: {packing: rpack}\n    with: {E: 30.0e9, nu: 0.22, alpha: 1.2, bond_law: softening, fracture_energy: 5.0}\n";
 
-fn ok(o: &std::process::Output) -> String {
-    assert!(
-        o.status.success(),
-        "exit {:?}: {}\n{}",
-        o.status.code(),
-        stderr(o),
-        stdout(o)
-    );
-    stdout(o)
-}
-
 /// The version `bpmcal stages --json` declares for a stage type.
 fn declared_version(dir: &std::path::Path, stage: &str) -> u64 {
     let v: serde_json::Value =

@@ -22,17 +22,6 @@ stages:
     with: {method: lattice, lattice: square, nx: 5, ny: 5, radius: 1.0e-3}
 "#;
 
-fn ok(o: &std::process::Output) -> String {
-    assert!(
-        o.status.success(),
-        "exit {:?}: {}\n{}",
-        o.status.code(),
-        stderr(o),
-        stdout(o)
-    );
-    stdout(o)
-}
-
 fn manifest(dir: &Path, key: &str) -> Value {
     let p = dir.join(".bpmcal/instances").join(format!("{key}.json"));
     serde_json::from_slice(&std::fs::read(&p).unwrap()).unwrap()

@@ -56,27 +56,12 @@ fn prefix(k: &str) -> &str {
     &k[..12.min(k.len())]
 }
 
-/// A value for a table cell: numbers short, strings as they are, null `–`.
+/// A value for a table cell: numbers in five significant digits, strings
+/// as they are, null `–`, escaped for a Markdown table.
 fn val(v: &Json) -> String {
     match v {
         Json::Null => "–".into(),
-        Json::Number(n) if n.is_f64() => {
-            let x = n.as_f64().unwrap_or(f64::NAN);
-            if x != 0.0 && (x.abs() < 1e-3 || x.abs() >= 1e6) {
-                let t = format!("{x:.4e}");
-                match t.split_once('e') {
-                    Some((m, e)) if m.contains('.') => {
-                        format!("{}e{e}", m.trim_end_matches('0').trim_end_matches('.'))
-                    }
-                    _ => t,
-                }
-            } else {
-                let t = format!("{x:.5}");
-                t.trim_end_matches('0').trim_end_matches('.').to_string()
-            }
-        }
-        Json::String(t) => t.clone(),
-        other => other.to_string(),
+        other => super::lineage::short_digits(other, 4, 5),
     }
     .replace('|', "\\|")
     .replace('\n', " ")

@@ -120,11 +120,18 @@ pub fn print_tree(v: &Json, depth: usize) {
 
 /// A number in at most six significant digits (integers as they are).
 fn short(v: &Json) -> String {
+    short_digits(v, 5, 6)
+}
+
+/// A number with `sci` decimals in scientific notation (below 1e-3 or from
+/// 1e6) or `fixed` decimals otherwise, trailing zeros trimmed; integers and
+/// other values as they are.
+pub(super) fn short_digits(v: &Json, sci: usize, fixed: usize) -> String {
     match v {
         Json::Number(n) if n.is_f64() => {
             let x = n.as_f64().unwrap_or(f64::NAN);
             if x != 0.0 && (x.abs() < 1e-3 || x.abs() >= 1e6) {
-                let t = format!("{x:.5e}");
+                let t = format!("{x:.sci$e}");
                 // 1.50000e10 -> 1.5e10
                 match t.split_once('e') {
                     Some((m, e)) if m.contains('.') => {
@@ -133,7 +140,7 @@ fn short(v: &Json) -> String {
                     _ => t,
                 }
             } else {
-                let t = format!("{x:.6}");
+                let t = format!("{x:.fixed$}");
                 t.trim_end_matches('0').trim_end_matches('.').to_string()
             }
         }
