@@ -6,13 +6,7 @@ use common::*;
 
 #[test]
 fn pyarrow_reads_every_artifact_and_its_provenance() {
-    let probe = std::process::Command::new("python3")
-        .args(["-c", "import pyarrow"])
-        .output();
-    assert!(
-        probe.map(|o| o.status.success()).unwrap_or(false),
-        "pyarrow is required for this test: python3 -m pip install pyarrow (.ci/run installs it)"
-    );
+    require_python_module("pyarrow");
     let dir = tempfile::tempdir().unwrap();
     let o = bpmcal(dir.path(), &["run", "--json"]);
     assert!(o.status.success(), "{}", stderr(&o));

@@ -42,13 +42,7 @@ fn export(dir: &std::path::Path, file: &str, cols: &str) -> Vec<Vec<f64>> {
 
 #[test]
 fn meshio_reads_every_vtk_snapshot_with_the_parquet_counts_and_fields() {
-    let probe = std::process::Command::new("python3")
-        .args(["-c", "import meshio"])
-        .output();
-    assert!(
-        probe.map(|o| o.status.success()).unwrap_or(false),
-        "meshio is required for this test: python3 -m pip install meshio (scripts/test.sh installs it)"
-    );
+    require_python_module("meshio");
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     write(d, "p.yaml", PIPELINE);

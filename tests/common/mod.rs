@@ -35,6 +35,18 @@ pub fn ok(o: &Output) -> String {
     stdout(o)
 }
 
+/// Panics unless python3 can import `module` (scripts/test.sh installs
+/// what the tests need).
+pub fn require_python_module(module: &str) {
+    let probe = Command::new("python3")
+        .args(["-c", &format!("import {module}")])
+        .output();
+    assert!(
+        probe.map(|o| o.status.success()).unwrap_or(false),
+        "{module} is required for this test: python3 -m pip install {module} (scripts/test.sh installs it)"
+    );
+}
+
 pub fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
