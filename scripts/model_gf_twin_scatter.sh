@@ -8,7 +8,7 @@
 # time) and the fraction within 1σ and 2σ. One store for all seeds.
 #
 #   bash scripts/model_gf_twin_scatter.sh [SEED ...]   (default 99 98 97 96 95; BPMCAL, BPMCAL_STORE honoured;
-#   FRACTURE_PACKINGS sets the G_f ensemble, default 3)
+#   FRACTURE_PACKINGS sets the G_f ensemble, default 6)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bin=$(realpath "${BPMCAL:-target/release/bpmcal}")
@@ -37,7 +37,7 @@ pulls = [x["summary"]["peak_stress"] for k, x in s.items() if k.startswith("labp
 print(s["truth"]["outputs"]["series"], repr(sum(pulls) / len(pulls)))' "$d/lab.json")
   "$bin" export "$series" --columns axial_strain,axial_stress | sed '1s/.*/strain,stress/' > "$d/curve.csv"
   { echo "stages:"; fine mrect "7, 8"; fine fpack 17
-    printf '  cal:\n    uses: model_calibration\n    inputs: {compression: mrect, fracture: fpack}\n    with: {target_tensile_strength: %s, tensile_test: direct, cohesion_ratio_start: 2.0, nu_start: 0.2, packings: 2, platen_velocity: 0.01, fracture_curve: curve.csv, fracture_final_strain: 9.0e-4, fracture_notch_depth: 0.006, gf_low: 5.0, gf_high: 60.0, fracture_packings: %s}\n' "$target" "${FRACTURE_PACKINGS:-3}"; } > "$d/cal.yaml"
+    printf '  cal:\n    uses: model_calibration\n    inputs: {compression: mrect, fracture: fpack}\n    with: {target_tensile_strength: %s, tensile_test: direct, cohesion_ratio_start: 2.0, nu_start: 0.2, packings: 2, platen_velocity: 0.01, fracture_curve: curve.csv, fracture_final_strain: 9.0e-4, fracture_notch_depth: 0.006, gf_low: 5.0, gf_high: 60.0, fracture_packings: %s}\n' "$target" "${FRACTURE_PACKINGS:-6}"; } > "$d/cal.yaml"
   if ! "$bin" run "$d/cal.yaml" --json --store "$store" > "$d/cal.json" 2> "$d/cal.err"; then
     echo "seed $seed: the calibration failed: $(tail -1 "$d/cal.err")"
     continue

@@ -55,7 +55,7 @@ params:
   gf_samples: {type: int, min: 2, max: 50, default: 4, doc: "G_f points sampled over the range before the root find"}
   fracture_notch_depth: {type: float, unit: m, default: 0.0, min: 0, doc: "double-edge notch of the G_f tension specimen (tension_test's notch_depth): a notch makes one crack carry the work"}
   fracture_platen_velocity: {type: float, unit: m/s, default: 0.01, min: 0, exclusive_min: true, max: 10.0, doc: "platen speed of the G_f tension runs"}
-  fracture_packings: {type: int, min: 2, max: 64, default: 3, doc: "ensemble size of the G_f calibration: the `fracture` packing and fracture_packings − 1 re-seeded ones (the realisation noise that goes into G_f's σ is measured from their spread, so two give a poor estimate)"}
+  fracture_packings: {type: int, min: 2, max: 64, default: 6, doc: "ensemble size of the G_f calibration: the `fracture` packing and fracture_packings − 1 re-seeded ones. The experiment's realisation noise that dominates G_f's σ is measured from their spread: with 3 the reported σ was half the scatter over five lab specimens, with 6 it was 0.8 of it (docs/method.md, 4.5)"}
   fracture_rounds: {type: int, min: 1, max: 10, default: 3, doc: "cap on the rounds G_f, then the strengths with the softening bond at that G_f; the rounds stop earlier when the strengths need no change or G_f moves by less than half its σ"}
 inputs:
   compression: {stage: [packing], many: true, doc: "rectangular specimen packings (a sweep is the ensemble): the compression (and, with tensile_test direct, tension) specimens"}
