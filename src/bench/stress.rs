@@ -390,6 +390,15 @@ pub fn energy_drift_long() -> Result<String, String> {
 pub fn degenerate_geometry() -> Result<String, String> {
     let r = 1e-3;
     let mut out = Vec::new();
+    zero_area(r, &mut out)?;
+    single_particle(r, &mut out)?;
+    one_bond(r, &mut out)?;
+    Ok(out.join("; "))
+}
+
+/// Coincident centres and a specimen of width 0: refused by the packing,
+/// the elastic run and the DEM, each naming what is wrong.
+fn zero_area(r: f64, out: &mut Vec<String>) -> Result<(), String> {
     // coincident centres
     match packing::from_points(
         vec![0.01, 0.02, 0.01],
@@ -431,7 +440,11 @@ pub fn degenerate_geometry() -> Result<String, String> {
         }
         other => return Err(format!("DEM width 0: {:?}", other.map(|r| r.summary))),
     }
-    // a single particle
+    Ok(())
+}
+
+/// One disk: no bonds, no time step; refused or finite, never NaN.
+fn single_particle(r: f64, out: &mut Vec<String>) -> Result<(), String> {
     let one = packing::from_points(vec![0.01], vec![0.01], vec![r], 0.02, 0.02, 0.0)
         .map_err(|e| format!("single particle packing: {e}"))?;
     match crate::elastic::run(&one, &ElasticParams::paper()) {
@@ -452,7 +465,12 @@ pub fn degenerate_geometry() -> Result<String, String> {
             return Err("single particle: DEM engine accepted a scene without bonds or dt".into())
         }
     }
-    // one bond, two disks stacked
+    Ok(())
+}
+
+/// Two stacked disks and their one bond: L_p = F²/(2 k_n t) exactly, and a
+/// DEM run with a finite summary.
+fn one_bond(r: f64, out: &mut Vec<String>) -> Result<(), String> {
     let two = packing::from_points(
         vec![r, r],
         vec![r, 3.0 * r],
@@ -507,7 +525,7 @@ pub fn degenerate_geometry() -> Result<String, String> {
         }
         Err(e) => out.push(format!("one bond (DEM): \"{e}\"")),
     }
-    Ok(out.join("; "))
+    Ok(())
 }
 
 /// Every case; `long` adds the 10⁶-step drift run.

@@ -530,6 +530,200 @@ fn secant_tangent(series: &[SeriesRow], peak: f64, peak_strain: f64) -> (f64, f6
     (secant, tangent)
 }
 
+/// What the loading is, fixed before the first step: the platen's speed and
+/// ramp, the specimen's dimensions and the particle sets measured on.
+struct Loading {
+    /// Platen speed (m/s) and its ramp length (s).
+    velocity: f64,
+    ramp_time: f64,
+    /// +1 in compression, −1 in tension.
+    sign: f64,
+    /// Specimen width, height and thickness (m).
+    width: f64,
+    height: f64,
+    thickness: f64,
+    /// Σ a_c over the intact bonds at the start (m²), the denominator of
+    /// the fracture degree.
+    bond_area: f64,
+    /// √(E/ρ_eff) (m/s) and the P-wave transit time H/√(E/ρ_eff) (s).
+    rho_eff: f64,
+    wave_speed: f64,
+    transit: f64,
+    top: Vec<usize>,
+    left: Vec<usize>,
+    right: Vec<usize>,
+    /// Distance between the mean x of the two side sets (m).
+    gauge_width: f64,
+}
+
+impl Loading {
+    fn new(spec: &Specimen, params: &CompressionParams, eng: &Engine) -> Self {
+        let mat = params.engine.material;
+        let rho_eff = mat.density * params.engine.time_step.mass_scaling;
+        let wave_speed = (mat.youngs_modulus / rho_eff).sqrt();
+        let transit = spec.height / wave_speed;
+        let (left, right) = side_sets(spec);
+        let mean_x = |set: &[usize]| set.iter().map(|&p| spec.x[p]).sum::<f64>() / set.len() as f64;
+        let gauge_width = mean_x(&right) - mean_x(&left);
+        Loading {
+            velocity: params.platen_velocity,
+            ramp_time: params.ramp_time.unwrap_or(DEFAULT_RAMP_TRANSITS * transit),
+            sign: params.direction.sign(),
+            width: spec.width,
+            height: spec.height,
+            thickness: eng.thickness,
+            bond_area: eng.bond_area.iter().sum(),
+            rho_eff,
+            wave_speed,
+            transit,
+            top: (0..eng.n).filter(|&p| spec.top[p]).collect(),
+            left,
+            right,
+            gauge_width,
+        }
+    }
+
+    /// The platen speed at time `t` (m/s): a linear ramp to `velocity`.
+    fn velocity_at(&self, t: f64) -> f64 {
+        let (v, rt) = (self.velocity, self.ramp_time);
+        if rt > 0.0 {
+            v * (t / rt).min(1.0)
+        } else {
+            v
+        }
+    }
+
+    /// Axial stress on the driven platen (Pa, positive in the test's sense).
+    fn stress(&self, eng: &Engine) -> f64 {
+        self.sign * eng.group_fy[2] / (self.width * self.thickness)
+    }
+
+    /// Lateral strain: change of the distance between the side sets over
+    /// the gauge width.
+    fn lateral_strain(&self, eng: &Engine) -> f64 {
+        let mean_ux =
+            |set: &[usize]| set.iter().map(|&p| eng.u[p][0]).sum::<f64>() / set.len() as f64;
+        (mean_ux(&self.right) - mean_ux(&self.left)) / self.gauge_width
+    }
+}
+
+/// What the run has measured so far.
+struct Measured {
+    series: Vec<SeriesRow>,
+    snapshots: Vec<Snapshot>,
+    snap_next: usize,
+    /// Platen displacement (m).
+    displacement: f64,
+    peak: f64,
+    peak_strain: f64,
+    peak_time: f64,
+    closure_max: f64,
+    stop: StopReason,
+    /// The stop was decided: one more measured step, then out.
+    finishing: bool,
+    /// Σ a_c of the bonds broken in tension and in shear (m²).
+    area_tension: f64,
+    area_shear: f64,
+    breaks_seen: usize,
+    band_hit: Option<Vec<bool>>,
+}
+
+impl Measured {
+    fn new(params: &CompressionParams) -> Self {
+        Measured {
+            series: Vec::new(),
+            snapshots: Vec::new(),
+            snap_next: 0,
+            displacement: 0.0,
+            peak: f64::NEG_INFINITY,
+            peak_strain: 0.0,
+            peak_time: 0.0,
+            closure_max: 0.0,
+            stop: StopReason::StepLimit,
+            finishing: false,
+            area_tension: 0.0,
+            area_shear: 0.0,
+            breaks_seen: 0,
+            band_hit: params.crack_band.map(|b| vec![false; b.bins()]),
+        }
+    }
+
+    /// Snapshots of every requested strain the run has reached.
+    fn take_snapshots(&mut self, eng: &Engine, requested: &[f64], strain: f64) {
+        while self.snap_next < requested.len() && strain >= requested[self.snap_next] {
+            self.snapshots
+                .push(snapshot(eng, requested[self.snap_next], strain));
+            self.snap_next += 1;
+        }
+    }
+
+    /// Add the bonds broken in the last step to the fracture areas and the
+    /// crack band.
+    fn tally_breaks(&mut self, eng: &Engine, band: Option<&CrackBand>) {
+        for e in &eng.breaks[self.breaks_seen..] {
+            match e.mode {
+                BreakMode::Tension => self.area_tension += e.contact_area,
+                BreakMode::Shear => self.area_shear += e.contact_area,
+            }
+            if let (Some(band), Some(hit)) = (band, self.band_hit.as_mut()) {
+                if let Some(k) = band.bin(e.point) {
+                    hit[k] = true;
+                }
+            }
+        }
+        self.breaks_seen = eng.breaks.len();
+    }
+
+    fn track_peak(&mut self, stress: f64, strain: f64, time: f64) {
+        if stress > self.peak {
+            self.peak = stress;
+            self.peak_strain = strain;
+            self.peak_time = time;
+        }
+    }
+
+    fn past_peak(&self, strain: f64, stress: f64, drop: f64) -> bool {
+        self.breaks_seen > 0 && strain > self.peak_strain && stress < drop * self.peak
+    }
+
+    /// One row of the series, from the step just taken.
+    fn record(&mut self, eng: &Engine, lo: &Loading, strain: f64, stress: f64) {
+        let l = eng.ledger();
+        self.closure_max = self.closure_max.max(l.closure.abs());
+        let a = lo.bond_area;
+        self.series.push(SeriesRow {
+            step: eng.step - 1,
+            time: eng.time - eng.dt,
+            axial_strain: strain,
+            axial_stress: stress,
+            d_total: (self.area_tension + self.area_shear) / a,
+            d_tension: self.area_tension / a,
+            d_shear: self.area_shear / a,
+            lateral_strain: lo.lateral_strain(eng),
+            platen_displacement: self.displacement,
+            boundary_force: lo.sign * eng.group_fy[2] / lo.thickness,
+            ledger: l,
+        });
+    }
+
+    /// Decide whether the run stops after one more step, and why.
+    fn check_stop(&mut self, params: &CompressionParams, strain: f64, stress: f64, height: f64) {
+        let stop = if self.past_peak(strain, stress, params.stop_drop) {
+            Some(StopReason::PostPeakDrop)
+        } else if self.band_hit.as_ref().is_some_and(|h| h.iter().all(|&x| x)) {
+            Some(StopReason::CrackSpan)
+        } else if self.displacement / height >= params.max_strain {
+            Some(StopReason::StrainLimit)
+        } else {
+            None
+        };
+        if let Some(s) = stop {
+            self.stop = s;
+            self.finishing = true;
+        }
+    }
+}
+
 /// Run the compression test. `progress` is told where the run stands at
 /// every measured row (every `output_interval` steps) and once at the end.
 pub fn run_compression(
@@ -538,194 +732,145 @@ pub fn run_compression(
     progress: &mut dyn FnMut(&RunProgress),
 ) -> Result<CompressionResult, DemError> {
     check_params(spec, params)?;
-    let v = params.platen_velocity;
-    let (sd, ms) = (params.stop_drop, params.max_strain);
-    let (w, h) = (spec.width, spec.height);
     let mut eng = Engine::new(spec, &params.engine)?;
-    let n = eng.n;
     hold_platens(spec, params, &mut eng)?;
     let notched = cut_notch(spec, &mut eng, params.notch_depth);
-    let top: Vec<usize> = (0..n).filter(|&p| spec.top[p]).collect();
-    let t = eng.thickness;
-    let a_total: f64 = eng.bond_area.iter().sum();
-    let dt = eng.dt;
-    let mat = params.engine.material;
-    let rho_eff = mat.density * params.engine.time_step.mass_scaling;
-    let sign = params.direction.sign();
-    let wave_speed = (mat.youngs_modulus / rho_eff).sqrt();
-    let transit = h / wave_speed;
-    let rt = params.ramp_time.unwrap_or(DEFAULT_RAMP_TRANSITS * transit);
-    let (left, right) = side_sets(spec);
-    let mean_x = |set: &[usize]| set.iter().map(|&p| spec.x[p]).sum::<f64>() / set.len() as f64;
-    let gauge_width = mean_x(&right) - mean_x(&left);
-
-    let mut series = Vec::new();
-    let mut snapshots = Vec::new();
-    let mut snap_next = 0usize;
-    let mut disp = 0.0;
-    let (mut peak, mut peak_strain, mut peak_time) = (f64::NEG_INFINITY, 0.0, 0.0);
-    let mut closure_max: f64 = 0.0;
-    let mut stop = StopReason::StepLimit;
-    let mut finishing = false;
-    let mut area_t = 0.0;
-    let mut area_s = 0.0;
-    let mut nbreak_seen = 0usize;
-    let mut band_hit = params.crack_band.map(|b| vec![false; b.bins()]);
+    let lo = Loading::new(spec, params, &eng);
+    let (dt, h) = (eng.dt, lo.height);
+    let mut m = Measured::new(params);
     let start = Instant::now();
     let bond_steps0 = eng.bond_steps;
     while eng.step < params.max_steps {
-        let strain = disp / h;
+        let strain = m.displacement / h;
         eng.strain_tag = strain;
-        while snap_next < params.snapshot_strains.len()
-            && strain >= params.snapshot_strains[snap_next]
-        {
-            snapshots.push(snapshot(&eng, params.snapshot_strains[snap_next], strain));
-            snap_next += 1;
-        }
+        m.take_snapshots(&eng, &params.snapshot_strains, strain);
         // platen velocity for the half step n+1/2
-        let tm = eng.time + 0.5 * dt;
-        let vel = if rt > 0.0 { v * (tm / rt).min(1.0) } else { v };
-        for &p in &top {
-            eng.prescribed[p][1] = -sign * vel;
+        let vel = lo.velocity_at(eng.time + 0.5 * dt);
+        for &p in &lo.top {
+            eng.prescribed[p][1] = -lo.sign * vel;
         }
-        let measure = finishing || eng.step.is_multiple_of(params.output_interval);
+        let measure = m.finishing || eng.step.is_multiple_of(params.output_interval);
         eng.step(measure)?;
-        for e in &eng.breaks[nbreak_seen..] {
-            match e.mode {
-                BreakMode::Tension => area_t += e.contact_area,
-                BreakMode::Shear => area_s += e.contact_area,
-            }
-            if let (Some(band), Some(hit)) = (&params.crack_band, band_hit.as_mut()) {
-                if let Some(k) = band.bin(e.point) {
-                    hit[k] = true;
-                }
-            }
-        }
-        nbreak_seen = eng.breaks.len();
-        let stress = sign * eng.group_fy[2] / (w * t);
-        if stress > peak {
-            peak = stress;
-            peak_strain = strain;
-            peak_time = eng.time - dt;
-        }
+        m.tally_breaks(&eng, params.crack_band.as_ref());
+        let stress = lo.stress(&eng);
+        m.track_peak(stress, strain, eng.time - dt);
         if measure {
-            let l = eng.ledger();
-            closure_max = closure_max.max(l.closure.abs());
-            let mean_ux =
-                |set: &[usize]| set.iter().map(|&p| eng.u[p][0]).sum::<f64>() / set.len() as f64;
-            let lateral_strain = (mean_ux(&right) - mean_ux(&left)) / gauge_width;
-            series.push(SeriesRow {
-                step: eng.step - 1,
-                time: eng.time - dt,
-                axial_strain: strain,
-                axial_stress: stress,
-                d_total: (area_t + area_s) / a_total,
-                d_tension: area_t / a_total,
-                d_shear: area_s / a_total,
-                lateral_strain,
-                platen_displacement: disp,
-                boundary_force: sign * eng.group_fy[2] / t,
-                ledger: l,
-            });
+            m.record(&eng, &lo, strain, stress);
             progress(&RunProgress {
                 strain,
-                max_strain: ms,
+                max_strain: params.max_strain,
                 stress,
-                peak,
-                past_peak: nbreak_seen > 0 && strain > peak_strain && stress < peak,
-                stop_drop: sd,
+                peak: m.peak,
+                past_peak: m.past_peak(strain, stress, 1.0),
+                stop_drop: params.stop_drop,
                 done: false,
             });
         }
-        disp += dt * vel;
-        if finishing {
+        m.displacement += dt * vel;
+        if m.finishing {
             break;
         }
-        if nbreak_seen > 0 && strain > peak_strain && stress < sd * peak {
-            stop = StopReason::PostPeakDrop;
-            finishing = true;
-        } else if band_hit.as_ref().is_some_and(|h| h.iter().all(|&x| x)) {
-            stop = StopReason::CrackSpan;
-            finishing = true;
-        } else if disp / h >= ms {
-            stop = StopReason::StrainLimit;
-            finishing = true;
-        }
+        m.check_stop(params, strain, stress, h);
     }
     let wall = start.elapsed().as_secs_f64();
     progress(&RunProgress {
-        strain: disp / h,
-        max_strain: ms,
+        strain: m.displacement / h,
+        max_strain: params.max_strain,
         stress: 0.0,
-        peak,
+        peak: m.peak,
         past_peak: true,
-        stop_drop: sd,
+        stop_drop: params.stop_drop,
         done: true,
     });
-    let broke = !eng.breaks.is_empty();
+    let run = FinishedRun {
+        notched,
+        wall,
+        bond_steps: eng.bond_steps - bond_steps0,
+    };
+    let summary = summarise(&eng, params, &lo, &m, &run);
+    Ok(CompressionResult {
+        series: m.series,
+        breaks: std::mem::take(&mut eng.breaks),
+        snapshots: m.snapshots,
+        summary,
+    })
+}
+
+/// The counts of a finished run that are not in the series.
+struct FinishedRun {
+    notched: usize,
+    /// Wall time of the stepping loop (s).
+    wall: f64,
+    bond_steps: u64,
+}
+
+/// The summary of a finished run: the elastic constants over their window,
+/// the peak, the fracture degrees (eq 12) and the run's own diagnostics.
+fn summarise(
+    eng: &Engine,
+    params: &CompressionParams,
+    lo: &Loading,
+    m: &Measured,
+    run: &FinishedRun,
+) -> CompressionSummary {
+    let (rt, transit, peak) = (lo.ramp_time, lo.transit, m.peak);
     let el = elastic_constants(
-        &series,
-        broke,
+        &m.series,
+        !eng.breaks.is_empty(),
         peak,
-        peak_strain,
+        m.peak_strain,
         rt + 2.0 * transit,
         rt,
-        sign,
+        lo.sign,
     );
-    let kinetic_ratio = el.kinetic_ratio;
-    let overstress = rho_eff
-        * wave_speed
-        * v
+    let overstress = lo.rho_eff
+        * lo.wave_speed
+        * lo.velocity
         * if rt > 0.0 {
             (transit / rt).min(1.0)
         } else {
             1.0
         }
         / peak;
-    let (secant, tangent) = secant_tangent(&series, peak, peak_strain);
-    let last = series.last().copied();
-    let summary = CompressionSummary {
+    let (secant, tangent) = secant_tangent(&m.series, peak, m.peak_strain);
+    let last = m.series.last().copied();
+    let (area_t, area_s, a_total) = (m.area_tension, m.area_shear, lo.bond_area);
+    CompressionSummary {
         youngs_modulus: el.youngs,
         poisson_ratio: el.poisson,
         elastic_window: el.window,
         secant_modulus: secant,
         tangent_modulus: tangent,
         peak_stress: peak,
-        peak_strain,
+        peak_strain: m.peak_strain,
         fracture_degree: (area_t + area_s) / a_total,
         fracture_degree_tension: area_t / a_total,
         fracture_degree_shear: area_s / a_total,
         ledger_closure: last.map(|r| r.ledger.closure).unwrap_or(0.0),
-        ledger_closure_max: closure_max,
+        ledger_closure_max: m.closure_max,
         unpaid_debt: last.map(|r| r.ledger.unpaid_debt).unwrap_or(0.0),
         steps: eng.step,
         dt_critical: eng.dt_crit,
-        dt,
+        dt: eng.dt,
         mass_scaling: params.engine.time_step.mass_scaling,
         ramp_time: rt,
         dynamic_overstress: overstress,
-        kinetic_energy_ratio: kinetic_ratio,
-        loading_time: peak_time,
+        kinetic_energy_ratio: el.kinetic_ratio,
+        loading_time: m.peak_time,
         wave_transit_time: transit,
-        loading_over_transit: peak_time / transit,
-        bond_steps_per_s: (eng.bond_steps - bond_steps0) as f64 / wall.max(1e-12),
-        wall_time_s: wall,
+        loading_over_transit: m.peak_time / transit,
+        bond_steps_per_s: run.bond_steps as f64 / run.wall.max(1e-12),
+        wall_time_s: run.wall,
         pass_time: eng.pass_time,
         contact_search_ran: eng.rebuilds > 0,
-        notched_bonds: notched,
+        notched_bonds: run.notched,
         softening_bonds: eng.softening_bonds,
         snap_back_bonds: eng.snap_back_bonds,
         contact_rebuilds: eng.rebuilds,
         breaks: eng.breaks.len(),
         threads: rayon::current_num_threads(),
-        stop_reason: stop,
-    };
-    Ok(CompressionResult {
-        series,
-        breaks: std::mem::take(&mut eng.breaks),
-        snapshots,
-        summary,
-    })
+        stop_reason: m.stop,
+    }
 }
 
 fn snapshot(eng: &Engine, requested: f64, strain: f64) -> Snapshot {

@@ -694,6 +694,49 @@ impl XyChart {
     }
 }
 
+/// An axis from `lo` to `hi` (in plot coordinates: log10 of the value on a
+/// log axis) with its major and minor ticks.
+fn tick_axis(lo: f64, hi: f64, log: bool) -> TickAxis {
+    let (major, minor) = if log {
+        log_ticks(lo, hi)
+    } else {
+        lin_ticks(lo, hi)
+    };
+    TickAxis {
+        lo,
+        hi,
+        major,
+        minor,
+    }
+}
+
+/// The tick label of a plot coordinate: the value itself, 10^v on a log axis.
+fn tick_label(log: bool) -> impl Fn(&f64) -> String {
+    move |v: &f64| {
+        if log {
+            fmt_num(10f64.powf(*v))
+        } else {
+            fmt_num(*v)
+        }
+    }
+}
+
+impl XyChart {
+    /// A series of the secondary axis in plot coordinates: x mapped like the
+    /// primary axis, y linear, non-finite y dropped.
+    fn plot_secondary_series(&self, s: &Series) -> Series {
+        Series {
+            points: s
+                .points
+                .iter()
+                .filter(|p| p.1.is_finite())
+                .filter_map(|&p| Some((self.to_plot((p.0, 1.0))?.0, p.1)))
+                .collect(),
+            ..s.clone()
+        }
+    }
+}
+
 impl Figure for XyChart {
     fn size(&self) -> (u32, u32) {
         self.size
@@ -703,35 +746,10 @@ impl Figure for XyChart {
         root: &DrawingArea<DB, Shift>,
     ) -> std::result::Result<(), String> {
         let ((x0, x1), (y0, y1), y2) = self.ranges().map_err(rerr)?;
-        let axis = |lo: f64, hi: f64, log: bool| {
-            let (major, minor) = if log {
-                log_ticks(lo, hi)
-            } else {
-                lin_ticks(lo, hi)
-            };
-            TickAxis {
-                lo,
-                hi,
-                major,
-                minor,
-            }
-        };
+        let axis = tick_axis;
         let (lx, ly) = (self.log.x, self.log.y);
-        let fx = move |v: &f64| {
-            if lx {
-                fmt_num(10f64.powf(*v))
-            } else {
-                fmt_num(*v)
-            }
-        };
-        let fy = move |v: &f64| {
-            if ly {
-                fmt_num(10f64.powf(*v))
-            } else {
-                fmt_num(*v)
-            }
-        };
-        let f2 = |v: &f64| fmt_num(*v);
+        let (fx, fy) = (tick_label(lx), tick_label(ly));
+        let f2 = tick_label(false);
         let mut builder = ChartBuilder::on(root);
         builder
             .caption(&self.title, (FONT, 30))
@@ -812,15 +830,7 @@ impl Figure for XyChart {
                     .draw()
                     .map_err(rerr)?;
                 for s in &sec.series {
-                    let s = Series {
-                        points: s
-                            .points
-                            .iter()
-                            .filter(|p| p.1.is_finite())
-                            .filter_map(|&p| Some((self.to_plot((p.0, 1.0))?.0, p.1)))
-                            .collect(),
-                        ..s.clone()
-                    };
+                    let s = self.plot_secondary_series(s);
                     draw_one!(dual, draw_secondary_series, &s, all);
                 }
                 legend!(dual);
