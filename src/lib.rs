@@ -18,4 +18,5 @@ pub mod model;
 pub mod packing;
 pub mod pipeline;
 pub mod report;
+pub mod sparse;
 pub mod stages;

@@ -4,6 +4,18 @@
 
 use std::f64::consts::PI;
 
+/// The displacement condition on the specimen's bottom edge, shared by the
+/// FEM reference (its bottom nodes, or the bottom plate's) and the spring
+/// network (the particles flagged `bottom`; their rotations stay free).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Bottom {
+    /// u_x = u_y = 0 along the whole bottom edge.
+    Fixed,
+    /// u_y = 0 along the bottom edge and u_x = 0 at its leftmost point only
+    /// (removes the rigid translation; the sides stay free).
+    Roller,
+}
+
 /// A rectangular specimen `[0, width] × [0, height]` filled with disks, as a
 /// structure of arrays indexed by particle id, plus its bond list.
 #[derive(Debug, Clone, PartialEq)]

@@ -70,8 +70,8 @@ pub fn problem(s: &Specimen, stiff: Stiffness) -> Result<Problem, String> {
         dof[i][2] = next();
     }
     let dofs = Dofs {
-        dof,
-        ndof: nd as usize,
+        map: dof,
+        free: nd as usize,
     };
     let t = Section::Paper.thickness(s.mean_radius());
     let top: Vec<usize> = (0..n).filter(|&i| kept[i] && s.top[i]).collect();
@@ -79,9 +79,9 @@ pub fn problem(s: &Specimen, stiff: Stiffness) -> Result<Problem, String> {
         return Err("no top particle after pruning".into());
     }
     let sum_d: f64 = top.iter().map(|&i| 2.0 * s.r[i]).sum();
-    let mut f = vec![0.0; dofs.ndof];
+    let mut f = vec![0.0; dofs.free];
     for &i in &top {
-        let d = dofs.dof[i][1];
+        let d = dofs.map[i][1];
         if d != FIXED {
             f[d as usize] -= sigma * s.width * t * 2.0 * s.r[i] / sum_d;
         }
@@ -94,7 +94,7 @@ pub fn strain_energy(p: &Problem, u: &[f64]) -> f64 {
     let n = p.net.n;
     let (mut ux, mut uy, mut th) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
     for i in 0..n {
-        let d = p.dofs.dof[i];
+        let d = p.dofs.map[i];
         let get = |k: usize| if d[k] == FIXED { 0.0 } else { u[d[k] as usize] };
         ux[i] = get(0);
         uy[i] = get(1);

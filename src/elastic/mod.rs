@@ -39,14 +39,7 @@ pub enum Load {
     Platen,
 }
 
-/// Kinematic constraint of the particles flagged `bottom`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Bottom {
-    /// ux = uy = 0 (θ free).
-    Fixed,
-    /// uy = 0 for all, ux = 0 for the leftmost one only (θ free).
-    Roller,
-}
+pub use crate::model::Bottom;
 
 /// Equilibrium solver.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -381,7 +374,7 @@ fn solve_once(
     let mut uy = vec![0.0; n];
     let mut theta = vec![0.0; n];
     for i in 0..n {
-        let d = dofs.dof[i];
+        let d = dofs.map[i];
         let get = |k: usize| if d[k] == FIXED { 0.0 } else { u[d[k] as usize] };
         ux[i] = get(0);
         uy[i] = get(1);
@@ -507,8 +500,8 @@ fn number_dofs(
         None
     };
     let dofs = Dofs {
-        dof,
-        ndof: ndof as usize,
+        map: dof,
+        free: ndof as usize,
     };
     (dofs, plate)
 }
@@ -522,14 +515,14 @@ fn loads(
     top: &[usize],
     t: f64,
 ) -> Vec<f64> {
-    let mut f = vec![0.0; dofs.ndof];
+    let mut f = vec![0.0; dofs.free];
     let total = pressure * specimen.width * t;
     match plate {
         Some(p) => f[p] = -total,
         None => {
             let sum_d: f64 = top.iter().map(|&i| 2.0 * specimen.r[i]).sum();
             for &i in top {
-                let d = dofs.dof[i][1];
+                let d = dofs.map[i][1];
                 if d != FIXED {
                     f[d as usize] -= total * 2.0 * specimen.r[i] / sum_d;
                 }

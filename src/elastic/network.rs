@@ -25,27 +25,11 @@
 use super::ElasticError;
 use crate::model::Specimen;
 
-/// Marker for a constrained (zero) degree of freedom.
-pub const FIXED: u32 = u32::MAX;
-
-/// Degree-of-freedom map: `dof[i] = [ux, uy, θ]` indices into the unknown
+/// Degree-of-freedom map: `map[i] = [ux, uy, θ]` indices into the unknown
 /// vector, [`FIXED`] for constrained ones. Several particles may share one
 /// index (a rigid platen).
-#[derive(Debug, Clone, PartialEq)]
-pub struct Dofs {
-    pub dof: Vec<[u32; 3]>,
-    pub ndof: usize,
-}
-
-impl Dofs {
-    /// The six global indices of a bond's DOFs (ux_i, uy_i, θ_i, ux_j, uy_j, θ_j).
-    #[inline]
-    pub fn of_bond(&self, b: &Bond) -> [u32; 6] {
-        let di = self.dof[b.i as usize];
-        let dj = self.dof[b.j as usize];
-        [di[0], di[1], di[2], dj[0], dj[1], dj[2]]
-    }
-}
+pub type Dofs = crate::sparse::Dofs<3>;
+pub use crate::sparse::FIXED;
 
 /// One linear bond: geometry and stiffness.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -64,6 +48,15 @@ pub struct Bond {
 }
 
 impl Bond {
+    /// The six global indices of the bond's DOFs (ux_i, uy_i, θ_i, ux_j,
+    /// uy_j, θ_j).
+    #[inline]
+    pub fn dofs(&self, dofs: &Dofs) -> [u32; 6] {
+        let di = dofs.map[self.i as usize];
+        let dj = dofs.map[self.j as usize];
+        [di[0], di[1], di[2], dj[0], dj[1], dj[2]]
+    }
+
     /// Rows bn, bs of the strain operator (module docs).
     #[inline]
     pub fn b_rows(&self) -> ([f64; 6], [f64; 6]) {
@@ -194,7 +187,7 @@ impl Network {
     pub fn internal_force(&self, dofs: &Dofs, u: &[f64], out: &mut [f64]) {
         out.iter_mut().for_each(|v| *v = 0.0);
         for b in &self.bonds {
-            let g = dofs.of_bond(b);
+            let g = b.dofs(dofs);
             let mut q = [0.0; 6];
             for k in 0..6 {
                 if g[k] != FIXED {
@@ -215,10 +208,10 @@ impl Network {
     /// Diagonal of K and the absolute row sums Σ_bonds Σ_b |K_ab| (an upper
     /// bound of the Gershgorin radius plus diagonal).
     pub fn diagonal_and_abs_rows(&self, dofs: &Dofs) -> (Vec<f64>, Vec<f64>) {
-        let mut diag = vec![0.0; dofs.ndof];
-        let mut rows = vec![0.0; dofs.ndof];
+        let mut diag = vec![0.0; dofs.free];
+        let mut rows = vec![0.0; dofs.free];
         for b in &self.bonds {
-            let g = dofs.of_bond(b);
+            let g = b.dofs(dofs);
             let k = b.stiffness();
             for a in 0..6 {
                 if g[a] == FIXED {

@@ -54,7 +54,7 @@ pub fn relax(
     max_steps: usize,
     mut observe: impl FnMut(usize, &[f64]),
 ) -> Result<RelaxationSolution, ElasticError> {
-    let nd = dofs.ndof;
+    let nd = dofs.free;
     let (_, rows) = net.diagonal_and_abs_rows(dofs);
     let rmax = rows.iter().cloned().fold(0.0, f64::max);
     let mut inv_m = vec![0.0; nd];
@@ -67,7 +67,7 @@ pub fn relax(
         } else {
             if f[g] != 0.0 {
                 let index = dofs
-                    .dof
+                    .map
                     .iter()
                     .position(|d| d.iter().any(|&x| x as usize == g))
                     .unwrap_or(0);

@@ -18,16 +18,8 @@
 
 use super::network::{norm, Dofs, Network, FIXED};
 use super::ElasticError;
-use faer::dyn_stack::{MemBuffer, MemStack};
-use faer::linalg::cholesky::llt::factor::{LltError as NumericLltError, LltRegularization};
-use faer::perm::PermRef;
-use faer::sparse::linalg::cholesky::{
-    factorize_symbolic_cholesky, supernodal::SupernodalLltRef, CholeskySymbolicParams, LltRef,
-    SymbolicCholesky, SymbolicCholeskyRaw, SymmetricOrdering,
-};
-use faer::sparse::linalg::SupernodalThreshold;
-use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
-use faer::{Conj, MatMut, Par, Side};
+use crate::sparse::order::{self, dof_permutation, Split};
+use crate::sparse::{CholeskyError, Factor, LowerCsc, Ordering, Supernodal, Symbolic, Workspace};
 use rayon::prelude::*;
 
 /// Relative pivot below which a DOF is taken to move in a zero mode.
@@ -52,16 +44,9 @@ pub struct StaticSolution {
     pub zero_modes: usize,
 }
 
-/// Lower triangle of the scaled stiffness in CSC form.
-struct Lower {
-    col_ptr: Vec<usize>,
-    row_idx: Vec<usize>,
-    val: Vec<f64>,
-}
-
 /// Assembles the lower triangle of D^{-1/2} K D^{-1/2} over the active DOFs
 /// (`map[g]` = active index or `usize::MAX`).
-fn assemble(net: &Network, dofs: &Dofs, map: &[usize], scale: &[f64], m: usize) -> Lower {
+fn assemble(net: &Network, dofs: &Dofs, map: &[usize], scale: &[f64], m: usize) -> LowerCsc {
     let act = |g: u32| {
         if g == FIXED {
             usize::MAX
@@ -72,7 +57,7 @@ fn assemble(net: &Network, dofs: &Dofs, map: &[usize], scale: &[f64], m: usize) 
     // pass 1: counts per column
     let mut count = vec![0usize; m + 1];
     for b in &net.bonds {
-        let g = dofs.of_bond(b).map(act);
+        let g = b.dofs(dofs).map(act);
         for a in 0..6 {
             for c in 0..6 {
                 if g[a] != usize::MAX && g[c] != usize::MAX && g[a] >= g[c] {
@@ -88,7 +73,7 @@ fn assemble(net: &Network, dofs: &Dofs, map: &[usize], scale: &[f64], m: usize) 
     let mut fill = count.clone();
     let mut trip: Vec<(usize, f64)> = vec![(0, 0.0); nnz];
     for b in &net.bonds {
-        let g = dofs.of_bond(b).map(act);
+        let g = b.dofs(dofs).map(act);
         let k = b.stiffness();
         for a in 0..6 {
             for c in 0..6 {
@@ -139,7 +124,8 @@ fn assemble(net: &Network, dofs: &Dofs, map: &[usize], scale: &[f64], m: usize) 
         }
         col_ptr.push(row_idx.len());
     }
-    Lower {
+    LowerCsc {
+        n: m,
         col_ptr,
         row_idx,
         val,
@@ -155,7 +141,7 @@ fn residual(net: &Network, dofs: &Dofs, u: &[f64], f: &[f64], r: &mut [f64]) {
 }
 
 fn owner(dofs: &Dofs, g: usize) -> usize {
-    dofs.dof
+    dofs.map
         .iter()
         .position(|d| d.iter().any(|&x| x as usize == g))
         .unwrap_or(0)
@@ -187,24 +173,9 @@ fn nested_dissection(net: &Network, alive: &[bool]) -> Vec<u32> {
     let ids: Vec<u32> = (0..n as u32).filter(|&i| alive[i as usize]).collect();
     let mut mark = vec![0u32; n];
     let mut tag = 0u32;
-    let mut out = Vec::with_capacity(ids.len());
-    // explicit stack: (set, separator to emit after the set's children)
-    enum Task {
-        Split(Vec<u32>),
-        Emit(Vec<u32>),
-    }
-    let mut stack = vec![Task::Split(ids)];
-    while let Some(task) = stack.pop() {
-        let mut ids = match task {
-            Task::Emit(v) => {
-                out.extend(v);
-                continue;
-            }
-            Task::Split(v) => v,
-        };
+    order::nested_dissection(ids, |mut ids| {
         if ids.len() <= 16 {
-            out.extend(ids);
-            continue;
+            return Split::Leaf(ids);
         }
         let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
         for &i in &ids {
@@ -223,170 +194,98 @@ fn nested_dissection(net: &Network, alive: &[bool]) -> Vec<u32> {
         for &v in &ids[..mid] {
             mark[v as usize] = tag;
         }
-        let mut sep = Vec::new();
-        let mut rest = Vec::new();
+        let mut separator = Vec::new();
+        let mut high = Vec::new();
         for &v in &ids[mid..] {
             let nb = &adj[start[v as usize]..start[v as usize + 1]];
             if nb.iter().any(|&w| mark[w as usize] == tag) {
-                sep.push(v);
+                separator.push(v);
             } else {
-                rest.push(v);
+                high.push(v);
             }
         }
         ids.truncate(mid);
-        // popped in reverse: left, right, then the separator
-        stack.push(Task::Emit(sep));
-        stack.push(Task::Split(rest));
-        stack.push(Task::Split(ids));
-    }
-    out
+        Split::Cut {
+            low: ids,
+            high,
+            separator,
+        }
+    })
 }
 
 /// Fill-reducing permutation of the active DOFs: particles in nested
 /// dissection order, each particle's own DOFs together, shared DOFs (the
 /// platen) last. Returns (forward: new → old, inverse: old → new).
 fn ordering(net: &Network, dofs: &Dofs, map: &[usize], m: usize) -> (Vec<usize>, Vec<usize>) {
-    let mut users = vec![0u32; dofs.ndof];
-    let mut alive = vec![false; net.n];
-    for (p, d) in dofs.dof.iter().enumerate() {
-        for &g in d {
-            if g != FIXED {
-                users[g as usize] += 1;
-                alive[p] = true;
-            }
-        }
-    }
+    let alive: Vec<bool> = dofs
+        .map
+        .iter()
+        .map(|d| d.iter().any(|&g| g != FIXED))
+        .collect();
     let order = nested_dissection(net, &alive);
-    let mut fwd = Vec::with_capacity(m);
-    for &p in &order {
-        for &g in &dofs.dof[p as usize] {
-            if g != FIXED && users[g as usize] == 1 && map[g as usize] != usize::MAX {
-                fwd.push(map[g as usize]);
+    let perm = dof_permutation(&order, dofs, Some(map));
+    debug_assert_eq!(perm.0.len(), m);
+    perm
+}
+
+/// Factorises K̂ (`a`, ordering `perm` = (new → old, old → new)), pinning
+/// zero-mode DOFs: a pivot ≤ 0 (faer stops there) or an L_kk² ≤ ε marks the
+/// DOF being eliminated as moving in a zero-energy mode; its row and column
+/// are replaced by the identity (same sparsity, so the symbolic analysis is
+/// reused) and the factorisation repeated. Returns the factor and the pinned
+/// active DOFs.
+fn factor_pinning_zero_modes<'a>(
+    symbolic: &'a Symbolic,
+    a: &mut LowerCsc,
+    forward: &[usize],
+    ws: &mut Workspace,
+) -> Result<(Factor<'a>, Vec<bool>), ElasticError> {
+    let m = a.n;
+    let mut pinned = vec![false; m];
+    for _round in 0..MAX_PIN_ROUNDS {
+        let mut new_pins = Vec::new();
+        let factor = match Factor::new(symbolic, a, false, ws) {
+            Ok(f) => {
+                for (k, d) in f.pivots().unwrap_or_default() {
+                    if d.is_nan() || d * d <= PIVOT_EPS {
+                        new_pins.push(forward[k]);
+                    }
+                }
+                Some(f)
             }
-        }
-    }
-    for g in 0..dofs.ndof {
-        if users[g] > 1 && map[g] != usize::MAX {
-            fwd.push(map[g]);
-        }
-    }
-    debug_assert_eq!(fwd.len(), m);
-    let mut inv = vec![0usize; m];
-    for (k, &o) in fwd.iter().enumerate() {
-        inv[o] = k;
-    }
-    (fwd, inv)
-}
-
-/// Factorised scaled system.
-struct Factor {
-    symbolic: SymbolicCholesky<usize>,
-    lval: Vec<f64>,
-}
-
-impl Factor {
-    /// Factorises K̂ (CSC lower triangle `a`, ordering `perm` = (new → old,
-    /// old → new)), pinning zero-mode DOFs: a pivot ≤ 0 (faer stops there) or
-    /// an L_kk² ≤ ε marks the DOF being eliminated as moving in a zero-energy
-    /// mode; its row and column are replaced by the identity (same sparsity,
-    /// so the symbolic analysis is reused) and the factorisation repeated.
-    /// Returns the factor and the pinned active DOFs.
-    fn new(
-        a: &mut Lower,
-        m: usize,
-        perm: (&[usize], &[usize]),
-    ) -> Result<(Self, Vec<bool>), ElasticError> {
-        let err = |e: String| ElasticError::Factorisation(e);
-        let symbolic = {
-            let sym = SymbolicSparseColMatRef::new_checked(m, m, &a.col_ptr, None, &a.row_idx);
-            factorize_symbolic_cholesky(
-                sym,
-                Side::Lower,
-                SymmetricOrdering::Custom(PermRef::new_checked(perm.0, perm.1, m)),
-                CholeskySymbolicParams {
-                    supernodal_flop_ratio_threshold: SupernodalThreshold::FORCE_SUPERNODAL,
-                    ..Default::default()
-                },
-            )
-            .map_err(|e| err(format!("{e:?}")))?
+            Err(CholeskyError::NonPositivePivot { index }) => {
+                new_pins.push(forward[index]);
+                None
+            }
+            Err(CholeskyError::Solver(e)) => return Err(ElasticError::Factorisation(e)),
         };
-        let par = Par::Seq;
-        let mut lval = vec![0.0f64; symbolic.len_val()];
-        let mut buf =
-            MemBuffer::new(symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default()));
-        let mut pinned = vec![false; m];
-        for _round in 0..MAX_PIN_ROUNDS {
-            let mut new_pins = Vec::new();
-            {
-                let sym = SymbolicSparseColMatRef::new_checked(m, m, &a.col_ptr, None, &a.row_idx);
-                let mat = SparseColMatRef::new(sym, &a.val);
-                match symbolic.factorize_numeric_llt(
-                    &mut lval,
-                    mat,
-                    Side::Lower,
-                    LltRegularization::default(),
-                    par,
-                    MemStack::new(&mut buf),
-                    Default::default(),
-                ) {
-                    Ok(_) => {}
-                    Err(NumericLltError::NonPositivePivot { index }) => {
-                        new_pins.push(perm.0[index]);
-                    }
-                }
-            }
-            if new_pins.is_empty() {
-                if let SymbolicCholeskyRaw::Supernodal(sn) = symbolic.raw() {
-                    let l = SupernodalLltRef::new(sn, &lval);
-                    for s in 0..sn.n_supernodes() {
-                        let sup = l.supernode(s);
-                        let v = sup.val();
-                        for k in 0..v.ncols() {
-                            let d = v[(k, k)];
-                            if d.is_nan() || d * d <= PIVOT_EPS {
-                                new_pins.push(perm.0[sup.start() + k]);
-                            }
-                        }
-                    }
-                }
-            }
-            if new_pins.is_empty() {
-                return Ok((Self { symbolic, lval }, pinned));
-            }
-            for c in new_pins {
-                pinned[c] = true;
-            }
-            for c in 0..m {
-                for k in a.col_ptr[c]..a.col_ptr[c + 1] {
-                    let r = a.row_idx[k];
-                    if pinned[r] || pinned[c] {
-                        a.val[k] = if r == c { 1.0 } else { 0.0 };
-                    }
+        if let (true, Some(f)) = (new_pins.is_empty(), factor) {
+            return Ok((f, pinned));
+        }
+        for c in new_pins {
+            pinned[c] = true;
+        }
+        for c in 0..m {
+            for k in a.col_ptr[c]..a.col_ptr[c + 1] {
+                let r = a.row_idx[k];
+                if pinned[r] || pinned[c] {
+                    a.val[k] = if r == c { 1.0 } else { 0.0 };
                 }
             }
         }
-        // Zero pivots kept appearing: the network is floppy far beyond a few
-        // unloaded modes (N_c near 2, most particles in mechanisms).
-        Err(err(format!(
-            "the bond network is floppy: zero pivots remained after {MAX_PIN_ROUNDS} rounds of \
-             pinning unloaded modes (too few bonds per particle for a rigid network; raise the \
-             packing density or the bond tolerance `tol`)"
-        )))
     }
-
-    fn solve_in_place(&self, y: &mut [f64]) {
-        let par = Par::Seq;
-        let llt = LltRef::new(&self.symbolic, &self.lval);
-        let mut buf = MemBuffer::new(self.symbolic.solve_in_place_scratch::<f64>(1, par));
-        let n = y.len();
-        let rhs = MatMut::from_column_major_slice_mut(y, n, 1);
-        llt.solve_in_place_with_conj(Conj::No, rhs, par, MemStack::new(&mut buf));
-    }
+    // Zero pivots kept appearing: the network is floppy far beyond a few
+    // unloaded modes (N_c near 2, most particles in mechanisms).
+    Err(ElasticError::Factorisation(format!(
+        "the bond network is floppy: zero pivots remained after {MAX_PIN_ROUNDS} rounds of \
+         pinning unloaded modes (too few bonds per particle for a rigid network; raise the \
+         packing density or the bond tolerance `tol`)"
+    )))
 }
 
 /// Solves K u = f for the network with DOF map `dofs`.
 pub fn solve(net: &Network, dofs: &Dofs, f: &[f64]) -> Result<StaticSolution, ElasticError> {
-    let nd = dofs.ndof;
+    let nd = dofs.free;
     let fnorm = norm(f);
     let (diag, _) = net.diagonal_and_abs_rows(dofs);
     let dmax = diag.iter().cloned().fold(0.0, f64::max);
@@ -408,10 +307,16 @@ pub fn solve(net: &Network, dofs: &Dofs, f: &[f64]) -> Result<StaticSolution, El
         }
     }
     let m = scale.len();
-    let lower = assemble(net, dofs, &map, &scale, m);
+    let mut lower = assemble(net, dofs, &map, &scale, m);
     let (fwd, inv) = ordering(net, dofs, &map, m);
-    let mut lower = lower;
-    let (factor, pinned) = Factor::new(&mut lower, m, (&fwd, &inv))?;
+    let ordering = Ordering::Custom {
+        forward: &fwd,
+        inverse: &inv,
+    };
+    let symbolic = Symbolic::new(&lower, ordering, Supernodal::Force)
+        .map_err(|e| ElasticError::Factorisation(e.to_string()))?;
+    let mut ws = Workspace::new();
+    let (factor, pinned) = factor_pinning_zero_modes(&symbolic, &mut lower, &fwd, &mut ws)?;
     zero_modes += pinned.iter().filter(|&&p| p).count();
 
     let mut u = vec![0.0; nd];
@@ -431,7 +336,7 @@ pub fn solve(net: &Network, dofs: &Dofs, f: &[f64]) -> Result<StaticSolution, El
                 y[k] = if pinned[k] { 0.0 } else { -r[g] * scale[k] };
             }
         }
-        factor.solve_in_place(&mut y);
+        factor.solve_in_place(&mut y, &mut ws);
         solves += 1;
         for g in 0..nd {
             if map[g] != usize::MAX {

@@ -14,35 +14,28 @@ use super::element::{self, DMatrix, Triangle};
 use super::mesh::{Mesh, Region};
 use super::params::{Bottom, ElementKind, FemParams};
 
-/// Marks a constrained degree of freedom in [`Dofs::map`].
-pub const FIXED: u32 = u32::MAX;
-
-/// Equation numbers: `map[2 · node + c]` is the free DOF of component c
-/// (0 = x, 1 = y) of the node, or [`FIXED`]. Free DOFs are numbered in node
+/// Equation numbers of the two displacement components (0 = x, 1 = y) of
+/// every node, [`FIXED`] where constrained; free DOFs are numbered in node
 /// order, x before y.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Dofs {
-    /// Equation number per node component.
-    pub map: Vec<u32>,
-    /// Number of free DOFs.
-    pub free: usize,
-}
+pub type Dofs = crate::sparse::Dofs<2>;
+use crate::sparse::LowerCsc;
+pub use crate::sparse::FIXED;
 
 /// Applies the bottom condition: Fixed → u = 0 on y = y_min; Roller →
 /// u_y = 0 on y = y_min and u_x = 0 at the bottom-left corner (node 0).
 pub fn dofs(mesh: &Mesh, bottom: Bottom) -> Dofs {
     let y0 = mesh.y_min();
-    let mut map = vec![0u32; 2 * mesh.nodes()];
+    let mut map = vec![[0u32; 2]; mesh.nodes()];
     for (n, &y) in mesh.y.iter().enumerate() {
         if y == y0 {
-            map[2 * n + 1] = FIXED;
+            map[n][1] = FIXED;
             if bottom == Bottom::Fixed || n == 0 {
-                map[2 * n] = FIXED;
+                map[n][0] = FIXED;
             }
         }
     }
     let mut free = 0u32;
-    for m in map.iter_mut().filter(|m| **m != FIXED) {
+    for m in map.iter_mut().flatten().filter(|m| **m != FIXED) {
         *m = free;
         free += 1;
     }
@@ -80,42 +73,9 @@ pub fn incidence(mesh: &Mesh) -> Incidence {
     Incidence { ptr, elem }
 }
 
-/// Lower triangle of a symmetric sparse matrix in CSC form (sorted rows).
-#[derive(Debug, Clone, PartialEq)]
-pub struct SparseLower {
-    /// Order n.
-    pub n: usize,
-    /// Column pointers (n + 1).
-    pub col_ptr: Vec<usize>,
-    /// Row indices, row ≥ column, sorted within each column.
-    pub row_idx: Vec<usize>,
-    /// Values.
-    pub val: Vec<f64>,
-}
-
-impl SparseLower {
-    /// y = K x using the symmetric lower storage (sequential, fixed order).
-    pub fn mul(&self, x: &[f64]) -> Vec<f64> {
-        let mut y = vec![0.0; self.n];
-        for j in 0..self.n {
-            for k in self.col_ptr[j]..self.col_ptr[j + 1] {
-                let (i, v) = (self.row_idx[k], self.val[k]);
-                y[i] += v * x[j];
-                if i != j {
-                    y[j] += v * x[i];
-                }
-            }
-        }
-        y
-    }
-}
-
 /// Free DOFs of node `n` (0, 1 or 2 of them), in x, y order.
 fn node_dofs(dofs: &Dofs, n: usize) -> impl Iterator<Item = usize> + '_ {
-    dofs.map[2 * n..2 * n + 2]
-        .iter()
-        .filter(|&&d| d != FIXED)
-        .map(|&d| d as usize)
+    dofs.of_node(n)
 }
 
 /// Sorted neighbour nodes b > a of node a (through shared elements).
@@ -133,7 +93,7 @@ fn upper_neighbours(mesh: &Mesh, inc: &Incidence, a: usize) -> Vec<u32> {
 /// The symbolic structure (values zero) of the lower triangle of K: the
 /// columns of node a's free DOFs d hold rows d' ≥ d of a itself, then all
 /// free DOFs of the neighbours b > a (sorted, as DOFs follow node order).
-pub fn pattern(mesh: &Mesh, inc: &Incidence, dofs: &Dofs) -> SparseLower {
+pub fn pattern(mesh: &Mesh, inc: &Incidence, dofs: &Dofs) -> LowerCsc {
     let nb: Vec<Vec<u32>> = (0..mesh.nodes())
         .into_par_iter()
         .map(|a| upper_neighbours(mesh, inc, a))
@@ -152,7 +112,7 @@ pub fn pattern(mesh: &Mesh, inc: &Incidence, dofs: &Dofs) -> SparseLower {
         }
     }
     let nnz = row_idx.len();
-    SparseLower {
+    LowerCsc {
         n: dofs.free,
         col_ptr,
         row_idx,
@@ -203,7 +163,7 @@ fn free_components(dofs: &Dofs, n: usize) -> ([(usize, usize); 2], usize) {
     let mut out = [(0, 0); 2];
     let mut len = 0;
     for c in 0..2 {
-        let d = dofs.map[2 * n + c];
+        let d = dofs.map[n][c];
         if d != FIXED {
             out[len] = (c, d as usize);
             len += 1;
@@ -223,7 +183,7 @@ fn fill_node(
     dofs: &Dofs,
     mat: &Materials,
     a: usize,
-    k: &SparseLower,
+    k: &LowerCsc,
     vals: &mut [f64],
 ) {
     let (own, n_own) = free_components(dofs, a);
@@ -266,7 +226,7 @@ const NODE_CHUNK: usize = 512;
 
 /// Fills the values of K (pattern from [`pattern`]), in parallel over
 /// chunks of nodes; each chunk owns a contiguous slice of `k.val`.
-pub fn values(mesh: &Mesh, inc: &Incidence, dofs: &Dofs, mat: &Materials, k: &mut SparseLower) {
+pub fn values(mesh: &Mesh, inc: &Incidence, dofs: &Dofs, mat: &Materials, k: &mut LowerCsc) {
     let nn = mesh.nodes();
     // start of each node's values: the first column of the first node with a free DOF at or after it
     let mut start = vec![k.val.len(); nn + 1];
@@ -309,7 +269,7 @@ pub fn load(mesh: &Mesh, dofs: &Dofs, pressure: f64, thickness: f64) -> Vec<f64>
         let (a, b) = (edge[0] as usize, edge[1] as usize);
         let len = (mesh.x[b] - mesh.x[a]).hypot(mesh.y[b] - mesh.y[a]);
         for (&n, &w) in edge.iter().zip(weights) {
-            let d = dofs.map[2 * n as usize + 1];
+            let d = dofs.map[n as usize][1];
             if d != FIXED {
                 f[d as usize] -= pressure * thickness * len * w;
             }

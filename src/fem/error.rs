@@ -70,3 +70,14 @@ fn short(v: &f64) -> String {
         format!("{v:e}")
     }
 }
+
+impl From<crate::sparse::CholeskyError> for FemError {
+    fn from(e: crate::sparse::CholeskyError) -> Self {
+        match e {
+            crate::sparse::CholeskyError::NonPositivePivot { index } => {
+                FemError::NotPositiveDefinite { pivot: index }
+            }
+            crate::sparse::CholeskyError::Solver(m) => FemError::Solver(m),
+        }
+    }
+}

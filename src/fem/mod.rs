@@ -36,7 +36,7 @@
 //! # Algorithm
 //! [`mesh`] structured grid → [`assemble`] DOF numbering, lower-CSC pattern,
 //! values (parallel, bit-identical for any thread count), load →
-//! [`order`] nested dissection → [`solve`] faer Cholesky (symbolic analysis
+//! [`order`] nested dissection → [`crate::sparse`] faer Cholesky (symbolic analysis
 //! reusable) → post-processing (energies, centroid stresses) →
 //! [`richardson`](mod@richardson) for the a-posteriori error estimate across meshes.
 //!
@@ -76,7 +76,6 @@ pub mod mesh;
 pub mod order;
 mod params;
 pub mod richardson;
-pub mod solve;
 pub mod table;
 #[cfg(test)]
 mod tests;
@@ -90,6 +89,7 @@ pub use mesh::Region;
 pub use params::{Bottom, ElementKind, FemParams, MeshSize, Ordering, Pattern, Plane};
 pub use richardson::{estimate_error, richardson, ErrorEstimate, Extrapolation};
 
+use crate::sparse::{self, order::dof_permutation};
 use assemble::{Dofs, Materials, FIXED};
 use mesh::Mesh;
 
@@ -198,26 +198,32 @@ pub fn run(p: &FemParams) -> Result<FemResult, FemError> {
     tm.assembly_s = seconds(t);
 
     let t = Instant::now();
-    let sym = match p.ordering {
-        Ordering::Amd => solve::Symbolic::new(&k, None)?,
+    let perm;
+    let ordering = match p.ordering {
+        Ordering::Amd => sparse::Ordering::Amd,
         Ordering::NestedDissection => {
-            let (fwd, inv) = order::dof_permutation(&order::nested_dissection(&mesh), &dofs);
-            solve::Symbolic::new(&k, Some((&fwd, &inv)))?
+            perm = dof_permutation(&order::nested_dissection(&mesh), &dofs, None);
+            sparse::Ordering::Custom {
+                forward: &perm.0,
+                inverse: &perm.1,
+            }
         }
     };
+    let sym = sparse::Symbolic::new(&k, ordering, sparse::Supernodal::Auto)?;
     tm.symbolic_s = seconds(t);
 
     let t = Instant::now();
-    let fac = solve::factor(&sym, &k, p.parallel_factor)?;
+    let mut ws = sparse::Workspace::new();
+    let fac = sparse::Factor::new(&sym, &k, p.parallel_factor, &mut ws)?;
     tm.factor_s = seconds(t);
 
     let t = Instant::now();
     let mut u = f.clone();
-    fac.solve_in_place(&mut u);
+    fac.solve_in_place(&mut u, &mut ws);
     tm.solve_s = seconds(t);
 
     let t = Instant::now();
-    let residual = solve::residual(&k, &u, &f);
+    let residual = k.relative_residual(&u, &f);
     let energy_total = 0.5 * f.iter().zip(&u).map(|(a, b)| a * b).sum::<f64>();
     let nodes = node_field(&mesh, &dofs, &u);
     let (elements, energy) = element_field(&mesh, &mat, &nodes);
@@ -257,10 +263,8 @@ fn node_field(mesh: &Mesh, dofs: &Dofs, u: &[f64]) -> NodeField {
     NodeField {
         x: mesh.x.clone(),
         y: mesh.y.clone(),
-        ux: (0..mesh.nodes()).map(|n| get(dofs.map[2 * n])).collect(),
-        uy: (0..mesh.nodes())
-            .map(|n| get(dofs.map[2 * n + 1]))
-            .collect(),
+        ux: (0..mesh.nodes()).map(|n| get(dofs.map[n][0])).collect(),
+        uy: (0..mesh.nodes()).map(|n| get(dofs.map[n][1])).collect(),
     }
 }
 

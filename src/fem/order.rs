@@ -8,8 +8,8 @@
 //! this): T3 214² cells 6.72 M vs 8.39 M (same factor time, the symbolic
 //! phase 2× faster); T6 100² cells 9.69 M vs 7.35 M (factor 1.5× faster).
 
-use super::assemble::{Dofs, FIXED};
 use super::mesh::Mesh;
+use crate::sparse::order::{self, Split};
 
 /// Boxes with at most this many cells along both sides are not split.
 const LEAF_CELLS: u32 = 1;
@@ -19,18 +19,18 @@ pub fn nested_dissection(mesh: &Mesh) -> Vec<u32> {
     let nodes: Vec<u32> = (0..mesh.nodes() as u32).collect();
     let nx = (mesh.grid.xs.len() - 1) as u32;
     let ny = (mesh.grid.rows.len()) as u32;
-    let mut out = Vec::with_capacity(nodes.len());
-    dissect(mesh, nodes, [0, nx, 0, ny], &mut out);
-    out
+    order::nested_dissection((nodes, [0, nx, 0, ny]), |(nodes, bx)| {
+        grid_line_cut(mesh, nodes, bx)
+    })
 }
 
-/// Orders `nodes`, which lie in the cell box [i0, i1] × [j0, j1].
-fn dissect(mesh: &Mesh, nodes: Vec<u32>, bx: [u32; 4], out: &mut Vec<u32>) {
+/// The separator rule: `nodes` lie in the cell box [i0, i1] × [j0, j1];
+/// cut at the middle grid line of the longer side.
+fn grid_line_cut(mesh: &Mesh, nodes: Vec<u32>, bx: [u32; 4]) -> Split<(Vec<u32>, [u32; 4])> {
     let [i0, i1, j0, j1] = bx;
     let (w, h) = (i1 - i0, j1 - j0);
     if (w <= LEAF_CELLS && h <= LEAF_CELLS) || nodes.len() < 8 {
-        out.extend_from_slice(&nodes);
-        return;
+        return Split::Leaf(nodes);
     }
     let axis = usize::from(h > w);
     let cut = if axis == 0 {
@@ -53,25 +53,9 @@ fn dissect(mesh: &Mesh, nodes: Vec<u32>, bx: [u32; 4], out: &mut Vec<u32>) {
     } else {
         ([i0, i1, j0, cut], [i0, i1, cut, j1])
     };
-    dissect(mesh, lo, blo, out);
-    dissect(mesh, hi, bhi, out);
-    out.extend_from_slice(&sep);
-}
-
-/// DOF permutation from a node order: (forward, inverse) with `forward[new]`
-/// = old equation number, `inverse[old]` = new.
-pub fn dof_permutation(order: &[u32], dofs: &Dofs) -> (Vec<usize>, Vec<usize>) {
-    let mut fwd = Vec::with_capacity(dofs.free);
-    for &n in order {
-        for &d in &dofs.map[2 * n as usize..2 * n as usize + 2] {
-            if d != FIXED {
-                fwd.push(d as usize);
-            }
-        }
+    Split::Cut {
+        low: (lo, blo),
+        high: (hi, bhi),
+        separator: sep,
     }
-    let mut inv = vec![0usize; fwd.len()];
-    for (new, &old) in fwd.iter().enumerate() {
-        inv[old] = new;
-    }
-    (fwd, inv)
 }

@@ -11,16 +11,7 @@ pub enum Plane {
     Stress,
 }
 
-/// Displacement boundary condition on the bottom edge (of the bottom plate
-/// when present).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Bottom {
-    /// u_x = u_y = 0 on every bottom node.
-    Fixed,
-    /// u_y = 0 on every bottom node and u_x = 0 at the bottom-left corner
-    /// node only (removes the rigid translation; the sides stay free).
-    Roller,
-}
+pub use crate::model::Bottom;
 
 /// Element type.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

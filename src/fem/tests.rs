@@ -397,14 +397,22 @@ fn bad_parameters_are_named() {
 
 #[test]
 fn indefinite_matrix_is_reported() {
-    let k = assemble::SparseLower {
+    let k = crate::sparse::LowerCsc {
         n: 2,
         col_ptr: vec![0, 2, 3],
         row_idx: vec![0, 1, 1],
         val: vec![1.0, 2.0, 1.0],
     };
-    let sym = solve::Symbolic::new(&k, None).unwrap();
-    let err = solve::factor(&sym, &k, false).unwrap_err();
+    let sym = crate::sparse::Symbolic::new(
+        &k,
+        crate::sparse::Ordering::Amd,
+        crate::sparse::Supernodal::Auto,
+    )
+    .unwrap();
+    let err: FemError =
+        crate::sparse::Factor::new(&sym, &k, false, &mut crate::sparse::Workspace::new())
+            .unwrap_err()
+            .into();
     assert!(matches!(err, FemError::NotPositiveDefinite { .. }), "{err}");
 }
 
@@ -416,17 +424,23 @@ fn symbolic_factorisation_is_reusable() {
     let inc = assemble::incidence(&mesh);
     let mut k = assemble::pattern(&mesh, &inc, &dofs);
     let f = assemble::load(&mesh, &dofs, p.pressure, p.thickness);
-    let (fwd, inv) = order::dof_permutation(&order::nested_dissection(&mesh), &dofs);
-    let sym = solve::Symbolic::new(&k, Some((&fwd, &inv))).unwrap();
+    let (fwd, inv) =
+        crate::sparse::order::dof_permutation(&order::nested_dissection(&mesh), &dofs, None);
+    let ordering = crate::sparse::Ordering::Custom {
+        forward: &fwd,
+        inverse: &inv,
+    };
+    let sym = crate::sparse::Symbolic::new(&k, ordering, crate::sparse::Supernodal::Auto).unwrap();
+    let mut ws = crate::sparse::Workspace::new();
     let mut energies = Vec::new();
     for e in [30e9, 60e9] {
         let q = FemParams { e, ..p.clone() };
         k.val.fill(0.0);
         assemble::values(&mesh, &inc, &dofs, &assemble::Materials::new(&q), &mut k);
         let mut u = f.clone();
-        solve::factor(&sym, &k, false)
+        crate::sparse::Factor::new(&sym, &k, false, &mut ws)
             .unwrap()
-            .solve_in_place(&mut u);
+            .solve_in_place(&mut u, &mut ws);
         energies.push(0.5 * f.iter().zip(&u).map(|(a, b)| a * b).sum::<f64>());
     }
     // load control: energy ∝ 1/E

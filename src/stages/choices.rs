@@ -228,20 +228,11 @@ impl From<LoadKind> for crate::elastic::Load {
     }
 }
 
-impl From<BottomKind> for crate::elastic::Bottom {
+impl From<BottomKind> for crate::model::Bottom {
     fn from(k: BottomKind) -> Self {
         match k {
-            BottomKind::Fixed => crate::elastic::Bottom::Fixed,
-            BottomKind::Roller => crate::elastic::Bottom::Roller,
-        }
-    }
-}
-
-impl From<BottomKind> for crate::fem::Bottom {
-    fn from(k: BottomKind) -> Self {
-        match k {
-            BottomKind::Fixed => crate::fem::Bottom::Fixed,
-            BottomKind::Roller => crate::fem::Bottom::Roller,
+            BottomKind::Fixed => crate::model::Bottom::Fixed,
+            BottomKind::Roller => crate::model::Bottom::Roller,
         }
     }
 }
