@@ -7,7 +7,7 @@ use clap::{Parser, Subcommand, ValueEnum};
 use serde_json::{json, Value as Json};
 
 use crate::pipeline::catalogue::Catalogue;
-use crate::pipeline::engine::{Engine, RunOptions, RunReport, Status};
+use crate::pipeline::runner::{RunOptions, RunReport, Runner, Status};
 use crate::pipeline::spec::{self, Plan};
 use crate::pipeline::store::Store;
 
@@ -17,11 +17,7 @@ mod publish;
 mod stages;
 mod table;
 
-/// The embedded default pipeline (`bpmcal run` without a file).
-pub const DEFAULT_PIPELINE: (&str, &str) = (
-    "pipelines/default.yaml",
-    include_str!("../pipelines/default.yaml"),
-);
+pub use crate::pipeline::source::{base_dir, DEFAULT_PIPELINE};
 
 #[derive(Parser, Debug)]
 #[command(
@@ -331,30 +327,6 @@ fn failed(message: impl Into<String>) -> Exit {
 }
 
 /// Load a pipeline (or the embedded default) with overrides.
-/// The directory relative `path` parameters of a pipeline are resolved
-/// against: the pipeline file's directory; for the embedded default, the
-/// source checkout it was built from (else the working directory).
-pub fn base_dir(path: Option<&Path>) -> PathBuf {
-    match path {
-        Some(p) => p
-            .parent()
-            .filter(|d| !d.as_os_str().is_empty())
-            .map(Path::to_path_buf)
-            .unwrap_or_else(|| PathBuf::from(".")),
-        None => {
-            // The embedded file's own directory in the checkout it was built
-            // from, so `bpmcal run` and `bpmcal run pipelines/default.yaml`
-            // resolve `../data/...` alike.
-            let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
-            if root.join(DEFAULT_PIPELINE.0).exists() {
-                root.join("pipelines")
-            } else {
-                PathBuf::from(".")
-            }
-        }
-    }
-}
-
 pub fn load_plan(path: Option<&Path>, set: &[String], catalogue: &Catalogue) -> Result<Plan, Exit> {
     let (file, text) = match path {
         Some(p) => {
@@ -459,7 +431,7 @@ fn publish_results(
 }
 
 pub fn main_with(cli: Cli) -> Result<(), Exit> {
-    let catalogue = Catalogue::embedded();
+    let catalogue = crate::stages::catalogue();
     match cli.command {
         Command::Run(args) => cmd_run(args, &catalogue),
         Command::ExecInstance { key, store } => {
@@ -565,7 +537,7 @@ fn cmd_run(a: RunArgs, catalogue: &Catalogue) -> Result<(), Exit> {
     let plan = load_plan(a.pipeline.as_deref(), &a.set, catalogue)?;
     let store = open_store(a.store.as_deref())?;
     let show_progress = !a.json && std::io::stdout().is_terminal();
-    let mut engine = Engine::new(&plan.catalogue, &store, &plan.name, show_progress);
+    let mut engine = Runner::new(&plan.catalogue, &store, &plan.name, show_progress);
     engine.base_dir = base_dir(a.pipeline.as_deref());
     if !a.json && !show_progress {
         engine.set_progress(crate::pipeline::progress::ProgressMode::Lines);
@@ -578,7 +550,7 @@ fn cmd_run(a: RunArgs, catalogue: &Catalogue) -> Result<(), Exit> {
     }
     let opts = run_options(&a, executor, show_progress);
     let report = engine.run(&plan, &opts).map_err(|e| match e {
-        crate::pipeline::engine::EngineError::BadInput(m) => bad(m),
+        crate::pipeline::runner::RunError::BadInput(m) => bad(m),
         other => failed(other.to_string()),
     })?;
     print_run_report(&report, a.json, a.dry_run);
@@ -595,10 +567,10 @@ fn cmd_run(a: RunArgs, catalogue: &Catalogue) -> Result<(), Exit> {
 }
 
 /// The executor `--executor` names, with the SLURM flags.
-fn run_executor(a: &RunArgs) -> Result<crate::pipeline::engine::Executor, Exit> {
+fn run_executor(a: &RunArgs) -> Result<crate::pipeline::runner::Executor, Exit> {
     match a.executor.as_str() {
-        "local" => Ok(crate::pipeline::engine::Executor::Local),
-        "slurm" => Ok(crate::pipeline::engine::Executor::Slurm(
+        "local" => Ok(crate::pipeline::runner::Executor::Local),
+        "slurm" => Ok(crate::pipeline::runner::Executor::Slurm(
             crate::pipeline::slurm::SlurmOptions {
                 partition: a.partition.clone(),
                 time: a.time.clone(),
@@ -613,15 +585,15 @@ fn run_executor(a: &RunArgs) -> Result<crate::pipeline::engine::Executor, Exit> 
 /// The engine's options from the flags (SLURM defaults to 64 jobs).
 fn run_options(
     a: &RunArgs,
-    executor: crate::pipeline::engine::Executor,
+    executor: crate::pipeline::runner::Executor,
     show_progress: bool,
 ) -> RunOptions {
-    let slurm = matches!(executor, crate::pipeline::engine::Executor::Slurm(_));
+    let slurm = matches!(executor, crate::pipeline::runner::Executor::Slurm(_));
     let jobs = if slurm {
         a.jobs.map_or(64, usize::from)
     } else {
         a.jobs
-            .map_or_else(crate::pipeline::engine::default_jobs, usize::from)
+            .map_or_else(crate::pipeline::runner::default_jobs, usize::from)
     };
     RunOptions {
         jobs,
@@ -671,14 +643,14 @@ fn cmd_exec_instance(key: &str, store: Option<&Path>, catalogue: &Catalogue) -> 
     let store = open_store(store)?;
     let p = store.root.join("jobs").join(format!("{key}.json"));
     let bytes = std::fs::read(&p).map_err(|e| bad(format!("{}: {e}", p.display())))?;
-    let job: crate::pipeline::engine::JobSpec =
+    let job: crate::pipeline::runner::JobSpec =
         serde_json::from_slice(&bytes).map_err(|e| bad(format!("{}: {e}", p.display())))?;
     let mut cat = catalogue.clone();
     if let Some(src) = &job.local_stage {
         let local = Catalogue::parse(&[("job spec", src.as_str())]).map_err(bad)?;
         cat.stages.extend(local.stages);
     }
-    let mut engine = Engine::new(&cat, &store, &job.pipeline, false);
+    let mut engine = Runner::new(&cat, &store, &job.pipeline, false);
     engine.base_dir = PathBuf::from(&job.base_dir);
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(job.threads.max(1))
@@ -722,7 +694,7 @@ fn cmd_show(
 ) -> Result<(), Exit> {
     let plan = load_plan(Some(pipeline), set, catalogue)?;
     let store = open_store(store)?;
-    let mut engine = Engine::new(&plan.catalogue, &store, &plan.name, false);
+    let mut engine = Runner::new(&plan.catalogue, &store, &plan.name, false);
     engine.base_dir = base_dir(Some(pipeline));
     let opts = RunOptions {
         dry_run: true,
@@ -833,7 +805,7 @@ fn cmd_status(
 ) -> Result<(), Exit> {
     let plan = load_plan(pipeline, set, catalogue)?;
     let store = open_store(store)?;
-    let mut engine = Engine::new(&plan.catalogue, &store, &plan.name, false);
+    let mut engine = Runner::new(&plan.catalogue, &store, &plan.name, false);
     engine.base_dir = base_dir(pipeline);
     let opts = RunOptions {
         dry_run: true,

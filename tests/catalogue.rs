@@ -3,7 +3,7 @@
 use bpmcal::pipeline::catalogue::{check_value, default_value, yaml_to_json, Catalogue, ParamType};
 
 fn params_for(
-    stage: &bpmcal::pipeline::catalogue::Stage,
+    stage: &bpmcal::pipeline::catalogue::StageDecl,
 ) -> serde_json::Map<String, serde_json::Value> {
     let mut m = serde_json::Map::new();
     for (name, p) in &stage.params {

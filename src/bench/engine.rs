@@ -1,4 +1,4 @@
-//! Engine overhead: the no-op rerun of fully cached pipelines, and how the
+//! Runner overhead: the no-op rerun of fully cached pipelines, and how the
 //! no-op rerun and the dry run grow with the instance count (10³ … 10⁵).
 
 use std::path::Path;

@@ -347,14 +347,14 @@ pub fn run_with_plots(
 
 pub fn render(rows: &[Row], quick: bool, total_s: f64) -> String {
     let mut s = String::new();
-    let threads = crate::pipeline::engine::default_threads();
+    let threads = crate::pipeline::runner::default_threads();
     let _ = writeln!(s, "# bpmcal benchmark report\n");
     let _ = writeln!(
         s,
         "Command: `bpmcal bench{}` · machine: {} · {} cores available, {threads} threads · release build · total {:.1} s\n",
         if quick { " --quick" } else { "" },
         cpu_model(),
-        crate::pipeline::engine::default_jobs(),
+        crate::pipeline::runner::default_jobs(),
         total_s
     );
     let _ = writeln!(

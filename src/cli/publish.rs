@@ -13,7 +13,7 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use super::{bad, failed, Exit};
-use crate::pipeline::engine::{RunReport, Status};
+use crate::pipeline::runner::{RunReport, Status};
 use crate::pipeline::spec::Plan;
 
 /// Copy `src` to `dst` atomically (temporary file in `dst`'s directory,

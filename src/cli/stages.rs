@@ -4,7 +4,7 @@
 
 use serde_json::{json, Value as Json};
 
-use crate::pipeline::catalogue::{yaml_to_json, Catalogue, ParamDecl, Stage};
+use crate::pipeline::catalogue::{yaml_to_json, Catalogue, ParamDecl, StageDecl};
 
 /// `[min, max]`, `(min, …)` and the like; empty when no bound is declared.
 pub fn range_text(p: &ParamDecl) -> String {
@@ -26,7 +26,7 @@ pub fn range_text(p: &ParamDecl) -> String {
     format!("{open}{lo}, {hi}{close}")
 }
 
-pub fn stage_json(s: &Stage) -> Json {
+pub fn stage_json(s: &StageDecl) -> Json {
     json!({
         "name": s.name, "version": s.version, "doc": s.doc,
         "params": s.params.iter().map(|(n, p)| json!({

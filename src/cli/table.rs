@@ -19,7 +19,7 @@ use serde_json::Value as Json;
 use super::{bad, base_dir, load_plan, open_store, Exit};
 use crate::artifact::{Column, Table};
 use crate::pipeline::catalogue::Catalogue;
-use crate::pipeline::engine::{Engine, InstanceReport, RunOptions, Status};
+use crate::pipeline::runner::{InstanceReport, RunOptions, Runner, Status};
 use crate::pipeline::spec::Plan;
 
 /// A pipeline's plan with the state of its instances in the store (a dry
@@ -45,7 +45,7 @@ impl PlanState {
         }
         let store = open_store(store)?;
         let reports = {
-            let mut engine = Engine::new(&plan.catalogue, &store, &plan.name, false);
+            let mut engine = Runner::new(&plan.catalogue, &store, &plan.name, false);
             engine.base_dir = base_dir(Some(pipeline));
             let opts = RunOptions {
                 dry_run: true,
@@ -204,7 +204,7 @@ fn param_columns(
     grid: &mut Grid,
     plan: &Plan,
     members: &[usize],
-    decl: Option<&crate::pipeline::catalogue::Stage>,
+    decl: Option<&crate::pipeline::catalogue::StageDecl>,
 ) {
     let param_names: BTreeSet<&String> = members
         .iter()
@@ -245,7 +245,7 @@ fn summary_columns(
     grid: &mut Grid,
     state: &PlanState,
     members: &[usize],
-    decl: Option<&crate::pipeline::catalogue::Stage>,
+    decl: Option<&crate::pipeline::catalogue::StageDecl>,
 ) {
     let present: BTreeSet<&String> = members
         .iter()

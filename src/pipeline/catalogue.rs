@@ -127,9 +127,10 @@ fn parquet() -> String {
     "parquet".into()
 }
 
+/// A stage declaration file as written (`stages/NAME.yaml`).
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct StageDecl {
+pub struct StageFile {
     pub name: String,
     pub version: u32,
     pub doc: String,
@@ -153,7 +154,7 @@ pub struct StageDecl {
 /// A parsed stage declaration with its ordered parameter, input and output
 /// declarations.
 #[derive(Debug, Clone)]
-pub struct Stage {
+pub struct StageDecl {
     /// The declaration's YAML text (pipeline-local stage types travel with
     /// SLURM job specs).
     pub source: String,
@@ -168,7 +169,7 @@ pub struct Stage {
     pub command: Option<Vec<String>>,
 }
 
-impl Stage {
+impl StageDecl {
     pub fn param(&self, name: &str) -> Option<&ParamDecl> {
         self.params.iter().find(|(n, _)| n == name).map(|(_, d)| d)
     }
@@ -183,9 +184,32 @@ impl Stage {
     }
 }
 
-#[derive(Debug, Clone, Default)]
+/// Where a declared stage type's code comes from. The `stages` layer hands
+/// the catalogue this function ([`Catalogue::with_implementations`]), so the
+/// pipeline layer never names a concrete stage.
+pub type Implementations = for<'a> fn(&'a StageDecl) -> Option<Box<dyn super::stage::Stage + 'a>>;
+
+/// A catalogue without code: declarations only (enough to plan, to check a
+/// pipeline, to read provenance; running a stage then reports that it has no
+/// implementation).
+fn no_implementations(_: &StageDecl) -> Option<Box<dyn super::stage::Stage + '_>> {
+    None
+}
+
+/// The declared stage types, and the function that finds their code.
+#[derive(Debug, Clone)]
 pub struct Catalogue {
-    pub stages: Vec<Stage>,
+    pub stages: Vec<StageDecl>,
+    implementations: Implementations,
+}
+
+impl Default for Catalogue {
+    fn default() -> Self {
+        Catalogue {
+            stages: Vec::new(),
+            implementations: no_implementations,
+        }
+    }
 }
 
 fn ordered<T: for<'de> Deserialize<'de>>(
@@ -210,7 +234,7 @@ impl Catalogue {
     pub fn parse(sources: &[(&str, &str)]) -> Result<Self, String> {
         let mut stages = Vec::new();
         for (file, text) in sources {
-            let d: StageDecl = serde_yaml_ng::from_str(text).map_err(|e| format!("{file}: {e}"))?;
+            let d: StageFile = serde_yaml_ng::from_str(text).map_err(|e| format!("{file}: {e}"))?;
             let params: Vec<(String, ParamDecl)> = ordered(file, &d.params)?;
             for (n, p) in &params {
                 if p.ty == ParamType::Enum && p.values.is_empty() {
@@ -231,7 +255,7 @@ impl Catalogue {
                     (k, decl)
                 })
                 .collect();
-            stages.push(Stage {
+            stages.push(StageDecl {
                 source: text.to_string(),
                 file: file.to_string(),
                 name: d.name,
@@ -244,15 +268,35 @@ impl Catalogue {
                 command: d.command,
             });
         }
-        Ok(Catalogue { stages })
+        Ok(Catalogue {
+            stages,
+            implementations: no_implementations,
+        })
     }
 
-    /// The built-in catalogue.
+    /// The same declarations, with their code found by `f`.
+    pub fn with_implementations(self, f: Implementations) -> Self {
+        Catalogue {
+            implementations: f,
+            ..self
+        }
+    }
+
+    /// The code of a declared stage type, if the catalogue has it.
+    pub fn implementation<'a>(
+        &self,
+        decl: &'a StageDecl,
+    ) -> Option<Box<dyn super::stage::Stage + 'a>> {
+        (self.implementations)(decl)
+    }
+
+    /// The built-in declarations (`stages/*.yaml`), without code; the
+    /// runnable catalogue is `crate::stages::catalogue()`.
     pub fn embedded() -> Self {
         Self::parse(EMBEDDED).expect("embedded stage catalogue is valid (checked by tests)")
     }
 
-    pub fn get(&self, name: &str) -> Option<&Stage> {
+    pub fn get(&self, name: &str) -> Option<&StageDecl> {
         self.stages.iter().find(|s| s.name == name)
     }
 

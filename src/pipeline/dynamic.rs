@@ -7,12 +7,12 @@ use std::collections::BTreeMap;
 use serde_json::Value as Json;
 
 use super::catalogue::{check_value, default_value};
-use super::engine::Engine;
 use super::execute::Job;
 use super::key::instance_key;
+use super::runner::Runner;
 use super::stage::{DynamicRunner, InputRef, StageError};
 
-impl DynamicRunner for Engine<'_> {
+impl DynamicRunner for Runner<'_> {
     fn instance(&self, key: &str) -> Result<InputRef, StageError> {
         match self.cached(key) {
             Ok(Some(m)) => Ok(self.input_ref(&m.instance, &m, None)),
@@ -52,7 +52,9 @@ impl DynamicRunner for Engine<'_> {
                 params.insert(k.clone(), d);
             }
         }
-        let imp = crate::stages::implementation(decl)
+        let imp = self
+            .catalogue
+            .implementation(decl)
             .ok_or_else(|| StageError::bad(format!("no stage `{uses}`")))?;
         imp.validate(&params)?;
         let mut hashes = BTreeMap::new();
@@ -70,7 +72,7 @@ impl DynamicRunner for Engine<'_> {
             hashes.insert(name.clone(), hv);
             keys.insert(name.clone(), refs.iter().map(|r| r.key.clone()).collect());
         }
-        super::engine::add_source_files(&self.base_dir, decl, &params, &mut hashes)
+        super::runner::add_source_files(&self.base_dir, decl, &params, &mut hashes)
             .map_err(StageError::bad)?;
         let key = instance_key(uses, decl.version, &params, &hashes);
         if let Ok(Some(m)) = self.cached(&key) {

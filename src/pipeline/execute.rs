@@ -10,8 +10,8 @@ use std::time::Instant;
 
 use serde_json::Value as Json;
 
-use super::catalogue::Stage as StageDecl;
-use super::engine::Engine;
+use super::catalogue::StageDecl;
+use super::runner::Runner;
 use super::stage::{InputRef, StageContext, StageError};
 use super::store::{now_utc, Manifest, OutputRecord};
 
@@ -100,7 +100,7 @@ fn into_inner<T>(m: Mutex<T>) -> T {
         .unwrap_or_else(std::sync::PoisonError::into_inner)
 }
 
-impl Engine<'_> {
+impl Runner<'_> {
     /// Run one instance whose inputs are available. Returns its manifest.
     pub fn execute(&self, mut job: Job<'_>) -> Result<Manifest, StageError> {
         let decl = self
@@ -167,7 +167,9 @@ impl Engine<'_> {
         StageError,
     > {
         let (id, uses) = (job.id, job.uses);
-        let imp = crate::stages::implementation(decl)
+        let imp = self
+            .catalogue
+            .implementation(decl)
             .ok_or_else(|| StageError::bad(format!("stage type `{uses}` has no implementation")))?;
         let bar = self.ui.stage_bar(id);
         let progress = move |done: u64, total: u64, msg: &str| bar.update(done, total, msg);

@@ -4,7 +4,7 @@ use std::path::Path;
 
 use serde_json::{json, Value as Json};
 
-use super::engine::producers;
+use super::runner::producers;
 use super::spec::Plan;
 use super::store::{hash_file, Store};
 

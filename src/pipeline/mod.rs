@@ -4,7 +4,6 @@
 pub mod audit;
 pub mod catalogue;
 pub mod dynamic;
-pub mod engine;
 pub mod execute;
 pub mod key;
 pub mod limits;
@@ -12,7 +11,9 @@ pub mod lineage;
 pub mod outcome;
 pub mod progress;
 pub mod queue;
+pub mod runner;
 pub mod slurm;
+pub mod source;
 pub mod spec;
 pub mod stage;
 pub mod store;

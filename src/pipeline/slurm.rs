@@ -23,7 +23,7 @@ use std::time::{Duration, Instant};
 
 use serde_json::Value as Json;
 
-use super::engine::JobSpec;
+use super::runner::JobSpec;
 use super::stage::StageError;
 use super::store::{write_atomic, Store};
 

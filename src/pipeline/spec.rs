@@ -1046,7 +1046,7 @@ fn fan_out(
     d: &Declared,
     si: usize,
     name: &str,
-    decl: &super::catalogue::Stage,
+    decl: &super::catalogue::StageDecl,
     of_stage: &[Vec<usize>],
 ) -> Result<FanOut, SpecError> {
     let mut fan: Option<(String, Vec<_>)> = None;
@@ -1100,7 +1100,7 @@ fn grid(lists: &[Vec<Json>]) -> Vec<Vec<Json>> {
 fn resolve_params(
     cx: &Ctx,
     stage: &str,
-    decl: &super::catalogue::Stage,
+    decl: &super::catalogue::StageDecl,
     given: serde_json::Map<String, Json>,
     shared: &serde_json::Map<String, Json>,
 ) -> Result<serde_json::Map<String, Json>, SpecError> {

@@ -1003,7 +1003,7 @@ fn instances(ctx: &Ctx, s: &mut String) {
     let inst: Vec<Vec<String>> = ctx
         .reports
         .iter()
-        .filter(|r| r.status != crate::pipeline::engine::Status::Skipped)
+        .filter(|r| r.status != crate::pipeline::runner::Status::Skipped)
         .map(|r| {
             let target = r
                 .key

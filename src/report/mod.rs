@@ -24,7 +24,7 @@ use serde_json::Value as Json;
 
 use crate::artifact::Table;
 use crate::pipeline::catalogue::Catalogue;
-use crate::pipeline::engine::{Engine, InstanceReport, RunOptions, Status};
+use crate::pipeline::runner::{InstanceReport, RunOptions, Runner, Status};
 use crate::pipeline::spec::Plan;
 use crate::pipeline::store::Store;
 
@@ -46,17 +46,6 @@ const REPORTED: [&str; 6] = [
     "model_calibration",
 ];
 
-/// The directory relative `path` parameters of `plan` resolve against, as
-/// `bpmcal run` does: the embedded default resolves against the source
-/// checkout, a pipeline file against its own directory.
-pub fn plan_base_dir(plan: &Plan) -> PathBuf {
-    if plan.file == crate::cli::DEFAULT_PIPELINE.0 {
-        crate::cli::base_dir(None)
-    } else {
-        crate::cli::base_dir(Some(Path::new(&plan.file)))
-    }
-}
-
 /// Run what the figures need (cached instances are reused), then write the
 /// figures and `REPORT.md` under `out_dir`.
 pub fn run(
@@ -71,7 +60,7 @@ pub fn run(
         catalogue,
         store,
         out_dir,
-        &plan_base_dir(plan),
+        &plan.base_dir(),
         show_progress,
     )
 }
@@ -94,7 +83,7 @@ pub fn run_with_base(
     let reports: Vec<InstanceReport> = if targets.is_empty() {
         Vec::new()
     } else {
-        let mut engine = Engine::new(catalogue, store, &plan.name, show_progress);
+        let mut engine = Runner::new(catalogue, store, &plan.name, show_progress);
         engine.base_dir = base_dir.to_path_buf();
         let opts = RunOptions {
             targets,

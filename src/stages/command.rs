@@ -21,7 +21,7 @@
 use serde_json::{Map, Value as Json};
 
 use crate::artifact::read_parquet;
-use crate::pipeline::catalogue::Stage as Decl;
+use crate::pipeline::catalogue::StageDecl as Decl;
 use crate::pipeline::stage::{Stage, StageContext, StageError};
 
 pub struct CommandStage<'a> {

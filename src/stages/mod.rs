@@ -35,9 +35,15 @@ pub fn builtin(name: &str) -> Option<&'static dyn Stage> {
     }
 }
 
+/// The runnable catalogue: the embedded declarations with the built-in
+/// implementations (and external commands) behind them.
+pub fn catalogue() -> crate::pipeline::catalogue::Catalogue {
+    crate::pipeline::catalogue::Catalogue::embedded().with_implementations(implementation)
+}
+
 /// The implementation of a declared stage type: an external command when the
 /// declaration has `command:`, else the built-in one.
-pub fn implementation(decl: &crate::pipeline::catalogue::Stage) -> Option<Box<dyn Stage + '_>> {
+pub fn implementation(decl: &crate::pipeline::catalogue::StageDecl) -> Option<Box<dyn Stage + '_>> {
     if decl.command.is_some() {
         return Some(Box::new(command::CommandStage { decl }));
     }

@@ -7,7 +7,7 @@
 //! says which instance may start next, one [`Slot`] per instance holding
 //! what its readers need, and the reports. A worker takes a ready
 //! instance, turns it into an [`Outcome`] one step at a time
-//! ([`Engine::process`]) and settles it; a drop guard settles it even if
+//! ([`Runner::process`]) and settles it; a drop guard settles it even if
 //! something panics, so no worker waits for ever.
 
 use std::collections::{BTreeMap, HashMap};
@@ -31,7 +31,7 @@ pub use super::execute::{panic_message, JobSpec, INJECT_PANIC_ENV};
 pub use super::outcome::{InstanceReport, RunReport, Status};
 
 #[derive(Debug, thiserror::Error)]
-pub enum EngineError {
+pub enum RunError {
     #[error(transparent)]
     Store(#[from] StoreError),
     #[error("{0}")]
@@ -167,7 +167,7 @@ impl<'r> RunState<'r> {
 /// plan's order: (upstream index, selected output, manifest).
 type Sources = BTreeMap<String, Vec<(usize, Option<String>, Arc<Manifest>)>>;
 
-pub struct Engine<'a> {
+pub struct Runner<'a> {
     pub catalogue: &'a Catalogue,
     pub store: &'a Store,
     pub pipeline: String,
@@ -181,14 +181,14 @@ pub struct Engine<'a> {
     repair: std::sync::atomic::AtomicBool,
 }
 
-impl<'a> Engine<'a> {
+impl<'a> Runner<'a> {
     pub fn new(
         catalogue: &'a Catalogue,
         store: &'a Store,
         pipeline: &str,
         show_progress: bool,
     ) -> Self {
-        Engine {
+        Runner {
             catalogue,
             store,
             pipeline: pipeline.to_string(),
@@ -211,11 +211,11 @@ impl<'a> Engine<'a> {
     }
 
     /// Execute a plan.
-    pub fn run(&self, plan: &Plan, opts: &RunOptions) -> Result<RunReport, EngineError> {
+    pub fn run(&self, plan: &Plan, opts: &RunOptions) -> Result<RunReport, RunError> {
         let t0 = Instant::now();
         self.validate(plan)?;
-        let needed = needed_set(plan, &opts.targets).map_err(EngineError::BadInput)?;
-        let forced = named_set(plan, &opts.force, "--force").map_err(EngineError::BadInput)?;
+        let needed = needed_set(plan, &opts.targets).map_err(RunError::BadInput)?;
+        let forced = named_set(plan, &opts.force, "--force").map_err(RunError::BadInput)?;
         self.repair.store(!opts.dry_run, Ordering::Relaxed);
         let _lock = if opts.dry_run {
             None
@@ -237,16 +237,17 @@ impl<'a> Engine<'a> {
     /// checks against its planned upstream instances; the first failing
     /// instance in plan order is named. Instances are checked in parallel
     /// (each check is pure).
-    fn validate(&self, plan: &Plan) -> Result<(), EngineError> {
+    fn validate(&self, plan: &Plan) -> Result<(), RunError> {
         use rayon::prelude::*;
         let bad = |inst: &super::spec::Instance, e: StageError| {
-            EngineError::BadInput(format!(
+            RunError::BadInput(format!(
                 "{}: stage `{}`: {e}",
                 plan.file, plan.stages[inst.stage].name
             ))
         };
-        let first_error = |check: &(dyn Fn(usize) -> Result<(), EngineError> + Sync)| match (0
-            ..plan.instances.len())
+        let first_error = |check: &(dyn Fn(usize) -> Result<(), RunError> + Sync)| match (0..plan
+            .instances
+            .len())
             .into_par_iter()
             .map(check)
             .find_first(Result::is_err)
@@ -264,14 +265,14 @@ impl<'a> Engine<'a> {
         };
         first_error(&|k| {
             let (inst, decl) = decl(k);
-            let imp = crate::stages::implementation(decl).ok_or_else(|| {
-                EngineError::BadInput(format!("stage type `{}` has no implementation", inst.uses))
+            let imp = self.catalogue.implementation(decl).ok_or_else(|| {
+                RunError::BadInput(format!("stage type `{}` has no implementation", inst.uses))
             })?;
             imp.validate(&inst.params).map_err(|e| bad(inst, e))
         })?;
         first_error(&|k| {
             let (inst, decl) = decl(k);
-            match crate::stages::implementation(decl) {
+            match self.catalogue.implementation(decl) {
                 Some(imp) => imp.validate_plan(plan, k).map_err(|e| bad(inst, e)),
                 None => Ok(()),
             }
@@ -839,7 +840,7 @@ fn named(plan: &Plan, names: &[String], flag: &str) -> Result<Vec<usize>, String
 /// artifacts' provenance) by content: input `file:PARAM` -> [blake3].
 pub(super) fn add_source_files(
     base: &std::path::Path,
-    decl: &super::catalogue::Stage,
+    decl: &super::catalogue::StageDecl,
     params: &serde_json::Map<String, Json>,
     hashes: &mut BTreeMap<String, Vec<String>>,
 ) -> Result<(), String> {
