@@ -41,7 +41,7 @@ impl From<crate::artifact::TableError> for StageError {
 }
 
 /// One upstream instance as seen by a consumer.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub struct InputRef {
     /// Instance id in the pipeline (`pack[3]`), or `dynamic` for dynamic instances.
     pub id: String,
@@ -69,6 +69,17 @@ impl InputRef {
     }
     pub fn table(&self, name: &str) -> Result<Table, StageError> {
         Ok(read_parquet(self.output(name)?)?.0)
+    }
+    /// This input's summary as the typed struct a consumer reads (the
+    /// structs are in `crate::stages::summaries`): a missing or mistyped key
+    /// is a bad-input error naming the input, its stage type and the key.
+    pub fn summary_as<T: serde::de::DeserializeOwned>(&self) -> Result<T, StageError> {
+        T::deserialize(Json::Object(self.summary.clone())).map_err(|e| {
+            StageError::bad(format!(
+                "input `{}` ({}): its summary is not what this stage reads: {e}",
+                self.id, self.stage
+            ))
+        })
     }
     pub fn summary_f64(&self, key: &str) -> Option<f64> {
         self.summary.get(key).and_then(Json::as_f64)

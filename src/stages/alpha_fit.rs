@@ -2,6 +2,7 @@
 //! verification, adapting [`crate::elastic::alpha`] to artifacts.
 
 use super::choices::{AlphaLaw, FemEnergy};
+use super::summaries::{AlphaFitSummary, ElasticRunSummary, FemSummary, PackingSummary};
 use std::collections::BTreeMap;
 
 use serde::Deserialize;
@@ -31,36 +32,13 @@ pub struct AlphaFitParams {
 
 pub struct AlphaFitStage;
 
-fn f(m: &Map<String, Json>, k: &str) -> f64 {
-    m.get(k).and_then(Json::as_f64).unwrap_or(f64::NAN)
-}
-
-pub fn descriptors(summary: &Map<String, Json>) -> Descriptors {
-    Descriptors {
-        nc: f(summary, "coordination_number"),
-        bulk_nc: f(summary, "coordination_number_bulk"),
-        polydispersity: f(summary, "polydispersity"),
-        boundary_fraction: f(summary, "boundary_fraction"),
-    }
-}
-
-fn candidate_by_name(name: &str) -> Option<Candidate> {
-    CANDIDATES.iter().copied().find(|c| c.name() == name)
+/// The elastic runs' summaries, typed (a missing key is a named error).
+fn elastic_summaries(runs: &[InputRef]) -> Result<Vec<ElasticRunSummary>, StageError> {
+    runs.iter().map(InputRef::summary_as).collect()
 }
 
 fn law_json(l: &FittedLaw) -> Json {
     json!({"law": l.candidate.name(), "coefficients": l.coef})
-}
-
-fn law_from_json(v: &Json) -> Option<FittedLaw> {
-    let candidate = candidate_by_name(v.get("law")?.as_str()?)?;
-    let coef = v
-        .get("coefficients")?
-        .as_array()?
-        .iter()
-        .filter_map(Json::as_f64)
-        .collect();
-    Some(FittedLaw { candidate, coef })
 }
 
 /// The key of the packing behind an elastic run (its own key when it has
@@ -77,13 +55,8 @@ fn packing_key(r: &InputRef) -> String {
 /// distribution or lattice): the stage names of the pipeline that produced
 /// it are not part of the key, so they must not be part of the bytes. The
 /// report regroups rows by the current pipeline's stage names.
-fn content_case(r: &InputRef) -> String {
-    r.summary
-        .get("packing_kind")
-        .or_else(|| r.summary.get("packing_method"))
-        .and_then(Json::as_str)
-        .unwrap_or("packing")
-        .to_string()
+fn content_case(r: &ElasticRunSummary) -> String {
+    r.packing_method.as_deref().unwrap_or("packing").to_string()
 }
 
 /// α for a packing from a finished α fit, when the fit itself answers: the
@@ -97,25 +70,19 @@ pub fn alpha_from_law(
     packing: &InputRef,
     same_boundary: bool,
 ) -> Result<Option<(f64, AlphaKind, String)>, StageError> {
-    let s = &fit.summary;
-    let d = descriptors(&packing.summary);
+    let s: AlphaFitSummary = fit.summary_as()?;
+    let d = packing.summary_as::<PackingSummary>()?.descriptors();
     let exact = s
-        .get("exact_alpha")
-        .and_then(|m| m.get(&packing.key))
-        .and_then(Json::as_f64)
+        .exact_alpha
+        .get(&packing.key)
+        .copied()
+        .flatten()
         .filter(|_| same_boundary);
-    let range = |k: &str| {
-        s.get("validated_range")
-            .and_then(|r| r.get(k))
-            .and_then(|v| v.as_array().cloned())
-    };
-    let inside = |k: &str, x: f64| {
-        range(k).is_some_and(|r| {
-            let lo = r.first().and_then(Json::as_f64).unwrap_or(f64::INFINITY);
-            let hi = r.get(1).and_then(Json::as_f64).unwrap_or(f64::NEG_INFINITY);
-            let tol = 1e-6 + 1e-9 * hi.abs();
-            x >= lo - tol && x <= hi + tol
-        })
+    let inside = |r: [Option<f64>; 2], x: f64| {
+        let lo = r[0].unwrap_or(f64::INFINITY);
+        let hi = r[1].unwrap_or(f64::NEG_INFINITY);
+        let tol = 1e-6 + 1e-9 * hi.abs();
+        x >= lo - tol && x <= hi + tol
     };
     let from_fit = |a: f64, why: &str| {
         Some((
@@ -127,20 +94,23 @@ pub fn alpha_from_law(
     if law == AlphaLaw::Exact {
         return Ok(exact.and_then(|a| from_fit(a, "alpha_law exact")));
     }
+    let range = s.validated_range;
     let in_range =
-        inside("coordination_number", d.nc) && inside("polydispersity", d.polydispersity);
+        inside(range.coordination_number, d.nc) && inside(range.polydispersity, d.polydispersity);
     if !in_range {
         return Ok(exact.and_then(|a| from_fit(a, "outside the law's validated range")));
     }
-    let key = if law == AlphaLaw::Paper {
-        "paper_law"
+    let (key, entry) = if law == AlphaLaw::Paper {
+        ("paper_law", &s.paper_law)
     } else {
-        "best_law"
+        ("best_law", &s.best_law)
     };
-    let l = s
-        .get(key)
-        .and_then(law_from_json)
-        .ok_or_else(|| StageError::failed(format!("α fit `{}` has no `{key}`", fit.id)))?;
+    let l = entry.fitted().ok_or_else(|| {
+        StageError::failed(format!(
+            "α fit `{}`: `{key}` names no known law (`{}`)",
+            fit.id, entry.law
+        ))
+    })?;
     Ok(Some((
         l.alpha(&d),
         AlphaKind::Law,
@@ -148,9 +118,7 @@ pub fn alpha_from_law(
             "{} law of the α fit at N_c {:.3} (validated N_c range {})",
             l.candidate.name(),
             d.nc,
-            range("coordination_number")
-                .map(|r| Json::Array(r).to_string())
-                .unwrap_or_default()
+            serde_json::to_string(&range.coordination_number).unwrap_or_default()
         ),
     )))
 }
@@ -164,23 +132,23 @@ impl Stage for AlphaFitStage {
     fn run(&self, ctx: &StageContext) -> Result<Map<String, Json>, StageError> {
         let p: AlphaFitParams = ctx.typed()?;
         let fem = ctx.input("fem")?;
-        let le = fem
-            .summary_f64(if p.fem_energy == FemEnergy::Total {
-                "energy_total"
-            } else {
-                "energy_sample"
-            })
-            .ok_or_else(|| StageError::failed("the FEM reference has no energy in its summary"))?;
+        let fem_summary: FemSummary = fem.summary_as()?;
+        let le = if p.fem_energy == FemEnergy::Total {
+            fem_summary.energy_total
+        } else {
+            fem_summary.energy_sample
+        };
         let runs = ctx.inputs_all("elastic");
-        check_runs(runs, fem)?;
-        let fit = Fit::new(runs, le)?;
+        let views = elastic_summaries(runs)?;
+        check_runs(runs, &views, fem)?;
+        let fit = Fit::new(&views, le)?;
         let verification = if p.verify {
             verify(ctx, runs, &fit)?
         } else {
             Verification::none(runs.len())
         };
-        let in_subset = in_subset(runs, &p);
-        write_packings(ctx, runs, &fit, &verification, &in_subset)?;
+        let in_subset = in_subset(&views, &p);
+        write_packings(ctx, runs, &views, &fit, &verification, &in_subset)?;
         write_candidates(ctx, &fit)?;
         let m = summary(&p, runs, &fit, &verification, &in_subset);
         ctx.progress(1, 1, "done");
@@ -190,31 +158,30 @@ impl Stage for AlphaFitStage {
 
 /// The elastic runs can be fitted together: at least 3, uncorrected (α = 1),
 /// under the FEM reference's boundary conditions, one material and one load.
-fn check_runs(runs: &[InputRef], fem: &InputRef) -> Result<(), StageError> {
+fn check_runs(
+    runs: &[InputRef],
+    views: &[ElasticRunSummary],
+    fem: &InputRef,
+) -> Result<(), StageError> {
+    let fem_bottom = fem.summary_as::<FemSummary>()?.bottom;
     if runs.len() < 3 {
         return Err(StageError::bad(format!(
             "input `elastic`: the fit needs at least 3 elastic runs, {} given",
             runs.len()
         )));
     }
-    for r in runs {
-        if r.summary_f64("alpha")
-            .is_some_and(|a| (a - 1.0).abs() > 1e-12)
-        {
+    for (r, v) in runs.iter().zip(views) {
+        if (v.alpha - 1.0).abs() > 1e-12 {
             return Err(StageError::bad(format!(
                 "input `elastic`: run `{}` used α ≠ 1; the fit takes uncorrected runs",
                 r.id
             )));
         }
-        for k in ["bottom", "load"] {
-            if let (Some(a), Some(b)) = (r.summary.get(k), fem.summary.get(k)) {
-                if k == "bottom" && a != b {
-                    return Err(StageError::bad(format!(
-                        "elastic run `{}` has bottom {a} but the FEM reference has bottom {b}: compare L_p only with an FEM reference under the same boundary conditions",
-                        r.id
-                    )));
-                }
-            }
+        if v.bottom != fem_bottom {
+            return Err(StageError::bad(format!(
+                "elastic run `{}` has bottom \"{}\" but the FEM reference has bottom \"{fem_bottom}\": compare L_p only with an FEM reference under the same boundary conditions",
+                r.id, v.bottom
+            )));
         }
     }
     // One fit, one material: every run shares E, ν, stiffness formula,
@@ -258,12 +225,9 @@ struct Fit {
 
 impl Fit {
     /// Fit every law to the runs' descriptors and exact α_i = L_p/L_e.
-    fn new(runs: &[InputRef], le: f64) -> Result<Self, StageError> {
-        let rows: Vec<Descriptors> = runs.iter().map(|r| descriptors(&r.summary)).collect();
-        let lp: Vec<f64> = runs
-            .iter()
-            .map(|r| f(&r.summary, "strain_energy"))
-            .collect();
+    fn new(runs: &[ElasticRunSummary], le: f64) -> Result<Self, StageError> {
+        let rows: Vec<Descriptors> = runs.iter().map(|r| r.descriptors()).collect();
+        let lp: Vec<f64> = runs.iter().map(|r| r.strain_energy).collect();
         let nc: Vec<f64> = rows.iter().map(|d| d.nc).collect();
         let alpha_exact: Vec<f64> = lp.iter().map(|l| l / le).collect();
         let fit_log = alpha::fit_log(&nc, &lp)
@@ -353,7 +317,7 @@ fn verify(ctx: &StageContext, runs: &[InputRef], fit: &Fit) -> Result<Verificati
             inputs.insert("packing".to_string(), vec![packing.clone()]);
             let (res, ran) = ctx.run_dynamic("elastic_run", params, inputs)?;
             v.dynamic_ran += usize::from(ran);
-            out[k] = f(&res.summary, "strain_energy") / fit.le;
+            out[k] = res.summary_as::<ElasticRunSummary>()?.strain_energy / fit.le;
         }
     }
     Ok(v)
@@ -361,13 +325,13 @@ fn verify(ctx: &StageContext, runs: &[InputRef], fit: &Fit) -> Result<Verificati
 
 /// Which runs are single-size random packings with at least
 /// `subset_min_particles` particles and `subset_min_fraction` packing fraction.
-fn in_subset(runs: &[InputRef], p: &AlphaFitParams) -> Vec<bool> {
+fn in_subset(runs: &[ElasticRunSummary], p: &AlphaFitParams) -> Vec<bool> {
     runs.iter()
         .map(|r| {
-            r.summary.get("packing_method").and_then(Json::as_str) == Some("random")
-                && f(&r.summary, "polydispersity") < 1e-9
-                && f(&r.summary, "particles") >= p.subset_min_particles as f64
-                && f(&r.summary, "packing_fraction") >= p.subset_min_fraction
+            r.packing_method.as_deref() == Some("random")
+                && r.polydispersity < 1e-9
+                && r.particles >= p.subset_min_particles as f64
+                && r.packing_fraction >= p.subset_min_fraction
         })
         .collect()
 }
@@ -393,6 +357,7 @@ fn min_max(v: &[f64]) -> Json {
 fn write_packings(
     ctx: &StageContext,
     runs: &[InputRef],
+    views: &[ElasticRunSummary],
     fit: &Fit,
     v: &Verification,
     in_subset: &[bool],
@@ -409,26 +374,21 @@ fn write_packings(
                         .collect(),
                 ),
             )
-            .with("case", Column::Str(runs.iter().map(content_case).collect()))
+            .with(
+                "case",
+                Column::Str(views.iter().map(content_case).collect()),
+            )
             .with(
                 "packing_key",
                 Column::Str(runs.iter().map(packing_key).collect()),
             )
             .with(
                 "particles",
-                Column::U32(
-                    runs.iter()
-                        .map(|r| f(&r.summary, "particles") as u32)
-                        .collect(),
-                ),
+                Column::U32(views.iter().map(|r| r.particles as u32).collect()),
             )
             .with(
                 "packing_fraction",
-                Column::F64(
-                    runs.iter()
-                        .map(|r| f(&r.summary, "packing_fraction"))
-                        .collect(),
-                ),
+                Column::F64(views.iter().map(|r| r.packing_fraction).collect()),
             )
             .with("coordination_number", Column::F64(fit.nc.clone()))
             .with(

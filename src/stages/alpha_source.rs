@@ -10,6 +10,7 @@
 //! stiffness formula or section is refused before anything runs.
 
 use super::choices::{AlphaLaw, BottomKind, LoadKind};
+use super::summaries::{AlphaFitSummary, ElasticRunSummary, FemSummary, PackingSummary};
 use std::collections::BTreeMap;
 
 use serde_json::{json, Map, Value as Json};
@@ -143,11 +144,6 @@ pub struct AlphaRequest<'a> {
     pub boundary: TestBoundary,
 }
 
-/// The material parameters of the elastic runs behind an α fit instance.
-fn fit_material(fit: &InputRef) -> Option<&Map<String, Json>> {
-    fit.summary.get("elastic_params").and_then(Json::as_object)
-}
-
 /// Refuse a use whose material differs from the fit's: `what` names both
 /// sides in the message.
 pub fn check_material(
@@ -264,8 +260,8 @@ pub fn resolve(
             plane: Plane::Strain,
         });
     };
-    let fit_params = fit_material(fit)
-        .ok_or_else(|| StageError::failed("the α fit records no elastic parameters"))?;
+    // the material parameters of the elastic runs behind the fit
+    let fit_params = &fit.summary_as::<AlphaFitSummary>()?.elastic_params;
     check_material(fit_params, req.params, "input", "this stage")?;
     let fem = fit_fem(ctx, fit)?;
     let plane = Plane::from_fem(&fem.params);
@@ -314,13 +310,8 @@ fn exact_specimen(
     inputs.insert("packing".to_string(), vec![packing.clone()]);
     let (el, _) = ctx.run_dynamic("elastic_run", ep.clone(), inputs)?;
 
-    let (w, h) = (packing.summary_f64("width"), packing.summary_f64("height"));
-    let (Some(w), Some(h)) = (w, h) else {
-        return Err(StageError::failed(format!(
-            "packing `{}` records no width/height for its FEM reference",
-            packing.id
-        )));
-    };
+    let pk: PackingSummary = packing.summary_as()?;
+    let (w, h) = (pk.width, pk.height);
     let mut fp = fem.params.clone();
     fp.insert("width".into(), json!(w));
     fp.insert("height".into(), json!(h));
@@ -338,22 +329,16 @@ fn exact_specimen(
     }
     let (fe, _) = ctx.run_dynamic("fem_reference", fp, BTreeMap::new())?;
 
-    let lp = el
-        .summary_f64("strain_energy")
-        .ok_or_else(|| StageError::failed("specimen elastic run has no strain_energy"))?;
+    let lp = el.summary_as::<ElasticRunSummary>()?.strain_energy;
     let total =
         !platen_test && fit.params.get("fem_energy").and_then(Json::as_str) == Some("total");
-    let energy_key = if total {
-        "energy_total"
+    let fem_summary: FemSummary = fe.summary_as()?;
+    let le = if total {
+        fem_summary.energy_total
     } else {
-        "energy_sample"
+        fem_summary.energy_sample
     };
-    let le = fe
-        .summary_f64(energy_key)
-        .ok_or_else(|| StageError::failed("specimen FEM reference has no energy"))?;
-    let nc = packing
-        .summary_f64("coordination_number")
-        .unwrap_or(f64::NAN);
+    let nc = pk.coordination_number;
     Ok((
         lp / le,
         AlphaKind::ExactSpecimen,

@@ -11,11 +11,13 @@ use crate::pipeline::spec::Plan;
 use crate::pipeline::stage::{typed_params, Stage, StageContext, StageError};
 
 use super::alpha_source::{self, AlphaRequest, PLATEN_ROLLER};
+use super::choices::SpecimenShape;
 use super::compression_test::{
     apply_material, check_test_params, dem_error, insert_break_modes, insert_material,
     progress_reporter, summary, write_test_outputs, CompressionStageParams,
 };
 use super::packing::load_specimen;
+use super::summaries::PackingSummary;
 
 /// The stage's parameters: the loading arc 2α (degrees) and the rest, which
 /// are the compression test's (`notch_depth` excepted: a disc has none).
@@ -75,7 +77,7 @@ impl Stage for BrazilianTestStage {
         let mut p = BrazilianStageParams::parse(ctx.params)?;
         let material = apply_material(ctx, &mut p.test)?;
         let pin = ctx.input("packing")?;
-        if pin.summary_str("shape") != Some("disc") {
+        if pin.summary_as::<PackingSummary>()?.shape != SpecimenShape::Disc {
             return Err(StageError::bad(
                 "input `packing` is not a disc: give the packing stage `shape: disc` and a `diameter`",
             ));

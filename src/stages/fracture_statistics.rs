@@ -1,6 +1,7 @@
 //! `fracture_statistics` stage: adapts [`crate::fracture`] to artifacts.
 
 use super::choices::FractureState;
+use super::summaries::DemTestSummary;
 use serde::Deserialize;
 use serde_json::{json, Map, Value as Json};
 
@@ -54,7 +55,7 @@ impl Stage for FractureStatisticsStage {
     fn run(&self, ctx: &StageContext) -> Result<Map<String, Json>, StageError> {
         let p: FractureParams = ctx.typed()?;
         let c = ctx.input("compression")?;
-        let reference = bonded_reference(c)?;
+        let (reference, section) = bonded_reference(c)?;
         let series = c.table("series")?;
         let sp = "series.parquet";
         let strain: Vec<f64> = series
@@ -91,17 +92,18 @@ impl Stage for FractureStatisticsStage {
                 .with("fracture_degree_shear", Column::F64(ds.shear.clone())),
         )?;
         write_broken(ctx, &recorded, state)?;
-        Ok(summary(&st, state, max_strain, &reference, c))
+        Ok(summary(&st, state, max_strain, &reference, section))
     }
 }
 
-/// The compression test's reference state (A_t, width, height); exit 2
-/// when it has no bonds.
-fn bonded_reference(c: &InputRef) -> Result<Reference, StageError> {
+/// The compression test's reference state (A_t, width, height) and its
+/// section; exit 2 when it has no bonds.
+fn bonded_reference(c: &InputRef) -> Result<(Reference, Json), StageError> {
+    let t: DemTestSummary = c.summary_as()?;
     let reference = Reference {
-        total_area: c.summary_f64("reference_area").unwrap_or(0.0),
-        width: c.summary_f64("width").unwrap_or(f64::NAN),
-        height: c.summary_f64("height").unwrap_or(f64::NAN),
+        total_area: t.reference_area,
+        width: t.width,
+        height: t.height,
     };
     if reference.total_area.is_nan() || reference.total_area <= 0.0 {
         return Err(StageError::bad(format!(
@@ -109,7 +111,7 @@ fn bonded_reference(c: &InputRef) -> Result<Reference, StageError> {
             c.id
         )));
     }
-    Ok(reference)
+    Ok((reference, t.section))
 }
 
 /// Every bond break the compression test recorded, with its contact normal
@@ -202,7 +204,7 @@ fn summary(
     state: f64,
     max_strain: f64,
     reference: &Reference,
-    c: &InputRef,
+    section: Json,
 ) -> Map<String, Json> {
     let opt = |v: Option<f64>| v.map(Json::from).unwrap_or(Json::Null);
     let mut m = Map::new();
@@ -225,9 +227,7 @@ fn summary(
     m.insert("state_strain".into(), json!(state));
     m.insert("max_strain".into(), json!(max_strain));
     m.insert("reference_area".into(), json!(reference.total_area));
-    m.insert(
-        "section".into(),
-        c.summary.get("section").cloned().unwrap_or(Json::Null),
-    );
+    // the test's section, as the test wrote it
+    m.insert("section".into(), section);
     m
 }

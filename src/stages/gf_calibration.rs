@@ -7,6 +7,7 @@
 //! not a fracture energy.
 
 use super::choices::CurveKind;
+use super::summaries::{DemTestSummary, StopReason};
 use std::collections::BTreeMap;
 
 use serde::Deserialize;
@@ -319,8 +320,8 @@ impl Problem<'_> {
             let reached = e.last().copied().unwrap_or(0.0);
             // A run may stop early only when the specimen is fully broken
             // (stress below 10⁻⁶ of the peak): the work beyond is zero.
-            let separated =
-                r.summary.get("stop_reason").and_then(Json::as_str) == Some("PostPeakDrop");
+            let t: DemTestSummary = r.summary_as()?;
+            let separated = t.stop_reason == StopReason::PostPeakDrop;
             if !separated && reached + 1e-12 < self.final_strain * (1.0 - 1e-6) {
                 return Err(StageError::failed(format!(
                     "the model run at G_f = {gf} stopped at strain {reached} before final_strain {}",
@@ -328,9 +329,9 @@ impl Problem<'_> {
                 )));
             }
             // A_f must be integrated past the model's peak.
-            let peak = r.summary_f64("peak_strain").unwrap_or(f64::NAN);
+            let peak = t.peak_strain;
             let last_stress = s.last().copied().unwrap_or(0.0);
-            let peak_stress = r.summary_f64("peak_stress").unwrap_or(f64::NAN);
+            let peak_stress = t.peak_stress;
             if !(separated || (peak < self.final_strain && last_stress < 0.98 * peak_stress)) {
                 return Err(StageError::bad(format!(
                     "parameter `final_strain` = {} does not lie past the model's peak at G_f = {gf} \
@@ -408,8 +409,7 @@ impl Stage for GfCalibrationStage {
     fn run(&self, ctx: &StageContext) -> Result<Map<String, Json>, StageError> {
         let p: GfParams = ctx.typed()?;
         let template = ctx.input("template")?;
-        let width = template.summary_f64("width").unwrap_or(f64::NAN);
-        let height = template.summary_f64("height").unwrap_or(f64::NAN);
+        let DemTestSummary { width, height, .. } = template.summary_as()?;
         let (xs, ys) = read_curve(&p, &ctx.path(&p.curve), width, height)?;
         let a1 = work_to(&xs, &ys, p.final_strain);
         let inputs = template_inputs(ctx, template)?;

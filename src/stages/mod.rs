@@ -15,6 +15,7 @@ pub mod gf_calibration;
 pub mod model_calibration;
 pub mod packing;
 pub mod point_file;
+pub mod summaries;
 
 use crate::pipeline::stage::Stage;
 

@@ -27,6 +27,7 @@ use crate::calibration::root::{self, Bracket, Method, Tolerance};
 use crate::pipeline::stage::{typed_params, InputRef, Stage, StageContext, StageError};
 
 use super::choices::{PlaneKind, SectionKind, TensileTest};
+use super::summaries::GfSummary;
 
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -812,12 +813,9 @@ fn calibrate_fracture_energy(c: &mut Calibrator, m: &Micro) -> Result<GfOutcome,
         .ctx
         .run_dynamic("gf_calibration", g, inputs)
         .map_err(what)?;
-    let num = |k: &str| {
-        r.summary_f64(k)
-            .ok_or_else(|| StageError::failed(format!("the dynamic gf_calibration wrote no `{k}`")))
-    };
-    let (gf, std) = (num("gf")?, num("gf_std")?);
-    let runs = num("dem_runs")? as usize;
+    let s: GfSummary = r.summary_as()?;
+    let (gf, std) = (s.gf, s.gf_std);
+    let runs = s.dem_runs as usize;
     c.history.push(Evaluation {
         phase: Phase::FractureEnergy,
         micro: Micro {
@@ -833,8 +831,8 @@ fn calibrate_fracture_energy(c: &mut Calibrator, m: &Micro) -> Result<GfOutcome,
     Ok(GfOutcome {
         gf,
         std,
-        trend_over_noise: r.summary_f64("trend_over_noise"),
-        slope: r.summary_f64("slope"),
+        trend_over_noise: s.trend_over_noise,
+        slope: s.slope,
         key: r.key.clone(),
     })
 }

@@ -2,6 +2,7 @@
 
 use super::choices::{DistributionKind, LatticeKind, PackingBox, PackingMethod, SpecimenShape};
 use super::point_file::read_points;
+use super::summaries::PackingSummary;
 use serde::Deserialize;
 use serde_json::{json, Map, Value as Json};
 
@@ -483,7 +484,7 @@ pub fn require_rectangle(
     input: &crate::pipeline::stage::InputRef,
     stage: &str,
 ) -> Result<(), StageError> {
-    if input.summary_str("shape") == Some("disc") {
+    if input.summary_as::<PackingSummary>()?.shape == SpecimenShape::Disc {
         return Err(StageError::bad(format!(
             "input `packing` ({}) is a disc: {stage} loads a rectangle's top and bottom rows; a disc is for brazilian_test",
             input.id
@@ -502,12 +503,7 @@ pub fn load_specimen(input: &crate::pipeline::stage::InputRef) -> Result<Specime
     let (bt, _) = read_parquet(bpath)?;
     let i = bt.u32s(&bs, "i")?;
     let j = bt.u32s(&bs, "j")?;
-    let width = input
-        .summary_f64("width")
-        .ok_or_else(|| StageError::failed("packing summary lacks `width`"))?;
-    let height = input
-        .summary_f64("height")
-        .ok_or_else(|| StageError::failed("packing summary lacks `height`"))?;
+    let PackingSummary { width, height, .. } = input.summary_as()?;
     Ok(Specimen {
         width,
         height,
