@@ -45,6 +45,11 @@ pub enum ExportFormat {
     /// YADE's sphere text (`#format x_y_z_r`, z = 0), for `ymport.text`;
     /// needs columns x, y, r (a packing's `particles`).
     Yade,
+    /// A YADE Python script: the disks of FILE (a packing's `particles`) as
+    /// spheres and the bonds of `--stiffness` (an elastic run's
+    /// `bond_forces`: i, j, kn, ks) as cohesive interactions with those
+    /// stiffnesses.
+    YadeScript,
 }
 
 #[derive(Subcommand, Debug)]
@@ -222,9 +227,14 @@ pub enum Command {
         /// Print the artifact's provenance first, as `# key = value` lines.
         #[arg(long)]
         provenance: bool,
-        /// csv (default) or yade (a sphere file for YADE's ymport.text).
+        /// csv (default), yade (a sphere file for YADE's ymport.text) or
+        /// yade-script (a YADE script of the bonded packing).
         #[arg(long, value_enum, default_value_t)]
         format: ExportFormat,
+        /// With --format yade-script: the bond table with the stiffnesses
+        /// (columns i, j, kn, ks in N/m; an elastic run's `bond_forces`).
+        #[arg(long, value_name = "FILE")]
+        stiffness: Option<PathBuf>,
     },
     /// Remove scratch directories and artifacts no instance refers to; with
     /// --keep, also every instance the named pipelines' current plans do not
@@ -522,7 +532,14 @@ pub fn main_with(cli: Cli) -> Result<(), Exit> {
             columns,
             provenance,
             format,
-        } => cmd_export(&file, columns.as_deref(), provenance, format),
+            stiffness,
+        } => cmd_export(&ExportArgs {
+            file: &file,
+            columns: columns.as_deref(),
+            provenance,
+            format,
+            stiffness: stiffness.as_deref(),
+        }),
         Command::Gc {
             store,
             keep,
@@ -1010,45 +1027,125 @@ fn cmd_report(
     Ok(())
 }
 
-/// `bpmcal export`: an artifact as plain CSV on stdout.
-fn cmd_export(
-    file: &Path,
-    columns: Option<&str>,
+/// What `bpmcal export` was asked for.
+struct ExportArgs<'a> {
+    file: &'a Path,
+    columns: Option<&'a str>,
     provenance: bool,
     format: ExportFormat,
-) -> Result<(), Exit> {
-    let (t, md) = crate::artifact::read_parquet(file).map_err(|e| bad(e.to_string()))?;
-    if let ExportFormat::Yade = format {
-        if columns.is_some() {
-            return Err(bad(
-                "--columns does not apply to --format yade (x, y, r are written)",
-            ));
-        }
-        let name = file.display().to_string();
-        let col = |c: &str| {
-            t.f64s(&name, c).map_err(|e| {
-                bad(format!(
-                    "--format yade: {e} (a table of disks with x, y, r in metres is required, as a packing's `particles`)"
-                ))
-            })
-        };
-        let (x, y, r) = (col("x")?, col("y")?, col("r")?);
-        let key = md
-            .iter()
-            .find(|(k, _)| k == "bpmcal.key")
-            .map(|(_, v)| v.as_str());
-        print!(
-            "{}",
-            crate::stages::point_file::yade_sphere_text(&x, &y, &r, key)
-        );
-        return Ok(());
+    stiffness: Option<&'a Path>,
+}
+
+/// `bpmcal export`: an artifact as CSV, or a packing for YADE.
+fn cmd_export(a: &ExportArgs) -> Result<(), Exit> {
+    let (t, md) = crate::artifact::read_parquet(a.file).map_err(|e| bad(e.to_string()))?;
+    let name = a.file.display().to_string();
+    let fmt = match a.format {
+        ExportFormat::Csv => "csv",
+        ExportFormat::Yade => "yade",
+        ExportFormat::YadeScript => "yade-script",
+    };
+    if a.columns.is_some() && !matches!(a.format, ExportFormat::Csv) {
+        return Err(bad(format!(
+            "--columns does not apply to --format {fmt} (x, y, r are written)"
+        )));
     }
-    let want: Vec<String> = match columns {
+    if a.stiffness.is_some() && !matches!(a.format, ExportFormat::YadeScript) {
+        return Err(bad(format!(
+            "--stiffness applies to --format yade-script only, not {fmt}"
+        )));
+    }
+    match a.format {
+        ExportFormat::Csv => export_csv(&t, &md, a),
+        ExportFormat::Yade => {
+            let (x, y, r) = disks(&t, &name, fmt)?;
+            print!(
+                "{}",
+                crate::stages::point_file::yade_sphere_text(&x, &y, &r, artifact_key(&md))
+            );
+            Ok(())
+        }
+        ExportFormat::YadeScript => export_yade_script(&t, &md, &name, a.stiffness),
+    }
+}
+
+/// The `bpmcal.key` of an artifact's metadata.
+fn artifact_key(md: &[(String, String)]) -> Option<&str> {
+    md.iter()
+        .find(|(k, _)| k == "bpmcal.key")
+        .map(|(_, v)| v.as_str())
+}
+
+/// Columns x, y, r (m) of a table of disks.
+type Disks = (Vec<f64>, Vec<f64>, Vec<f64>);
+
+fn disks(t: &crate::artifact::Table, name: &str, fmt: &str) -> Result<Disks, Exit> {
+    let col = |c: &str| {
+        t.f64s(name, c).map_err(|e| {
+            bad(format!(
+                "--format {fmt}: {e} (a table of disks with x, y, r in metres is required, as a packing's `particles`)"
+            ))
+        })
+    };
+    Ok((col("x")?, col("y")?, col("r")?))
+}
+
+/// `--format yade-script`: the disks of `t` and the bonds of `stiffness`.
+fn export_yade_script(
+    t: &crate::artifact::Table,
+    md: &[(String, String)],
+    name: &str,
+    stiffness: Option<&Path>,
+) -> Result<(), Exit> {
+    use crate::stages::yade_script::{yade_script, ScriptProvenance, YadeBond};
+    let (x, y, r) = disks(t, name, "yade-script")?;
+    let sp = stiffness.ok_or_else(|| {
+        bad("--format yade-script needs --stiffness FILE: the bonds with kn, ks (an elastic run's `bond_forces`)")
+    })?;
+    let (bt, bmd) = crate::artifact::read_parquet(sp).map_err(|e| bad(e.to_string()))?;
+    let bname = sp.display().to_string();
+    let need = |e: crate::artifact::TableError| {
+        bad(format!(
+            "--stiffness: {e} (columns i, j, kn, ks in N/m are required, as an elastic run's `bond_forces`)"
+        ))
+    };
+    let (i, j) = (
+        bt.u32s(&bname, "i").map_err(need)?,
+        bt.u32s(&bname, "j").map_err(need)?,
+    );
+    let (kn, ks) = (
+        bt.f64s(&bname, "kn").map_err(need)?,
+        bt.f64s(&bname, "ks").map_err(need)?,
+    );
+    let bonds: Vec<YadeBond> = (0..i.len())
+        .map(|k| YadeBond {
+            i: i[k],
+            j: j[k],
+            kn: kn[k],
+            ks: ks[k],
+        })
+        .collect();
+    let prov = ScriptProvenance {
+        packing_key: artifact_key(md),
+        stiffness_key: artifact_key(&bmd),
+    };
+    let script = yade_script(&x, &y, &r, &bonds, prov).map_err(|e| bad(format!("{bname}: {e}")))?;
+    print!("{script}");
+    Ok(())
+}
+
+/// Plain CSV: a header row, then one row per table row.
+fn export_csv(
+    t: &crate::artifact::Table,
+    md: &[(String, String)],
+    a: &ExportArgs,
+) -> Result<(), Exit> {
+    let want: Vec<String> = match a.columns {
         Some(c) => c.split(',').map(|s| s.trim().to_string()).collect(),
         None => t.columns.iter().map(|(n, _)| n.clone()).collect(),
     };
-    if provenance {
-        for (k, v) in &md {
+    if a.provenance {
+        for (k, v) in md {
             println!("# {k} = {v}");
         }
     }
@@ -1056,7 +1153,7 @@ fn cmd_export(
         .iter()
         .map(|n| {
             t.column(n)
-                .ok_or_else(|| bad(format!("{}: no column `{n}`", file.display())))
+                .ok_or_else(|| bad(format!("{}: no column `{n}`", a.file.display())))
         })
         .collect::<Result<_, _>>()?;
     println!("{}", want.join(","));

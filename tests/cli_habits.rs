@@ -951,3 +951,43 @@ fn export_is_plain_csv_by_default_and_provenance_on_request() {
         "the same CSV after the provenance lines"
     );
 }
+
+#[test]
+fn export_yade_script_without_or_with_a_wrong_stiffness_table_is_exit_2_naming_it() {
+    let dir = tempfile::tempdir().unwrap();
+    write(dir.path(), "p.yaml", SWEEP);
+    let doc = run_json(dir.path(), "p.yaml", &[]);
+    let outputs = &stage(&doc, "pack[0]")["outputs"];
+    let (particles, bonds) = (
+        outputs["particles"].as_str().unwrap(),
+        outputs["bonds"].as_str().unwrap(),
+    );
+    let cases: [(&[&str], &str); 3] = [
+        (
+            &["export", particles, "--format", "yade-script"],
+            "needs --stiffness FILE",
+        ),
+        // a packing's bonds table has i, j but no kn, ks
+        (
+            &[
+                "export",
+                particles,
+                "--format",
+                "yade-script",
+                "--stiffness",
+                bonds,
+            ],
+            "columns i, j, kn, ks in N/m are required",
+        ),
+        (
+            &["export", particles, "--stiffness", bonds],
+            "--stiffness applies to --format yade-script only",
+        ),
+    ];
+    for (args, needle) in cases {
+        let o = bpmcal(dir.path(), args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains(needle), "{args:?}: {}", stderr(&o));
+        assert!(stdout(&o).is_empty(), "nothing half-written on stdout");
+    }
+}

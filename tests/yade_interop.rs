@@ -122,3 +122,127 @@ fn yade_loads_the_exported_packing_and_finds_bpmcals_bonds() {
         "the tolerance must add pairs: {checked:?}"
     );
 }
+
+/// Appended to the exported script: a homogeneous strain ε_xx = ε,
+/// ε_yy = −ε/2 and a rotation θ = ε x / (1 mm) of every disk, applied in one
+/// step through the velocities (YADE adds that step's shear increment), the velocities then set to
+/// zero and one more step that computes the normal forces at the strained
+/// positions; prints each bond's normal and shear force.
+const STRAIN_PROBE: &str = r#"
+import os
+eps = float(os.environ["EPS"])
+O.engines = [e for e in O.engines if not isinstance(e, GlobalStiffnessTimeStepper)]
+for e in O.engines:
+    if isinstance(e, NewtonIntegrator):
+        e.damping = 0.0
+O.dt = 1e-11
+O.step()  # the bonds' reference state (no force yet)
+for b in O.bodies:
+    p = b.state.pos
+    b.state.vel = Vector3(eps * p[0], -0.5 * eps * p[1], 0.0) / O.dt
+    b.state.angVel = Vector3(0, 0, eps * p[0] / 1e-3) / O.dt
+O.step()  # moves every disk by the strain's displacement: the shear increment
+for b in O.bodies:
+    b.state.vel = Vector3(0, 0, 0)
+    b.state.angVel = Vector3(0, 0, 0)
+O.step()  # the normal forces of the strained bonds
+for i in O.interactions:
+    if i.isReal and not i.phys.cohesionBroken:
+        print("BOND", i.id1, i.id2, repr(i.phys.normalForce.norm()), repr(i.phys.shearForce.norm()))
+"#;
+
+#[test]
+fn yade_runs_the_exported_script_with_bpmcals_bond_stiffnesses() {
+    let found = std::process::Command::new("yade").arg("--version").output();
+    if !found.map(|o| o.status.success()).unwrap_or(false) {
+        eprintln!("SKIPPED: yade is not installed (Debian package `yade`); the YADE script check did not run");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    write(
+        d,
+        "p.yaml",
+        "stages:\n  p:\n    uses: packing\n    with: {method: random, distribution: uniform, r_min: 0.4e-3, r_max: 0.7e-3, count: 300, packing_fraction: 0.9, width: 0.025, height: 0.025, seed: 4, tol: 0.05}\n  el:\n    uses: elastic_run\n    inputs: {packing: p}\n    with: {stiffness: eq6, E: 30.0e9, nu: 0.25}\n",
+    );
+    let doc = run_json(d, "p.yaml", &[]);
+    let particles = stage(&doc, "p")["outputs"]["particles"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let bond_forces = stage(&doc, "el")["outputs"]["bond_forces"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let script = ok(&bpmcal(
+        d,
+        &[
+            "export",
+            &particles,
+            "--format",
+            "yade-script",
+            "--stiffness",
+            &bond_forces,
+        ],
+    ));
+    let key = stage(&doc, "p")["key"].as_str().unwrap().to_string();
+    assert!(
+        script.contains(&format!("# packing: bpmcal.key = {key}")),
+        "{}",
+        &script[..600]
+    );
+    // bpmcal's view: positions and each bond's kn, ks
+    let table = |file: &str, cols: &str| -> Vec<Vec<f64>> {
+        ok(&bpmcal(d, &["export", file, "--columns", cols]))
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+            .collect()
+    };
+    let xyr = table(&particles, "x,y,r");
+    let bonds = table(&bond_forces, "i,j,kn,ks");
+    let eps = 1e-7;
+    write(d, "model.py", &(script + STRAIN_PROBE));
+    let y = std::process::Command::new("yade")
+        .args(["-n", "-x", "model.py"])
+        .current_dir(d)
+        .env("EPS", format!("{eps:e}"))
+        .output()
+        .unwrap();
+    let out = String::from_utf8_lossy(&y.stdout).into_owned();
+    assert!(y.status.success(), "yade failed: {}\n{out}", stderr(&y));
+    let mut theirs = std::collections::BTreeMap::new();
+    for l in out.lines().filter_map(|l| l.strip_prefix("BOND ")) {
+        let v: Vec<f64> = l.split(' ').map(|x| x.parse().unwrap()).collect();
+        let (i, j) = (v[0].min(v[1]) as usize, v[0].max(v[1]) as usize);
+        theirs.insert((i, j), (v[2], v[3]));
+    }
+    assert_eq!(theirs.len(), bonds.len(), "YADE's bonds against bpmcal's");
+    // the bond strains of docs/method.md, section 1.1: un = n·Δu,
+    // us = t·Δu − ℓ_i θ_i − ℓ_j θ_j with ℓ_i = d r_i/(r_i + r_j)
+    let (mut worst_n, mut worst_s) = (0.0f64, 0.0f64);
+    for b in &bonds {
+        let (i, j) = (b[0] as usize, b[1] as usize);
+        let (dx, dy) = (xyr[j][0] - xyr[i][0], xyr[j][1] - xyr[i][1]);
+        let l = dx.hypot(dy);
+        let (nx, ny) = (dx / l, dy / l);
+        let (dux, duy) = (eps * dx, -0.5 * eps * dy);
+        let theta = |p: usize| eps * xyr[p][0] / 1e-3;
+        let (ri, rj) = (xyr[i][2], xyr[j][2]);
+        let (li, lj) = (l * ri / (ri + rj), l * rj / (ri + rj));
+        let un = nx * dux + ny * duy;
+        let us = -ny * dux + nx * duy - li * theta(i) - lj * theta(j);
+        let (fn_y, fs_y) = theirs[&(i.min(j), i.max(j))];
+        let (fn_b, fs_b) = (b[2] * un.abs(), b[3] * us.abs());
+        let scale = b[2] * eps * l;
+        worst_n = worst_n.max((fn_y - fn_b).abs() / scale);
+        worst_s = worst_s.max((fs_y - fs_b).abs() / scale);
+    }
+    eprintln!(
+        "{} bonds: YADE's |F_n|, |F_s| against kn·|u_n|, ks·|u_s| under ε = {eps:e}: worst {worst_n:.2e}, {worst_s:.2e} of kn·ε·d",
+        bonds.len()
+    );
+    // the normal force is second order in the strain off (the geometry's
+    // own nonlinearity); the shear force is exact to round-off
+    assert!(worst_n < 1e-6 && worst_s < 1e-9, "{worst_n:e} {worst_s:e}");
+}

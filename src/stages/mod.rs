@@ -16,6 +16,7 @@ pub mod model_calibration;
 pub mod packing;
 pub mod point_file;
 pub mod summaries;
+pub mod yade_script;
 
 use crate::pipeline::stage::Stage;
 
