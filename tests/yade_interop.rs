@@ -31,11 +31,21 @@ for i in O.interactions:
         print("PAIR", min(i.id1, i.id2), max(i.id1, i.id2))
 "#;
 
+/// Whether `yade` runs here; if not, says which check did not run.
+fn yade_installed(check: &str) -> bool {
+    let found = std::process::Command::new("yade").arg("--version").output();
+    let ok = found.map(|o| o.status.success()).unwrap_or(false);
+    if !ok {
+        eprintln!(
+            "SKIPPED: yade is not installed (Debian package `yade`); the YADE {check} did not run"
+        );
+    }
+    ok
+}
+
 #[test]
 fn yade_loads_the_exported_packing_and_finds_bpmcals_bonds() {
-    let found = std::process::Command::new("yade").arg("--version").output();
-    if !found.map(|o| o.status.success()).unwrap_or(false) {
-        eprintln!("SKIPPED: yade is not installed (Debian package `yade`); the YADE cross-check did not run");
+    if !yade_installed("cross-check") {
         return;
     }
     let dir = tempfile::tempdir().unwrap();
@@ -153,9 +163,7 @@ for i in O.interactions:
 
 #[test]
 fn yade_runs_the_exported_script_with_bpmcals_bond_stiffnesses() {
-    let found = std::process::Command::new("yade").arg("--version").output();
-    if !found.map(|o| o.status.success()).unwrap_or(false) {
-        eprintln!("SKIPPED: yade is not installed (Debian package `yade`); the YADE script check did not run");
+    if !yade_installed("script check") {
         return;
     }
     let dir = tempfile::tempdir().unwrap();
