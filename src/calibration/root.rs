@@ -79,6 +79,21 @@ pub fn refine<E>(
     }
 }
 
+/// The most evaluations [`refine`] can take from a bracket [lo, hi]
+/// (0 < lo < hi) to meet the width test alone: bisection halves the width w
+/// each time and stops at w ≤ rel_width × midpoint ≥ rel_width × lo, so
+/// ⌈log₂(w / (rel_width · lo))⌉. Illinois takes at most as many in practice
+/// (it falls back to midpoints), and the |f| test can stop either sooner.
+/// For a progress total, not a guarantee for Illinois.
+pub fn bisection_bound(lo: f64, hi: f64, rel_width: f64) -> usize {
+    let w = hi - lo;
+    let target = rel_width * lo;
+    if !(w > 0.0 && target > 0.0) || w <= target {
+        return 0;
+    }
+    (w / target).log2().ceil() as usize
+}
+
 /// The root of the straight line through the bracket's ends.
 pub fn interpolate(b: &Bracket) -> f64 {
     if b.f_lo == b.f_hi {
@@ -109,6 +124,28 @@ mod tests {
         })
         .unwrap();
         (out, n)
+    }
+
+    #[test]
+    fn the_bisection_bound_is_the_count_bisection_takes_and_bounds_illinois() {
+        // f with its root near the bracket's low end: the midpoint test is
+        // met latest there, so the bound is attained
+        let f = |x: f64| x - 5.3;
+        for (lo, hi, rel) in [(5.0, 80.0, 0.02), (5.0, 12.6, 0.02), (1.0, 2.0, 1e-6)] {
+            let bound = bisection_bound(lo, hi, rel);
+            let (_, nb) = solve(Method::Bisection, f, lo, hi, rel);
+            let (_, ni) = solve(Method::Illinois, f, lo, hi, rel);
+            assert!(
+                nb <= bound && ni <= bound,
+                "{lo}..{hi}: {nb}, {ni} > {bound}"
+            );
+            assert!(
+                nb + 1 >= bound,
+                "{lo}..{hi}: bisection took {nb}, bound {bound}"
+            );
+        }
+        assert_eq!(bisection_bound(5.0, 80.0, 0.02), 10); // 75/0.1 = 750 → 2^10
+        assert_eq!(bisection_bound(5.0, 5.05, 0.02), 0);
     }
 
     #[test]

@@ -161,6 +161,8 @@ impl ProgressUi {
                 .progress_chars("=> "),
             );
             b.set_prefix("pipeline");
+            // the elapsed time ticks while long instances run
+            b.enable_steady_tick(std::time::Duration::from_secs(1));
             *relock(&self.overall) = Some(b);
         }
     }

@@ -420,9 +420,16 @@ impl Stage for GfCalibrationStage {
             final_strain: p.final_strain,
             a1,
         };
+        let grid = sample_points(p.gf_low, p.gf_high, p.samples);
+        let widest = grid
+            .windows(2)
+            .map(|w| root::bisection_bound(w[0], w[1], p.gf_tolerance))
+            .max()
+            .unwrap_or(0);
         let mut ev = Evaluator {
             problem: &problem,
             max_evaluations: p.max_evaluations,
+            expected: p.samples + widest,
             evals: Vec::new(),
         };
         let samples = sample(&mut ev, &p)?;
@@ -477,6 +484,10 @@ fn template_inputs(
 struct Evaluator<'a> {
     problem: &'a Problem<'a>,
     max_evaluations: usize,
+    /// The evaluations the calibration will take at most, as far as it can
+    /// tell now (the progress total): the samples plus the bisection bound
+    /// of the widest sample interval, then of the bracket once it is known.
+    expected: usize,
     evals: Vec<Eval>,
 }
 
@@ -489,10 +500,16 @@ impl Evaluator<'_> {
                 self.max_evaluations
             )));
         }
+        let at_most = self
+            .expected
+            .clamp(self.evals.len() + 1, self.max_evaluations);
         self.problem.ctx.progress(
             self.evals.len() as u64,
-            self.max_evaluations as u64,
-            &format!("G_f = {gf:.4} ({role})"),
+            at_most as u64,
+            &format!(
+                "G_f = {gf:.4} ({role}), evaluation {} of at most {at_most}",
+                self.evals.len() + 1
+            ),
         );
         let e = self.problem.evaluate(gf, role)?;
         let out = (self.problem.a1 - e.mean(), e.var());
@@ -595,6 +612,7 @@ fn find_root(ev: &mut Evaluator, p: &GfParams, s: &Samples) -> Result<Root, Stag
         Method::Bisection => root::Method::Bisection,
         Method::Illinois => root::Method::Illinois,
     };
+    ev.expected = ev.evals.len() + root::bisection_bound(start.lo, start.hi, tol.rel_width);
     let fin = root::refine::<StageError>(method, start, tol, &mut |g| Ok(ev.run(g, "iterate")?.0))?;
     Ok(Root {
         ka,
