@@ -23,24 +23,15 @@ const PHYSICS: &[&str] = &[
     "fracture",
 ];
 
-/// Every top-level module.
-const MODULES: &[&str] = &[
-    "model",
-    "calibration",
-    "sparse",
-    "packing",
-    "fem",
-    "elastic",
-    "dem",
-    "fracture",
-    "figures",
-    "artifact",
-    "pipeline",
-    "stages",
-    "report",
-    "bench",
-    "cli",
+/// The other top-level modules, bottom to top.
+const ABOVE_PHYSICS: &[&str] = &[
+    "figures", "artifact", "pipeline", "stages", "report", "bench", "cli",
 ];
+
+/// Every top-level module.
+fn modules() -> Vec<&'static str> {
+    [PHYSICS, ABOVE_PHYSICS].concat()
+}
 
 /// What a top-level module may use, after ARCHITECTURE.md's diagram:
 /// physics → stages → pipeline, the report and the bench over them, the
@@ -58,8 +49,8 @@ fn allowed(module: &str) -> Vec<&'static str> {
             "model", "fracture", "figures", "artifact", "pipeline", "stages",
         ],
         "bench" => with(PHYSICS, &["figures", "artifact", "pipeline", "stages"]),
-        "cli" => MODULES.iter().copied().filter(|m| *m != "cli").collect(),
-        other => panic!("`{other}` is not in MODULES"),
+        "cli" => modules().into_iter().filter(|m| *m != "cli").collect(),
+        other => panic!("`{other}` is not a known top-level module"),
     }
 }
 
@@ -304,7 +295,7 @@ fn uses(srcs: &[Source]) -> BTreeMap<(String, String), PathBuf> {
                 vec![path.chars().take_while(|&c| is_ident(c as u8)).collect()]
             };
             for n in names {
-                if n != s.module && MODULES.contains(&n.as_str()) {
+                if n != s.module && modules().contains(&n.as_str()) {
                     edges
                         .entry((s.module.clone(), n))
                         .or_insert_with(|| s.path.clone());
@@ -317,13 +308,16 @@ fn uses(srcs: &[Source]) -> BTreeMap<(String, String), PathBuf> {
 
 #[test]
 fn every_top_level_module_is_in_the_layer_table() {
-    let known: BTreeSet<&str> = MODULES.iter().copied().collect();
+    let known: BTreeSet<&str> = modules().into_iter().collect();
     let found: BTreeSet<String> = sources().into_iter().map(|s| s.module).collect();
     let missing: Vec<&String> = found
         .iter()
         .filter(|m| !known.contains(m.as_str()))
         .collect();
-    assert!(missing.is_empty(), "modules not in MODULES: {missing:?}");
+    assert!(
+        missing.is_empty(),
+        "modules not in PHYSICS or ABOVE_PHYSICS: {missing:?}"
+    );
 }
 
 #[test]
@@ -352,7 +346,7 @@ fn no_import_cycle_between_top_level_modules() {
     let srcs = sources();
     let edges = uses(&srcs);
     let mut g = DiGraph::<&str, ()>::new();
-    let node: BTreeMap<&str, _> = MODULES.iter().map(|m| (*m, g.add_node(*m))).collect();
+    let node: BTreeMap<&str, _> = modules().into_iter().map(|m| (m, g.add_node(m))).collect();
     for (from, to) in edges.keys() {
         g.add_edge(node[from.as_str()], node[to.as_str()], ());
     }
