@@ -4,6 +4,36 @@
 
 use std::f64::consts::PI;
 
+/// How a bond failed: the one failure-mode type of the DEM, the fracture
+/// statistics and the figures, and its spelling in the `mode` column of a
+/// `breaks` table ([`BreakMode::name`], [`BreakMode::from_name`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum BreakMode {
+    /// The normal force exceeded σ_t a_c (tension cut-off).
+    Tension,
+    /// |τ| > c + σ_n tan φ (Mohr–Coulomb, σ_n compressive positive).
+    Shear,
+}
+
+impl BreakMode {
+    /// The column spelling: `tension` or `shear`.
+    pub fn name(self) -> &'static str {
+        match self {
+            BreakMode::Tension => "tension",
+            BreakMode::Shear => "shear",
+        }
+    }
+
+    /// The mode a column spelling names; `None` for anything else.
+    pub fn from_name(s: &str) -> Option<Self> {
+        match s {
+            "tension" => Some(BreakMode::Tension),
+            "shear" => Some(BreakMode::Shear),
+            _ => None,
+        }
+    }
+}
+
 /// The displacement condition on the specimen's bottom edge, shared by the
 /// FEM reference (its bottom nodes, or the bottom plate's) and the spring
 /// network (the particles flagged `bottom`; their rotations stay free).

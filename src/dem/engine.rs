@@ -41,14 +41,7 @@ pub struct BondRt {
     pub coh: f64,
 }
 
-/// Failure mode of a bond.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum BreakMode {
-    /// Fn / a_c > σ_t.
-    Tension,
-    /// |τ| > c + σ_n tan φ (Mohr–Coulomb, σ_n compressive positive).
-    Shear,
-}
+pub use crate::model::BreakMode;
 
 /// One bond break.
 #[derive(Debug, Clone, Copy, PartialEq)]

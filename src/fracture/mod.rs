@@ -54,14 +54,7 @@ pub enum FractureError {
 
 pub type Result<T> = std::result::Result<T, FractureError>;
 
-/// Failure mode of a bond.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum BreakMode {
-    /// Normal stress exceeded the tensile strength.
-    Tension,
-    /// Mohr–Coulomb shear failure.
-    Shear,
-}
+pub use crate::model::BreakMode;
 
 /// Broken bonds as a structure of arrays, one entry per bond.
 #[derive(Debug, Clone, Default, PartialEq)]

@@ -626,17 +626,20 @@ fn fig6(ctx: &Ctx, i: usize) -> Result<String, String> {
     );
     let mode = t.strs(&path, "mode").map_err(e)?;
     let marks: Vec<BreakMark> = (0..x.len())
-        .map(|k| BreakMark {
-            x: x[k],
-            y: y[k],
-            normal: (nx[k].is_finite() && ny[k].is_finite()).then_some([nx[k], ny[k]]),
-            mode: if mode[k] == "shear" {
-                BreakMode::Shear
-            } else {
-                BreakMode::Tension
-            },
+        .map(|k| {
+            Ok(BreakMark {
+                x: x[k],
+                y: y[k],
+                normal: (nx[k].is_finite() && ny[k].is_finite()).then_some([nx[k], ny[k]]),
+                mode: BreakMode::from_name(&mode[k]).ok_or_else(|| {
+                    format!(
+                        "{path}: column `mode` holds \"{}\"; expected tension or shear",
+                        mode[k]
+                    )
+                })?,
+            })
         })
-        .collect();
+        .collect::<Result<_, String>>()?;
     let c = ctx
         .input_of(i, "compression")
         .ok_or("the fracture statistics have no compression input")?;

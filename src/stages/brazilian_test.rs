@@ -150,11 +150,13 @@ fn insert_brazilian(m: &mut Map<String, Json>, r: &dem::BrazilianResult) {
     }
     let mut breaks = crate::fracture::Breaks::default();
     for e in &r.test.breaks {
-        let mode = match e.mode {
-            dem::BreakMode::Tension => crate::fracture::BreakMode::Tension,
-            dem::BreakMode::Shear => crate::fracture::BreakMode::Shear,
-        };
-        breaks.push(e.point[0], e.point[1], e.contact_area, mode, e.axial_strain);
+        breaks.push(
+            e.point[0],
+            e.point[1],
+            e.contact_area,
+            e.mode,
+            e.axial_strain,
+        );
     }
     if let Ok(Some(o)) = crate::fracture::crack_orientation(&breaks) {
         m.insert("crack_angle_deg".into(), json!(o.angle_deg));

@@ -505,18 +505,7 @@ fn write_breaks(ctx: &StageContext, b: &[dem::BreakEvent]) -> Result<(), StageEr
             .with("axial_strain", bc(&|e| e.axial_strain))
             .with(
                 "mode",
-                Column::Str(
-                    b.iter()
-                        .map(|e| {
-                            if e.mode == dem::BreakMode::Shear {
-                                "shear"
-                            } else {
-                                "tension"
-                            }
-                            .to_string()
-                        })
-                        .collect(),
-                ),
+                Column::Str(b.iter().map(|e| e.mode.name().to_string()).collect()),
             )
             .with("xc", bc(&|e| e.point[0]))
             .with("yc", bc(&|e| e.point[1]))

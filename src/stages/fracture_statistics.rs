@@ -134,13 +134,14 @@ fn recorded_breaks(c: &InputRef) -> Result<RecordedBreaks, StageError> {
         mode: modes
             .iter()
             .map(|m| {
-                if m == "shear" {
-                    BreakMode::Shear
-                } else {
-                    BreakMode::Tension
-                }
+                BreakMode::from_name(m).ok_or_else(|| {
+                    StageError::bad(format!(
+                        "input `compression` ({}): `breaks` column `mode` holds \"{m}\"; expected tension or shear",
+                        c.id
+                    ))
+                })
             })
-            .collect(),
+            .collect::<Result<_, _>>()?,
         strain: bt
             .f64s(bp, "axial_strain")?
             .into_iter()
