@@ -309,3 +309,33 @@ fn work_to(csv: &str, end: f64) -> f64 {
     }
     w
 }
+
+/// A fracture curve without the `fracture` input is refused before any run,
+/// naming the input and the parameter that asks for it (it once named
+/// `packings` = 1, which the user had not set).
+#[test]
+fn a_fracture_curve_without_a_fracture_packing_names_the_input_and_fracture_curve() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    write(
+        d,
+        "curve.csv",
+        "strain,stress\n0.0,0.0\n1.0e-4,2.0e6\n2.0e-4,0.0\n",
+    );
+    write(
+        d,
+        "nofrac.yaml",
+        &format!(
+            "stages:\n{}  cal:\n    uses: model_calibration\n    inputs: {{compression: mrect}}\n    with: {{target_tensile_strength: 2.0e6, tensile_test: direct, packings: 2, fracture_curve: curve.csv, fracture_final_strain: 2.0e-4}}\n",
+            specimens("11, 12", "m")
+        ),
+    );
+    let o = bpmcal(d, &["run", "nofrac.yaml"]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("input `fracture` has 0 packing(s), `fracture_curve`")
+            && !err.contains("`packings` = 1"),
+        "{err}"
+    );
+}

@@ -27,7 +27,7 @@ use crate::calibration::root::{self, Bracket, Method, Tolerance};
 use crate::pipeline::stage::{typed_params, InputRef, Stage, StageContext, StageError};
 
 use super::choices::{PlaneKind, SectionKind, TensileTest};
-use super::summaries::GfSummary;
+use super::summaries::{GfSummary, PackingSummary};
 
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -884,14 +884,21 @@ impl Stage for ModelCalibrationStage {
             ctx,
             p: &p,
             targets: p.targets(),
-            compression: ensemble_inputs(ctx, "compression", p.packings, true)?,
+            compression: ensemble_inputs(ctx, "compression", p.packings, true, "`packings`")?,
             brazilian: ensemble_inputs(
                 ctx,
                 "brazilian",
                 p.packings,
                 p.tensile_test == TensileTest::Brazilian && p.target_tensile_strength.is_some(),
+                "`packings`",
             )?,
-            fracture: ensemble_inputs(ctx, "fracture", 1, p.fracture_curve.is_some())?,
+            fracture: ensemble_inputs(
+                ctx,
+                "fracture",
+                1,
+                p.fracture_curve.is_some(),
+                "`fracture_curve` (the G_f tension specimen)",
+            )?,
             history: Vec::new(),
             gf: None,
             gf_rounds: 0,
@@ -936,14 +943,20 @@ fn ensemble_inputs(
     name: &str,
     n: usize,
     required: bool,
+    asked_by: &str,
 ) -> Result<Vec<InputRef>, StageError> {
     let all = ctx.inputs_all(name);
     if !required {
         return Ok(all.iter().take(n).cloned().collect());
     }
     if all.len() < n {
+        let sweep = if n > 1 {
+            " (a sweep of the packing gives the ensemble)"
+        } else {
+            ""
+        };
         return Err(StageError::bad(format!(
-            "input `{name}` has {} packing(s), `packings` = {n} asks for {n} (a sweep of the packing gives the ensemble)",
+            "input `{name}` has {} packing(s), {asked_by} asks for {n}{sweep}",
             all.len()
         )));
     }
@@ -953,11 +966,7 @@ fn ensemble_inputs(
         "rectangle"
     };
     for pk in all.iter().take(n) {
-        let got = pk
-            .summary
-            .get("shape")
-            .and_then(Json::as_str)
-            .unwrap_or("rectangle");
+        let got = pk.summary_as::<PackingSummary>()?.shape.name();
         if got != shape {
             return Err(StageError::bad(format!(
                 "input `{name}`: packing `{}` has shape {got}, a {shape} is expected",
