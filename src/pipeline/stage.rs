@@ -84,9 +84,6 @@ impl InputRef {
     pub fn summary_f64(&self, key: &str) -> Option<f64> {
         self.summary.get(key).and_then(Json::as_f64)
     }
-    pub fn summary_str(&self, key: &str) -> Option<&str> {
-        self.summary.get(key).and_then(Json::as_str)
-    }
 }
 
 /// Runs another stage type's instance on behalf of a stage (the G_f root

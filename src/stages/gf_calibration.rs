@@ -420,16 +420,10 @@ impl Stage for GfCalibrationStage {
             final_strain: p.final_strain,
             a1,
         };
-        let grid = sample_points(p.gf_low, p.gf_high, p.samples);
-        let widest = grid
-            .windows(2)
-            .map(|w| root::bisection_bound(w[0], w[1], p.gf_tolerance))
-            .max()
-            .unwrap_or(0);
         let mut ev = Evaluator {
             problem: &problem,
             max_evaluations: p.max_evaluations,
-            expected: p.samples + widest,
+            expected: p.samples,
             evals: Vec::new(),
         };
         let samples = sample(&mut ev, &p)?;
@@ -531,6 +525,13 @@ struct Samples {
 fn sample(ev: &mut Evaluator, p: &GfParams) -> Result<Samples, StageError> {
     let a1 = ev.problem.a1;
     let grid = sample_points(p.gf_low, p.gf_high, p.samples);
+    // at most: the samples, then bisecting the widest sample interval
+    let widest = grid
+        .windows(2)
+        .map(|w| root::bisection_bound(w[0], w[1], p.gf_tolerance))
+        .max()
+        .unwrap_or(0);
+    ev.expected = p.samples + widest;
     let mut fs = Vec::new();
     let mut vars = Vec::new();
     for &g in &grid {
