@@ -20,17 +20,7 @@ use crate::pipeline::stage::{InputRef, StageContext, StageError};
 
 use super::alpha_fit::alpha_from_law;
 
-/// The material and section parameters that must agree between an α fit and
-/// the stage that uses its α.
-pub const MATERIAL_KEYS: &[&str] = &[
-    "E",
-    "nu",
-    "stiffness",
-    "kn",
-    "ks",
-    "section",
-    "slab_thickness",
-];
+use super::material::MATERIAL_KEYS;
 
 /// How the using stage loads its specimen: the boundary conditions the
 /// specimen's exact α is computed under.

@@ -30,7 +30,7 @@ pub struct BrazilianStageParams {
 
 impl BrazilianStageParams {
     /// Parse the stage's parameter map; an unknown key is refused by the
-    /// compression test's `deny_unknown_fields`.
+    /// compression test's parameter struct.
     pub fn parse(params: &Map<String, Json>) -> Result<Self, StageError> {
         let mut rest = params.clone();
         let arc = rest.remove("loading_arc").ok_or_else(|| {
@@ -84,8 +84,8 @@ impl Stage for BrazilianTestStage {
         }
         let spec = load_specimen(pin)?;
         let req = AlphaRequest {
-            alpha: p.test.alpha,
-            law: p.test.alpha_law,
+            alpha: p.test.material.alpha,
+            law: p.test.material.alpha_law,
             params: ctx.params,
             boundary: PLATEN_ROLLER,
         };

@@ -3,7 +3,8 @@
 //! files). The two share their parameters and outputs; they differ in the
 //! platen's direction (docs/method.md, section 4).
 
-use super::choices::{AlphaLaw, BondLawParam, SectionKind, StiffnessFormula};
+use super::choices::{BondLawParam, SectionKind, StiffnessFormula};
+use super::material::{MaterialParams, NoUnknownKeys};
 use std::fmt::Write as _;
 
 use serde::Deserialize;
@@ -21,27 +22,16 @@ use crate::pipeline::stage::{typed_params, Stage, StageContext, StageError};
 use super::alpha_source::{self, AlphaRequest, PLATEN_ROLLER};
 use super::packing::load_specimen;
 
+/// The parameters of the compression and tension tests (units and ranges in
+/// `stages/compression_test.yaml`); the Brazilian test's less its notch.
 #[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
-#[allow(non_snake_case)]
 pub struct CompressionStageParams {
+    #[serde(flatten)]
+    pub material: MaterialParams,
     /// kg/m³
     pub density: f64,
-    /// Pa
-    pub E: f64,
-    pub nu: f64,
     /// ks/kn of the bonds instead of G/E (dimensionless)
     pub ks_kn: Option<f64>,
-    pub stiffness: StiffnessFormula,
-    /// N/m
-    pub kn: Option<f64>,
-    /// N/m
-    pub ks: Option<f64>,
-    pub section: SectionKind,
-    /// m
-    pub slab_thickness: f64,
-    pub alpha: Option<f64>,
-    pub alpha_law: AlphaLaw,
     /// Pa
     pub tensile_strength: f64,
     /// Pa
@@ -70,6 +60,8 @@ pub struct CompressionStageParams {
     pub output_interval: u64,
     pub snapshot_strains: Vec<f64>,
     pub debt_interval: u32,
+    #[serde(flatten)]
+    _unknown: NoUnknownKeys,
 }
 
 impl CompressionStageParams {
@@ -89,12 +81,12 @@ impl CompressionStageParams {
         };
         let material = Material {
             density: self.density,
-            youngs_modulus: self.E,
-            poisson_ratio: self.nu,
+            youngs_modulus: self.material.E,
+            poisson_ratio: self.material.nu,
             ks_kn: self.ks_kn,
             alpha,
-            stiffness: self.stiffness.stiffness(self.kn, self.ks)?,
-            section: self.section.section(self.slab_thickness),
+            stiffness: self.material.stiffness()?,
+            section: self.material.section(),
             tensile_strength: st,
             cohesion: coh,
             friction_angle_deg: self.friction_angle,
@@ -272,7 +264,7 @@ pub(super) fn check_test_params(p: &CompressionStageParams) -> Result<(), StageE
         SERIES_ROW_BYTES,
     )
     .map_err(StageError::bad)?;
-    p.to_params(p.alpha.unwrap_or(1.0))?
+    p.to_params(p.material.alpha.unwrap_or(1.0))?
         .engine
         .validate()
         .map_err(dem_error)
@@ -314,8 +306,8 @@ fn run_test(ctx: &StageContext, direction: LoadDirection) -> Result<Map<String, 
     super::packing::require_rectangle(pin, "the compression and tension tests")?;
     let spec = load_specimen(pin)?;
     let req = AlphaRequest {
-        alpha: p.alpha,
-        law: p.alpha_law,
+        alpha: p.material.alpha,
+        law: p.material.alpha_law,
         params: ctx.params,
         boundary: PLATEN_ROLLER,
     };
@@ -351,16 +343,16 @@ pub(super) fn apply_material(
             .copied()
             .ok_or_else(|| StageError::failed(format!("{ps}: `{name}` has no row")))
     };
-    p.E = one("E")?;
-    p.nu = one("nu")?;
-    p.alpha = Some(one("alpha")?);
+    p.material.E = one("E")?;
+    p.material.nu = one("nu")?;
+    p.material.alpha = Some(one("alpha")?);
     p.tensile_strength = one("tensile_strength")?;
     p.cohesion = one("cohesion")?;
     p.friction_angle = one("friction_angle")?;
     p.density = one("density")?;
-    p.slab_thickness = one("slab_thickness")?;
-    p.stiffness = StiffnessFormula::Eq6;
-    p.section = match t.strs(&ps, "section")?.first().map(String::as_str) {
+    p.material.slab_thickness = one("slab_thickness")?;
+    p.material.stiffness = StiffnessFormula::Eq6;
+    p.material.section = match t.strs(&ps, "section")?.first().map(String::as_str) {
         Some("slab") => SectionKind::Slab,
         Some("paper") => SectionKind::Paper,
         other => {
@@ -384,9 +376,11 @@ pub(super) fn apply_material(
 /// The bonds' shear-to-normal stiffness ratio: the explicit pair's, the
 /// `ks_kn` parameter, or G/E = 1/(2(1+ν)) of the stiffness formula.
 fn bond_ks_kn(p: &CompressionStageParams) -> f64 {
-    match (p.stiffness, p.kn, p.ks) {
+    match (p.material.stiffness, p.material.kn, p.material.ks) {
         (StiffnessFormula::Explicit, Some(kn), Some(ks)) => ks / kn,
-        _ => p.ks_kn.unwrap_or_else(|| 1.0 / (2.0 * (1.0 + p.nu))),
+        _ => p
+            .ks_kn
+            .unwrap_or_else(|| 1.0 / (2.0 * (1.0 + p.material.nu))),
     }
 }
 
@@ -580,13 +574,13 @@ pub(super) fn summary(
     spec: &Specimen,
     sm: &dem::CompressionSummary,
 ) -> Map<String, Json> {
-    let section = p.section.section(p.slab_thickness);
+    let section = p.material.section();
     let reference_area = crate::fracture::reference_area(spec, section);
     let mut m = Map::new();
     // The model's elastic constants, measured as a lab measures them,
     // against what the calibration aims at (docs/method.md, section 4.2).
-    let target_modulus = a.plane.uniaxial_modulus(p.E, p.nu);
-    let target_poisson = a.plane.in_plane_poisson(p.nu);
+    let target_modulus = a.plane.uniaxial_modulus(p.material.E, p.material.nu);
+    let target_poisson = a.plane.in_plane_poisson(p.material.nu);
     m.insert("youngs_modulus".into(), json!(sm.youngs_modulus));
     m.insert("target_modulus".into(), json!(target_modulus));
     m.insert(
@@ -653,7 +647,7 @@ pub(super) fn summary(
     m.insert("stop_reason".into(), json!(format!("{:?}", sm.stop_reason)));
     a.insert_summary(&mut m);
     m.insert("reference_area".into(), json!(reference_area));
-    m.insert("section".into(), json!(p.section.name()));
+    m.insert("section".into(), json!(p.material.section.name()));
     m.insert("ks_kn".into(), json!(bond_ks_kn(p)));
     m.insert("width".into(), json!(spec.width));
     m.insert("height".into(), json!(spec.height));

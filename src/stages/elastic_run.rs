@@ -9,44 +9,35 @@ use crate::pipeline::spec::Plan;
 use crate::pipeline::stage::{typed_params, Stage, StageContext, StageError};
 
 use super::alpha_source::{self, AlphaRequest, TestBoundary};
-use super::choices::{AlphaLaw, BottomKind, LoadKind, SectionKind, SolverKind, StiffnessFormula};
+use super::choices::{BottomKind, LoadKind, SolverKind};
+use super::material::{MaterialParams, NoUnknownKeys};
 use super::packing::load_specimen;
 
+/// The stage's parameters (units and ranges in `stages/elastic_run.yaml`).
 #[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
-#[allow(non_snake_case)]
 pub struct ElasticStageParams {
-    /// Pa
-    pub E: f64,
-    pub nu: f64,
+    #[serde(flatten)]
+    pub material: MaterialParams,
     /// Pa
     pub pressure: f64,
-    pub stiffness: StiffnessFormula,
-    /// N/m
-    pub kn: Option<f64>,
-    /// N/m
-    pub ks: Option<f64>,
-    pub section: SectionKind,
-    /// m
-    pub slab_thickness: f64,
-    pub alpha: Option<f64>,
-    pub alpha_law: AlphaLaw,
     pub load: LoadKind,
     pub bottom: BottomKind,
     pub solver: SolverKind,
     pub relax_tolerance: f64,
     pub relax_max_steps: usize,
     pub remove_mechanisms: bool,
+    #[serde(flatten)]
+    _unknown: NoUnknownKeys,
 }
 
 impl ElasticStageParams {
     pub fn to_params(&self, alpha: f64) -> Result<ElasticParams, StageError> {
         Ok(ElasticParams {
-            e: self.E,
-            nu: self.nu,
+            e: self.material.E,
+            nu: self.material.nu,
             pressure: self.pressure,
-            stiffness: self.stiffness.stiffness(self.kn, self.ks)?,
-            section: self.section.section(self.slab_thickness),
+            stiffness: self.material.stiffness()?,
+            section: self.material.section(),
             alpha,
             load: self.load.into(),
             bottom: self.bottom.into(),
@@ -80,7 +71,7 @@ pub struct ElasticRunStage;
 impl Stage for ElasticRunStage {
     fn validate(&self, params: &Map<String, Json>) -> Result<(), StageError> {
         let p: ElasticStageParams = typed_params("elastic_run", params)?;
-        p.to_params(p.alpha.unwrap_or(1.0))?
+        p.to_params(p.material.alpha.unwrap_or(1.0))?
             .validate()
             .map_err(|e| StageError::bad(e.to_string()))
     }
@@ -95,8 +86,8 @@ impl Stage for ElasticRunStage {
         super::packing::require_rectangle(pin, "elastic_run")?;
         let spec = load_specimen(pin)?;
         let req = AlphaRequest {
-            alpha: p.alpha,
-            law: p.alpha_law,
+            alpha: p.material.alpha,
+            law: p.material.alpha_law,
             params: ctx.params,
             boundary: TestBoundary {
                 load: p.load,

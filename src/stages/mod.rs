@@ -12,6 +12,7 @@ pub mod elastic_run;
 pub mod fem_reference;
 pub mod fracture_statistics;
 pub mod gf_calibration;
+pub mod material;
 pub mod model_calibration;
 pub mod packing;
 pub mod point_file;
