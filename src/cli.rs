@@ -2,6 +2,7 @@
 
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use clap::{Parser, Subcommand, ValueEnum};
 use serde_json::{json, Value as Json};
@@ -584,36 +585,30 @@ fn cmd_run(a: RunArgs, catalogue: &Catalogue) -> Result<(), Exit> {
 }
 
 /// The executor `--executor` names, with the SLURM flags.
-fn run_executor(a: &RunArgs) -> Result<crate::pipeline::runner::Executor, Exit> {
+fn run_executor(a: &RunArgs) -> Result<Arc<dyn crate::pipeline::runner::Executor>, Exit> {
     match a.executor.as_str() {
-        "local" => Ok(crate::pipeline::runner::Executor::Local),
-        "slurm" => Ok(crate::pipeline::runner::Executor::Slurm(
+        "local" => Ok(Arc::new(crate::pipeline::runner::Local)),
+        "slurm" => Ok(Arc::new(crate::pipeline::slurm::Slurm(
             crate::pipeline::slurm::SlurmOptions {
                 partition: a.partition.clone(),
                 time: a.time.clone(),
                 cpus_per_task: a.cpus_per_task,
                 ..Default::default()
             },
-        )),
+        ))),
         other => Err(bad(format!("--executor {other}: expected local or slurm"))),
     }
 }
 
-/// The engine's options from the flags (SLURM defaults to 64 jobs).
+/// The engine's options from the flags (`--jobs` defaults to the
+/// executor's own: the core count here, 64 SLURM jobs).
 fn run_options(
     a: &RunArgs,
-    executor: crate::pipeline::runner::Executor,
+    executor: Arc<dyn crate::pipeline::runner::Executor>,
     show_progress: bool,
 ) -> RunOptions {
-    let slurm = matches!(executor, crate::pipeline::runner::Executor::Slurm(_));
-    let jobs = if slurm {
-        a.jobs.map_or(64, usize::from)
-    } else {
-        a.jobs
-            .map_or_else(crate::pipeline::runner::default_jobs, usize::from)
-    };
     RunOptions {
-        jobs,
+        jobs: a.jobs.map_or_else(|| executor.default_jobs(), usize::from),
         targets: a.target.clone(),
         dry_run: a.dry_run,
         show_progress,

@@ -5,6 +5,7 @@ pub mod audit;
 pub mod catalogue;
 pub mod dynamic;
 pub mod execute;
+pub mod executor;
 pub mod key;
 pub mod limits;
 pub mod lineage;

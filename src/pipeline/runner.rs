@@ -19,6 +19,7 @@ use serde_json::Value as Json;
 
 use super::catalogue::Catalogue;
 use super::execute::Job;
+pub use super::executor::{Executor, Local};
 use super::key::instance_key;
 use super::outcome::{DirtyReason, Failure, Outcome, SkipReason, Unusable};
 use super::progress::{heartbeat_interval, ProgressMode, ProgressUi};
@@ -47,22 +48,12 @@ pub struct RunOptions {
     /// Wait for the store lock instead of refusing.
     pub wait_lock: bool,
     /// Where stage instances run.
-    pub executor: Executor,
+    pub executor: Arc<dyn Executor>,
     /// Stages (or instance ids) to rerun even when cached.
     pub force: Vec<String>,
     /// After a failure, go on starting instances that do not depend on it
     /// (true), or start nothing new (false).
     pub keep_going: bool,
-}
-
-/// Where stage instances run.
-#[derive(Debug, Clone, Default)]
-pub enum Executor {
-    /// In this process (the default).
-    #[default]
-    Local,
-    /// As SLURM jobs running `bpmcal exec-instance` on the shared store.
-    Slurm(super::slurm::SlurmOptions),
 }
 
 impl Default for RunOptions {
@@ -73,7 +64,7 @@ impl Default for RunOptions {
             dry_run: false,
             show_progress: false,
             wait_lock: true,
-            executor: Executor::Local,
+            executor: Arc::new(Local),
             force: vec![],
             keep_going: true,
         }
@@ -538,19 +529,8 @@ impl<'a> Runner<'a> {
 
     /// Dry run: what would run, and the sbatch script it would submit.
     fn would_run(&self, run: &RunState, i: usize, job: Job<'_>, reason: DirtyReason) -> Outcome {
-        let script = match &run.opts.executor {
-            Executor::Slurm(so) => {
-                let stage_exec = &run.plan.stages[run.plan.instances[i].stage].executor;
-                let so = so.with_overrides(stage_exec);
-                Some(super::slurm::sbatch_script(
-                    &self.store.root,
-                    &job.key,
-                    job.id,
-                    &so,
-                ))
-            }
-            Executor::Local => None,
-        };
+        let settings = &run.plan.stages[run.plan.instances[i].stage].executor;
+        let script = run.opts.executor.script(self, &job, settings);
         Outcome::WouldRun {
             key: job.key,
             reason,
@@ -562,24 +542,8 @@ impl<'a> Runner<'a> {
     fn dispatch(&self, run: &RunState, i: usize, job: Job<'_>, reason: DirtyReason) -> Outcome {
         let inst = &run.plan.instances[i];
         let key = job.key.clone();
-        let result = match &run.opts.executor {
-            Executor::Local => self.execute(job),
-            Executor::Slurm(so) => {
-                let spec = self.job_spec(&job);
-                let so = so.with_overrides(&run.plan.stages[inst.stage].executor);
-                super::slurm::run_job(self.store, &spec, &so).and_then(|()| {
-                    self.store
-                        .read_manifest(&key)
-                        .map_err(|e| StageError::failed(e.to_string()))?
-                        .ok_or_else(|| {
-                            StageError::failed(format!(
-                                "SLURM job for `{}` finished without publishing its manifest",
-                                inst.id
-                            ))
-                        })
-                })
-            }
-        };
+        let settings = &run.plan.stages[inst.stage].executor;
+        let result = run.opts.executor.run(self, job, settings);
         match result {
             Ok(m) => {
                 let _ = self.store.set_last_key(&self.pipeline, &inst.id, &key);

@@ -747,3 +747,46 @@ mod tests {
         assert_eq!(interval(Duration::from_secs(3600), &o), o.max_poll);
     }
 }
+
+/// The SLURM executor: each instance one batch job running `bpmcal
+/// exec-instance` on the shared store, with these options and the stage's
+/// own `executor:` overrides.
+#[derive(Debug, Clone, Default)]
+pub struct Slurm(pub SlurmOptions);
+
+impl super::executor::Executor for Slurm {
+    /// Jobs queue on the cluster, not on this machine's cores.
+    fn default_jobs(&self) -> usize {
+        64
+    }
+
+    fn script(
+        &self,
+        runner: &super::runner::Runner<'_>,
+        job: &super::execute::Job<'_>,
+        settings: &serde_json::Value,
+    ) -> Option<String> {
+        let o = self.0.with_overrides(settings);
+        Some(sbatch_script(&runner.store.root, &job.key, job.id, &o))
+    }
+
+    fn run(
+        &self,
+        runner: &super::runner::Runner<'_>,
+        job: super::execute::Job<'_>,
+        settings: &serde_json::Value,
+    ) -> Result<super::store::Manifest, StageError> {
+        let spec = runner.job_spec(&job);
+        run_job(runner.store, &spec, &self.0.with_overrides(settings))?;
+        runner
+            .store
+            .read_manifest(&job.key)
+            .map_err(|e| StageError::failed(e.to_string()))?
+            .ok_or_else(|| {
+                StageError::failed(format!(
+                    "SLURM job for `{}` finished without publishing its manifest",
+                    job.id
+                ))
+            })
+    }
+}
