@@ -19,19 +19,7 @@ use crate::pipeline::spec::Plan;
 /// Copy `src` to `dst` atomically (temporary file in `dst`'s directory,
 /// fsync, rename). Creates `dst`'s directory.
 pub fn copy_atomic(src: &Path, dst: &Path) -> Result<(), Exit> {
-    let dir = match dst.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    std::fs::create_dir_all(&dir).map_err(|e| failed(format!("{}: {e}", dir.display())))?;
-    let name = dst
-        .file_name()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let tmp = dir.join(format!(
-        ".{name}.tmp-{}",
-        crate::pipeline::store::random_name()
-    ));
+    let tmp = crate::pipeline::store::temp_beside(dst).map_err(|e| failed(e.to_string()))?;
     let result = (|| -> std::io::Result<()> {
         let mut from = std::fs::File::open(src)?;
         let mut to = std::fs::OpenOptions::new()

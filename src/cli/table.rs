@@ -12,7 +12,7 @@
 //! key one instance lacks) are empty cells.
 
 use std::collections::BTreeSet;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use serde_json::Value as Json;
 
@@ -404,19 +404,7 @@ pub fn write_parquet_atomic(
     t: &Table,
     metadata: &[(String, String)],
 ) -> Result<(), Exit> {
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    std::fs::create_dir_all(&dir).map_err(|e| bad(format!("{}: {e}", dir.display())))?;
-    let name = path
-        .file_name()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let tmp = dir.join(format!(
-        ".{name}.tmp-{}",
-        crate::pipeline::store::random_name()
-    ));
+    let tmp = crate::pipeline::store::temp_beside(path).map_err(|e| bad(e.to_string()))?;
     let r = crate::artifact::write_parquet(&tmp, t, metadata)
         .map_err(|e| bad(e.to_string()))
         .and_then(|()| {

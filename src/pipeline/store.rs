@@ -263,13 +263,26 @@ fn file_label(path: &Path) -> String {
         .unwrap_or_default()
 }
 
+/// The directory `path` is in (`.` for a bare file name).
+fn parent_dir(path: &Path) -> &Path {
+    match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    }
+}
+
+/// A fresh random temporary name beside `path` (its directory created):
+/// where an atomic write of `path` goes before the rename over it.
+pub fn temp_beside(path: &Path) -> Result<PathBuf, StoreError> {
+    let dir = parent_dir(path);
+    fs::create_dir_all(dir).map_err(io(dir))?;
+    Ok(dir.join(format!(".{}.tmp-{}", file_label(path), random_name())))
+}
+
 /// Write `bytes` to `path` atomically: a temporary file created exclusively
 /// under a random name in the same directory, fsync, rename.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), StoreError> {
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d,
-        _ => Path::new("."),
-    };
+    let dir = parent_dir(path);
     fs::create_dir_all(dir).map_err(io(dir))?;
     let tmp = write_exclusive(dir, &file_label(path), bytes)?;
     fs::rename(&tmp, path).map_err(|e| {
