@@ -4,7 +4,8 @@
 # pyarrow (tests/parquet_interop.rs opens every artifact kind with an
 # independent reader), meshio (tests/vtk_interop.rs opens every VTK
 # snapshot with an independent VTK reader), YADE when apt can install it
-# (tests/yade_interop.rs) and a one-node SLURM on localhost (tests/slurm.rs;
+# (tests/yade_interop.rs), LAMMPS with BPM from PyPI when pip can install it
+# (tests/lammps_interop.rs) and a one-node SLURM on localhost (tests/slurm.rs;
 # needs root for the Debian packages), then runs `cargo test --release`.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -22,4 +23,9 @@ if ! command -v yade >/dev/null; then
       $sudo_ timeout 900 apt-get install -y -q yade >/dev/null; } ||
     echo "scripts/test.sh: yade not installed; tests/yade_interop.rs will not run"
 fi
+# LAMMPS with BPM (tests/lammps_interop.rs runs the bench's LAMMPS peer
+# model): best effort, about 90 MB from PyPI; without it that test prints
+# why it did not run.
+timeout 900 bash scripts/install-lammps.sh >/dev/null ||
+  echo "scripts/test.sh: LAMMPS not installed; tests/lammps_interop.rs will not run"
 cargo test --release "$@"

@@ -119,6 +119,12 @@ pub fn run(quick: bool, rows: &mut Vec<Row>) -> Result<(), String> {
         ),
     });
     yade_peer(&s, &res, rows);
+    // LAMMPS BPM: bpmcal's own stiffness ratio, a fixed step count, the
+    // platen's speed from step 0 (the peer has no ramp)
+    let mut p = params(0.5, 1.0);
+    p.max_steps = PEER_STEPS;
+    p.ramp_time = Some(0.0);
+    super::lammps_peer::lammps_peer(&s, &p, &res, rows);
     Ok(())
 }
 

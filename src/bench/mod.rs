@@ -11,6 +11,7 @@ pub mod elastic;
 pub mod engine;
 pub mod fem;
 pub mod fuzz;
+pub mod lammps_peer;
 pub mod packing;
 pub mod skips;
 pub mod stress;
