@@ -39,10 +39,11 @@
 //! tolerance and grows slowly with N (measured, equal disks at φ = 1, seeds
 //! 1–3: τ = 1e-3: 300–420 iterations for 6 000 disks, 420–550 for 50 000
 //! (6 seeds); τ = 1e-2: 125–135 for 50 000; τ = 1e-4: 1 700–1 900).
-//! One iteration on 50 000 disks costs ≈ 1.1 ms on the 2-core test machine:
-//! the pair-force loop ([`pair_kernel`], vectorised with AVX2 where the CPU
-//! has it, bit-identical to the scalar build), the blocked scatter, one
-//! fused FIRE pass, and a list rebuild every ≈ 9 iterations (≈ 3 ms).
+//! One iteration is the pair-force loop ([`pair_kernel`], vectorised with
+//! AVX2 where the CPU has it, bit-identical to the scalar build), the
+//! blocked scatter, one fused FIRE pass, and a list rebuild every ≈ 9
+//! iterations; its measured cost is in the packing bench report
+//! (`bpmcal bench --only packing`, bench/REPORT-packing.md).
 //! Work is split into fixed id blocks, never by thread, so results are
 //! bit-identical on any thread count.
 //!
