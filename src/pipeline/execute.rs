@@ -172,7 +172,8 @@ impl Runner<'_> {
             .implementation(decl)
             .ok_or_else(|| StageError::bad(format!("stage type `{uses}` has no implementation")))?;
         let bar = self.ui.stage_bar(id);
-        let progress = move |done: u64, total: u64, msg: &str| bar.update(done, total, msg);
+        let progress =
+            move |done: u64, total: u64, msg: &str, pace| bar.update(done, total, msg, pace);
         let ctx = StageContext {
             instance: id.to_string(),
             stage: uses.to_string(),

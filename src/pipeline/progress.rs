@@ -21,6 +21,7 @@ use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use serde_json::Value as Json;
 
 use super::outcome::{InstanceReport, Status};
+use super::stage::Pace;
 
 /// How progress is shown.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -61,13 +62,29 @@ struct LineLog {
     running: Mutex<BTreeMap<String, Instant>>,
 }
 
-/// Handle a stage uses to report its inner progress.
+/// Handle a stage uses to report its inner progress: its bar and the
+/// [`Pace`] the bar's style shows (shared by its clones).
 #[derive(Clone)]
-pub struct StageBar(Option<ProgressBar>);
+pub struct StageBar(Option<(ProgressBar, std::sync::Arc<std::sync::atomic::AtomicU8>)>);
+
+/// A stage bar's look for each [`Pace`]: a count and the time elapsed for
+/// steps of uneven cost, a percentage and the time left for a steady one.
+fn stage_style(pace: Pace) -> ProgressStyle {
+    let t = match pace {
+        Pace::Steps => "{prefix:>12} [{bar:30}] {pos}/{len} {elapsed:>4} {msg}",
+        Pace::Steady => "{prefix:>12} [{bar:30}] {percent:>3}% eta {eta} {msg}",
+    };
+    ProgressStyle::with_template(t)
+        .unwrap()
+        .progress_chars("=> ")
+}
 
 impl StageBar {
-    pub fn update(&self, done: u64, total: u64, msg: &str) {
-        if let Some(b) = &self.0 {
+    pub fn update(&self, done: u64, total: u64, msg: &str, pace: Pace) {
+        if let Some((b, shown)) = &self.0 {
+            if shown.swap(pace as u8, Ordering::Relaxed) != pace as u8 {
+                b.set_style(stage_style(pace));
+            }
             b.set_length(total.max(1));
             b.set_position(done.min(total));
             b.set_message(msg.to_string());
@@ -250,14 +267,13 @@ impl ProgressUi {
             return StageBar(None);
         };
         let b = m.add(ProgressBar::new(1));
-        b.set_style(
-            ProgressStyle::with_template("{prefix:>12} [{bar:30}] {percent:>3}% eta {eta} {msg}")
-                .unwrap()
-                .progress_chars("=> "),
-        );
+        b.set_style(stage_style(Pace::Steps));
         b.set_prefix(id.to_string());
         relock(&self.bars).insert(id.to_string(), b.clone());
-        StageBar(Some(b))
+        StageBar(Some((
+            b,
+            std::sync::Arc::new(std::sync::atomic::AtomicU8::new(Pace::Steps as u8)),
+        )))
     }
 
     pub fn finish_stage(&self, id: &str) {

@@ -100,8 +100,19 @@ pub trait DynamicRunner: Sync {
     fn instance(&self, key: &str) -> Result<InputRef, StageError>;
 }
 
-/// Progress sink: (done, total, message).
-pub type Progress<'a> = &'a (dyn Fn(u64, u64, &str) + Sync);
+/// What a progress position measures, which decides what a bar may promise.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Pace {
+    /// Steps of uneven cost (phases, calibration evaluations): the bar
+    /// shows the count and the time elapsed, no estimate of the time left.
+    Steps,
+    /// A quantity that grows at a steady rate (strain towards its limit at
+    /// a constant platen speed): the bar also estimates the time left.
+    Steady,
+}
+
+/// Progress sink: (done, total, message, pace).
+pub type Progress<'a> = &'a (dyn Fn(u64, u64, &str, Pace) + Sync);
 
 pub struct StageContext<'a> {
     pub instance: String,
@@ -207,8 +218,15 @@ impl StageContext<'_> {
             .insert(key.to_string(), value);
     }
 
+    /// Progress in steps of uneven cost (see [`Pace::Steps`]).
     pub fn progress(&self, done: u64, total: u64, msg: &str) {
-        (self.progress)(done, total, msg)
+        (self.progress)(done, total, msg, Pace::Steps)
+    }
+
+    /// Progress in a quantity that grows at a steady rate (see
+    /// [`Pace::Steady`]).
+    pub fn progress_steady(&self, done: u64, total: u64, msg: &str) {
+        (self.progress)(done, total, msg, Pace::Steady)
     }
 
     /// A finished instance by key, e.g. the packing behind an elastic input.

@@ -447,7 +447,7 @@ pub(super) fn progress_reporter<'a>(ctx: &'a StageContext) -> impl FnMut(&dem::R
                     r.peak / 1e6
                 )
             };
-            ctx.progress(k, 1000, &msg);
+            ctx.progress_steady(k, 1000, &msg);
         }
     }
 }
