@@ -175,6 +175,25 @@ fn report_figures_table_and_incremental_reruns() {
     }
     assert!(md.contains("| `pack` | 4 |"), "per-case table");
     assert!(md.contains("## Candidate laws"));
+    // Why bpmcal differs, from the runs: the fit's packings, their tol and
+    // N_c range, b against the paper's in standard errors, no overrides.
+    let why = &md[md
+        .find("## Why bpmcal differs from the paper")
+        .expect("why section")..];
+    let why = &why[..why[3..].find("\n## ").unwrap() + 3];
+    assert!(
+        why.contains(
+            "The α fit's 4 packings were made with `method` random and bond tolerance `tol` 0.0"
+        ),
+        "{why}"
+    );
+    let b = lead_number(&row_value(&md, "fit exponent b"));
+    assert!(why.contains(&format!("b = {b:.3} ±")), "b {b}: {why}");
+    assert!(
+        why.contains("case 2 N = 5000 at r = 0.728 mm (φ = 0.832"),
+        "{why}"
+    );
+    assert!(why.contains("**Overrides.** None"), "{why}");
 
     // A no-op rerun runs nothing.
     let (out2, wall2) = report(d, &[]);
@@ -192,6 +211,11 @@ fn report_figures_table_and_incremental_reruns() {
     let (ran3, cached3) = counts(&out3);
     assert_eq!(ran3, 3, "cpack, compression, fracture: {out3}");
     assert_eq!(cached3, ran - 3, "{out3}");
+    let md3 = std::fs::read_to_string(d.join("out/REPORT.md")).unwrap();
+    assert!(
+        md3.contains("**Overrides.** This report's plan was made with `--set` `cpack.seed=4`"),
+        "the override is recorded"
+    );
 }
 
 #[test]

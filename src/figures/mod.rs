@@ -18,6 +18,8 @@ use plotters::coord::ranged1d::{DefaultFormatting, KeyPointHint, Ranged};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
+
+mod legend;
 use std::ffi::OsString;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -611,7 +613,8 @@ struct XyChart {
     lines: Vec<RefLine>,
     /// (x, y, text) labels in data coordinates.
     notes: Vec<(f64, f64, String)>,
-    legend_pos: SeriesLabelPosition,
+    /// `None`: the corner the legend covers least (see `legend.rs`).
+    legend_pos: Option<SeriesLabelPosition>,
 }
 
 impl XyChart {
@@ -626,7 +629,7 @@ impl XyChart {
             log: LogAxes::default(),
             lines: Vec::new(),
             notes: Vec::new(),
-            legend_pos: SeriesLabelPosition::UpperRight,
+            legend_pos: None,
         }
     }
 
@@ -691,6 +694,58 @@ impl XyChart {
             })?),
         };
         Ok((xr, yr, y2))
+    }
+}
+
+impl XyChart {
+    /// The plot corner where the legend box hides the fewest drawn samples.
+    fn legend_corner(
+        &self,
+        xr: (f64, f64),
+        yr: (f64, f64),
+        y2: Option<(f64, f64)>,
+    ) -> SeriesLabelPosition {
+        let mut samples = Vec::new();
+        let mut add = |s: &Series, (a, b): (f64, f64)| {
+            let unit: Vec<(f64, f64)> = s
+                .points
+                .iter()
+                .map(|p| ((p.0 - xr.0) / (xr.1 - xr.0), (p.1 - a) / (b - a)))
+                .collect();
+            match s.style.draw {
+                Draw::Points(_) => samples.extend(unit),
+                _ => samples.extend(legend::along_lines(&unit, 40)),
+            }
+        };
+        for s in &self.series {
+            add(&self.plot_series(s), yr);
+        }
+        for l in &self.lines {
+            let at = if l.vertical { (l.at, 1.0) } else { (1.0, l.at) };
+            if let Some(p) = self.to_plot(at) {
+                let pts = if l.vertical {
+                    vec![(p.0, yr.0), (p.0, yr.1)]
+                } else {
+                    vec![(xr.0, p.1), (xr.1, p.1)]
+                };
+                add(&Series::new("", pts, l.style), yr);
+            }
+        }
+        let mut names: Vec<&str> = self.series.iter().map(|s| s.name.as_str()).collect();
+        names.extend(self.lines.iter().map(|l| l.name.as_str()));
+        if let (Some(sec), Some(r2)) = (&self.secondary, y2) {
+            for s in &sec.series {
+                add(&self.plot_secondary_series(s), r2);
+                names.push(s.name.as_str());
+            }
+        }
+        names.retain(|n| !n.is_empty());
+        let longest = names.iter().map(|n| n.chars().count()).max().unwrap_or(0);
+        // the legend's size at label font 17 against the plot area's
+        let (pw, ph) = (self.size.0 as f64 - 150.0, self.size.1 as f64 - 160.0);
+        let w = (longest as f64 * 9.5 + 45.0) / pw;
+        let h = (names.len() as f64 * 21.5 + 12.0) / ph;
+        legend::least_covered_corner(&samples, w.min(1.0), h.min(1.0))
     }
 }
 
@@ -763,7 +818,10 @@ impl Figure for XyChart {
             .build_cartesian_2d(axis(x0, x1, lx), axis(y0, y1, ly))
             .map_err(rerr)?;
         let all = |_p: (f64, f64)| true;
-        let pos = self.legend_pos.clone();
+        let pos = self
+            .legend_pos
+            .clone()
+            .unwrap_or_else(|| self.legend_corner((x0, x1), (y0, y1), y2));
         // primary mesh, reference lines, series and notes (after the secondary
         // coordinate is attached, so the right label area belongs to it)
         macro_rules! primary {
@@ -859,7 +917,7 @@ pub fn line_chart(
 ) -> Result<Rendered> {
     let mut c = XyChart::new(title, x_label, y_label, series.to_vec());
     c.secondary = secondary.cloned();
-    c.legend_pos = SeriesLabelPosition::UpperLeft;
+    c.legend_pos = Some(SeriesLabelPosition::UpperLeft);
     c.ranges()?;
     render(path_stem, &c)
 }

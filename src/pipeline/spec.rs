@@ -287,6 +287,9 @@ pub struct Plan {
     pub instances: Vec<Instance>,
     /// The `publish:` entries, checked against the stages and their outputs.
     pub publish: Vec<Publish>,
+    /// The `--set` overrides the plan was made with, as given (the report
+    /// says whether an override produced its numbers).
+    pub overrides: Vec<(String, Json)>,
 }
 
 impl Plan {
@@ -532,6 +535,7 @@ pub fn parse(
         doc: raw.doc,
         stages,
         instances,
+        overrides: overrides.to_vec(),
     })
 }
 

@@ -697,6 +697,7 @@ pub(crate) fn report(ctx: &Ctx, figs: &[Fig]) -> String {
     header(ctx, &mut s);
     calibration_check(ctx, &mut s);
     paper_versus_bpmcal(ctx, &mut s);
+    super::differences::why_bpmcal_differs(ctx, &mut s);
     lab_calibration(ctx, &mut s);
     candidate_laws(ctx, &mut s);
     lp_le_per_case(ctx, &mut s);

@@ -14,6 +14,7 @@
 //! `fig5_stress_strain`, `fig6_fracture_field`, `gf_root_search`,
 //! `gf_curves` (`.png` and `.svg` each), and `REPORT.md`.
 
+mod differences;
 mod markdown;
 mod plots;
 

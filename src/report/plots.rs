@@ -265,7 +265,16 @@ impl Packings {
         }
     }
 
+    /// The plotted N_c range: the packings' own, widened by 3 % each side.
     fn nc_range(&self) -> (f64, f64) {
+        match self.nc_data_range() {
+            Some((lo, hi)) => (lo * 0.97, hi * 1.03),
+            None => (4.0, 6.0),
+        }
+    }
+
+    /// The smallest and largest N_c of the packings (the fit's support).
+    fn nc_data_range(&self) -> Option<(f64, f64)> {
         let fin = self
             .nc
             .iter()
@@ -273,11 +282,7 @@ impl Packings {
             .filter(|v| v.is_finite() && *v > 0.0);
         let lo = fin.clone().fold(f64::INFINITY, f64::min);
         let hi = fin.fold(f64::NEG_INFINITY, f64::max);
-        if lo.is_finite() && hi.is_finite() {
-            (lo * 0.97, hi * 1.03)
-        } else {
-            (4.0, 6.0)
-        }
+        (lo.is_finite() && hi.is_finite()).then_some((lo, hi))
     }
 
     /// One point series per case from column `y`.
@@ -399,11 +404,24 @@ fn fig4(ctx: &Ctx, i: usize) -> Result<String, String> {
     let p = Packings::read(ctx, i)?;
     let (c, b) = (f(ctx, i, "alpha_c")?, f(ctx, i, "b")?);
     let (lo, hi) = p.nc_range();
+    let (d_lo, d_hi) = p.nc_data_range().unwrap_or((lo, hi));
+    let law = |x: f64| c * x.powf(-b);
+    // the fit where the packings are, thin and dashed where it extrapolates
     let mut fits = vec![
         Series::new(
-            format!("bpmcal α = {c:.3}·N_c^−{b:.2}"),
-            sample_curve(|x| c * x.powf(-b), lo, hi, 120, false),
+            format!("bpmcal α = {c:.3}·N_c^−{b:.2} (fitted range)"),
+            sample_curve(law, d_lo, d_hi, 120, false),
             Style::line(Rgb::BLACK),
+        ),
+        Series::new(
+            "bpmcal law extrapolated beyond the packings",
+            sample_curve(law, lo, d_lo, 20, false),
+            thin(Rgb::BLACK, Draw::Dashed),
+        ),
+        Series::new(
+            "",
+            sample_curve(law, d_hi, hi, 20, false),
+            thin(Rgb::BLACK, Draw::Dashed),
         ),
         Series::new(
             format!("paper α = {PAPER_ALPHA_C}·N_c^−{PAPER_B}"),
@@ -437,7 +455,7 @@ fn fig4(ctx: &Ctx, i: usize) -> Result<String, String> {
     )
     .map_err(fe)?;
     Ok(format!(
-        "α of every packing (`alpha_exact`), the fitted α(N_c) = alpha_c·N_c^−b, the paper's 60.5·N_c^−2.54 (dashed) and α = 1. Data: `packings` and summary of `{}`.",
+        "α of every packing (`alpha_exact`), the fitted α(N_c) = alpha_c·N_c^−b (solid over the packings' N_c range {d_lo:.2}–{d_hi:.2}, thin dashed where it extrapolates), the paper's 60.5·N_c^−2.54 (dashed grey) and α = 1. Data: `packings` and summary of `{}`.",
         ctx.reports[i].instance
     ))
 }
