@@ -194,6 +194,13 @@ fn report_figures_table_and_incremental_reruns() {
         "{why}"
     );
     assert!(why.contains("**Overrides.** None"), "{why}");
+    // N_c recounted from the disks at tol 0 is the packings' own N_c.
+    let spans = why.split("N_c spans ").nth(1).unwrap();
+    let spans = &spans[..spans.find(". N_c counts").unwrap()];
+    assert!(
+        why.contains(&format!("tol 0: N_c {spans}")),
+        "{spans}: {why}"
+    );
 
     // A no-op rerun runs nothing.
     let (out2, wall2) = report(d, &[]);

@@ -86,6 +86,9 @@ fn generator_and_tolerance(ctx: &Ctx, a: usize, s: &mut String) {
         let _ = write!(s, "; their mean neighbour number N_c spans {lo:.2}–{hi:.2}");
     }
     s.push_str(". N_c counts the pairs with d ≤ (r_i + r_j)(1 + tol), so it moves with the generator (how relaxed and how overlapping the disks are) and with `tol`; the paper states neither, and its a, b and the N_c at α = 1 are those of its own packings (docs/method.md, section 1.6).");
+    if let Some(t) = nc_against_tol(ctx, &packs) {
+        let _ = write!(s, " The same disks counted at other tolerances: {t}.");
+    }
     if let (Some(b), Some(se)) = (ctx.num(a, "b"), ctx.num(a, "se_b")) {
         let _ = write!(
             s,
@@ -101,6 +104,44 @@ fn generator_and_tolerance(ctx: &Ctx, a: usize, s: &mut String) {
         s.push('.');
     }
     s.push_str("\n\n");
+}
+
+/// The tolerances the N_c of the fit's packings is recounted at.
+const TOLS: [f64; 4] = [0.0, 0.01, 0.02, 0.05];
+
+/// N_c of the fit's packings recounted from their disks at each of
+/// [`TOLS`] (bond detection only: the disks do not move): "tol T: N_c
+/// lo–hi" per tolerance.
+fn nc_against_tol(ctx: &Ctx, packs: &[usize]) -> Option<String> {
+    let mut disks = Vec::new();
+    for &k in packs {
+        let (t, path) = ctx.table(k, "particles").ok()?;
+        let (x, y, r) = (
+            t.f64s(&path, "x").ok()?,
+            t.f64s(&path, "y").ok()?,
+            t.f64s(&path, "r").ok()?,
+        );
+        disks.push((x, y, r, ctx.num(k, "width")?, ctx.num(k, "height")?));
+    }
+    if disks.is_empty() {
+        return None;
+    }
+    let parts: Vec<String> = TOLS
+        .iter()
+        .map(|&tol| {
+            let nc: Vec<f64> = disks
+                .iter()
+                .map(|(x, y, r, w, h)| {
+                    let bonds = crate::packing::find_bonds(x, y, r, *w, *h, tol).len();
+                    2.0 * bonds as f64 / r.len().max(1) as f64
+                })
+                .collect();
+            let lo = nc.iter().copied().fold(f64::INFINITY, f64::min);
+            let hi = nc.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            format!("tol {tol}: N_c {lo:.2}–{hi:.2}")
+        })
+        .collect();
+    Some(parts.join(", "))
 }
 
 /// The packing instances behind an α fit (its elastic runs' packings).
