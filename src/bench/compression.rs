@@ -177,15 +177,7 @@ fn yade_peer(s: &Specimen, res: &str, rows: &mut Vec<Row>) {
     p.max_steps = PEER_STEPS;
     p.ramp_time = Some(0.0);
     for threads in [1usize, 2] {
-        let bpm = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .map_err(|e| e.to_string())
-            .and_then(|pool| {
-                let (r, wall, _) = pool.install(|| timed(|| run_compression(s, &p, &mut |_| {})));
-                r.map(|r| (wall, r.summary.steps))
-                    .map_err(|e| e.to_string())
-            });
+        let bpm = peer_run(s, &p, threads);
         let yade = std::process::Command::new("yade")
             .args([
                 "-n",
@@ -216,7 +208,12 @@ fn yade_peer(s: &Specimen, res: &str, rows: &mut Vec<Row>) {
                     })
             });
         match (bpm, yade) {
-            (Ok((bw, steps)), Ok(y)) => {
+            (
+                Ok(PeerRun {
+                    loop_s: bw, steps, ..
+                }),
+                Ok(y),
+            ) => {
                 let yw = y["wall_s"].as_f64().unwrap_or(f64::NAN);
                 rows.push(Row {
                     stage: "compression".into(),
@@ -236,16 +233,57 @@ fn yade_peer(s: &Specimen, res: &str, rows: &mut Vec<Row>) {
                     ),
                 });
             }
-            (b, y) => rows.push(skipped(
-                "compression",
-                &case(threads),
-                &format!(
-                    "peer failed: bpmcal {}, yade {}",
-                    b.err().unwrap_or_else(|| "ok".into()),
-                    y.err().unwrap_or_else(|| "ok".into())
-                ),
-            )),
+            (b, y) => rows.push(peer_failed(&case(threads), b.err(), "yade", y.err())),
         }
     }
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// bpmcal's side of a peer comparison (one `run_compression`).
+pub(super) struct PeerRun {
+    /// Wall time of the time-stepping loop (set-up excluded, as the peers'
+    /// loop times exclude theirs), s.
+    pub loop_s: f64,
+    pub steps: u64,
+    /// The last series row's axial stress, Pa.
+    pub last_stress: f64,
+}
+
+/// Run `p` on `s` on a pool of `threads` rayon threads.
+pub(super) fn peer_run(
+    s: &Specimen,
+    p: &CompressionParams,
+    threads: usize,
+) -> Result<PeerRun, String> {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| e.to_string())?;
+    let r = pool
+        .install(|| run_compression(s, p, &mut |_| {}))
+        .map_err(|e| e.to_string())?;
+    Ok(PeerRun {
+        loop_s: r.summary.wall_time_s,
+        steps: r.summary.steps,
+        last_stress: r.series.last().map_or(f64::NAN, |row| row.axial_stress),
+    })
+}
+
+/// The skipped row of a peer comparison where either side failed.
+pub(super) fn peer_failed(
+    case: &str,
+    ours: Option<String>,
+    peer: &str,
+    theirs: Option<String>,
+) -> Row {
+    let ok = || "ok".to_string();
+    skipped(
+        "compression",
+        case,
+        &format!(
+            "peer failed: bpmcal {}, {peer} {}",
+            ours.unwrap_or_else(ok),
+            theirs.unwrap_or_else(ok)
+        ),
+    )
 }

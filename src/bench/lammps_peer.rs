@@ -19,8 +19,9 @@
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use super::{skipped, timed, Row};
-use crate::dem::{run_compression, CompressionParams, Engine};
+use super::compression::{peer_failed, peer_run, PeerRun};
+use super::{skipped, Row};
+use crate::dem::{CompressionParams, Engine};
 use crate::model::Specimen;
 
 /// The LAMMPS input: reads `pack.data`, `bondcoeffs.lmp`, `groups.lmp`;
@@ -269,11 +270,16 @@ pub fn lammps_peer(s: &Specimen, p: &CompressionParams, res: &str, rows: &mut Ve
         ));
         return;
     };
+    // one step more: bpmcal's series row `steps` holds the forces after
+    // `steps` steps, LAMMPS's `run steps` its last
+    let mut p = p.clone();
+    p.max_steps = steps + 1;
+    p.output_interval = steps;
     let dt = match Engine::new(s, &p.engine) {
         Ok(e) => e.dt,
         Err(e) => return rows.push(skipped("compression", &case(1), &e.to_string())),
     };
-    let model = lammps_model(s, p, dt, steps);
+    let model = lammps_model(s, &p, dt, steps);
     let dir = std::env::temp_dir().join(format!("bpmcal-lammps-peer-{}", super::unique()));
     if let Err(e) = model.write(&dir) {
         return rows.push(skipped(
@@ -283,20 +289,17 @@ pub fn lammps_peer(s: &Specimen, p: &CompressionParams, res: &str, rows: &mut Ve
         ));
     }
     for threads in [1usize, 2] {
-        let bpm = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .map_err(|e| e.to_string())
-            .and_then(|pool| {
-                let (r, wall, _) = pool.install(|| timed(|| run_compression(s, p, &mut |_| {})));
-                let r = r.map_err(|e| e.to_string())?;
-                let sig = r.series.last().map_or(f64::NAN, |row| row.axial_stress);
-                let _ = wall;
-                Ok((r.summary.wall_time_s, r.summary.steps, sig))
-            });
+        let bpm = peer_run(s, &p, threads);
         let lammps = run_lammps(&lmp, &dir, threads, &model.vars);
         match (bpm, lammps) {
-            (Ok((bw, bsteps, bsig)), Ok((lw, lsig))) => rows.push(Row {
+            (
+                Ok(PeerRun {
+                    loop_s: bw,
+                    steps: bsteps,
+                    last_stress: bsig,
+                }),
+                Ok((lw, lsig)),
+            ) => rows.push(Row {
                 stage: "compression".into(),
                 case: case(threads),
                 resolution: res.to_string(),
@@ -313,15 +316,7 @@ pub fn lammps_peer(s: &Specimen, p: &CompressionParams, res: &str, rows: &mut Ve
                     super::loadavg()
                 ),
             }),
-            (b, l) => rows.push(skipped(
-                "compression",
-                &case(threads),
-                &format!(
-                    "peer failed: bpmcal {}, LAMMPS {}",
-                    b.err().unwrap_or_else(|| "ok".into()),
-                    l.err().unwrap_or_else(|| "ok".into())
-                ),
-            )),
+            (b, l) => rows.push(peer_failed(&case(threads), b.err(), "LAMMPS", l.err())),
         }
     }
     let _ = std::fs::remove_dir_all(&dir);
