@@ -10,5 +10,8 @@ if [ ! -x .venv-lammps/bin/lmp ]; then
   python3 -m venv .venv-lammps
   .venv-lammps/bin/pip install --quiet --disable-pip-version-check 'lammps[mpi]==2025.7.22.4.0'
 fi
-.venv-lammps/bin/lmp -h | grep -q BPM
+# (the help text read whole: `grep -q` would close the pipe early, and
+# under pipefail lmp's SIGPIPE would fail the check)
+help=$(.venv-lammps/bin/lmp -h)
+grep -q BPM <<<"$help"
 echo "LAMMPS with BPM: $PWD/.venv-lammps/bin/lmp"
