@@ -45,8 +45,10 @@ fn allowed(module: &str) -> Vec<&'static str> {
         "figures" => vec!["model", "fracture"],
         "pipeline" => vec!["artifact"],
         "stages" => with(PHYSICS, &["artifact", "pipeline"]),
+        // the report post-processes artifacts with pure physics (fracture
+        // statistics, bond detection to recount N_c at other tolerances)
         "report" => vec![
-            "model", "fracture", "figures", "artifact", "pipeline", "stages",
+            "model", "packing", "fracture", "figures", "artifact", "pipeline", "stages",
         ],
         "bench" => with(PHYSICS, &["figures", "artifact", "pipeline", "stages"]),
         "cli" => modules().into_iter().filter(|m| *m != "cli").collect(),
