@@ -17,6 +17,7 @@
 
 pub mod alpha;
 pub mod network;
+pub mod phase;
 pub mod prune;
 pub mod relaxation;
 pub mod static_solve;
@@ -287,12 +288,23 @@ fn check_specimen(s: &Specimen) -> Result<(), ElasticError> {
 /// network is pruned again and re-solved. The particles removed this way are
 /// counted in [`PruneCounts::mechanism_particles`].
 pub fn run(specimen: &Specimen, params: &ElasticParams) -> Result<ElasticResult, ElasticError> {
+    run_observed(specimen, params, &mut |_| {})
+}
+
+/// As [`run`], telling `observe` each [`phase::Phase`] as it starts (and
+/// every 100 dynamic-relaxation steps).
+pub fn run_observed(
+    specimen: &Specimen,
+    params: &ElasticParams,
+    observe: &mut dyn FnMut(phase::Phase),
+) -> Result<ElasticResult, ElasticError> {
     params.validate()?;
     check_specimen(specimen)?;
     let mut active = vec![true; specimen.bonds.len()];
     let mut removed = 0;
     loop {
-        match solve_once(specimen, params, &active) {
+        observe(phase::Phase::Pruning { round: removed });
+        match solve_once(specimen, params, &active, observe) {
             Err(ElasticError::Singular { index })
                 if params.remove_mechanisms
                     && params.solver == Solver::Static
@@ -327,7 +339,9 @@ fn solve_once(
     specimen: &Specimen,
     params: &ElasticParams,
     active: &[bool],
+    observe: &mut dyn FnMut(phase::Phase),
 ) -> Result<ElasticResult, ElasticError> {
+    use phase::Phase;
     let n = specimen.len();
 
     // docs/method.md, section 1.7: floppy parts go before the solve.
@@ -343,6 +357,7 @@ fn solve_once(
         return Err(ElasticError::NoTopParticles);
     }
 
+    observe(Phase::Assembling);
     let t = params.section.thickness(specimen.mean_radius());
     let g = shear_modulus(params.e, params.nu);
     let net = Network::build(specimen, &bond_kept, |ri, rj| {
@@ -356,6 +371,7 @@ fn solve_once(
 
     let (u, residual, steps, zero_modes) = match params.solver {
         Solver::Static => {
+            observe(Phase::Factorising);
             let s = static_solve::solve(&net, &dofs, &f)?;
             (s.u, s.residual, s.solves, s.zero_modes)
         }
@@ -363,13 +379,17 @@ fn solve_once(
             force_tolerance,
             max_steps,
         } => {
-            let s = relaxation::solve(&net, &dofs, &f, force_tolerance, max_steps)?;
+            let every = |step: usize, _: &[f64]| {
+                if step.is_multiple_of(100) {
+                    observe(Phase::Relaxing { step, max_steps });
+                }
+            };
+            let s = relaxation::relax(&net, &dofs, &f, force_tolerance, max_steps, every)?;
             (s.u, s.residual, s.steps, s.zero_modes)
         }
     };
     counts.zero_modes = zero_modes;
-
-    // Post-processing.
+    observe(Phase::PostProcessing);
     let mut ux = vec![0.0; n];
     let mut uy = vec![0.0; n];
     let mut theta = vec![0.0; n];

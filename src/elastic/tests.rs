@@ -773,3 +773,64 @@ fn diluted_networks_lose_their_mechanisms() {
         "singular {singular}, removed {removed}"
     );
 }
+
+/// The elastic solve used to sit at 0 % until done: it now tells its
+/// phases in order, the relaxation its steps as they grow, and observing
+/// changes nothing in the result.
+#[test]
+fn run_observed_tells_the_phases_in_order_and_changes_nothing() {
+    use super::phase::Phase;
+    let s = jittered(12, 13, 5);
+    let mut seen = Vec::new();
+    let st = run_observed(&s, &paper_params(), &mut |p| seen.push(p)).unwrap();
+    assert_eq!(
+        seen,
+        [
+            Phase::Pruning { round: 0 },
+            Phase::Assembling,
+            Phase::Factorising,
+            Phase::PostProcessing
+        ]
+    );
+    assert_eq!(
+        st.strain_energy,
+        run(&s, &paper_params()).unwrap().strain_energy
+    );
+    let p = ElasticParams {
+        solver: Solver::Relaxation {
+            force_tolerance: 1e-9,
+            max_steps: 200_000,
+        },
+        ..paper_params()
+    };
+    let mut seen = Vec::new();
+    let dr = run_observed(&s, &p, &mut |p| seen.push(p)).unwrap();
+    let steps: Vec<usize> = seen
+        .iter()
+        .filter_map(|p| match p {
+            Phase::Relaxing { step, .. } => Some(*step),
+            _ => None,
+        })
+        .collect();
+    // every 100th step, none missing, up to the last
+    assert!(
+        steps.len() >= dr.steps / 100,
+        "{steps:?}, {} steps",
+        dr.steps
+    );
+    assert!(steps.iter().all(|k| k % 100 == 0 && *k <= dr.steps));
+    assert!(steps.windows(2).all(|w| w[1] == w[0] + 100));
+    assert!(
+        steps.last().unwrap() + 100 > dr.steps,
+        "{steps:?}, {} steps",
+        dr.steps
+    );
+    assert_eq!(seen.last(), Some(&Phase::PostProcessing));
+    assert!(seen
+        .iter()
+        .map(|p| p.ordinal())
+        .collect::<Vec<_>>()
+        .windows(2)
+        .all(|w| w[0] <= w[1]));
+    assert_eq!(dr.strain_energy, run(&s, &p).unwrap().strain_energy);
+}

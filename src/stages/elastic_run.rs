@@ -97,8 +97,8 @@ impl Stage for ElasticRunStage {
         let a = alpha_source::resolve(ctx, &req, ctx.input_opt("alpha_fit"), pin)?;
         let alpha = a.value;
         let ep = p.to_params(alpha)?;
-        ctx.progress(0, 1, "solving");
-        let r = elastic::run(&spec, &ep).map_err(|e| match e {
+        let mut show = |ph: elastic::phase::Phase| ctx.progress(ph.ordinal(), 4, &ph.describe());
+        let r = elastic::run_observed(&spec, &ep, &mut show).map_err(|e| match e {
             elastic::ElasticError::NoTopParticles | elastic::ElasticError::NoBottomParticles => {
                 StageError::bad(format!("packing `{}`: {e}", pin.id))
             }
@@ -127,7 +127,7 @@ impl Stage for ElasticRunStage {
                 .with("energy", Column::F64(r.bond_energy.clone()))
                 .with("kept", Column::Bool(r.bond_kept.clone())),
         )?;
-        ctx.progress(1, 1, "done");
+        ctx.progress(4, 4, "done");
         let mut m = Map::new();
         m.insert("strain_energy".into(), json!(r.strain_energy));
         m.insert("external_work".into(), json!(r.external_work));
