@@ -34,18 +34,8 @@ pub struct RelaxationSolution {
     pub zero_modes: usize,
 }
 
-/// Relaxes K u = f to `force_tolerance` in at most `max_steps` steps.
-pub fn solve(
-    net: &Network,
-    dofs: &Dofs,
-    f: &[f64],
-    force_tolerance: f64,
-    max_steps: usize,
-) -> Result<RelaxationSolution, ElasticError> {
-    relax(net, dofs, f, force_tolerance, max_steps, |_, _| {})
-}
-
-/// As [`solve`], calling `observe(step, u)` after every step (benchmarks).
+/// Relaxes K u = f to `force_tolerance` in at most `max_steps` steps,
+/// calling `observe(step, u)` after every step (progress, benchmarks).
 pub fn relax(
     net: &Network,
     dofs: &Dofs,
