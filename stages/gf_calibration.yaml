@@ -1,5 +1,5 @@
 name: gf_calibration
-version: 4
+version: 5
 doc: >-
   Fracture energy G_f by inverse analysis (paper section 4; docs/method.md,
   section 3): f(G_f) = A_1 − A_f, the work of the experiment's boundary force
@@ -20,6 +20,7 @@ params:
   x_unit: {type: enum, values: ["1", percent, microstrain, m, mm, um], example: "1", doc: "unit of the x column: 1 (strain), percent, microstrain, or m, mm, um for displacements"}
   y_unit: {type: enum, values: [Pa, kPa, MPa, N, kN], example: Pa, doc: "unit of the y column: Pa, kPa, MPa (stress) or N, kN (force)"}
   curve_thickness: {type: float, unit: m, min: 0, exclusive_min: true, optional: true, doc: "out-of-plane thickness of the experiment (force_displacement: σ = F / (W t))"}
+  specimen_column: {type: string, optional: true, doc: "column that numbers the specimens when the curve file holds several (replicate lab specimens, each a block of consecutive rows): A_1 is the mean of their works, and the experiment's scatter enters the uncertainty divided by √m (m specimens), measured from them (at least the model's realisation scatter)"}
   final_strain: {type: float, min: 0, exclusive_min: true, doc: "both works are integrated to this axial strain (dimensionless); must not exceed the curve's end", example: 0.0001}
   gf_low: {type: float, unit: J/m², min: 0, default: 10.0, doc: lower end of the G_f range}
   gf_high: {type: float, unit: J/m², min: 0, exclusive_min: true, default: 200.0, doc: upper end of the G_f range}
@@ -44,8 +45,8 @@ outputs:
     doc: the model's stress–strain curve (template packing) at the evaluation nearest the root
     columns: {axial_strain: f64, axial_stress: "f64, Pa"}
   experiment_curve:
-    doc: the imported experimental curve, converted to strain and stress
-    columns: {axial_strain: f64, axial_stress: "f64, Pa"}
+    doc: the imported experimental curve, converted to strain and stress (several specimens one after the other)
+    columns: {axial_strain: f64, axial_stress: "f64, Pa", specimen: "u32, the specimen (0, 1, …); only with several"}
 summary:
   gf: {unit: "J/m²", doc: "the root G_f (linear interpolation of f in the final bracket)"}
   gf_std: {unit: "J/m²", doc: "one standard deviation of the estimate: f_noise over the slope of A_f between the bracketing samples"}
@@ -53,7 +54,7 @@ summary:
   evaluations: {doc: "G_f evaluations (samples included)"}
   dem_runs: {doc: "evaluations × packings"}
   packings: {doc: "ensemble size"}
-  f_noise: {unit: "J/m³", doc: "noise of f: one packing's realisation scatter of A_f (the experiment is one specimen) combined with the ensemble mean's standard error"}
+  f_noise: {unit: "J/m³", doc: "noise of f: the experiment's realisation scatter (one specimen's in full, or over √m with m specimens) combined with the ensemble mean's standard error"}
   a_noise: {unit: "J/m³", doc: "realisation noise of A_f at the root: one packing's spread pooled over the evaluations between the bracketing samples (the σ of gf_std)"}
   a_noise_range: {unit: "J/m³", doc: "realisation noise of A_f pooled over the sampled range (the identifiability test's noise)"}
   a_trend: {unit: "J/m³", doc: "change of A_f over the sampled range"}
@@ -64,7 +65,10 @@ summary:
   final_bracket: {unit: "J/m²", doc: "[low, high] of the final bracket"}
   sample_bracket: {unit: "J/m²", doc: "[low, high] of the sampled bracket"}
   f_at_root: {unit: "J/m³", doc: "f at the evaluation nearest the root"}
-  a_1: {unit: "J/m³", doc: "A_1, the experiment's work per unit volume up to final_strain"}
+  a_1: {unit: "J/m³", doc: "A_1, the experiment's work per unit volume up to final_strain (the mean over its specimens)"}
+  experiment_specimens: {doc: "specimens in the curve file (1 unless specimen_column numbers several)"}
+  a_1_spread: {unit: "J/m³", doc: "standard deviation of the specimens' works (null with one specimen)"}
+  a_noise_experiment: {unit: "J/m³", doc: "the realisation scatter of one experimental specimen in the uncertainty: a_noise with one specimen, else the larger of a_1_spread and a_noise"}
   a_model_at_root: {unit: "J/m³", doc: "A_f at the evaluation nearest the root"}
   method: {doc: "the bracket refinement (bisection | illinois)"}
   monotonicity: {doc: "increasing | decreasing | not monotone: A_f over the samples"}

@@ -811,14 +811,31 @@ fn gf_curves(ctx: &Ctx, i: usize) -> Result<String, String> {
     let exp = read("experiment_curve")?;
     let model = read("model_curve")?;
     let root = ctx.num(i, "gf").unwrap_or(f64::NAN);
-    let mut series = vec![
-        Series::new("experiment", exp.clone(), Style::line(Rgb::BLACK)),
-        Series::new(
-            format!("model at G_f = {root:.4} J/m²"),
-            model,
-            Style::dashed(PALETTE[0]),
-        ),
-    ];
+    // Several specimens: one line each (their rows follow one another).
+    let (t, path) = ctx.table(i, "experiment_curve")?;
+    let specimen = match t.column("specimen") {
+        Some(_) => t.u32s(&path, "specimen").map_err(e)?,
+        None => vec![0; exp.len()],
+    };
+    let mut series: Vec<Series> = Vec::new();
+    let mut start = 0;
+    while start < exp.len() {
+        let end = (start..exp.len())
+            .find(|&k| specimen[k] != specimen[start])
+            .unwrap_or(exp.len());
+        let label = if start == 0 { "experiment" } else { "" };
+        series.push(Series::new(
+            label,
+            exp[start..end].to_vec(),
+            Style::line(Rgb::BLACK),
+        ));
+        start = end;
+    }
+    series.push(Series::new(
+        format!("model at G_f = {root:.4} J/m²"),
+        model,
+        Style::dashed(PALETTE[0]),
+    ));
     if let Some(fs) = ctx.param_f64(i, "final_strain") {
         let top = exp.iter().map(|p| p.1).fold(0.0f64, f64::max);
         series.push(Series::new(

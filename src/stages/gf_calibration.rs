@@ -28,6 +28,9 @@ pub struct GfParams {
     pub y_unit: String,
     /// m
     pub curve_thickness: Option<f64>,
+    /// Column numbering the specimens when the curve file holds several
+    /// (replicate lab specimens, one block of rows each).
+    pub specimen_column: Option<String>,
     pub final_strain: f64,
     /// J/m²
     pub gf_low: f64,
@@ -100,13 +103,29 @@ fn y_scale(u: &str) -> f64 {
     }
 }
 
-/// Read and validate the experimental curve; returns (strain, stress in Pa).
+/// One experimental curve: strain and stress (Pa).
+pub type Curve = (Vec<f64>, Vec<f64>);
+
+/// Read and validate the experimental curve of a one-specimen file.
 pub fn read_curve(
     p: &GfParams,
     path: &std::path::Path,
     width: f64,
     height: f64,
-) -> Result<(Vec<f64>, Vec<f64>), StageError> {
+) -> Result<Curve, StageError> {
+    let mut curves = read_curves(p, path, width, height)?;
+    Ok(curves.swap_remove(0))
+}
+
+/// Read and validate the experimental curves: one, or one per specimen when
+/// `specimen_column` numbers them (each specimen a block of consecutive
+/// rows); every curve is converted to strain and stress in Pa.
+pub fn read_curves(
+    p: &GfParams,
+    path: &std::path::Path,
+    width: f64,
+    height: f64,
+) -> Result<Vec<Curve>, StageError> {
     let path = &path.display().to_string();
     let table = if path.ends_with(".parquet") {
         read_parquet(std::path::Path::new(path))
@@ -122,6 +141,68 @@ pub fn read_curve(
     };
     let x = col(&p.x_column, "x_column")?;
     let y = col(&p.y_column, "y_column")?;
+    let blocks = match &p.specimen_column {
+        None => std::iter::once(0..x.len()).collect(),
+        Some(c) => specimen_blocks(path, c, &col(c, "specimen_column")?)?,
+    };
+    blocks
+        .into_iter()
+        .map(|rows| {
+            convert_curve(
+                p,
+                path,
+                &x[rows.clone()],
+                &y[rows.clone()],
+                rows.start,
+                width,
+                height,
+            )
+        })
+        .collect()
+}
+
+/// The row ranges of the specimens: blocks of consecutive equal ids; an id
+/// that comes back after another block is refused.
+fn specimen_blocks(
+    path: &str,
+    column: &str,
+    ids: &[f64],
+) -> Result<Vec<std::ops::Range<usize>>, StageError> {
+    let mut blocks: Vec<std::ops::Range<usize>> = Vec::new();
+    for (k, id) in ids.iter().enumerate() {
+        match blocks.last_mut() {
+            Some(b) if ids[b.start].to_bits() == id.to_bits() => b.end = k + 1,
+            _ => {
+                if blocks
+                    .iter()
+                    .any(|b| ids[b.start].to_bits() == id.to_bits())
+                {
+                    return Err(StageError::bad(format!(
+                        "{path}: row {}: specimen `{column}` = {id} comes back after another specimen: each specimen's rows must be one block",
+                        k + 2
+                    )));
+                }
+                blocks.push(k..k + 1);
+            }
+        }
+    }
+    if blocks.is_empty() {
+        blocks.push(0..0);
+    }
+    Ok(blocks)
+}
+
+/// Validate one curve (rows `first`.. of the file) and convert it to strain
+/// and stress in Pa.
+fn convert_curve(
+    p: &GfParams,
+    path: &str,
+    x: &[f64],
+    y: &[f64],
+    first: usize,
+    width: f64,
+    height: f64,
+) -> Result<Curve, StageError> {
     if x.len() < 2 {
         return Err(StageError::bad(format!(
             "{path}: the curve needs at least two points, it has {}",
@@ -132,7 +213,7 @@ pub fn read_curve(
         if x[k].is_nan() || x[k] <= x[k - 1] {
             return Err(StageError::bad(format!(
                 "{path}: row {}: `{}` = {} does not increase (previous {}): the displacement must be monotone",
-                k + 2,
+                first + k + 2,
                 p.x_column,
                 x[k],
                 x[k - 1]
@@ -410,8 +491,9 @@ impl Stage for GfCalibrationStage {
         let p: GfParams = ctx.typed()?;
         let template = ctx.input("template")?;
         let DemTestSummary { width, height, .. } = template.summary_as()?;
-        let (xs, ys) = read_curve(&p, &ctx.path(&p.curve), width, height)?;
-        let a1 = work_to(&xs, &ys, p.final_strain);
+        let curves = read_curves(&p, &ctx.path(&p.curve), width, height)?;
+        let experiment = Experiment::new(&curves, p.final_strain);
+        let a1 = experiment.a1;
         let inputs = template_inputs(ctx, template)?;
         let problem = Problem {
             ctx,
@@ -429,12 +511,12 @@ impl Stage for GfCalibrationStage {
         let samples = sample(&mut ev, &p)?;
         let root = find_root(&mut ev, &p, &samples)?;
         let evals = ev.evals;
-        let noise = uncertainty(&evals, &p, &samples, &root);
+        let noise = uncertainty(&evals, &p, &samples, &root, &experiment);
         let nearest = evals
             .iter()
             .min_by(|a, b| (a.gf - root.gf).abs().total_cmp(&(b.gf - root.gf).abs()))
             .expect("at least the samples");
-        write_tables(ctx, &evals, a1, p.packings, nearest, &xs, &ys)?;
+        write_tables(ctx, &evals, a1, p.packings, nearest, &curves)?;
         ctx.record_telemetry(
             "evaluation_wall_s",
             json!(evals.iter().map(|e| e.wall_s).collect::<Vec<_>>()),
@@ -447,7 +529,7 @@ impl Stage for GfCalibrationStage {
             &p,
             template,
             &Calibration {
-                a1,
+                experiment,
                 samples,
                 root,
                 noise,
@@ -625,30 +707,77 @@ fn find_root(ev: &mut Evaluator, p: &GfParams, s: &Samples) -> Result<Root, Stag
     })
 }
 
+/// The experiment: its specimens' works A_1 (J/m³) to the final strain and
+/// their mean.
+struct Experiment {
+    works: Vec<f64>,
+    a1: f64,
+}
+
+impl Experiment {
+    fn new(curves: &[Curve], final_strain: f64) -> Experiment {
+        let works: Vec<f64> = curves
+            .iter()
+            .map(|(e, s)| work_to(e, s, final_strain))
+            .collect();
+        let a1 = works.iter().sum::<f64>() / works.len() as f64;
+        Experiment { works, a1 }
+    }
+
+    /// The specimens' spread (sample standard deviation), with two or more.
+    fn spread(&self) -> Option<f64> {
+        let m = self.works.len();
+        (m >= 2).then(|| {
+            let ss: f64 = self.works.iter().map(|w| (w - self.a1).powi(2)).sum();
+            (ss / (m - 1) as f64).sqrt()
+        })
+    }
+}
+
 /// The root's uncertainty: the noise of one packing's A_f near the root,
 /// of f, and G_f's standard deviation.
 struct Uncertainty {
     local: f64,
+    /// The realisation scatter of one experimental specimen used.
+    experiment: f64,
     f_noise: f64,
     gf_std: f64,
 }
 
 /// Step 4: the uncertainty of the root.
-fn uncertainty(evals: &[Eval], p: &GfParams, s: &Samples, r: &Root) -> Uncertainty {
-    // The experiment is one specimen, so its own realisation scatter (σ, the
-    // spread of one packing's A_f) counts in full; the ensemble mean adds
-    // σ/√n. The scatter grows with G_f (the post-peak branch scatters more
-    // than the pre-peak one), so σ is the one at the root: pooled over the
+fn uncertainty(evals: &[Eval], p: &GfParams, s: &Samples, r: &Root, x: &Experiment) -> Uncertainty {
+    // One experimental specimen carries its own realisation scatter (σ, the
+    // spread of one packing's A_f) in full; the ensemble mean adds σ/√n.
+    // The scatter grows with G_f (the post-peak branch scatters more than
+    // the pre-peak one), so σ is the one at the root: pooled over the
     // evaluations inside the bracketing samples (both samples and every
-    // iterate).
-    let n = p.packings as f64;
+    // iterate). With m specimens the experiment's part is σ_x/√m, σ_x the
+    // larger of their own spread and σ (a few specimens underestimate a
+    // spread).
     let local = local_noise(evals, s.grid[r.ka], s.grid[r.kb]);
-    let f_noise = local * (1.0 + 1.0 / n).sqrt();
+    let (experiment, f_noise) = f_noise(local, p.packings, x);
     let gf_std = f_noise / r.sample_slope.abs();
     Uncertainty {
         local,
+        experiment,
         f_noise,
         gf_std,
+    }
+}
+
+/// The experiment's realisation scatter σ_x and the noise of f,
+/// √(σ_x²/m + σ²/n) (method section 3.2, step 6), from one packing's scatter
+/// σ = `local`, the ensemble size n and the m specimens; σ_x = σ with one
+/// specimen, else the larger of their spread and σ.
+fn f_noise(local: f64, packings: usize, x: &Experiment) -> (f64, f64) {
+    let n = packings as f64;
+    match x.spread() {
+        None => (local, local * (1.0 + 1.0 / n).sqrt()),
+        Some(spread) => {
+            let sx = spread.max(local);
+            let m = x.works.len() as f64;
+            (sx, (sx * sx / m + local * local / n).sqrt())
+        }
     }
 }
 
@@ -667,7 +796,7 @@ fn monotonicity(means: &[f64]) -> &'static str {
 
 /// What the summary reports of a finished calibration.
 struct Calibration {
-    a1: f64,
+    experiment: Experiment,
     samples: Samples,
     root: Root,
     noise: Uncertainty,
@@ -678,7 +807,7 @@ struct Calibration {
 
 /// The stage's summary.
 fn summary(p: &GfParams, template: &InputRef, c: &Calibration) -> Map<String, Json> {
-    let (s, r, u, a1) = (&c.samples, &c.root, &c.noise, c.a1);
+    let (s, r, u, a1) = (&c.samples, &c.root, &c.noise, c.experiment.a1);
     let (lo, hi) = (r.lo, r.hi);
     let dem_runs = c.evaluations * p.packings;
     let mut m = Map::new();
@@ -700,6 +829,12 @@ fn summary(p: &GfParams, template: &InputRef, c: &Calibration) -> Map<String, Js
     m.insert("sample_bracket".into(), json!([s.grid[r.ka], s.grid[r.kb]]));
     m.insert("f_at_root".into(), json!(a1 - c.a_model_at_root));
     m.insert("a_1".into(), json!(a1));
+    m.insert(
+        "experiment_specimens".into(),
+        json!(c.experiment.works.len()),
+    );
+    m.insert("a_1_spread".into(), json!(c.experiment.spread()));
+    m.insert("a_noise_experiment".into(), json!(u.experiment));
     m.insert("a_model_at_root".into(), json!(c.a_model_at_root));
     m.insert("method".into(), json!(p.method.name()));
     m.insert("monotonicity".into(), json!(monotonicity(&s.means)));
@@ -714,8 +849,7 @@ fn write_tables(
     a1: f64,
     packings: usize,
     root: &Eval,
-    xs: &[f64],
-    ys: &[f64],
+    curves: &[Curve],
 ) -> Result<(), StageError> {
     ctx.write_table(
         "history",
@@ -763,12 +897,24 @@ fn write_tables(
             .with("axial_strain", Column::F64(root.curve.0.clone()))
             .with("axial_stress", Column::F64(root.curve.1.clone())),
     )?;
-    ctx.write_table(
-        "experiment_curve",
-        &Table::new()
-            .with("axial_strain", Column::F64(xs.to_vec()))
-            .with("axial_stress", Column::F64(ys.to_vec())),
-    )
+    let mut experiment = Table::new()
+        .with(
+            "axial_strain",
+            Column::F64(curves.iter().flat_map(|c| c.0.iter().copied()).collect()),
+        )
+        .with(
+            "axial_stress",
+            Column::F64(curves.iter().flat_map(|c| c.1.iter().copied()).collect()),
+        );
+    if curves.len() > 1 {
+        let specimen = curves
+            .iter()
+            .enumerate()
+            .flat_map(|(k, c)| std::iter::repeat_n(k as u32, c.0.len()))
+            .collect();
+        experiment = experiment.with("specimen", Column::U32(specimen));
+    }
+    ctx.write_table("experiment_curve", &experiment)
 }
 
 #[cfg(test)]
@@ -805,7 +951,7 @@ mod tests {
                 "final_strain": final_strain, "gf_low": 5.0, "gf_high": 80.0, "samples": 4,
                 "packings": 3, "seed_offset": 1000, "identifiability_factor": 3.0,
                 "method": "illinois", "gf_tolerance": 0.02, "f_tolerance": 0.002,
-                "max_evaluations": 16
+                "max_evaluations": 16, "specimen_column": null
             }))
             .unwrap(),
         )
@@ -835,6 +981,72 @@ mod tests {
             err.contains("`final_strain`") && err.contains("not separated"),
             "{err}"
         );
+    }
+
+    #[test]
+    fn a_file_of_several_specimens_reads_one_curve_each_and_refuses_a_returning_id() {
+        let dir = tempfile::tempdir().unwrap();
+        let f = dir.path().join("c.csv");
+        std::fs::write(
+            &f,
+            "specimen,strain,stress\n7,0,0\n7,1e-4,2e6\n7,2e-4,0\n3,0,0\n3,1e-4,4e6\n3,2e-4,0\n",
+        )
+        .unwrap();
+        let mut p = curve_params(2e-4);
+        p.specimen_column = Some("specimen".into());
+        let curves = read_curves(&p, &f, 0.05, 0.05).unwrap();
+        assert_eq!(curves.len(), 2);
+        assert_eq!(curves[1], (vec![0.0, 1e-4, 2e-4], vec![0.0, 4e6, 0.0]));
+        let x = Experiment::new(&curves, 2e-4);
+        // triangles: ½ · 2e-4 · 2e6 = 200 and 400 J/m³
+        assert!((x.works[0] - 200.0).abs() < 1e-9 && (x.works[1] - 400.0).abs() < 1e-9);
+        assert!((x.a1 - 300.0).abs() < 1e-9);
+        assert!((x.spread().unwrap() - 200f64.sqrt() * 10.0).abs() < 1e-9);
+        std::fs::write(
+            &f,
+            "specimen,strain,stress\n7,0,0\n7,1e-4,2e6\n3,0,0\n3,1e-4,4e6\n7,2e-4,0\n",
+        )
+        .unwrap();
+        let err = read_curves(&p, &f, 0.05, 0.05).unwrap_err().to_string();
+        assert!(
+            err.contains("row 6") && err.contains("`specimen`") && err.contains("one block"),
+            "{err}"
+        );
+        // without specimen_column the file is one curve, and its strain
+        // going back is the error
+        p.specimen_column = None;
+        let err = read_curves(&p, &f, 0.05, 0.05).unwrap_err().to_string();
+        assert!(
+            err.contains("row 4") && err.contains("does not increase"),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn several_specimens_divide_the_experiments_scatter_by_root_m() {
+        let one = Experiment {
+            works: vec![100.0],
+            a1: 100.0,
+        };
+        let (sx, f) = f_noise(10.0, 3, &one);
+        assert_eq!(sx, 10.0);
+        assert!((f - 10.0 * (4.0f64 / 3.0).sqrt()).abs() < 1e-12);
+        // three specimens that scatter by 20: √(20²/3 + 10²/3)
+        let wide = Experiment {
+            works: vec![100.0, 120.0, 140.0],
+            a1: 120.0,
+        };
+        let (sx, f) = f_noise(10.0, 3, &wide);
+        assert!((sx - 20.0).abs() < 1e-12);
+        assert!((f - (500.0f64 / 3.0).sqrt()).abs() < 1e-12);
+        // three that agree too well: the model's scatter is the floor
+        let close = Experiment {
+            works: vec![100.0, 101.0, 102.0],
+            a1: 101.0,
+        };
+        let (sx, f) = f_noise(10.0, 6, &close);
+        assert_eq!(sx, 10.0);
+        assert!((f - (100.0f64 / 3.0 + 100.0 / 6.0).sqrt()).abs() < 1e-12);
     }
 
     #[test]
