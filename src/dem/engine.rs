@@ -356,6 +356,15 @@ struct Sums {
     bad: bool,
 }
 
+/// The passes' per-chunk results, kept between steps (reduced in chunk
+/// order, so the sums do not depend on the thread count).
+#[derive(Debug, Clone, Default)]
+struct ChunkScratch {
+    soft: Vec<SoftChunk>,
+    broken: Vec<Vec<u32>>,
+    sums: Vec<Sums>,
+}
+
 #[derive(Debug, Clone, Copy)]
 struct PStat {
     m: [f64; 3],
@@ -445,6 +454,12 @@ pub struct Engine {
     debts: Vec<Debt>,
     #[allow(clippy::type_complexity)]
     corr_scratch: (Vec<f64>, Vec<f64>, Vec<[f64; 3]>, Vec<[f64; 3]>),
+    /// Per-chunk partial sums and break lists of the passes.
+    chunk_scratch: ChunkScratch,
+    /// This step's bonds that reached their strength (bond order).
+    broken: Vec<u32>,
+    /// This step's breaks that the kinetic correction must pay: (bond, e_r).
+    to_correct: Vec<(u32, f64)>,
     // ledger accumulators (J, whole thickness)
     initial: Option<f64>,
     pending: [f64; 2],
@@ -726,6 +741,9 @@ impl Engine {
             max_excess,
             debts: Vec::new(),
             corr_scratch: Default::default(),
+            chunk_scratch: ChunkScratch::default(),
+            broken: Vec::new(),
+            to_correct: Vec::new(),
             initial: None,
             pending: [0.0; 2],
             wext: 0.0,
@@ -920,16 +938,19 @@ impl Engine {
         }
         let dt = self.dt;
         let t0 = Instant::now();
-        let (e_bonds, broken) = self.bond_pass(measure);
+        let e_bonds = self.bond_pass(measure);
         self.bond_steps += self.intact as u64;
         let t1 = Instant::now();
         // ---- breaks (sequential, bond order) ----
-        let mut to_correct: Vec<(u32, f64)> = Vec::new();
+        let broken = std::mem::take(&mut self.broken);
+        let mut to_correct = std::mem::take(&mut self.to_correct);
+        to_correct.clear();
         for &b in &broken {
             if let Some(l_r) = self.break_bond(b as usize) {
                 to_correct.push((b, l_r));
             }
         }
+        self.broken = broken;
         let (has_ext, e_contacts) = self.contact_pass();
         let t2 = Instant::now();
         let tot = self.particle_pass(measure, has_ext);
@@ -943,7 +964,8 @@ impl Engine {
         self.damp += self.pending[0] + first * tot.damp[0];
         self.wext += self.pending[1] + first * tot.wext[0];
         self.pending = [tot.damp[1], tot.wext[1]];
-        let (ke, ke_mid) = self.corrections(to_correct, tot.ke, tot.ke_mid);
+        let (ke, ke_mid) = self.corrections(&to_correct, tot.ke, tot.ke_mid);
+        self.to_correct = to_correct;
         if self.contact_search {
             self.disp_bound += tot.vmax2.sqrt() * dt;
         }
@@ -963,55 +985,67 @@ impl Engine {
     }
 
     /// The bond pass (parallel, fixed chunks): every intact bond's forces
-    /// into `bf`; its elastic energy (with `measure`) and the bonds that
-    /// reached their strength, in bond order.
-    fn bond_pass(&mut self, measure: bool) -> (f64, Vec<u32>) {
+    /// into `bf`; its elastic energy (with `measure`); the bonds that
+    /// reached their strength into `broken`, in bond order. The per-chunk
+    /// sums and lists live in scratch buffers that keep their capacity, so a
+    /// step allocates nothing once the lists have grown.
+    fn bond_pass(&mut self, measure: bool) -> f64 {
         let tan_phi = self.tan_phi;
         let u = &self.u;
+        let chunks = self.bonds.len().div_ceil(BOND_CHUNK);
+        let scratch = &mut self.chunk_scratch;
+        if scratch.broken.len() != chunks {
+            scratch.broken.resize_with(chunks, Vec::new);
+            scratch.soft.resize(chunks, SoftChunk::default());
+        }
         let mut e_bonds = 0.0;
-        let mut broken = Vec::new();
         if self.soft.is_empty() {
-            let parts: Vec<(f64, Vec<u32>)> = self
-                .bf
+            self.bf
                 .par_chunks_mut(BOND_CHUNK)
                 .zip(self.bonds.par_chunks(BOND_CHUNK))
+                .zip(scratch.soft.par_iter_mut())
+                .zip(scratch.broken.par_iter_mut())
                 .enumerate()
-                .map(|(c, (out, bonds))| {
-                    if measure {
-                        bond_chunk::<true>(bonds, out, u, tan_phi, c * BOND_CHUNK)
+                .for_each(|(c, (((out, bonds), sums), broken))| {
+                    broken.clear();
+                    sums.energy = if measure {
+                        bond_chunk::<true>(bonds, out, u, tan_phi, c * BOND_CHUNK, broken)
                     } else {
-                        bond_chunk::<false>(bonds, out, u, tan_phi, c * BOND_CHUNK)
-                    }
-                })
-                .collect();
-            for (e, b) in parts {
-                e_bonds += e;
-                broken.extend(b);
+                        bond_chunk::<false>(bonds, out, u, tan_phi, c * BOND_CHUNK, broken)
+                    };
+                });
+            for p in &scratch.soft {
+                e_bonds += p.energy;
             }
         } else {
-            let parts: Vec<SoftChunk> = self
-                .bf
+            self.bf
                 .par_chunks_mut(BOND_CHUNK)
                 .zip(self.bonds.par_chunks(BOND_CHUNK))
                 .zip(self.soft.par_chunks_mut(BOND_CHUNK))
+                .zip(scratch.soft.par_iter_mut())
+                .zip(scratch.broken.par_iter_mut())
                 .enumerate()
-                .map(|(c, ((out, bonds), soft))| {
-                    if measure {
-                        soft_chunk::<true>(bonds, soft, out, u, tan_phi, c * BOND_CHUNK)
+                .for_each(|(c, ((((out, bonds), soft), sums), broken))| {
+                    broken.clear();
+                    let base = c * BOND_CHUNK;
+                    *sums = if measure {
+                        soft_chunk::<true>(bonds, soft, out, u, tan_phi, base, broken)
                     } else {
-                        soft_chunk::<false>(bonds, soft, out, u, tan_phi, c * BOND_CHUNK)
-                    }
-                })
-                .collect();
-            for p in parts {
+                        soft_chunk::<false>(bonds, soft, out, u, tan_phi, base, broken)
+                    };
+                });
+            for p in &scratch.soft {
                 e_bonds += p.energy;
                 self.frac_soft += p.dissipated;
                 self.friction += p.friction;
                 self.softening_bonds += p.onsets;
-                broken.extend(p.broken);
             }
         }
-        (e_bonds, broken)
+        self.broken.clear();
+        for b in &scratch.broken {
+            self.broken.extend_from_slice(b);
+        }
+        e_bonds
     }
 
     /// The frictional contacts (sequential): their forces into `ext`;
@@ -1065,17 +1099,20 @@ impl Engine {
             group,
             ext,
         };
-        let sums: Vec<Sums> = self
-            .u
+        let sums = &mut self.chunk_scratch.sums;
+        sums.resize(self.u.len().div_ceil(PART_CHUNK), Sums::default());
+        self.u
             .par_chunks_mut(PART_CHUNK)
             .zip(self.v.par_chunks_mut(PART_CHUNK))
             .zip(self.acc.par_chunks_mut(PART_CHUNK))
             .zip(self.fdamp.par_chunks_mut(PART_CHUNK))
+            .zip(sums.par_iter_mut())
             .enumerate()
-            .map(|(c, (((uc, vc), ac), dc))| ctx.chunk(c * PART_CHUNK, uc, vc, ac, dc))
-            .collect();
+            .for_each(|(c, ((((uc, vc), ac), dc), out))| {
+                *out = ctx.chunk(c * PART_CHUNK, uc, vc, ac, dc)
+            });
         let mut tot = Sums::default();
-        for s in &sums {
+        for s in sums.iter() {
             for h in 0..2 {
                 tot.damp[h] += s.damp[h];
                 tot.wext[h] += s.wext[h];
@@ -1094,9 +1131,9 @@ impl Engine {
     /// The fracture-energy correction of this step's breaks (bond order),
     /// then the debts every `debt_interval` steps (eqs 10–11); returns the
     /// kinetic energies after them.
-    fn corrections(&mut self, to_correct: Vec<(u32, f64)>, ke: f64, ke_mid: f64) -> (f64, f64) {
+    fn corrections(&mut self, to_correct: &[(u32, f64)], ke: f64, ke_mid: f64) -> (f64, f64) {
         let (mut ke, mut ke_mid) = (ke, ke_mid);
-        for (b, l_r) in to_correct {
+        for &(b, l_r) in to_correct {
             let (i, j) = (self.bonds[b as usize].i, self.bonds[b as usize].j);
             let group = self.correction_group(i as usize, j as usize);
             let (removed, debt) = self.apply_correction(&group, l_r, Some((i, j)));
@@ -1455,9 +1492,9 @@ fn bond_chunk<const E: bool>(
     u: &[[f64; 3]],
     tan_phi: f64,
     base: usize,
-) -> (f64, Vec<u32>) {
+    broken: &mut Vec<u32>,
+) -> f64 {
     let mut energy = 0.0;
-    let mut broken = Vec::new();
     for (k, (b, o)) in bonds.iter().zip(out.iter_mut()).enumerate() {
         let (un, us) = bond_strain(b, u);
         let f_n = b.kn * un;
@@ -1473,21 +1510,21 @@ fn bond_chunk<const E: bool>(
         }
         *o = [f_n * b.nx - f_s * b.ny, f_n * b.ny + f_s * b.nx, f_s];
     }
-    (energy, broken)
+    energy
 }
 
 /// Partial sums of one chunk of the softening-law bond pass.
+#[derive(Debug, Clone, Copy, Default)]
 struct SoftChunk {
     energy: f64,
     dissipated: f64,
     friction: f64,
     onsets: usize,
-    broken: Vec<u32>,
 }
 
 /// [`bond_chunk`] with the softening law ([`softening_force`]): the bond
 /// states of the chunk are updated in place (each bond is independent);
-/// snap-back and fully softened bonds are returned in bond order.
+/// snap-back and fully softened bonds are pushed to `broken` in bond order.
 #[inline(never)]
 fn soft_chunk<const E: bool>(
     bonds: &[BondRt],
@@ -1496,12 +1533,12 @@ fn soft_chunk<const E: bool>(
     u: &[[f64; 3]],
     tan_phi: f64,
     base: usize,
+    broken: &mut Vec<u32>,
 ) -> SoftChunk {
     let mut energy = 0.0;
     let mut dissipated = 0.0;
     let mut friction = 0.0;
     let mut onsets = 0;
-    let mut broken = Vec::new();
     for (k, ((b, s), o)) in bonds
         .iter()
         .zip(soft.iter_mut())
@@ -1538,6 +1575,5 @@ fn soft_chunk<const E: bool>(
         dissipated,
         friction,
         onsets,
-        broken,
     }
 }
