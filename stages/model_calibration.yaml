@@ -49,6 +49,7 @@ params:
   loading_arc: {type: float, unit: deg, default: 15.0, min: 0, exclusive_min: true, max: 90, doc: "the Brazilian jaws' loading arc 2α"}
   elastic_strain: {type: float, default: 2.0e-4, min: 0, exclusive_min: true, doc: "axial strain of the elastic runs (bonds unbreakable; dimensionless)"}
   fracture_curve: {type: path, optional: true, doc: "the lab's direct tension curve for G_f: CSV (header row) or Parquet with columns strain (dimensionless, tension positive) and stress (Pa), imported by content hash; needs the `fracture` input and fracture_final_strain; null: no G_f, the bonds stay brittle"}
+  fracture_specimen_column: {type: string, optional: true, doc: "column that numbers the lab's replicate specimens when fracture_curve holds several (gf_calibration's specimen_column): A_1 is their mean and their scatter enters G_f's σ over √m"}
   fracture_final_strain: {type: float, min: 0, exclusive_min: true, optional: true, doc: "A_1 and A_f are integrated to this axial strain (dimensionless), past the peak of every G_f candidate (gf_calibration's final_strain)"}
   gf_low: {type: float, unit: J/m², min: 0, exclusive_min: true, default: 5.0, doc: "lower end of the G_f range sampled"}
   gf_high: {type: float, unit: J/m², min: 0, exclusive_min: true, default: 80.0, doc: "upper end of the G_f range sampled"}

@@ -49,46 +49,56 @@ struct Twin {
     history: String,
 }
 
-/// The "experiment": `test` (tension_test or compression_test) on packing
-/// seed 99 at G_f* with the softening law; the model: the same test on seed
-/// 7, calibrated on an ensemble of 3 packings (seeds 7, 1007, 2007).
-fn twin(test: &str, load: &str, final_strain: f64, lo: f64, hi: f64) -> Twin {
+/// The lab's replicate specimens of the "experiment": five packings, none of
+/// them the model's.
+const SPECIMENS: [u64; 5] = [99, 98, 97, 96, 95];
+
+/// The "experiment": `test` (tension_test or compression_test) at G_f* with
+/// the softening law on the packings of `SPECIMENS`, one curve each in one
+/// file; the model: the same test on seed 7, calibrated on an ensemble of
+/// `packings` packings (seeds 7, 1007, 2007, …).
+fn twin(test: &str, load: &str, final_strain: f64, range: (f64, f64), packings: usize) -> Twin {
+    let (lo, hi) = range;
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    write(
-        d,
-        "truth.yaml",
-        &format!(
-            "stages:\n{}  truth:\n    uses: {test}\n    inputs: {{packing: tpack}}\n    with: {{alpha: 1.6, nu: 0.22, bond_law: softening, fracture_energy: {G_STAR}, {load}, stop_drop: 1.0e-6, max_strain: {}}}\n",
-            fine_pack("tpack", 99),
+    let mut truth = String::from("stages:\n");
+    for seed in SPECIMENS {
+        truth += &fine_pack(&format!("tpack{seed}"), seed);
+        truth += &format!(
+            "  truth{seed}:\n    uses: {test}\n    inputs: {{packing: tpack{seed}}}\n    with: {{alpha: 1.6, nu: 0.22, bond_law: softening, fracture_energy: {G_STAR}, {load}, stop_drop: 1.0e-6, max_strain: {}}}\n",
             final_strain * 1.05
-        ),
-    );
+        );
+    }
+    write(d, "truth.yaml", &truth);
     let t = run_json(d, "truth.yaml", &[]);
-    let series = stage(&t, "truth")["outputs"]["series"]
-        .as_str()
-        .unwrap()
-        .to_string();
-    let csv = export(d, &series, Some("axial_strain,axial_stress"));
-    // A fully broken specimen stops early: integrate to the curve's end at
+    let mut curves = String::from("specimen,strain,stress\n");
+    // A fully broken specimen stops early: integrate to the curves' end at
     // most.
-    let end: f64 = csv
-        .lines()
-        .last()
-        .and_then(|l| l.split(',').next())
-        .and_then(|x| x.parse().ok())
-        .unwrap();
+    let mut end = f64::INFINITY;
+    for (k, seed) in SPECIMENS.iter().enumerate() {
+        let series = stage(&t, &format!("truth{seed}"))["outputs"]["series"]
+            .as_str()
+            .unwrap()
+            .to_string();
+        let csv = export(d, &series, Some("axial_strain,axial_stress"));
+        let rows: Vec<&str> = csv.lines().skip(1).collect();
+        end = end.min(
+            rows.last()
+                .and_then(|l| l.split(',').next())
+                .and_then(|x| x.parse().ok())
+                .unwrap(),
+        );
+        for r in rows {
+            curves += &format!("{k},{r}\n");
+        }
+    }
     let final_strain = final_strain.min(end);
-    write(
-        d,
-        "curve.csv",
-        &csv.replacen("axial_strain,axial_stress", "strain,stress", 1),
-    );
+    write(d, "curve.csv", &curves);
     write(
         d,
         "gf.yaml",
         &format!(
-            "stages:\n{}  tmpl:\n    uses: {test}\n    inputs: {{packing: mpack}}\n    with: {{alpha: 1.6, nu: 0.22, bond_law: softening, fracture_energy: 1.0, {load}}}\n  gf:\n    uses: gf_calibration\n    inputs: {{template: tmpl}}\n    with: {{curve: curve.csv, x_unit: \"1\", y_unit: Pa, final_strain: {final_strain}, gf_low: {lo}, gf_high: {hi}, samples: 5, packings: 3}}\n",
+            "stages:\n{}  tmpl:\n    uses: {test}\n    inputs: {{packing: mpack}}\n    with: {{alpha: 1.6, nu: 0.22, bond_law: softening, fracture_energy: 1.0, {load}}}\n  gf:\n    uses: gf_calibration\n    inputs: {{template: tmpl}}\n    with: {{curve: curve.csv, specimen_column: specimen, x_unit: \"1\", y_unit: Pa, final_strain: {final_strain}, gf_low: {lo}, gf_high: {hi}, samples: 5, packings: {packings}}}\n",
             fine_pack("mpack", 7)
         ),
     );
@@ -113,8 +123,8 @@ fn tension() -> &'static Twin {
             "tension_test",
             "platen_velocity: 0.01, notch_depth: 0.01",
             5.5e-4,
-            2.0,
-            100.0,
+            (2.0, 100.0),
+            3,
         )
     })
 }
@@ -125,9 +135,9 @@ fn compression() -> &'static Twin {
         twin(
             "compression_test",
             "platen_velocity: 0.02",
-            1.5e-3,
-            5.0,
-            40.0,
+            1.0e-3,
+            (5.0, 40.0),
+            6,
         )
     })
 }
@@ -138,14 +148,16 @@ fn check_twin(label: &str, t: &Twin, max_sigmas: f64, max_rel_sigma: f64) {
     let g = stage(&t.doc, "gf");
     let (gf, sd) = (num(g, "gf"), num(g, "gf_std"));
     eprintln!(
-        "{label} twin: G_f {gf:.3} ± {sd:.3} J/m² (G_f* {G_STAR}; error {:+.2} %, {:.2} σ), {} evaluations, {} DEM runs, trend/noise {:.1}, f_noise {:.3e} J/m³, A_1 {:.4e} J/m³",
+        "{label} twin: G_f {gf:.3} ± {sd:.3} J/m² (G_f* {G_STAR}; error {:+.2} %, {:.2} σ), {} evaluations, {} DEM runs, trend/noise {:.1}, f_noise {:.3e} J/m³, A_1 {:.4e} J/m³ (specimens' spread {:.3e}), a_noise {:.3e} J/m³",
         100.0 * (gf / G_STAR - 1.0),
         (gf - G_STAR).abs() / sd,
         num(g, "evaluations"),
         num(g, "dem_runs"),
         num(g, "trend_over_noise"),
         num(g, "f_noise"),
-        num(g, "a_1")
+        num(g, "a_1"),
+        num(g, "a_1_spread"),
+        num(g, "a_noise")
     );
     assert_eq!(g["summary"]["identifiable"], true);
     assert!(
@@ -160,24 +172,30 @@ fn check_twin(label: &str, t: &Twin, max_sigmas: f64, max_rel_sigma: f64) {
     );
     assert!(sd > 0.0, "{label}: σ must be measured, not zero");
     assert!(num(g, "bracket_low") <= gf && gf <= num(g, "bracket_high"));
-    assert_eq!(num(g, "dem_runs"), 3.0 * num(g, "evaluations"));
+    assert_eq!(
+        num(g, "dem_runs"),
+        num(g, "packings") * num(g, "evaluations")
+    );
+    assert_eq!(num(g, "experiment_specimens"), SPECIMENS.len() as f64);
 }
 
 #[test]
 fn tension_twin_from_another_packing_recovers_gf_within_two_sigma() {
-    // σ is the realisation noise at the root: measured 11–12 % of G_f over
-    // five experiment packings (scripts/gf_twin_scatter.sh), whose estimates
-    // scatter by as much as the reported σ.
-    check_twin("tension", tension(), 2.0, 0.15);
+    // Five replicate specimens, none of them the model's packings. Measured:
+    // 20.16 ± 1.61 J/m² (8.0 %, 0.10σ). One specimen alone scatters by
+    // ≈ 13 % of G_f on this specimen size; over five the experiment's part
+    // of σ falls by √5.
+    check_twin("tension", tension(), 2.0, 0.10);
 }
 
 #[test]
 fn compression_twin_from_another_packing_recovers_gf_within_two_sigma() {
-    // Measured: 20.6 ± 3.0 J/m² for G_f* = 20 (+0.2σ), A_f to ε = 1.5e-3,
-    // well past the peak, where friction on the softened bonds carries the
-    // post-peak work. In compression damping, friction and stored energy
-    // carry most of the work, so one specimen pins G_f to ≈ 15 %.
-    check_twin("compression", compression(), 2.0, 0.2);
+    // Five replicate specimens, an ensemble of six, A_f to ε = 1e-3, past
+    // every candidate's peak. In compression damping, friction and stored
+    // energy carry most of the work and the realisation scatter grows with
+    // G_f: with three packings and A_f to 1.5e-3 the same twin gave
+    // 15.0 ± 5.1 J/m² (34 %).
+    check_twin("compression", compression(), 2.0, 0.10);
 }
 
 #[test]

@@ -73,6 +73,8 @@ pub struct ModelCalibrationParams {
     pub loading_arc: f64,
     pub elastic_strain: f64,
     pub fracture_curve: Option<String>,
+    /// Column numbering the lab's replicate specimens in `fracture_curve`.
+    pub fracture_specimen_column: Option<String>,
     pub fracture_final_strain: Option<f64>,
     /// J/m²
     pub gf_low: f64,
@@ -793,6 +795,9 @@ fn calibrate_fracture_energy(c: &mut Calibrator, m: &Micro) -> Result<GfOutcome,
     let (template, template_ran) = c.run("tension_test", t, &c.fracture[0])?;
     let mut g = Map::new();
     g.insert("curve".into(), json!(curve));
+    if let Some(column) = &p.fracture_specimen_column {
+        g.insert("specimen_column".into(), json!(column));
+    }
     g.insert("x_unit".into(), json!("1"));
     g.insert("y_unit".into(), json!("Pa"));
     g.insert("final_strain".into(), json!(final_strain));
