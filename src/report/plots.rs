@@ -802,28 +802,34 @@ fn gf_af_curve(ctx: &Ctx, i: usize) -> Result<String, String> {
 
 fn gf_curves(ctx: &Ctx, i: usize) -> Result<String, String> {
     let e = |e: crate::artifact::TableError| e.to_string();
-    let read = |name: &str| -> Result<Vec<(f64, f64)>, String> {
+    // points in µε and MPa, and the specimen of each (0 unless several)
+    type Curve = (Vec<(f64, f64)>, Vec<u32>);
+    let read = |name: &str| -> Result<Curve, String> {
         let (t, path) = ctx.table(i, name)?;
         let x = t.f64s(&path, "axial_strain").map_err(e)?;
         let y = t.f64s(&path, "axial_stress").map_err(e)?;
-        Ok(x.iter().zip(&y).map(|(a, b)| (a * 1e6, b * 1e-6)).collect())
+        let specimen = match t.column("specimen") {
+            Some(_) => t.u32s(&path, "specimen").map_err(e)?,
+            None => vec![0; x.len()],
+        };
+        let points = x.iter().zip(&y).map(|(a, b)| (a * 1e6, b * 1e-6)).collect();
+        Ok((points, specimen))
     };
-    let exp = read("experiment_curve")?;
-    let model = read("model_curve")?;
+    let (exp, specimen) = read("experiment_curve")?;
+    let (model, _) = read("model_curve")?;
     let root = ctx.num(i, "gf").unwrap_or(f64::NAN);
     // Several specimens: one line each (their rows follow one another).
-    let (t, path) = ctx.table(i, "experiment_curve")?;
-    let specimen = match t.column("specimen") {
-        Some(_) => t.u32s(&path, "specimen").map_err(e)?,
-        None => vec![0; exp.len()],
-    };
     let mut series: Vec<Series> = Vec::new();
     let mut start = 0;
     while start < exp.len() {
         let end = (start..exp.len())
             .find(|&k| specimen[k] != specimen[start])
             .unwrap_or(exp.len());
-        let label = if start == 0 { "experiment" } else { "" };
+        let label = match (start, specimen.last()) {
+            (0, Some(&last)) if last > 0 => format!("experiment ({} specimens)", last + 1),
+            (0, _) => "experiment".to_string(),
+            _ => String::new(),
+        };
         series.push(Series::new(
             label,
             exp[start..end].to_vec(),

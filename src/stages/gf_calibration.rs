@@ -766,7 +766,7 @@ fn uncertainty(evals: &[Eval], p: &GfParams, s: &Samples, r: &Root, x: &Experime
 }
 
 /// The experiment's realisation scatter σ_x and the noise of f,
-/// √(σ_x²/m + σ²/n) (method section 3.2, step 6), from one packing's scatter
+/// √(σ_x²/m + σ²/n) (method section 3.2, steps 6–7), from one packing's scatter
 /// σ = `local`, the ensemble size n and the m specimens; σ_x = σ with one
 /// specimen, else the larger of their spread and σ.
 fn f_noise(local: f64, packings: usize, x: &Experiment) -> (f64, f64) {
