@@ -182,18 +182,22 @@ fn check_twin(label: &str, t: &Twin, max_sigmas: f64, max_rel_sigma: f64) {
 #[test]
 fn tension_twin_from_another_packing_recovers_gf_within_two_sigma() {
     // Five replicate specimens, none of them the model's packings. Measured:
-    // 20.16 ± 1.61 J/m² (8.0 %, 0.10σ). One specimen alone scatters by
-    // ≈ 13 % of G_f on this specimen size; over five the experiment's part
-    // of σ falls by √5.
+    // 20.16 ± 1.61 J/m² (8.0 %, 0.10σ); the default pipeline's twin on the
+    // next two sets of five reports 8.5 and 11.7 % (scripts/gf_twin_scatter.sh).
+    // One specimen alone scatters by ≈ 13 % of G_f on this specimen size;
+    // over five the experiment's part of σ falls by √5.
     check_twin("tension", tension(), 2.0, 0.10);
 }
 
 #[test]
 fn compression_twin_from_another_packing_recovers_gf_within_two_sigma() {
     // Five replicate specimens, an ensemble of six, A_f to ε = 1e-3, past
-    // every candidate's peak. In compression damping, friction and stored
-    // energy carry most of the work and the realisation scatter grows with
-    // G_f: with three packings and A_f to 1.5e-3 the same twin gave
+    // every candidate's peak. Measured: 18.85 ± 1.68 J/m² (8.9 %, 0.68σ).
+    // This set is the favourable one: the next two sets of five (seeds
+    // 94–90, 89–85; pipelines/gf_compression.yaml) give 17.23 ± 1.97 (11.4 %)
+    // and 16.56 ± 2.15 (13.0 %), both within 2σ. In compression damping,
+    // friction and stored energy carry most of the work and the scatter
+    // grows with G_f: with three packings and A_f to 1.5e-3 this twin gave
     // 15.0 ± 5.1 J/m² (34 %).
     check_twin("compression", compression(), 2.0, 0.10);
 }
