@@ -369,6 +369,10 @@ pub fn report_json(r: &RunReport) -> Json {
 }
 
 fn print_run(r: &RunReport, dry: bool) {
+    // One buffered writer: stdout is line-buffered, and a 10⁵-instance
+    // report would otherwise be 10⁵ write calls.
+    use std::io::Write;
+    let mut out = std::io::BufWriter::new(std::io::stdout().lock());
     let mut k = 0;
     while k < r.stages.len() {
         let s = &r.stages[k];
@@ -383,7 +387,8 @@ fn print_run(r: &RunReport, dry: bool) {
             } else {
                 s.instance.clone()
             };
-            println!(
+            let _ = writeln!(
+                out,
                 "{:<10} {:<28} -  ({})",
                 "skipped",
                 label,
@@ -410,11 +415,12 @@ fn print_run(r: &RunReport, dry: bool) {
         } else {
             String::new()
         };
-        println!("{:<10} {:<28} {key}{wall}{why}", status, s.instance);
+        let _ = writeln!(out, "{:<10} {:<28} {key}{wall}{why}", status, s.instance);
         k += 1;
     }
     let verb = if dry { "plan" } else { "done" };
-    println!(
+    let _ = writeln!(
+        out,
         "{verb}: {} ran, {} cached, {} skipped, {} would run, {} failed in {:.3} s",
         r.count(Status::Ran),
         r.count(Status::Cached),
@@ -581,7 +587,14 @@ fn cmd_run(a: RunArgs, catalogue: &Catalogue) -> Result<(), Exit> {
             a.json,
         )?;
     }
-    first_failure_exit(&report)
+    let exit = first_failure_exit(&report);
+    // The plan and the report of a 10⁵-instance run are millions of small
+    // allocations, and the process is about to exit: the OS takes them back
+    // faster than freeing them one by one.
+    drop(engine);
+    std::mem::forget(report);
+    std::mem::forget(plan);
+    exit
 }
 
 /// The executor `--executor` names, with the SLURM flags.
@@ -616,6 +629,9 @@ fn run_options(
         executor,
         force: a.force.clone(),
         keep_going: a.keep_going,
+        // Text output shows no summaries: cached instances are then
+        // reported from the `last/` index, their manifests unread.
+        summaries: a.json,
     }
 }
 
@@ -824,11 +840,12 @@ fn cmd_status(
         ..RunOptions::default()
     };
     let r = engine.run(&plan, &opts).map_err(|e| bad(e.to_string()))?;
+    let last = crate::pipeline::last_index::LastIndex::load(&store, &plan.name);
     let rows: Vec<Json> = r
         .stages
         .iter()
         .map(|s| {
-            let state = match (s.status, store.last_key(&plan.name, &s.instance)) {
+            let state = match (s.status, last.key(&s.instance)) {
                 (Status::Cached, _) => "fresh",
                 (_, Some(_)) => "stale",
                 _ => "missing",

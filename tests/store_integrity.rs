@@ -544,3 +544,129 @@ fn an_object_path_replaced_by_a_directory_is_quarantined_and_the_object_rewritte
     let v = bpmcal_within(dir.path(), &["verify"], &[], 60);
     assert_eq!(v.status.code(), Some(0), "{}", stdout(&v));
 }
+
+/// Rewrite `p` with `bytes` (same length) and put its mtime back, as a
+/// careful hand edit or `touch -d` would: only ctime and the content move.
+fn rewrite_keeping_mtime(p: &Path, bytes: &[u8]) {
+    let mtime = std::fs::metadata(p).unwrap().modified().unwrap();
+    std::fs::write(p, bytes).unwrap();
+    std::fs::File::options()
+        .write(true)
+        .open(p)
+        .unwrap()
+        .set_modified(mtime)
+        .unwrap();
+    assert_eq!(std::fs::metadata(p).unwrap().modified().unwrap(), mtime);
+}
+
+/// A rerun trusts an instance whose manifest and objects have the
+/// fingerprints its `last/` index recorded, without re-hashing them (text
+/// mode does not even read the manifest; `--json` reads it for the summary
+/// without checking it again): an object or a manifest rewritten in place
+/// with its size and mtime kept must still be caught (ctime moves),
+/// recomputed, and never served, in both modes.
+#[test]
+fn a_file_rewritten_in_place_with_its_mtime_kept_is_not_trusted_by_the_fingerprint_fast_path() {
+    let dir = small_store();
+    let store = dir.path().join(".bpmcal");
+    for json in [false, true] {
+        // Fingerprints younger than the racy window are not recorded: age
+        // the files, then let a rerun record them.
+        std::thread::sleep(Duration::from_millis(2_300));
+        let out = bpmcal(dir.path(), &["run", "p.yaml"]);
+        assert!(stdout(&out).contains("0 ran, 2 cached"), "{}", stdout(&out));
+        let index = std::fs::read_to_string(store.join("last/p/INDEX")).unwrap();
+        assert_eq!(
+            index.lines().count(),
+            3,
+            "header and two instances:\n{index}"
+        );
+        assert!(
+            index
+                .lines()
+                .skip(1)
+                .all(|l| !l.split('\t').any(|f| f == "-")),
+            "every fingerprint recorded:\n{index}"
+        );
+        let first = run_json(dir.path(), "p.yaml", &[]);
+        assert_eq!(count(&first, "cached"), 2);
+        // A flipped byte in hex's particles object.
+        let obj = dir.path().join(
+            stage(&first, "hex")["outputs"]["particles"]
+                .as_str()
+                .unwrap(),
+        );
+        let mut bytes = std::fs::read(&obj).unwrap();
+        let mid = bytes.len() / 2;
+        bytes[mid] ^= 0x20;
+        rewrite_keeping_mtime(&obj, &bytes);
+        // A changed digit in sq's manifest summary.
+        let key = stage(&first, "sq")["key"].as_str().unwrap().to_string();
+        let mp = store.join(format!("instances/{key}.json"));
+        let text = std::fs::read_to_string(&mp).unwrap();
+        let n = stage(&first, "sq")["summary"]["particles"]
+            .as_u64()
+            .unwrap();
+        let edited = text.replacen(
+            &format!("\"particles\": {n}"),
+            &format!("\"particles\": {}", (n + 1) % 10 + n / 10 * 10),
+            1,
+        );
+        assert_ne!(edited, text);
+        assert_eq!(edited.len(), text.len());
+        rewrite_keeping_mtime(&mp, edited.as_bytes());
+        if json {
+            let again = run_json(dir.path(), "p.yaml", &[]);
+            assert_eq!(
+                stage(&again, "hex")["status"],
+                "ran",
+                "the rewritten object"
+            );
+            assert_eq!(
+                stage(&again, "sq")["status"],
+                "ran",
+                "the rewritten manifest"
+            );
+        } else {
+            let out = bpmcal(dir.path(), &["run", "p.yaml"]);
+            let s = stdout(&out);
+            assert!(out.status.success(), "{s}\n{}", stderr(&out));
+            for id in ["hex", "sq"] {
+                assert!(
+                    s.lines()
+                        .any(|l| l.starts_with("ran") && l.split_whitespace().nth(1) == Some(id)),
+                    "{id} must be recomputed:\n{s}"
+                );
+            }
+        }
+        let again = run_json(dir.path(), "p.yaml", &[]);
+        assert_eq!(count(&again, "cached"), 2);
+        assert_eq!(
+            stage(&again, "sq")["summary"]["particles"].as_u64(),
+            Some(n)
+        );
+        assert!(bpmcal_within(dir.path(), &["verify"], &[], 60)
+            .status
+            .success());
+    }
+}
+
+/// An index edited by hand (its checksum no longer holds) or replaced by
+/// garbage is ignored and rewritten; every result is then checked in full.
+#[test]
+fn an_edited_or_garbage_last_index_is_ignored_and_rewritten() {
+    let dir = small_store();
+    let store = dir.path().join(".bpmcal");
+    let idx = store.join("last/p/INDEX");
+    for garbage in [
+        b"bpmcal-last-index/1 00\nhex\tzz\n".as_slice(),
+        &[0xff, 0x00, 0x13],
+    ] {
+        std::fs::write(&idx, garbage).unwrap();
+        let out = bpmcal(dir.path(), &["run", "p.yaml"]);
+        assert!(stdout(&out).contains("0 ran, 2 cached"), "{}", stdout(&out));
+        let text = std::fs::read_to_string(&idx).unwrap();
+        assert!(text.starts_with("bpmcal-last-index/1 "), "{text}");
+        assert_eq!(text.lines().count(), 3, "{text}");
+    }
+}

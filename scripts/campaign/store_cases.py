@@ -86,8 +86,10 @@ def manifest_dir(s: Path) -> None:
 
 
 def last_garbage(s: Path) -> None:
-    for f in (s / "last").rglob("*.json"):
-        f.write_bytes(os.urandom(40))
+    # The per-pipeline INDEX and any per-id record an older version wrote.
+    for f in (s / "last").rglob("*"):
+        if f.is_file():
+            f.write_bytes(os.urandom(40))
 
 
 # (name, what it does, mutation, the instance `run` must recompute, whether
@@ -102,7 +104,7 @@ CORRUPTIONS = [
     ("manifest_random", "a manifest of random bytes", lambda s: manifest(s, "elastic[1]").write_bytes(os.urandom(300)), "elastic[1]", True, "MANIFEST"),
     ("manifest_hash_digit", "a wrong hex digit in an output hash", hash_digit, "elastic[1]", True, ""),
     ("manifest_deleted", "a deleted manifest (status must say never run)", lambda s: manifest(s, "pack[0]").unlink(), "pack[0]", False, ""),
-    ("last_garbage", "garbage in every last/* file", last_garbage, None, False, ""),
+    ("last_garbage", "garbage in every last/ file (the INDEX included)", last_garbage, None, False, ""),
     ("summary_tamper", "a changed digit of coordination_number in a summary", edit_summary, "pack[1]", True, ""),
     ("manifest_key_mismatch", "pack[0]'s manifest copied over pack[1]'s file", lambda s: shutil.copyfile(manifest(s, "pack[0]"), manifest(s, "pack[1]")), "pack[1]", True, "stored under key"),
     ("content_tamper", "an output's content hash zeroed", zero_content, "pack[0]", True, ""),
@@ -213,7 +215,7 @@ def symlinks(bin_: str, work: Path, log) -> list[H.Result]:
         # The files `run` rewrites (every last/ file, one deleted manifest),
         # with symlinks at each predictable temp name a writer could pick.
         cur = int(Path("/proc/sys/kernel/ns_last_pid").read_text())
-        targets = list((st / "last" / "small").glob("*.json")) + [manifest(st, "pack[0]")]
+        targets = [f for f in (st / "last" / "small").glob("*") if f.is_file()] + [manifest(st, "pack[0]")]
         for f in targets:
             f.unlink()
             for pid in range(cur + 1, cur + 100):

@@ -11,6 +11,7 @@ use std::sync::Arc;
 use serde::Serialize;
 use serde_json::Value as Json;
 
+use super::record::Record;
 use super::store::Manifest;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -284,7 +285,7 @@ impl fmt::Display for SkipReason {
 pub enum Outcome {
     Cached {
         key: String,
-        manifest: Arc<Manifest>,
+        record: Record,
     },
     Ran {
         key: String,
@@ -346,9 +347,11 @@ impl Outcome {
         }
     }
 
-    pub fn manifest(&self) -> Option<&Arc<Manifest>> {
+    /// What a cached or finished instance leaves its readers.
+    pub fn record(&self) -> Option<Record> {
         match self {
-            Outcome::Cached { manifest, .. } | Outcome::Ran { manifest, .. } => Some(manifest),
+            Outcome::Cached { record, .. } => Some(record.clone()),
+            Outcome::Ran { manifest, .. } => Some(Record::Full(manifest.clone())),
             _ => None,
         }
     }

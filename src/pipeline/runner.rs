@@ -21,9 +21,11 @@ use super::catalogue::Catalogue;
 use super::execute::Job;
 pub use super::executor::{Executor, Local};
 use super::key::instance_key;
+use super::last_index::LastIndex;
 use super::outcome::{DirtyReason, Failure, Outcome, SkipReason, Unusable};
 use super::progress::{heartbeat_interval, ProgressMode, ProgressUi};
 use super::queue::{JobQueue, SharedQueue};
+use super::record::Record;
 use super::spec::Plan;
 use super::stage::{InputRef, StageError};
 use super::store::{Manifest, Store, StoreError};
@@ -54,6 +56,10 @@ pub struct RunOptions {
     /// After a failure, go on starting instances that do not depend on it
     /// (true), or start nothing new (false).
     pub keep_going: bool,
+    /// Report every cached instance's summary (true), or (false) report a
+    /// cached instance whose files are unchanged by key and outputs alone,
+    /// never reading its manifest: what makes a no-op rerun cheap.
+    pub summaries: bool,
 }
 
 impl Default for RunOptions {
@@ -67,6 +73,7 @@ impl Default for RunOptions {
             executor: Arc::new(Local),
             force: vec![],
             keep_going: true,
+            summaries: true,
         }
     }
 }
@@ -89,9 +96,9 @@ pub fn default_jobs() -> usize {
 /// What a settled instance leaves for the instances that read it.
 enum Slot {
     Pending,
-    /// Its manifest, kept only while `readers` instances have yet to read it.
+    /// Its record, kept only while `readers` instances have yet to read it.
     Done {
-        manifest: Option<Arc<Manifest>>,
+        record: Option<Record>,
         readers: u32,
     },
     /// Not computed and not failed (dry run, not needed, not started):
@@ -114,10 +121,19 @@ struct RunState<'r> {
     /// The first instance that failed (`--keep-going=false` starts nothing
     /// after it).
     first_failure: Mutex<Option<String>>,
+    /// The pipeline's `last/` index: each id's last key, and the
+    /// fingerprints of what was checked.
+    last: LastIndex,
 }
 
 impl<'r> RunState<'r> {
-    fn new(plan: &'r Plan, opts: &'r RunOptions, needed: Vec<bool>, forced: Vec<bool>) -> Self {
+    fn new(
+        plan: &'r Plan,
+        opts: &'r RunOptions,
+        sets: (Vec<bool>, Vec<bool>),
+        last: LastIndex,
+    ) -> Self {
+        let (needed, forced) = sets;
         let n = plan.instances.len();
         let queue = JobQueue::for_plan(plan);
         let readers = (0..n).map(|i| queue.dependent_count(i) as u32).collect();
@@ -131,6 +147,7 @@ impl<'r> RunState<'r> {
             slots: (0..n).map(|_| Mutex::new(Slot::Pending)).collect(),
             reports: (0..n).map(|_| Mutex::new(None)).collect(),
             first_failure: Mutex::new(None),
+            last,
         }
     }
 
@@ -154,9 +171,9 @@ impl<'r> RunState<'r> {
     }
 }
 
-/// The settled upstream manifests of an instance, per input name in the
-/// plan's order: (upstream index, selected output, manifest).
-type Sources = BTreeMap<String, Vec<(usize, Option<String>, Arc<Manifest>)>>;
+/// The settled upstream records of an instance, per input name in the
+/// plan's order: (upstream index, selected output, record).
+type Sources = BTreeMap<String, Vec<(usize, Option<String>, Record)>>;
 
 pub struct Runner<'a> {
     pub catalogue: &'a Catalogue,
@@ -213,10 +230,16 @@ impl<'a> Runner<'a> {
         } else {
             Some(self.lock(opts.wait_lock)?)
         };
-        let run = RunState::new(plan, opts, needed, forced);
+        let last = LastIndex::load(self.store, &self.pipeline);
+        let run = RunState::new(plan, opts, (needed, forced), last);
         self.ui.overall(plan.instances.len() as u64);
         self.drive(&run);
         self.ui.clear();
+        if !opts.dry_run {
+            if let Err(e) = run.last.flush(self.store) {
+                eprintln!("bpmcal: warning: the run's last/ index was not written: {e}");
+            }
+        }
         Ok(RunReport {
             pipeline: plan.name.clone(),
             stages: run.into_reports(),
@@ -373,19 +396,27 @@ impl<'a> Runner<'a> {
             script: None,
         };
         let slot = match outcome {
-            Outcome::Cached { manifest, .. } | Outcome::Ran { manifest, .. } => {
+            Outcome::Cached {
+                record: Record::Unchanged { key, outputs },
+                ..
+            } => {
+                r.outputs = self.output_paths(&outputs);
+                let record = Record::Unchanged { key, outputs };
+                Slot::Done {
+                    record: (readers > 0).then_some(record),
+                    readers,
+                }
+            }
+            Outcome::Cached {
+                record: Record::Full(manifest),
+                ..
+            }
+            | Outcome::Ran { manifest, .. } => {
                 if r.status == Status::Ran {
                     r.wall_s = manifest.wall_s;
                 }
-                r.outputs = manifest
-                    .outputs
-                    .iter()
-                    .map(|(k, o)| {
-                        let path = self.store.object_path(&o.hash, &o.format);
-                        (k.clone(), path.display().to_string())
-                    })
-                    .collect();
-                let kept = (readers > 0).then(|| manifest.clone());
+                r.outputs = self.output_paths(&manifest.outputs);
+                let kept = (readers > 0).then(|| Record::Full(manifest.clone()));
                 match Arc::try_unwrap(manifest) {
                     Ok(m) => {
                         r.summary = m.summary;
@@ -399,7 +430,7 @@ impl<'a> Runner<'a> {
                     }
                 }
                 Slot::Done {
-                    manifest: kept,
+                    record: kept,
                     readers,
                 }
             }
@@ -436,22 +467,34 @@ impl<'a> Runner<'a> {
             };
         }
         let key = instance_key(&inst.uses, decl.version, &inst.params, &hashes);
+        if let Some(record) = self.unchanged(run, i, &key) {
+            return Outcome::Cached { key, record };
+        }
         let reason = match self.dirty(run, i, &key, &hashes, decl.version) {
             Ok(manifest) => {
-                let _ = self.store.set_last_key(&self.pipeline, &inst.id, &key);
+                run.last.record_checked(self.store, &inst.id, &manifest);
                 return Outcome::Cached {
                     key,
-                    manifest: Arc::new(manifest),
+                    record: Record::Full(Arc::new(manifest)),
                 };
             }
             Err(reason) => reason,
+        };
+        let inputs = match self.input_refs(run.plan, &sources) {
+            Ok(inputs) => inputs,
+            Err(e) => {
+                return Outcome::Failed {
+                    key: Some(key),
+                    failure: Failure::Failed(format!("reading an input's manifest: {e}")),
+                }
+            }
         };
         let jobs = run.opts.jobs.max(1);
         let job = Job {
             id: &inst.id,
             uses: &inst.uses,
             params: &inst.params,
-            inputs: self.input_refs(run.plan, &sources),
+            inputs,
             hashes,
             input_keys,
             key,
@@ -492,7 +535,7 @@ impl<'a> Runner<'a> {
             });
         }
         // Each upstream once, however often this instance reads it.
-        let mut got: HashMap<usize, Arc<Manifest>> = HashMap::new();
+        let mut got: HashMap<usize, Record> = HashMap::new();
         for u in ups() {
             got.entry(u).or_insert_with(|| take_reader(&run.slots[u]));
         }
@@ -505,6 +548,25 @@ impl<'a> Runner<'a> {
             sources.insert(name.clone(), list);
         }
         Ok(sources)
+    }
+
+    /// A cached instance's record straight from the `last/` index, when
+    /// its manifest and objects are unchanged since a run checked them
+    /// (the manifest read as well when the report wants summaries).
+    fn unchanged(&self, run: &RunState, i: usize, key: &str) -> Option<Record> {
+        if run.forced[i] {
+            return None;
+        }
+        let id = &run.plan.instances[i].id;
+        if run.opts.summaries {
+            let m = run.last.unchanged_manifest(self.store, id, key)?;
+            return Some(Record::Full(Arc::new(m)));
+        }
+        let outputs = run.last.unchanged(self.store, id, key)?;
+        Some(Record::Unchanged {
+            key: key.to_string(),
+            outputs,
+        })
     }
 
     /// Why the instance must run, or its intact cached manifest.
@@ -522,7 +584,7 @@ impl<'a> Runner<'a> {
         let inst = &run.plan.instances[i];
         match self.cached(key) {
             Ok(Some(m)) => Ok(m),
-            Ok(None) => Err(self.stale_reason(&inst.id, &inst.params, hashes, version)),
+            Ok(None) => Err(self.stale_reason(&run.last, &inst.id, &inst.params, hashes, version)),
             Err(u) => Err(DirtyReason::Unusable(u)),
         }
     }
@@ -546,7 +608,10 @@ impl<'a> Runner<'a> {
         let result = run.opts.executor.run(self, job, settings);
         match result {
             Ok(m) => {
-                let _ = self.store.set_last_key(&self.pipeline, &inst.id, &key);
+                run.last.record_checked(self.store, &inst.id, &m);
+                if let Err(e) = run.last.flush_every(self.store, INDEX_FLUSH_EVERY) {
+                    eprintln!("bpmcal: warning: the run's last/ index was not written: {e}");
+                }
                 Outcome::Ran {
                     key,
                     manifest: Arc::new(m),
@@ -563,16 +628,35 @@ impl<'a> Runner<'a> {
         }
     }
 
-    /// The inputs as the stage sees them.
-    fn input_refs(&self, plan: &Plan, sources: &Sources) -> BTreeMap<String, Vec<InputRef>> {
-        sources
+    /// The inputs as the stage sees them (reading any upstream manifest
+    /// not yet in hand).
+    fn input_refs(
+        &self,
+        plan: &Plan,
+        sources: &Sources,
+    ) -> Result<BTreeMap<String, Vec<InputRef>>, StoreError> {
+        let mut out = BTreeMap::new();
+        for (name, list) in sources {
+            let mut refs = Vec::with_capacity(list.len());
+            for (u, only, record) in list {
+                let m = record.manifest(self.store)?;
+                refs.push(self.input_ref(&plan.instances[*u].id, &m, only.as_deref()));
+            }
+            out.insert(name.clone(), refs);
+        }
+        Ok(out)
+    }
+
+    /// Output name -> object path, for the report.
+    fn output_paths(
+        &self,
+        outputs: &BTreeMap<String, super::store::OutputRecord>,
+    ) -> BTreeMap<String, String> {
+        outputs
             .iter()
-            .map(|(name, list)| {
-                let refs = list
-                    .iter()
-                    .map(|(u, out, m)| self.input_ref(&plan.instances[*u].id, m, out.as_deref()))
-                    .collect();
-                (name.clone(), refs)
+            .map(|(k, o)| {
+                let path = self.store.object_path(&o.hash, &o.format);
+                (k.clone(), path.display().to_string())
             })
             .collect()
     }
@@ -623,12 +707,13 @@ impl<'a> Runner<'a> {
     /// Why the instance with id `id` and a new key is stale.
     fn stale_reason(
         &self,
+        last: &LastIndex,
         id: &str,
         params: &serde_json::Map<String, Json>,
         hashes: &BTreeMap<String, Vec<String>>,
         version: u32,
     ) -> DirtyReason {
-        let Some(old_key) = self.store.last_key(&self.pipeline, id) else {
+        let Some(old_key) = last.key(id) else {
             return DirtyReason::NeverRun;
         };
         let Ok(Some(old)) = self.store.read_manifest(&old_key) else {
@@ -711,7 +796,7 @@ fn input_hashes(
         let mut hv = Vec::new();
         for (_, only, m) in list {
             let selected = m
-                .outputs
+                .outputs()
                 .iter()
                 .filter(|(n, _)| only.as_deref().is_none_or(|o| o == n.as_str()));
             hv.extend(selected.map(|(_, o)| o.content.clone()));
@@ -719,7 +804,7 @@ fn input_hashes(
         hashes.insert(name.clone(), hv);
         keys.insert(
             name.clone(),
-            list.iter().map(|(_, _, m)| m.key.clone()).collect(),
+            list.iter().map(|(_, _, m)| m.key().to_string()).collect(),
         );
     }
     (hashes, keys)
@@ -727,18 +812,23 @@ fn input_hashes(
 
 /// A settled instance's manifest for one of its readers; the slot lets go
 /// of it once the last reader has it.
-fn take_reader(slot: &Mutex<Slot>) -> Arc<Manifest> {
+fn take_reader(slot: &Mutex<Slot>) -> Record {
     let mut s = relock(slot);
-    let Slot::Done { manifest, readers } = &mut *s else {
+    let Slot::Done { record, readers } = &mut *s else {
         unreachable!("inputs are read only from settled instances");
     };
-    let m = manifest.clone().expect("kept while it has readers");
+    let m = record.clone().expect("kept while it has readers");
     *readers = readers.saturating_sub(1);
     if *readers == 0 {
-        *manifest = None;
+        *record = None;
     }
     m
 }
+
+/// How often a run rewrites its `last/` index while instances finish (a
+/// killed run loses at most this much of its record; the end of the run
+/// always writes it).
+const INDEX_FLUSH_EVERY: std::time::Duration = std::time::Duration::from_secs(5);
 
 /// A mutex's guard even when a panicking thread poisoned it (the engine's
 /// state stays consistent: every update is a single assignment).

@@ -5,7 +5,7 @@
 //!   LOCK                      advisory lock (flock), held by a running `run`
 //!   objects/ab/<hash>.<ext>   artifacts, named by the blake3 hash of their bytes
 //!   instances/<key>.json      one manifest per finished stage instance
-//!   last/<pipeline>/<id>.json the last key recorded for an instance id (for "why stale")
+//!   last/<pipeline>/INDEX     each instance id's last key and checked fingerprints (last_index.rs)
 //!   tmp/<unique>/             scratch directories of running stages
 //! ```
 //! A stage writes into `tmp/`; its outputs are hashed and renamed into
@@ -611,36 +611,10 @@ impl Store {
         Ok(self.scan_manifests()?.0)
     }
 
-    fn last_path(&self, pipeline: &str, id: &str) -> PathBuf {
-        // One path component each, never `.` or `..`.
-        let safe = |s: &str| {
-            let t = s.replace(['/', '\\', '[', ']', '\0'], "_");
-            if t.is_empty() || t.starts_with('.') {
-                format!("_{t}")
-            } else {
-                t
-            }
-        };
-        self.root
-            .join("last")
-            .join(safe(pipeline))
-            .join(format!("{}.json", safe(id)))
-    }
-
-    /// Key last recorded for an instance id of a pipeline.
-    pub fn last_key(&self, pipeline: &str, id: &str) -> Option<String> {
-        read_small(&self.last_path(pipeline, id), 4096)
-            .ok()
-            .map(|b| String::from_utf8_lossy(&b).trim().to_string())
-            .filter(|k| is_hex_hash(k))
-    }
-
-    pub fn set_last_key(&self, pipeline: &str, id: &str, key: &str) -> Result<(), StoreError> {
-        if self.last_key(pipeline, id).as_deref() == Some(key) {
-            return Ok(());
-        }
-        let p = self.last_path(pipeline, id);
-        self.write_atomic(&p, key.as_bytes())
+    /// The directory of a pipeline's `last/` records (one path component
+    /// under `last/`, never `.` or `..`).
+    pub fn last_dir(&self, pipeline: &str) -> PathBuf {
+        self.root.join("last").join(safe_component(pipeline))
     }
 
     /// Everything `gc` would touch, checked before anything is removed: the
@@ -885,6 +859,26 @@ pub struct GcReport {
 }
 
 /// RFC 3339 UTC time stamp (manifests only; never in artifacts).
+/// `s` as one path component: separators replaced, never `.` or `..`.
+fn safe_component(s: &str) -> String {
+    let t = s.replace(['/', '\\', '[', ']', '\0'], "_");
+    if t.is_empty() || t.starts_with('.') {
+        format!("_{t}")
+    } else {
+        t
+    }
+}
+
+/// The key an older bpmcal recorded for instance `id` in the per-id
+/// record `DIR/<id>.json` (see `last_index.rs` for today's index).
+pub fn read_last_record(dir: &Path, id: &str) -> Option<String> {
+    let p = dir.join(format!("{}.json", safe_component(id)));
+    read_small(&p, 4096)
+        .ok()
+        .map(|b| String::from_utf8_lossy(&b).trim().to_string())
+        .filter(|k| is_hex_hash(k))
+}
+
 pub fn now_utc() -> String {
     let d = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
