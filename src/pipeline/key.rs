@@ -44,16 +44,18 @@ pub fn instance_key(
     params: &serde_json::Map<String, Json>,
     inputs: &BTreeMap<String, Vec<String>>,
 ) -> String {
-    let mut h = blake3::Hasher::new();
-    h.update(KEY_DOMAIN.as_bytes());
     let doc = KeyDoc {
         inputs,
         params,
         stage,
         version,
     };
-    serde_json::to_writer(&mut h, &doc).expect("JSON values serialise");
-    h.finalize().to_hex().to_string()
+    // Serialised into one buffer and hashed in one call: the serialiser's
+    // many small writes straight into the hasher cost more than the copy.
+    let mut buf = Vec::with_capacity(2048);
+    buf.extend_from_slice(KEY_DOMAIN.as_bytes());
+    serde_json::to_writer(&mut buf, &doc).expect("JSON values serialise");
+    blake3::hash(&buf).to_hex().to_string()
 }
 
 #[cfg(test)]

@@ -917,16 +917,23 @@ fn expand_stage(
         instances.len() as f64 + combos.len() as f64 * fan_members.len() as f64,
     )
     .map_err(|m| cx.err(Some(&name), Some("sweep"), m))?;
+    // What every instance shares is resolved once; each instance then
+    // checks only its own swept values.
+    let mut fixed_given = given;
+    for key in &sweep.keys {
+        fixed_given.remove(key);
+    }
+    let base = resolve_params(cx, &name, decl, fixed_given, d.shared, &sweep.keys)?;
     let mut k = 0;
     for member in &fan_members {
         for combo in combos {
-            let mut params = given.clone();
+            let mut params = base.clone();
             let mut sweep_values = serde_json::Map::new();
             for (key, val) in sweep.keys.iter().zip(combo) {
-                params.insert(key.clone(), val.clone());
+                let v = resolve_param(cx, &name, decl, key, val, d.shared)?;
+                params.insert(key.clone(), v);
                 sweep_values.insert(key.clone(), val.clone());
             }
-            let params = resolve_params(cx, &name, decl, params, d.shared)?;
             let mut inputs = fixed.clone();
             if let (Some((iname, _)), Some((m, out))) = (&fan, member) {
                 inputs.insert(iname.clone(), vec![(*m, out.clone())]);
@@ -1098,8 +1105,9 @@ fn grid(lists: &[Vec<Json>]) -> Vec<Vec<Json>> {
     out
 }
 
-/// Fill defaults, substitute references, type- and range-check every
-/// parameter, reject unknown ones.
+/// `given` checked against the stage type and completed with defaults;
+/// parameters in `later` are left out (each instance sets them itself,
+/// through [`resolve_param`]).
 #[allow(clippy::result_large_err)]
 fn resolve_params(
     cx: &Ctx,
@@ -1107,41 +1115,15 @@ fn resolve_params(
     decl: &super::catalogue::StageDecl,
     given: serde_json::Map<String, Json>,
     shared: &serde_json::Map<String, Json>,
+    later: &[String],
 ) -> Result<serde_json::Map<String, Json>, SpecError> {
     let mut out = serde_json::Map::new();
     for (k, v) in &given {
-        if k.is_empty() {
-            return Err(cx.err(
-                Some(stage),
-                Some("with"),
-                "empty parameter name under `with:` (expected a parameter of the stage type)",
-            ));
-        }
-        let Some(pd) = decl.param(k) else {
-            let known: Vec<&str> = decl.params.iter().map(|(n, _)| n.as_str()).collect();
-            return Err(cx.err(
-                Some(stage),
-                Some(k),
-                format!(
-                    "unknown parameter `{k}` for stage type `{}` (parameters: {})",
-                    decl.name,
-                    known.join(", ")
-                ),
-            ));
-        };
-        let v = substitute(v, shared).map_err(|m| cx.err(Some(stage), Some(k), m))?;
-        let v = check_value(pd, &v).map_err(|m| {
-            let unit = pd
-                .unit
-                .as_deref()
-                .map(|u| format!(" [{u}]"))
-                .unwrap_or_default();
-            cx.err(Some(stage), Some(k), format!("{m}{unit}"))
-        })?;
+        let v = resolve_param(cx, stage, decl, k, v, shared)?;
         out.insert(k.clone(), v);
     }
     for (k, pd) in &decl.params {
-        if out.contains_key(k) {
+        if out.contains_key(k) || later.contains(k) {
             continue;
         }
         match default_value(pd) {
@@ -1158,6 +1140,47 @@ fn resolve_params(
         }
     }
     Ok(out)
+}
+
+/// One given parameter, checked against its declaration (shared values
+/// substituted, numbers normalised).
+#[allow(clippy::result_large_err)]
+fn resolve_param(
+    cx: &Ctx,
+    stage: &str,
+    decl: &super::catalogue::StageDecl,
+    k: &str,
+    v: &Json,
+    shared: &serde_json::Map<String, Json>,
+) -> Result<Json, SpecError> {
+    if k.is_empty() {
+        return Err(cx.err(
+            Some(stage),
+            Some("with"),
+            "empty parameter name under `with:` (expected a parameter of the stage type)",
+        ));
+    }
+    let Some(pd) = decl.param(k) else {
+        let known: Vec<&str> = decl.params.iter().map(|(n, _)| n.as_str()).collect();
+        return Err(cx.err(
+            Some(stage),
+            Some(k),
+            format!(
+                "unknown parameter `{k}` for stage type `{}` (parameters: {})",
+                decl.name,
+                known.join(", ")
+            ),
+        ));
+    };
+    let v = substitute(v, shared).map_err(|m| cx.err(Some(stage), Some(k), m))?;
+    check_value(pd, &v).map_err(|m| {
+        let unit = pd
+            .unit
+            .as_deref()
+            .map(|u| format!(" [{u}]"))
+            .unwrap_or_default();
+        cx.err(Some(stage), Some(k), format!("{m}{unit}"))
+    })
 }
 
 /// Kahn's algorithm over declared stages; on a cycle, returns its stages in
