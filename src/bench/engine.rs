@@ -169,6 +169,14 @@ fn scale(quick: bool, exe: &Path, rows: &mut Vec<Row>) -> Result<(), String> {
         let dir = tempfile_dir()?;
         std::fs::write(dir.join("p.yaml"), sweep_text(n)).map_err(|e| e.to_string())?;
         let (cold, _) = timed_run(&dir, exe, &[], false)?;
+        // A rerun trusts files by the fingerprints the last run recorded,
+        // and files younger than the racy window get none: wait it out, let
+        // one rerun check every file in full and record them (timed on its
+        // own), then time the no-op reruns a user sees.
+        std::thread::sleep(std::time::Duration::from_secs_f64(
+            crate::pipeline::last_index::RACY_S as f64 + 0.2,
+        ));
+        let (first, _) = timed_run(&dir, exe, &[], false)?;
         let reps = if n >= 100_000 { 3 } else { 5 };
         let noop: Vec<f64> = (0..reps)
             .map(|_| timed_run(&dir, exe, &[], false).map(|r| r.0))
@@ -204,10 +212,10 @@ fn scale(quick: bool, exe: &Path, rows: &mut Vec<Row>) -> Result<(), String> {
             resolution: format!("{n} instances"),
             time_s: t_noop,
             error: None,
-            reference: "all cached; wall time of `bpmcal run` as a process (stdout to a file), median of runs".into(),
+            reference: "all cached, fingerprints recorded; wall time of `bpmcal run` as a process (stdout to a file), median of runs".into(),
             note: super::note(
                 &format!(
-                    "{:.1} µs per instance; {}peak RSS {:.0} MiB{per_instance}; cold run {cold:.1} s",
+                    "{:.1} µs per instance; {}peak RSS {:.0} MiB{per_instance}; cold run {cold:.1} s; first rerun (checks in full what the cold run left unfingerprinted, its files younger than 2 s) {first:.2} s",
                     t_noop / n as f64 * 1e6,
                     growth(t_noop, prev.map(|p| p.1)),
                     rss as f64 / (1 << 20) as f64
