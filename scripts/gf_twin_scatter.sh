@@ -6,11 +6,14 @@
 # (data/make_experiment_curve.sh). Each argument is one experiment: a
 # comma-separated set of packing seeds, one specimen each (default: three
 # sets of five, 99,98,97,96,95 94,93,92,91,90 89,88,87,86,85; a single seed
-# is a one-specimen experiment). Prints one line per experiment: G_f ± σ,
-# the error in σ, and the fraction within 1σ and 2σ. One store for all, so
-# the model's ensemble runs that coincide are computed once.
+# is a one-specimen experiment). `SEEDS:M` also moves the model's template
+# packing to seed M, so its ensemble (M, M+1000, ...) is another draw too:
+# experiments that share one ensemble share its error, and only independent
+# ensembles measure the calibration's scatter. Prints one line per
+# experiment: G_f ± σ, the error in σ, and the fraction within 1σ and 2σ.
+# One store for all, so runs that coincide are computed once.
 #
-#   bash scripts/gf_twin_scatter.sh [SEED[,SEED...] ...]
+#   bash scripts/gf_twin_scatter.sh [SEED[,SEED...][:MODEL_SEED] ...]
 #   (BPMCAL, BPMCAL_STORE, BPMCAL_PIPELINE honoured)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -23,11 +26,27 @@ sets=("$@")
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 printf 'seeds,gf,gf_std,evaluations\n' > "$tmp/rows.csv"
-for set in "${sets[@]}"; do
+for arg in "${sets[@]}"; do
+  set=${arg%%:*}
+  model=""
+  [ "$set" = "$arg" ] || model=${arg#*:}
   # the experiment: the pipeline's model on the packings of `set`
   OUT="$tmp/experiment_curve.csv" bash data/make_experiment_curve.sh ${set//,/ } > /dev/null
-  # the calibration: the pipeline with these curves
+  # the calibration: the pipeline with these curves (and its template
+  # packing at seed `model`, when given)
   sed "s#curve: [^,]*,#curve: $tmp/experiment_curve.csv,#" "$pipeline" > "$tmp/gf.yaml"
+  if [ -n "$model" ]; then
+    python3 - "$tmp/gf.yaml" "$model" <<'PY'
+import re, sys
+p, seed = sys.argv[1], sys.argv[2]
+text = open(p).read()
+head, sep, rest = text.partition("  tpack:")
+body, n = re.subn(r"seed: \d+", f"seed: {seed}", rest, count=1)
+assert sep and n == 1, "the pipeline has no `tpack` stage with a seed"
+open(p, "w").write(head + sep + body)
+PY
+    set="$set (model seed $model)"
+  fi
   "$bin" run "$tmp/gf.yaml" --target gf --json --store "$BPMCAL_STORE" |
     python3 -c "import json,sys; d=json.load(sys.stdin); g=[s for s in d['stages'] if s['instance']=='gf'][0]['summary']; print('${set//,/ },%r,%r,%d' % (g['gf'], g['gf_std'], g['evaluations']))" >> "$tmp/rows.csv"
   tail -1 "$tmp/rows.csv"

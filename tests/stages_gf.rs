@@ -193,9 +193,13 @@ fn tension_twin_from_another_packing_recovers_gf_within_two_sigma() {
 fn compression_twin_from_another_packing_recovers_gf_within_two_sigma() {
     // Five replicate specimens, an ensemble of six, A_f to ε = 1e-3, past
     // every candidate's peak. Measured: 18.85 ± 1.68 J/m² (8.9 %, 0.68σ).
-    // This set is the favourable one: the next two sets of five (seeds
-    // 94–90, 89–85; pipelines/gf_compression.yaml) give 17.23 ± 1.97 (11.4 %)
-    // and 16.56 ± 2.15 (13.0 %), both within 2σ. In compression damping,
+    // Against these six model packings the next two sets of five (seeds
+    // 94–90, 89–85) give 17.23 ± 1.97 (11.4 %) and 16.56 ± 2.15 (13.0 %),
+    // both within 2σ and all three low: the six packings are one draw
+    // 1.8σ high in A_f, shared by the sets. With their own ensembles
+    // (template seeds 8, 9, 10) the three sets give 21.48 ± 1.74, 19.09 ±
+    // 1.98 and 20.00 ± 1.82 (8.1–10.4 %, all within 1σ; README, "G_f
+    // twins"). In compression damping,
     // friction and stored energy carry most of the work and the scatter
     // grows with G_f: with three packings and A_f to 1.5e-3 this twin gave
     // 15.0 ± 5.1 J/m² (34 %).
