@@ -34,6 +34,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
+use super::runner::relock;
 use super::store::{is_hex_hash, Manifest, OutputRecord, Store, StoreError};
 
 const HEADER: &str = "bpmcal-last-index/1";
@@ -275,10 +276,6 @@ impl LastIndex {
         }
         self.flush(store)
     }
-}
-
-fn relock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
-    m.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
 }
 
 /// `\`, tab, newline and carriage return escaped, so an id is one field.

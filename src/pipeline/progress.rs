@@ -21,6 +21,7 @@ use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use serde_json::Value as Json;
 
 use super::outcome::{InstanceReport, Status};
+use super::runner::relock;
 use super::stage::Pace;
 
 /// How progress is shown.
@@ -90,10 +91,6 @@ impl StageBar {
             b.set_message(msg.to_string());
         }
     }
-}
-
-fn relock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
-    m.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
 }
 
 /// A line on stderr; a closed stderr is not an error of the run.

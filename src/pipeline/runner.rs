@@ -397,11 +397,10 @@ impl<'a> Runner<'a> {
         };
         let slot = match outcome {
             Outcome::Cached {
-                record: Record::Unchanged { key, outputs },
+                record: record @ Record::Unchanged { .. },
                 ..
             } => {
-                r.outputs = self.output_paths(&outputs);
-                let record = Record::Unchanged { key, outputs };
+                r.outputs = self.output_paths(record.outputs());
                 Slot::Done {
                     record: (readers > 0).then_some(record),
                     readers,
@@ -832,7 +831,7 @@ const INDEX_FLUSH_EVERY: std::time::Duration = std::time::Duration::from_secs(5)
 
 /// A mutex's guard even when a panicking thread poisoned it (the engine's
 /// state stays consistent: every update is a single assignment).
-fn relock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+pub(super) fn relock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
     m.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
 }
 
