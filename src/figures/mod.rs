@@ -698,6 +698,18 @@ impl XyChart {
 }
 
 impl XyChart {
+    /// Where the legend goes: the pinned corner, else [`Self::legend_corner`].
+    fn legend_position(
+        &self,
+        xr: (f64, f64),
+        yr: (f64, f64),
+        y2: Option<(f64, f64)>,
+    ) -> SeriesLabelPosition {
+        self.legend_pos
+            .clone()
+            .unwrap_or_else(|| self.legend_corner(xr, yr, y2))
+    }
+
     /// The plot corner where the legend box hides the fewest drawn samples.
     fn legend_corner(
         &self,
@@ -818,10 +830,7 @@ impl Figure for XyChart {
             .build_cartesian_2d(axis(x0, x1, lx), axis(y0, y1, ly))
             .map_err(rerr)?;
         let all = |_p: (f64, f64)| true;
-        let pos = self
-            .legend_pos
-            .clone()
-            .unwrap_or_else(|| self.legend_corner((x0, x1), (y0, y1), y2));
+        let pos = self.legend_position((x0, x1), (y0, y1), y2);
         // primary mesh, reference lines, series and notes (after the secondary
         // coordinate is attached, so the right label area belongs to it)
         macro_rules! primary {
@@ -915,11 +924,22 @@ pub fn line_chart(
     series: &[Series],
     secondary: Option<&SecondaryAxis>,
 ) -> Result<Rendered> {
-    let mut c = XyChart::new(title, x_label, y_label, series.to_vec());
-    c.secondary = secondary.cloned();
-    c.legend_pos = Some(SeriesLabelPosition::UpperLeft);
+    let c = line_chart_spec(title, x_label, y_label, series, secondary);
     c.ranges()?;
     render(path_stem, &c)
+}
+
+/// The chart [`line_chart`] draws (its legend in the least covered corner).
+fn line_chart_spec(
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    series: &[Series],
+    secondary: Option<&SecondaryAxis>,
+) -> XyChart {
+    let mut c = XyChart::new(title, x_label, y_label, series.to_vec());
+    c.secondary = secondary.cloned();
+    c
 }
 
 /// Points grouped by case (one [`Series`] per group, distinct colours and

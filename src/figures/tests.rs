@@ -361,3 +361,72 @@ fn failures_leave_nothing() {
     let _ = std::fs::remove_dir_all(with_suffix(&blocked, ".svg"));
     cleanup(&d, keep);
 }
+
+/// The G_f report's bug: `line_chart` pinned its legend to the upper left,
+/// over the peak of a softening curve that peaks early (the tension twin's
+/// five specimens), while the upper right held only a thin reference line.
+#[test]
+fn a_curve_that_peaks_early_keeps_the_line_charts_legend_off_its_peak() {
+    let eps: Vec<f64> = (0..=600).map(|k| k as f64).collect();
+    // linear to 1.4 MPa at 90 µε, then softening towards zero
+    let curve = |shift: f64| -> Vec<(f64, f64)> {
+        eps.iter()
+            .map(|&e| {
+                let s = if e < 90.0 {
+                    1.4 * e / 90.0
+                } else {
+                    1.4 * (-(e - 90.0 - shift) / 120.0).exp().min(1.0)
+                };
+                (e, s)
+            })
+            .collect()
+    };
+    let mut series: Vec<Series> = (0..5)
+        .map(|k| {
+            Series::new(
+                if k == 0 {
+                    "experiment (5 specimens)"
+                } else {
+                    ""
+                },
+                curve(10.0 * k as f64),
+                Style::line(Rgb::BLACK),
+            )
+        })
+        .collect();
+    series.push(Series::new(
+        "work integrated to 550 µε",
+        vec![(550.0, 0.0), (550.0, 1.4)],
+        Style {
+            color: Rgb::GREY,
+            draw: Draw::Dashed,
+            width: 1,
+        },
+    ));
+    let c = line_chart_spec(
+        "t",
+        "axial strain ε (µε)",
+        "axial stress σ (MPa)",
+        &series,
+        None,
+    );
+    let ((x0, x1), (y0, y1), y2) = c.ranges().unwrap();
+    let pos = c.legend_position((x0, x1), (y0, y1), y2);
+    assert!(
+        matches!(pos, SeriesLabelPosition::UpperRight),
+        "legend at {pos:?}, expected the empty upper right"
+    );
+    // and the public function renders without pinning a corner
+    let (d, keep) = out_dir("peak_legend");
+    let r = line_chart(
+        &d.join("gf_curves"),
+        "t",
+        "axial strain ε (µε)",
+        "axial stress σ (MPa)",
+        &series,
+        None,
+    )
+    .unwrap();
+    check(&r, Some((1000, 750)), &["experiment (5 specimens)"]);
+    cleanup(&d, keep);
+}

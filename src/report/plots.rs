@@ -850,11 +850,16 @@ fn gf_curves(ctx: &Ctx, i: usize) -> Result<String, String> {
             thin(Rgb::GREY, Draw::Dashed),
         ));
     }
+    // the template's sign convention: a tension test's stress is tension positive
+    let y_label = match ctx.text(i, "template_stage").as_deref() {
+        Some("tension_test") => "axial stress σ (MPa, tension positive)",
+        _ => "axial stress σ (MPa, compression positive)",
+    };
     line_chart(
         &ctx.out_dir.join("gf_curves"),
         "Stress–strain: model at the calibrated G_f against the experiment",
         "axial strain ε (µε)",
-        "axial stress σ (MPa, compression positive)",
+        y_label,
         &series,
         None,
     )
