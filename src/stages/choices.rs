@@ -23,6 +23,14 @@ macro_rules! choice {
                     $($name::$variant => $text),+
                 }
             }
+            /// The variant spelled `text` (as an artifact column carries it).
+            #[allow(dead_code)]
+            pub fn from_name(text: &str) -> Option<Self> {
+                match text {
+                    $($text => Some($name::$variant),)+
+                    _ => None,
+                }
+            }
         }
     };
 }
@@ -378,5 +386,20 @@ mod tests {
         // and a value outside the list is an error, not a default
         assert!(serde_json::from_value::<StiffnessFormula>(serde_json::json!("eq7")).is_err());
         assert!(serde_json::from_value::<SectionKind>(serde_json::json!("Slab")).is_err());
+    }
+
+    /// A material artifact's `section` and `bond_law` columns were once
+    /// matched by hand, and an unknown `bond_law` silently kept the stage's
+    /// own law: `from_name` is `name`'s inverse and rejects the rest.
+    #[test]
+    fn from_name_inverts_name_and_rejects_other_spellings() {
+        for v in [SectionKind::Paper, SectionKind::Slab] {
+            assert_eq!(SectionKind::from_name(v.name()), Some(v));
+        }
+        for v in [BondLawParam::Brittle, BondLawParam::Softening] {
+            assert_eq!(BondLawParam::from_name(v.name()), Some(v));
+        }
+        assert_eq!(SectionKind::from_name("Slab"), None);
+        assert_eq!(BondLawParam::from_name("soft"), None);
     }
 }

@@ -352,21 +352,30 @@ pub(super) fn apply_material(
     p.density = one("density")?;
     p.material.slab_thickness = one("slab_thickness")?;
     p.material.stiffness = StiffnessFormula::Eq6;
-    p.material.section = match t.strs(&ps, "section")?.first().map(String::as_str) {
-        Some("slab") => SectionKind::Slab,
-        Some("paper") => SectionKind::Paper,
-        other => {
-            return Err(StageError::failed(format!(
-                "{ps}: `section` = {other:?}: paper or slab expected"
-            )))
-        }
-    };
+    let section = t.strs(&ps, "section")?.first().cloned();
+    p.material.section = section
+        .as_deref()
+        .and_then(SectionKind::from_name)
+        .ok_or_else(|| {
+            StageError::failed(format!(
+                "{ps}: `section` = {section:?}: paper or slab expected"
+            ))
+        })?;
     // A calibrated G_f makes the bonds softening with it; a brittle
     // material leaves the stage's own bond law and G_f.
     if t.column("bond_law").is_some() {
-        if let Some("softening") = t.strs(&ps, "bond_law")?.first().map(String::as_str) {
-            p.bond_law = BondLawParam::Softening;
-            p.fracture_energy = Some(one("fracture_energy")?);
+        let law = t.strs(&ps, "bond_law")?.first().cloned();
+        match law.as_deref().and_then(BondLawParam::from_name) {
+            Some(BondLawParam::Softening) => {
+                p.bond_law = BondLawParam::Softening;
+                p.fracture_energy = Some(one("fracture_energy")?);
+            }
+            Some(BondLawParam::Brittle) => {}
+            None => {
+                return Err(StageError::failed(format!(
+                    "{ps}: `bond_law` = {law:?}: brittle or softening expected"
+                )))
+            }
         }
     }
     let converged = t.bools(&ps, "converged")?.first().copied().unwrap_or(false);
