@@ -4,7 +4,7 @@
 # default pipeline's own G_f model (`gf_model`: notched direct tension,
 # softening bond law, calibrated α) run at a known G_f* = 20 J/m² without
 # stopping at the peak on OTHER packings of the same grading than the model
-# uses (the model: seed 7 and its ensemble 1007, 2007). Like a lab's set of
+# uses (the model: seed 7 and its ensemble 1007, …, 5007). Like a lab's set of
 # replicate specimens, the file holds one curve per packing (seeds given as
 # arguments; default 99 98 97 96 95), numbered by its `specimen` column. The
 # G_f stage must find G_f* again within its reported uncertainty.

@@ -53,12 +53,14 @@ stages:
     with: {state: end}
   # G_f by inverse analysis (docs/method.md, section 3): direct tension of a
   # notched 5 × 5 cm specimen of fine grains (≈ 3 800 disks) with the
-  # softening bond law (G_f in the force law), A_f the mean over three
-  # packings (this one and two re-seeded), against data/experiment_curve.csv:
+  # softening bond law (G_f in the force law), A_f the mean over six
+  # packings (this one and five re-seeded), against data/experiment_curve.csv:
   # synthetic "experiments" made by the same model at G_f* = 20 J/m² on five
   # other packings (seeds 99–95), one curve per specimen as a lab's replicate
   # set (a twin experiment; data/make_experiment_curve.sh regenerates it).
-  # One specimen's realisation scatter alone would hold G_f to ≈ 11–13 %.
+  # One specimen's realisation scatter alone would hold G_f to ≈ 16 %; over
+  # five specimens and six packings σ ≈ 10 % is what to expect (README,
+  # "Fracture energy").
   tpack:
     uses: packing
     with: {method: random, distribution: uniform, r_min: 0.3e-3, r_max: 0.55e-3, packing_fraction: 0.895, width: 0.05, height: 0.05, seed: 7}
@@ -69,4 +71,4 @@ stages:
   gf:
     uses: gf_calibration
     inputs: {template: gf_model}
-    with: {curve: ../data/experiment_curve.csv, specimen_column: specimen, x_unit: "1", y_unit: Pa, final_strain: 5.5e-4, gf_low: 5.0, gf_high: 80.0, samples: 4, packings: 3}
+    with: {curve: ../data/experiment_curve.csv, specimen_column: specimen, x_unit: "1", y_unit: Pa, final_strain: 5.5e-4, gf_low: 5.0, gf_high: 80.0, samples: 4, packings: 6}

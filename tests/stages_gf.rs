@@ -181,11 +181,13 @@ fn check_twin(label: &str, t: &Twin, max_sigmas: f64, max_rel_sigma: f64) {
 
 #[test]
 fn tension_twin_from_another_packing_recovers_gf_within_two_sigma() {
-    // Five replicate specimens, none of them the model's packings. Measured:
-    // 20.16 ± 1.61 J/m² (8.0 %, 0.10σ); the default pipeline's twin on the
-    // next two sets of five reports 8.5 and 11.7 % (scripts/gf_twin_scatter.sh).
-    // One specimen alone scatters by ≈ 13 % of G_f on this specimen size;
-    // over five the experiment's part of σ falls by √5.
+    // Five replicate specimens, none of them the model's packings, an
+    // ensemble of three. Measured: 20.16 ± 1.61 J/m² (8.0 %, 0.10σ). One
+    // specimen alone scatters by ≈ 16 % of G_f on this specimen size; over
+    // five the experiment's part of σ falls by √5. The default pipeline's
+    // twin (six packings) over four sets of five, each against its own
+    // ensemble, reports 6.3–12.8 %, 4/4 within 2σ (scripts/gf_twin_scatter.sh;
+    // README, "G_f twins").
     check_twin("tension", tension(), 2.0, 0.10);
 }
 
