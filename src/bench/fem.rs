@@ -1,5 +1,5 @@
 //! FEM reference: elements × mesh size → energy error against
-//! [`REF_FIXED`](crate::fem::table::REF_FIXED) and wall time; optional scipy
+//! [`crate::fem::table::REF_FIXED`] and wall time; optional scipy
 //! peer on the same assembled matrix.
 
 use std::fmt::Write as _;

@@ -1482,7 +1482,7 @@ fn bond_strain(b: &BondRt, u: &[[f64; 3]]) -> (f64, f64) {
     (un, us)
 }
 
-/// Per-bond forces of one chunk: out[b] = [Fx, Fy, Fs] with (Fx, Fy) the force
+/// Per-bond forces of one chunk: out\[b\] = [Fx, Fy, Fs] with (Fx, Fy) the force
 /// on particle i (j gets the opposite) and Fs the shear force (moment Fs·r on
 /// both). Breaks (tension first, then Mohr–Coulomb) are returned in bond order.
 #[inline(never)]

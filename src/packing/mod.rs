@@ -4,7 +4,7 @@
 //!
 //! * [`radius`]: radius distributions and sizing by count or packing fraction
 //!   φ = Σ π r² / (W H).
-//! * [`random`]: dense, homogeneous, isotropic random packings at a given φ
+//! * [`random`](mod@random): dense, homogeneous, isotropic random packings at a given φ
 //!   (area-stratified random placement, then FIRE relaxation of the harmonic
 //!   overlap energy on a cell grid).
 //! * [`lattice`]: hexagonal and square lattices of equal disks.

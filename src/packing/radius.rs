@@ -27,7 +27,7 @@ pub enum RadiusDistribution {
 pub enum Size {
     /// Exactly `count` particles with radii from the distribution; φ follows.
     Count(usize),
-    /// N = round(φ W H / (π E[r²])) particles, radii then scaled by the common
+    /// N = round(φ W H / (π E\[r²\])) particles, radii then scaled by the common
     /// factor √(φ W H / Σ π r²) (≈ 1 ± 1/N) so that φ is exact.
     Fraction(f64),
     /// `count` particles and exact φ: the distribution gives only the shape,
@@ -80,7 +80,7 @@ impl RadiusDistribution {
         }
     }
 
-    /// E[r²] = mean² + variance; for a uniform on [a, b]: (a² + ab + b²)/3.
+    /// E\[r²\] = mean² + variance; for a uniform on [a, b]: (a² + ab + b²)/3.
     pub fn mean_square(&self) -> f64 {
         let (a, b) = self.bounds();
         (a * a + a * b + b * b) / 3.0

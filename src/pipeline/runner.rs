@@ -3,11 +3,11 @@
 //! there, else run (in parallel up to `jobs`, locally or as SLURM jobs) and
 //! published atomically.
 //!
-//! One run is a [`RunState`]: the dependency-counting [`JobQueue`] that
-//! says which instance may start next, one [`Slot`] per instance holding
+//! One run is a `RunState`: the dependency-counting [`JobQueue`] that
+//! says which instance may start next, one `Slot` per instance holding
 //! what its readers need, and the reports. A worker takes a ready
 //! instance, turns it into an [`Outcome`] one step at a time
-//! ([`Runner::process`]) and settles it; a drop guard settles it even if
+//! (`Runner::process`) and settles it; a drop guard settles it even if
 //! something panics, so no worker waits for ever.
 
 use std::collections::{BTreeMap, HashMap};

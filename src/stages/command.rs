@@ -16,7 +16,7 @@
 //! (`PR_SET_PDEATHSIG`), and every process it starts carries
 //! `BPMCAL_INSTANCE_MARK` (the store and the instance key) in its
 //! environment, so a rerun first kills whatever an earlier, killed run of
-//! the same instance left behind before starting its own copy ([`leftovers`]).
+//! the same instance left behind before starting its own copy (`leftovers`).
 
 use serde_json::{Map, Value as Json};
 

@@ -160,7 +160,7 @@ fn text_columns(path: &str, text: &str, first: &[&str]) -> Result<(Vec<String>, 
     Ok((names.iter().map(|s| s.to_string()).collect(), false))
 }
 
-/// Whitespace-separated text of disks in metres (see [`text_columns`] for
+/// Whitespace-separated text of disks in metres (see `text_columns` for
 /// how the columns are named). A `z` column must be one plane: a 2D packing
 /// exported from a 3D code lies in z = const (YADE's 2D disk layers at
 /// z = 0); other columns (clumpId, colour, …) are ignored.

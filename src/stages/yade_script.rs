@@ -8,7 +8,7 @@
 //! its own stiffnesses from the material's `young` and `poisson`; the script
 //! creates each interaction with `utils.createInteraction` and then sets
 //! `phys.kn` to bpmcal's k_n and `phys.ks` to k_s·d/(r_i + r_j), which makes
-//! YADE's shear force bpmcal's k_s u_s (see [`shear_arm_ratio`]; Ip2 does not
+//! YADE's shear force bpmcal's k_s u_s (see `shear_arm_ratio`; Ip2 does not
 //! run again on an existing interaction), and its reference penetration `unp` to the
 //! initial one, so that a bond with a gap or an overlap is force-free at its
 //! initial length as in bpmcal (YADE's cohesive law otherwise measures from

@@ -19,7 +19,7 @@
 //!    stiffness and mass, FIRE 2.0's parameters (N_delay 20, α_start 0.25),
 //!    a per-step displacement cap of 0.07 r̄, on a Verlet list (skin 1 r̄)
 //!    built on a cell grid and rebuilt when the two largest displacements
-//!    since the last build exceed the skin ([`relax`]). At force
+//!    since the last build exceed the skin (`relax`). At force
 //!    balance the overlaps δ_ij = f_ij / k are as uniform as the contact
 //!    forces of a compressed random packing; the rough initial overlaps are
 //!    gone. Above jamming (φ_J ≈ 0.84 for equal disks, a little more for
@@ -39,7 +39,7 @@
 //! tolerance and grows slowly with N (measured, equal disks at φ = 1, seeds
 //! 1–3: τ = 1e-3: 300–420 iterations for 6 000 disks, 420–550 for 50 000
 //! (6 seeds); τ = 1e-2: 125–135 for 50 000; τ = 1e-4: 1 700–1 900).
-//! One iteration is the pair-force loop ([`pair_kernel`], vectorised with
+//! One iteration is the pair-force loop (`pair_kernel`, vectorised with
 //! AVX2 where the CPU has it, bit-identical to the scalar build), the
 //! blocked scatter, one fused FIRE pass, and a list rebuild every ≈ 9
 //! iterations; its measured cost is in the packing bench report

@@ -7,7 +7,7 @@
 //!
 //! 1. pair forces g_ij of every block ([`super::pair_kernel`]), then each
 //!    block's scatter of ±g_ij and wall forces into its accumulator;
-//! 2. F_k = Σ_blocks accumulator_b[k], in block order, with the block sums
+//! 2. F_k = Σ_blocks accumulator_b\[k\], in block order, with the block sums
 //!    P = F·v, |v|², |F|²;
 //! 3. one fused FIRE update pass that also finds the largest displacement
 //!    since the last list build (and, only when twice that exceeds the skin,
@@ -78,7 +78,7 @@ struct Block {
     lo: usize,
     hi: usize,
     /// Pairs of particle i are k in `start[i − lo]..start[i − lo + 1]`:
-    /// (owner[k] = i, nbr[k]). Each pair of the system is listed once, in
+    /// (owner\[k\] = i, nbr\[k\]). Each pair of the system is listed once, in
     /// exactly one block.
     start: Vec<u32>,
     owner: Vec<u32>,
@@ -86,7 +86,7 @@ struct Block {
     /// Pairs in use: `owner[..pairs]`, `nbr[..pairs]` (the vectors keep
     /// their largest length so a rebuild writes no filler).
     pairs: usize,
-    /// g_ij of each listed pair (force on nbr[k]).
+    /// g_ij of each listed pair (force on nbr\[k\]).
     gx: Vec<f64>,
     gy: Vec<f64>,
     /// Force contributions of this block to particles
