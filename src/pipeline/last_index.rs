@@ -254,10 +254,11 @@ impl LastIndex {
             .duration_since(UNIX_EPOCH)
             .map_or(0, |d| d.as_nanos() as i128);
         let t0 = Instant::now();
-        let text = {
-            let map = relock(&self.entries);
-            encode(&map, now)
-        };
+        // a snapshot (ids and `Arc`s) under the lock, the encoding outside
+        // it, so workers recording results are not held up by the encoding
+        let snapshot = relock(&self.entries).clone();
+        let text = encode(&snapshot, now);
+        drop(snapshot);
         let written = store.write_atomic(&self.path, text.as_bytes());
         *relock(&self.flushed) = (Instant::now(), t0.elapsed());
         written.inspect_err(|_| {
