@@ -613,8 +613,6 @@ struct XyChart {
     lines: Vec<RefLine>,
     /// (x, y, text) labels in data coordinates.
     notes: Vec<(f64, f64, String)>,
-    /// `None`: the corner the legend covers least (see `legend.rs`).
-    legend_pos: Option<SeriesLabelPosition>,
 }
 
 impl XyChart {
@@ -629,7 +627,6 @@ impl XyChart {
             log: LogAxes::default(),
             lines: Vec::new(),
             notes: Vec::new(),
-            legend_pos: None,
         }
     }
 
@@ -698,18 +695,6 @@ impl XyChart {
 }
 
 impl XyChart {
-    /// Where the legend goes: the pinned corner, else [`Self::legend_corner`].
-    fn legend_position(
-        &self,
-        xr: (f64, f64),
-        yr: (f64, f64),
-        y2: Option<(f64, f64)>,
-    ) -> SeriesLabelPosition {
-        self.legend_pos
-            .clone()
-            .unwrap_or_else(|| self.legend_corner(xr, yr, y2))
-    }
-
     /// The plot corner where the legend box hides the fewest drawn samples.
     fn legend_corner(
         &self,
@@ -830,7 +815,7 @@ impl Figure for XyChart {
             .build_cartesian_2d(axis(x0, x1, lx), axis(y0, y1, ly))
             .map_err(rerr)?;
         let all = |_p: (f64, f64)| true;
-        let pos = self.legend_position((x0, x1), (y0, y1), y2);
+        let pos = self.legend_corner((x0, x1), (y0, y1), y2);
         // primary mesh, reference lines, series and notes (after the secondary
         // coordinate is attached, so the right label area belongs to it)
         macro_rules! primary {

@@ -411,7 +411,7 @@ fn a_curve_that_peaks_early_keeps_the_line_charts_legend_off_its_peak() {
         None,
     );
     let ((x0, x1), (y0, y1), y2) = c.ranges().unwrap();
-    let pos = c.legend_position((x0, x1), (y0, y1), y2);
+    let pos = c.legend_corner((x0, x1), (y0, y1), y2);
     assert!(
         matches!(pos, SeriesLabelPosition::UpperRight),
         "legend at {pos:?}, expected the empty upper right"

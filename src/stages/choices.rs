@@ -24,7 +24,6 @@ macro_rules! choice {
                 }
             }
             /// The variant spelled `text` (as an artifact column carries it).
-            #[allow(dead_code)]
             pub fn from_name(text: &str) -> Option<Self> {
                 match text {
                     $($text => Some($name::$variant),)+
