@@ -1,5 +1,5 @@
 name: model_calibration
-version: 2
+version: 3
 doc: >-
   Calibrates the bond model's micro-parameters to a rock's lab sheet
   (docs/method.md, section 4.5): the stiffness formula's ν to the Poisson's
@@ -72,6 +72,7 @@ outputs:
 summary:
   converged: {doc: "true when every given target is within its tolerance"}
   conflict: {optional: true, doc: "the targets that cannot be met together with this bond model, the closest reachable values and what would change it"}
+  unmet: {optional: true, doc: "when converged is false: each target outside its tolerance (its relative error and the tolerance) and each phase that stopped at max_evaluations"}
   dem_runs: {doc: "DEM runs of every evaluation (cached ones included)"}
   dem_runs_ran: {doc: "of which ran in this calibration (not cached)"}
   evaluations: {doc: "ensemble evaluations"}

@@ -162,6 +162,7 @@ fn a_direct_tensile_target_alone_is_met_by_the_scale_of_the_strengths() {
     let c = stage(&doc, "cal");
     eprintln!("direct: {}", c["summary"]);
     assert_eq!(c["summary"]["converged"], true);
+    assert!(c["summary"].get("unmet").is_none(), "{}", c["summary"]);
     assert!(num(c, "tensile_strength_error").abs() <= 0.02);
     assert!(rel(num(c, "cohesion") / num(c, "tensile_strength"), 2.0) < 1e-12);
     // The material's tension tests are the calibration's own runs.
@@ -170,6 +171,41 @@ fn a_direct_tensile_target_alone_is_met_by_the_scale_of_the_strengths() {
         rel(mean, num(c, "tensile_strength_achieved")) < 1e-9,
         "{mean}"
     );
+}
+
+/// A calibration that missed a target without any conflict used to say only
+/// `converged: false` (measured: a twin at c/σ_b = 1 on 24 packings ended
+/// with UCS 8 % off and no reason): `unmet` names the missed target with its
+/// error and tolerance, and the phase that hit its evaluation cap.
+#[test]
+fn a_calibration_that_stops_at_its_evaluation_cap_says_which_target_it_missed() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    write(
+        d,
+        "capped.yaml",
+        &format!(
+            "stages:\n{}  cal:\n    uses: model_calibration\n    inputs: {{compression: mrect}}\n    with: {{target_tensile_strength: 2.0e6, tensile_strength_tolerance: 1.0e-9, tensile_test: direct, cohesion_ratio_start: 2.0, packings: 2, max_evaluations: 2, platen_velocity: 0.01}}\n",
+            specimens("11, 12", "m")
+        ),
+    );
+    let doc = run_json(d, "capped.yaml", &[]);
+    let c = stage(&doc, "cal");
+    let s = &c["summary"];
+    eprintln!("capped: {s}");
+    assert_eq!(s["converged"], false);
+    assert!(s.get("conflict").is_none(), "{s}");
+    let unmet = s["unmet"].as_str().unwrap();
+    let err = num(c, "tensile_strength_error");
+    assert!(err.abs() > 1e-9, "{err}");
+    for needle in [
+        format!("tensile_strength: relative error {err:+.3e} against a tolerance of 1e-9"),
+        "the strengths phase stopped at max_evaluations = 2".to_string(),
+    ] {
+        assert!(unmet.contains(&needle), "`{needle}` not in `{unmet}`");
+    }
+    // the two of the strengths phase and the (uncapped) verification
+    assert_eq!(num(c, "evaluations"), 3.0);
 }
 
 /// Packings of the G_f twin: 3 × 3 cm, grains 0.3–0.55 mm (≈ 1 380 disks).

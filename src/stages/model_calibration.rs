@@ -187,6 +187,8 @@ struct Calibrator<'a> {
     gf_rounds: usize,
     /// The final verification is not capped.
     capped: bool,
+    /// The phases that reached `max_evaluations` (each once, in order).
+    caps_hit: Vec<Phase>,
     /// The sampled UCS/σ_t range, its noise, whether the range exceeds
     /// the noise, and how many brackets held the target.
     reachable_ratio: Option<[f64; 2]>,
@@ -272,6 +274,9 @@ impl<'a> Calibrator<'a> {
     fn evaluate(&mut self, phase: Phase, m: Micro) -> Result<Measured, Stop> {
         let phase_evals = self.history.iter().filter(|e| e.phase == phase).count();
         if self.capped && phase_evals >= self.p.max_evaluations {
+            if !self.caps_hit.contains(&phase) {
+                self.caps_hit.push(phase);
+            }
             return Err(Stop::Cap);
         }
         let mut count = (0, 0);
@@ -908,6 +913,7 @@ impl Stage for ModelCalibrationStage {
             gf: None,
             gf_rounds: 0,
             capped: true,
+            caps_hit: Vec::new(),
             reachable_ratio: None,
             ratio_noise: None,
             ratio_identifiable: None,
@@ -1050,6 +1056,8 @@ fn summarise(
 ) -> Map<String, Json> {
     let mut s = Map::new();
     let mut converged = true;
+    // targets outside their tolerance, for `unmet`
+    let mut misses: Vec<String> = Vec::new();
     let t = c.targets;
     for (name, target, stat) in [
         ("youngs_modulus", t.youngs_modulus, achieved.youngs_modulus),
@@ -1064,6 +1072,11 @@ fn summarise(
         if let (Some((target, tol)), Some(st)) = (target, stat) {
             let err = st.error(target);
             converged &= err.abs() <= tol;
+            if err.abs() > tol {
+                misses.push(format!(
+                    "{name}: relative error {err:+.3e} against a tolerance of {tol:e}"
+                ));
+            }
             s.insert(format!("{name}_target"), json!(target));
             s.insert(format!("{name}_achieved"), json!(st.mean));
             s.insert(format!("{name}_achieved_std"), json!(st.std));
@@ -1077,6 +1090,16 @@ fn summarise(
     if !conflicts.is_empty() {
         converged = false;
         s.insert("conflict".into(), json!(conflicts.join("; ")));
+    }
+    for phase in &c.caps_hit {
+        misses.push(format!(
+            "the {} phase stopped at max_evaluations = {} (raise it, or widen the tolerances)",
+            phase.name(),
+            c.p.max_evaluations
+        ));
+    }
+    if !converged && !misses.is_empty() {
+        s.insert("unmet".into(), json!(misses.join("; ")));
     }
     s.insert("converged".into(), json!(converged));
     s.insert("alpha".into(), json!(m.alpha));
