@@ -1045,6 +1045,21 @@ impl Calibrator<'_> {
     }
 }
 
+/// `unmet` (a calibration that did not converge): the targets outside
+/// their tolerance, `misses`, and the phases that stopped at their cap.
+fn insert_unmet(s: &mut Map<String, Json>, c: &Calibrator, mut misses: Vec<String>) {
+    for phase in &c.caps_hit {
+        misses.push(format!(
+            "the {} phase stopped at max_evaluations = {} (raise it, or widen the tolerances)",
+            phase.name(),
+            c.p.max_evaluations
+        ));
+    }
+    if !misses.is_empty() {
+        s.insert("unmet".into(), json!(misses.join("; ")));
+    }
+}
+
 /// The summary: per target, target / achieved ± std / error; per unknown,
 /// value (± std); conflicts; DEM runs and wall time.
 fn summarise(
@@ -1091,15 +1106,8 @@ fn summarise(
         converged = false;
         s.insert("conflict".into(), json!(conflicts.join("; ")));
     }
-    for phase in &c.caps_hit {
-        misses.push(format!(
-            "the {} phase stopped at max_evaluations = {} (raise it, or widen the tolerances)",
-            phase.name(),
-            c.p.max_evaluations
-        ));
-    }
-    if !converged && !misses.is_empty() {
-        s.insert("unmet".into(), json!(misses.join("; ")));
+    if !converged {
+        insert_unmet(&mut s, c, misses);
     }
     s.insert("converged".into(), json!(converged));
     s.insert("alpha".into(), json!(m.alpha));
