@@ -206,6 +206,13 @@ fn a_calibration_that_stops_at_its_evaluation_cap_says_which_target_it_missed() 
     }
     // the two of the strengths phase and the (uncapped) verification
     assert_eq!(num(c, "evaluations"), 3.0);
+    // and an audit of the material says it too
+    let material = c["outputs"]["material"].as_str().unwrap();
+    let audit = ok(&bpmcal(d, &["audit", material]));
+    assert!(
+        audit.contains(&format!("converged false; not met: {unmet}")),
+        "{audit}"
+    );
 }
 
 /// Packings of the G_f twin: 3 × 3 cm, grains 0.3–0.55 mm (≈ 1 380 disks).

@@ -245,7 +245,7 @@ fn lab_data(nodes: &[Node], s: &mut String) {
                 .collect();
             let _ = writeln!(
                 s,
-                "- the lab sheet of model_calibration `{}` {}: {}; converged {}{}",
+                "- the lab sheet of model_calibration `{}` {}: {}; converged {}{}{}",
                 n.instance(),
                 n.kp(),
                 if targets.is_empty() {
@@ -256,6 +256,10 @@ fn lab_data(nodes: &[Node], s: &mut String) {
                 val(n.summary("converged")),
                 match n.summary("conflict") {
                     Json::String(c) => format!("; conflict: {}", val(&Json::from(c.as_str()))),
+                    _ => String::new(),
+                },
+                match n.summary("unmet") {
+                    Json::String(u) => format!("; not met: {}", val(&Json::from(u.as_str()))),
                     _ => String::new(),
                 }
             );

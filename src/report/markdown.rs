@@ -827,6 +827,9 @@ fn lab_calibration(ctx: &Ctx, s: &mut String) {
     if let Some(c) = ctx.text(i, "conflict") {
         let _ = writeln!(s, "**Conflict:** {c}\n");
     }
+    if let Some(u) = ctx.text(i, "unmet") {
+        let _ = writeln!(s, "**Not met:** {u}\n");
+    }
     if ctx
         .summary(i)
         .get("cohesion_ratio_identifiable")
