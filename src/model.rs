@@ -82,6 +82,53 @@ impl Specimen {
         }
         self.r.iter().sum::<f64>() / self.r.len() as f64
     }
+    /// The extent of the disks' edges: [x_min, x_max, y_min, y_max] (m).
+    pub fn disk_extent(&self) -> [f64; 4] {
+        let mut e = [
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        ];
+        for p in 0..self.len() {
+            let (x, y, r) = (self.x[p], self.y[p], self.r[p]);
+            e = [
+                e[0].min(x - r),
+                e[1].max(x + r),
+                e[2].min(y - r),
+                e[3].max(y + r),
+            ];
+        }
+        e
+    }
+    /// The left and right side particles, whose mean x displacements give
+    /// a test's lateral strain: the disks held by at least two bonds within
+    /// one mean radius of the held disks' extreme left (right) edges. A
+    /// particle with fewer is free to move (a rattler squeezed out by the
+    /// platen moved 17 times the lateral displacement of its neighbours and
+    /// put one specimen's ν 22 % high).
+    pub fn side_sets(&self) -> (Vec<usize>, Vec<usize>) {
+        let rbar = self.mean_radius();
+        let mut bonds = vec![0u32; self.len()];
+        for &[i, j] in &self.bonds {
+            bonds[i as usize] += 1;
+            bonds[j as usize] += 1;
+        }
+        let held = |p: usize| bonds[p] >= 2;
+        // The edges of the held disks (a loose disk may stick out).
+        let (xmin, xmax) = (0..self.len())
+            .filter(|&p| held(p))
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
+                (lo.min(self.x[p] - self.r[p]), hi.max(self.x[p] + self.r[p]))
+            });
+        let left = (0..self.len())
+            .filter(|&p| held(p) && self.x[p] - self.r[p] <= xmin + rbar)
+            .collect();
+        let right = (0..self.len())
+            .filter(|&p| held(p) && self.x[p] + self.r[p] >= xmax - rbar)
+            .collect();
+        (left, right)
+    }
     /// Mean neighbour number N_c = 2 × bonds / particles.
     pub fn coordination_number(&self) -> f64 {
         if self.r.is_empty() {
@@ -89,6 +136,19 @@ impl Specimen {
         }
         2.0 * self.bonds.len() as f64 / self.r.len() as f64
     }
+}
+
+/// The mean of `values` without its ⌊n/10⌋ smallest and ⌊n/10⌋ largest
+/// (a 10 % trimmed mean; NaN when empty): the side sets' displacement. A
+/// grain-sized appendage on a side, nearly a mechanism, can move hundreds
+/// of times as far as the side (one of 320 specimens: ν = −1.6 from the
+/// plain mean); trimming takes it out and costs nothing in scatter (ν's
+/// specimen-to-specimen spread 0.0087 against 0.0150 for the median).
+pub fn trimmed_mean(mut values: Vec<f64>) -> f64 {
+    values.sort_by(f64::total_cmp);
+    let cut = values.len() / 10;
+    let kept = &values[cut..values.len() - cut];
+    kept.iter().sum::<f64>() / kept.len() as f64
 }
 
 /// How the 2D model gets a thickness (docs/method.md, section 1, "thickness
@@ -181,5 +241,64 @@ mod tests {
         assert!((a.0 - b.0).abs() < 1e-9 * a.0 && (a.1 - b.1).abs() < 1e-9 * a.1);
         // eq 1: Kn = π E r / 2
         assert!((a.0 - PI * e * r / 2.0).abs() < 1e-6 * a.0);
+    }
+
+    /// Seed 4 of the twin's lab rectangles: an unbonded disk in the top
+    /// right corner, squeezed out sideways by the platen, put the
+    /// compression test's ν at 0.262 against the static solve's 0.214.
+    #[test]
+    fn a_side_particle_held_by_fewer_than_two_bonds_is_not_in_the_side_sets() {
+        // A 3 × 2 square lattice of unit disks, bonded along rows and
+        // columns, plus a loose disk at the right edge and one hanging
+        // from a single bond at the left.
+        let mut x = vec![];
+        let mut y = vec![];
+        for row in 0..2 {
+            for col in 0..3 {
+                x.push(1.0 + 2.0 * col as f64);
+                y.push(1.0 + 2.0 * row as f64);
+            }
+        }
+        x.extend([7.0, -1.0]);
+        y.extend([3.5, 1.0]);
+        let bonds = vec![
+            [0, 1],
+            [0, 3],
+            [0, 7],
+            [1, 2],
+            [1, 4],
+            [2, 5],
+            [3, 4],
+            [4, 5],
+        ];
+        let n = x.len();
+        let spec = Specimen {
+            width: 8.0,
+            height: 4.5,
+            x,
+            y,
+            r: vec![1.0; n],
+            bonds,
+            bottom: vec![false; n],
+            top: vec![false; n],
+        };
+        let (left, right) = spec.side_sets();
+        // The hanging disk 7 sticks out on the left and the loose disk 6
+        // on the right: neither counts, nor moves the edges the side sets
+        // are measured from (x = 0 and 6).
+        assert_eq!(left, vec![0, 3]);
+        assert_eq!(right, vec![2, 5]);
+    }
+
+    #[test]
+    fn a_trimmed_mean_drops_a_tenth_at_each_end() {
+        // 19 values 1..=19 and one appendage at 1000: ⌊20/10⌋ = 2 dropped
+        // at each end leaves 3..=18, mean 10.5 (the plain mean is 59.5).
+        let mut v: Vec<f64> = (1..=19).map(f64::from).collect();
+        v.push(1000.0);
+        assert_eq!(trimmed_mean(v), 10.5);
+        // Fewer than ten values: nothing is dropped.
+        assert_eq!(trimmed_mean(vec![1.0, 2.0, 6.0]), 3.0);
+        assert!(trimmed_mean(vec![]).is_nan());
     }
 }

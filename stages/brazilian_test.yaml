@@ -1,5 +1,5 @@
 name: brazilian_test
-version: 2
+version: 3
 doc: >-
   Brazilian (ISRM indirect tensile) test of a bonded-particle disc
   (docs/method.md, section 4.4): the disc of a `shape: disc` packing is

@@ -1,5 +1,5 @@
 name: compression_test
-version: 5
+version: 6
 doc: >-
   Uniaxial compression of the bonded-particle specimen to post-peak (paper
   section 5, docs/method.md, sections 2 and 4): explicit DEM, bonds breaking in tension
@@ -60,7 +60,7 @@ summary:
   youngs_modulus: {unit: "Pa", doc: "loading modulus: least-squares slope of axial stress against axial strain over the elastic window (after the ramp and two transit times, up to half the peak stress)"}
   target_modulus: {unit: "Pa", doc: "what the α calibration aims at under its plane convention: E/(1−ν²) for plane strain, E for plane stress"}
   modulus_error: {doc: "youngs_modulus / target_modulus − 1"}
-  poisson_ratio: {doc: "the model's in-plane Poisson's ratio: slope of lateral (side particles) against axial strain over the elastic window"}
+  poisson_ratio: {doc: "the model's in-plane Poisson's ratio: slope of the lateral against the axial strain over the elastic window; the lateral strain is the change of the distance between the side sets (disks held by two bonds or more within one mean radius of the held disks' extreme left and right edges; each side's u_x a 10 % trimmed mean) over its initial value (docs/method.md, 4.2)"}
   target_poisson_ratio: {doc: "ν/(1−ν) (plane strain) or ν (plane stress); energy equivalence calibrates E only, so this is reported, not fitted"}
   elastic_window: {doc: "[from, to] axial strain of the elastic window"}
   elastic_window_rows: {doc: "series rows in the elastic window"}

@@ -1,5 +1,5 @@
 name: elastic_run
-version: 3
+version: 4
 doc: >-
   Bonded spring network of a packing under the FEM reference's load (docs/method.md
   section 1): 3 DOF per disk, eq 1/5/6 stiffness times α, floppy parts
@@ -38,6 +38,7 @@ summary:
   clapeyron_error: {doc: "|strain_energy − external_work| / external_work"}
   effective_modulus: {unit: "Pa", doc: "σ H / δ_top"}
   top_displacement: {unit: "m", doc: "mean displacement δ_top of the top particles"}
+  poisson_ratio: {doc: "the network's in-plane Poisson's ratio: the change of the distance between the surviving side sets of compression_test (disks held by two bonds or more within one mean radius of the held disks' extreme left and right edges; each side's u_x a 10 % trimmed mean) over its initial value, divided by δ_top / H; expansion under the compressive load positive (docs/method.md, 4.2)"}
   coordination_number: {doc: "the packing's N_c"}
   coordination_number_solved: {doc: "N_c of the network solved (after pruning)"}
   residual: {doc: "‖Ku − f‖/‖f‖"}

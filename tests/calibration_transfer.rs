@@ -249,3 +249,46 @@ stages:
     assert!(num(stage(&d, "cpack"), "particles") > 13_000.0);
     assert!(rel(es, target) < 0.02, "static modulus {es} vs {target}");
 }
+
+/// The compression test's Poisson's ratio against a second method, the
+/// static solve of the same bond network under the same platen (roller
+/// bottom), specimen by specimen. Seeds 4 and 9 of the model calibration
+/// twin's 690-disk lab rectangles: loose disks at the sides (an unbonded
+/// one in seed 4's top right corner, squeezed out sideways by the platen)
+/// had put the dynamic ν at 0.262 and 0.259 against 0.214 and 0.222; the
+/// side sets now count only disks held by two bonds or more, measured from
+/// those disks' edges.
+#[test]
+fn a_loose_side_disk_does_not_set_the_compression_tests_poisson_ratio() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    write(
+        d,
+        "nu.yaml",
+        r#"stages:
+  rect:
+    uses: packing
+    with: {method: random, distribution: uniform, r_min: 0.3e-3, r_max: 0.55e-3, packing_fraction: 0.895, width: 0.015, height: 0.03}
+    sweep: {seed: [1, 4, 9]}
+  dyn:
+    uses: compression_test
+    inputs: {packing: rect}
+    with: {alpha: 1.0, nu: 0.2, platen_velocity: 0.01, unbreakable: true, max_strain: 5.0e-4}
+  static:
+    uses: elastic_run
+    inputs: {packing: rect}
+    with: {alpha: 1.0, nu: 0.2, load: platen, bottom: roller}
+"#,
+    );
+    let doc = run_json(d, "nu.yaml", &[]);
+    for k in 0..3 {
+        let dy = stage(&doc, &format!("dyn[{k}]"));
+        let st = stage(&doc, &format!("static[{k}]"));
+        let (nu_d, nu_s) = (num(dy, "poisson_ratio"), num(st, "poisson_ratio"));
+        let (e_d, e_s) = (num(dy, "youngs_modulus"), num(st, "effective_modulus"));
+        eprintln!("rect[{k}]: ν dynamic {nu_d:.5}, static {nu_s:.5}; E {e_d:.5e} vs {e_s:.5e}");
+        // Measured: |Δν| ≤ 0.0011 and ΔE ≤ 0.14 % over 24 such specimens.
+        assert!((nu_d - nu_s).abs() < 0.002, "rect[{k}]: ν {nu_d} vs {nu_s}");
+        assert!(rel(e_d, e_s) < 0.003, "rect[{k}]: E {e_d} vs {e_s}");
+    }
+}

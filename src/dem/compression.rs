@@ -5,7 +5,7 @@
 
 use super::engine::{BreakEvent, BreakMode, Engine, Ledger, FIX_Y};
 use super::{check, DemError, EngineParams};
-use crate::model::Specimen;
+use crate::model::{trimmed_mean, Specimen};
 use std::time::Instant;
 
 /// Default platen speed (m/s). With the default ramp and local damping 0.7,
@@ -42,46 +42,12 @@ fn slope(p: &[(f64, f64)]) -> f64 {
     sxy / sxx
 }
 
-/// The extent of the disks' edges: [x_min, x_max, y_min, y_max].
-fn disk_extent(spec: &Specimen) -> [f64; 4] {
-    let mut e = [
-        f64::INFINITY,
-        f64::NEG_INFINITY,
-        f64::INFINITY,
-        f64::NEG_INFINITY,
-    ];
-    for p in 0..spec.len() {
-        let (x, y, r) = (spec.x[p], spec.y[p], spec.r[p]);
-        e = [
-            e[0].min(x - r),
-            e[1].max(x + r),
-            e[2].min(y - r),
-            e[3].max(y + r),
-        ];
-    }
-    e
-}
-
-/// The left and right side particles: within one mean radius of the
-/// specimen's extreme left (right) disk edges.
-fn side_sets(spec: &Specimen) -> (Vec<usize>, Vec<usize>) {
-    let rbar = spec.mean_radius();
-    let [xmin, xmax, _, _] = disk_extent(spec);
-    let left = (0..spec.len())
-        .filter(|&p| spec.x[p] - spec.r[p] <= xmin + rbar)
-        .collect();
-    let right = (0..spec.len())
-        .filter(|&p| spec.x[p] + spec.r[p] >= xmax - rbar)
-        .collect();
-    (left, right)
-}
-
 /// Remove the bonds of a double-edge notch of `depth` at mid-height.
 fn cut_notch(spec: &Specimen, eng: &mut Engine, depth: f64) -> usize {
     if depth <= 0.0 {
         return 0;
     }
-    let [xmin, xmax, ymin, ymax] = disk_extent(spec);
+    let [xmin, xmax, ymin, ymax] = spec.disk_extent();
     let ymid = 0.5 * (ymin + ymax);
     let mut cut = 0;
     for (b, &[i, j]) in spec.bonds.iter().enumerate() {
@@ -426,7 +392,7 @@ fn hold_platens(
         ));
     }
     if params.notch_depth > 0.0 {
-        let [xmin, xmax, _, _] = disk_extent(spec);
+        let [xmin, xmax, _, _] = spec.disk_extent();
         if 2.0 * params.notch_depth >= xmax - xmin {
             return Err(DemError::InvalidParameter {
                 name: "notch_depth",
@@ -562,7 +528,7 @@ impl Loading {
         let rho_eff = mat.density * params.engine.time_step.mass_scaling;
         let wave_speed = (mat.youngs_modulus / rho_eff).sqrt();
         let transit = spec.height / wave_speed;
-        let (left, right) = side_sets(spec);
+        let (left, right) = spec.side_sets();
         let mean_x = |set: &[usize]| set.iter().map(|&p| spec.x[p]).sum::<f64>() / set.len() as f64;
         let gauge_width = mean_x(&right) - mean_x(&left);
         Loading {
@@ -601,9 +567,8 @@ impl Loading {
     /// Lateral strain: change of the distance between the side sets over
     /// the gauge width.
     fn lateral_strain(&self, eng: &Engine) -> f64 {
-        let mean_ux =
-            |set: &[usize]| set.iter().map(|&p| eng.u[p][0]).sum::<f64>() / set.len() as f64;
-        (mean_ux(&self.right) - mean_ux(&self.left)) / self.gauge_width
+        let side_ux = |set: &[usize]| trimmed_mean(set.iter().map(|&p| eng.u[p][0]).collect());
+        (side_ux(&self.right) - side_ux(&self.left)) / self.gauge_width
     }
 }
 

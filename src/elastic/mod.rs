@@ -25,7 +25,7 @@ pub mod static_solve;
 #[cfg(test)]
 mod tests;
 
-use crate::model::{shear_modulus, Section, Specimen, Stiffness};
+use crate::model::{shear_modulus, trimmed_mean, Section, Specimen, Stiffness};
 use network::{Dofs, Network, FIXED};
 use prune::PruneCounts;
 
@@ -227,6 +227,12 @@ pub struct ElasticResult {
     pub top_displacement: f64,
     /// E_eff = σ H / δ (Pa).
     pub effective_modulus: f64,
+    /// In-plane Poisson's ratio ν = ε_lateral / (δ / H): the lateral strain
+    /// is the change of the distance between the surviving left and right
+    /// side particles ([`Specimen::side_sets`]) over its initial value, as
+    /// the compression test measures it (expansion under the compressive
+    /// load positive). NaN when a side has no surviving particle.
+    pub poisson_ratio: f64,
     /// N_c = 2 × bonds / particles after pruning.
     pub coordination_number: f64,
     /// What the pruning removed, and the zero modes found by the solver.
@@ -240,6 +246,20 @@ pub struct ElasticResult {
     pub steps: usize,
     /// Plate displacement (m) under `Load::Platen`.
     pub plate_uy: Option<f64>,
+}
+
+/// ν = (trimmed mean u_x of the right side − of the left side) / gauge
+/// width, over the axial strain δ / H (surviving side particles only).
+fn poisson_ratio(specimen: &Specimen, res: &ElasticResult) -> f64 {
+    let (left, right) = specimen.side_sets();
+    let kept =
+        |set: &[usize]| -> Vec<usize> { set.iter().copied().filter(|&p| res.kept[p]).collect() };
+    let (left, right) = (kept(&left), kept(&right));
+    let mean_x = |set: &[usize]| set.iter().map(|&p| specimen.x[p]).sum::<f64>() / set.len() as f64;
+    let side_ux = |set: &[usize]| trimmed_mean(set.iter().map(|&p| res.ux[p]).collect());
+    let gauge = mean_x(&right) - mean_x(&left);
+    let lateral = (side_ux(&right) - side_ux(&left)) / gauge;
+    lateral / (res.top_displacement / specimen.height)
 }
 
 fn check_specimen(s: &Specimen) -> Result<(), ElasticError> {
@@ -419,6 +439,7 @@ fn solve_once(
         bond_energy: vec![0.0; nb],
         top_displacement: 0.0,
         effective_modulus: 0.0,
+        poisson_ratio: f64::NAN,
         coordination_number: 0.0,
         pruning: counts,
         residual,
@@ -443,6 +464,7 @@ fn solve_once(
     res.strain_energy = energy;
     res.top_displacement = -top.iter().map(|&i| res.uy[i]).sum::<f64>() / top.len() as f64;
     res.effective_modulus = params.pressure * specimen.height / res.top_displacement;
+    res.poisson_ratio = poisson_ratio(specimen, &res);
     let kept_particles = res.kept.iter().filter(|&&k| k).count();
     res.coordination_number = 2.0 * net.bonds.len() as f64 / kept_particles as f64;
     Ok(res)

@@ -137,6 +137,7 @@ impl Stage for ElasticRunStage {
         );
         m.insert("effective_modulus".into(), json!(r.effective_modulus));
         m.insert("top_displacement".into(), json!(r.top_displacement));
+        m.insert("poisson_ratio".into(), json!(r.poisson_ratio));
         m.insert(
             "coordination_number_solved".into(),
             json!(r.coordination_number),
