@@ -1,10 +1,10 @@
 name: model_calibration
-version: 3
+version: 4
 doc: >-
   Calibrates the bond model's micro-parameters to a rock's lab sheet
   (docs/method.md, section 4.5): the stiffness formula's ν to the Poisson's
-  ratio and α to the Young's modulus (elastic compression runs, bonds
-  unbreakable), then the bond tensile strength and cohesion jointly to the
+  ratio and α to the Young's modulus (static solves of the compression
+  specimens' bond networks under a rigid platen), then the bond tensile strength and cohesion jointly to the
   uniaxial compressive strength and the tensile strength (a root find on
   c/σ_b for the ratio UCS/σ_t, then the scale of both for σ_t, corrected to
   a fixed point). Every evaluation is an ensemble of cached dynamic
@@ -23,13 +23,14 @@ params:
   target_poisson_ratio: {type: float, min: -1, exclusive_min: true, max: 0.5, exclusive_max: true, optional: true, doc: "the lab's Poisson's ratio ν (3D, dimensionless; mapped by `plane`)"}
   target_ucs: {type: float, unit: Pa, min: 0, exclusive_min: true, optional: true, doc: "uniaxial compressive strength (the compression test's peak stress)"}
   target_tensile_strength: {type: float, unit: Pa, min: 0, exclusive_min: true, optional: true, doc: "tensile strength, Brazilian or direct by `tensile_test`"}
-  tensile_test: {type: enum, values: [brazilian, direct], default: brazilian, doc: "brazilian: σ_t from brazilian_test on the `brazilian` disc packings; direct: from tension_test on the `compression` packings"}
+  tensile_test: {type: enum, values: [brazilian, direct], default: brazilian, doc: "brazilian: σ_t from brazilian_test on the `brazilian` disc packings; direct: from tension_test on the `compression` packings. With UCS, direct identifies c/σ_b (UCS/σ_t changes by 0.5–0.6 per e-fold of c/σ_b over [0.75, 2]) and brazilian hardly (≤ 0.28): docs/method.md, 4.5"}
   plane: {type: enum, values: [strain, stress], default: stress, doc: "how the lab's E and ν map onto the 2D model: stress: in-plane E and ν; strain: E/(1−ν²) and ν/(1−ν)"}
   youngs_modulus_tolerance: {type: float, min: 0, exclusive_min: true, default: 0.02, doc: "relative tolerance of the ensemble-mean modulus (dimensionless)"}
   poisson_ratio_tolerance: {type: float, min: 0, exclusive_min: true, default: 0.02, doc: "relative tolerance of the ensemble-mean Poisson's ratio (dimensionless)"}
   ucs_tolerance: {type: float, min: 0, exclusive_min: true, default: 0.02, doc: "relative tolerance of the ensemble-mean UCS (dimensionless)"}
   tensile_strength_tolerance: {type: float, min: 0, exclusive_min: true, default: 0.02, doc: "relative tolerance of the ensemble-mean tensile strength (dimensionless)"}
   packings: {type: int, min: 1, max: 64, default: 3, doc: "ensemble size: the first `packings` instances of each of the `compression` and `brazilian` inputs (a sweep's instances)"}
+  elastic_packings: {type: int, min: 1, max: 4096, optional: true, doc: "ensemble size of the elastic phases (ν and α): the first `elastic_packings` instances of the `compression` input, each a static solve of its bond network (milliseconds), so it can be far larger than `packings`: the in-plane ν moves by only ≈ 0.12 per unit of the stiffness formula's ν, and a 690-disk specimen's ν scatters by ≈ 0.008, so recovering the formula's ν to 10 % takes about a hundred specimens a side (docs/method.md, 4.5); null: `packings`"}
   E: {type: float, unit: Pa, min: 0, exclusive_min: true, max: 1.0e15, optional: true, doc: "the stiffness formula's E (kn = α E a_c/(r_s + r_l)); null: target_youngs_modulus, else 30 GPa; α carries the calibration"}
   alpha_start: {type: float, min: 0, exclusive_min: true, default: 1.0, doc: "α of the first evaluation (dimensionless)"}
   nu_start: {type: float, min: -1, exclusive_min: true, max: 0.5, exclusive_max: true, default: 0.2, doc: "the stiffness formula's ν (ks/kn = 1/(2(1+ν))) when no Poisson's ratio is targeted, and the start otherwise"}
@@ -47,7 +48,6 @@ params:
   slab_thickness: {type: float, unit: m, default: 1.0, min: 0, exclusive_min: true, doc: slab thickness t (section slab)}
   platen_velocity: {type: float, unit: m/s, default: 0.0025, min: 0, exclusive_min: true, max: 10.0, doc: "platen (and jaw) speed of every test"}
   loading_arc: {type: float, unit: deg, default: 15.0, min: 0, exclusive_min: true, max: 90, doc: "the Brazilian jaws' loading arc 2α"}
-  elastic_strain: {type: float, default: 2.0e-4, min: 0, exclusive_min: true, doc: "axial strain of the elastic runs (bonds unbreakable; dimensionless)"}
   fracture_curve: {type: path, optional: true, doc: "the lab's direct tension curve for G_f: CSV (header row) or Parquet with columns strain (dimensionless, tension positive) and stress (Pa), imported by content hash; needs the `fracture` input and fracture_final_strain; null: no G_f, the bonds stay brittle"}
   fracture_specimen_column: {type: string, optional: true, doc: "column that numbers the lab's replicate specimens when fracture_curve holds several (gf_calibration's specimen_column): A_1 is their mean and their scatter enters G_f's σ over √m"}
   fracture_final_strain: {type: float, min: 0, exclusive_min: true, optional: true, doc: "A_1 and A_f are integrated to this axial strain (dimensionless), past the peak of every G_f candidate (gf_calibration's final_strain)"}
@@ -68,13 +68,15 @@ outputs:
     columns: {E: "f64, Pa: the stiffness formula's E", nu: "f64: the stiffness formula's ν", alpha: "f64", tensile_strength: "f64, Pa: bond σ_b", cohesion: "f64, Pa: bond c", friction_angle: "f64, deg", density: "f64, kg/m³", section: "string: paper | slab", slab_thickness: "f64, m", bond_law: "string: brittle | softening (softening when G_f was calibrated)", fracture_energy: "f64, J/m²: the softening bond's G_f (NaN for brittle)", converged: "bool: every target met"}
   history:
     doc: one row per evaluation, in order
-    columns: {evaluation: u32, phase: "string: poisson_ratio | youngs_modulus | strengths | fracture_energy", alpha: f64, nu: f64, tensile_strength: "f64, Pa", cohesion: "f64, Pa", fracture_energy: "f64, J/m²: the softening bond's G_f of the evaluation (NaN: brittle); in a fracture_energy row the calibrated G_f", youngs_modulus: "f64, Pa (ensemble mean, NaN when not measured)", poisson_ratio: "f64", ucs: "f64, Pa", tensile_strength_measured: "f64, Pa", youngs_modulus_error: "f64 (relative, NaN without that target)", poisson_ratio_error: f64, ucs_error: f64, tensile_strength_error: f64, runs: "u32: DEM runs of the evaluation", ran: "u32: of which not cached"}
+    columns: {evaluation: u32, phase: "string: poisson_ratio | youngs_modulus | strengths | fracture_energy", alpha: f64, nu: f64, tensile_strength: "f64, Pa", cohesion: "f64, Pa", fracture_energy: "f64, J/m²: the softening bond's G_f of the evaluation (NaN: brittle); in a fracture_energy row the calibrated G_f", youngs_modulus: "f64, Pa (ensemble mean, NaN when not measured)", poisson_ratio: "f64", ucs: "f64, Pa", tensile_strength_measured: "f64, Pa", youngs_modulus_error: "f64 (relative, NaN without that target)", poisson_ratio_error: f64, ucs_error: f64, tensile_strength_error: f64, runs: "u32: test runs of the evaluation (static solves in the elastic phases, DEM runs otherwise)", ran: "u32: of which not cached"}
 summary:
   converged: {doc: "true when every given target is within its tolerance"}
   conflict: {optional: true, doc: "the targets that cannot be met together with this bond model, the closest reachable values and what would change it"}
   unmet: {optional: true, doc: "when converged is false: each target outside its tolerance (its relative error and the tolerance) and each phase that stopped at max_evaluations"}
   dem_runs: {doc: "DEM runs of every evaluation (cached ones included)"}
   dem_runs_ran: {doc: "of which ran in this calibration (not cached)"}
+  static_solves: {doc: "static elastic solves of the elastic phases (cached ones included)"}
+  static_solves_ran: {doc: "of which ran in this calibration (not cached)"}
   evaluations: {doc: "ensemble evaluations"}
   packings: {doc: "ensemble size"}
   wall_s: {unit: "s", doc: "wall time of the calibration (a run fact)"}

@@ -817,11 +817,13 @@ fn lab_calibration(ctx: &Ctx, s: &mut String) {
     let converged = ctx.summary(i).get("converged").and_then(|v| v.as_bool());
     let _ = writeln!(
         s,
-        "Converged: {}; {} evaluations, {} DEM runs ({} ran this time), {} s.\n",
+        "Converged: {}; {} evaluations, {} DEM runs ({} ran this time), {} static solves ({} ran), {} s.\n",
         converged.map_or("–".into(), |c| c.to_string()),
         n("evaluations").map_or("–".into(), |x| format!("{x:.0}")),
         n("dem_runs").map_or("–".into(), |x| format!("{x:.0}")),
         n("dem_runs_ran").map_or("–".into(), |x| format!("{x:.0}")),
+        n("static_solves").map_or("–".into(), |x| format!("{x:.0}")),
+        n("static_solves_ran").map_or("–".into(), |x| format!("{x:.0}")),
         n("wall_s").map_or("–".into(), |x| format!("{x:.1}")),
     );
     if let Some(c) = ctx.text(i, "conflict") {

@@ -1,11 +1,14 @@
 //! `model_calibration` stage: the bond model's micro-parameters from a lab
 //! sheet (docs/method.md, section 4.5). Each evaluation runs one cached
-//! dynamic test per packing of the ensemble; the numerics (statistics,
-//! in-plane targets, root refinement) are in [`crate::calibration`].
+//! dynamic instance per packing of the ensemble (a static `elastic_run` in
+//! the elastic phases, a DEM test in the others); the numerics
+//! (statistics, in-plane targets, root refinement) are in
+//! [`crate::calibration`].
 //!
 //! Phases, each skipped when its targets are absent:
-//! 1. ν of the stiffness formula for the Poisson's ratio (elastic runs; the
-//!    model's ν depends on ks/kn only, not on α);
+//! 1. ν of the stiffness formula for the Poisson's ratio (static solves
+//!    under a rigid platen on `elastic_packings` specimens; the model's ν
+//!    depends on ks/kn only, not on α);
 //! 2. α for the modulus (linear in α: a ratio step, then a check);
 //! 3. the bond strengths: c/σ_b for UCS/σ_t (Illinois on a bracket whose
 //!    ends are evaluated first: a ratio outside them is a conflict), then
@@ -47,6 +50,8 @@ pub struct ModelCalibrationParams {
     pub ucs_tolerance: f64,
     pub tensile_strength_tolerance: f64,
     pub packings: usize,
+    /// Ensemble of the elastic phases (static solves); `None`: `packings`.
+    pub elastic_packings: Option<usize>,
     /// Pa
     pub E: Option<f64>,
     pub alpha_start: f64,
@@ -71,7 +76,6 @@ pub struct ModelCalibrationParams {
     pub platen_velocity: f64,
     /// degrees
     pub loading_arc: f64,
-    pub elastic_strain: f64,
     pub fracture_curve: Option<String>,
     /// Column numbering the lab's replicate specimens in `fracture_curve`.
     pub fracture_specimen_column: Option<String>,
@@ -152,6 +156,11 @@ enum Phase {
 }
 
 impl Phase {
+    /// The elastic phases, whose evaluations are static solves.
+    fn is_elastic(self) -> bool {
+        matches!(self, Phase::PoissonRatio | Phase::YoungsModulus)
+    }
+
     fn name(self) -> &'static str {
         match self {
             Phase::PoissonRatio => "poisson_ratio",
@@ -178,6 +187,9 @@ struct Calibrator<'a> {
     p: &'a ModelCalibrationParams,
     targets: Targets,
     compression: Vec<InputRef>,
+    /// The elastic phases' ensemble: the first `elastic_packings` of the
+    /// `compression` input.
+    elastic: Vec<InputRef>,
     brazilian: Vec<InputRef>,
     /// The G_f tension specimen (empty without a fracture curve).
     fracture: Vec<InputRef>,
@@ -316,31 +328,33 @@ impl<'a> Calibrator<'a> {
                 });
             }
         } else {
-            // Unbreakable: the strengths do not matter, and fixed values
-            // keep the elastic runs' keys (and cache) independent of them.
-            let mut e = base;
-            e.remove("bond_law");
-            e.remove("fracture_energy");
-            e.insert("tensile_strength".into(), json!(1.0e6));
-            e.insert("cohesion".into(), json!(1.0e6));
-            e.insert("unbreakable".into(), json!(true));
-            e.insert("max_strain".into(), json!(self.p.elastic_strain));
+            // The elastic constants of the compression specimen under a
+            // rigid frictionless platen (roller bottom), from the static
+            // solve of its bond network: the strengths do not enter, and
+            // the quasi-static test's loading modulus and ν are the same
+            // linear response (docs/method.md, section 4.5).
+            let mut e = Map::new();
+            for k in ["E", "nu", "alpha", "stiffness", "section", "slab_thickness"] {
+                e.insert(k.into(), base[k].clone());
+            }
+            e.insert("load".into(), json!("platen"));
+            e.insert("bottom".into(), json!("roller"));
             out.youngs_modulus = Some(self.ensemble(
-                "compression_test",
+                "elastic_run",
                 &e,
-                &self.compression,
-                "youngs_modulus",
+                &self.elastic,
+                "effective_modulus",
                 &mut count,
             )?);
             out.poisson_ratio = Some(self.ensemble(
-                "compression_test",
+                "elastic_run",
                 &e,
-                &self.compression,
+                &self.elastic,
                 "poisson_ratio",
                 &mut count,
             )?);
-            // The second statistic reads the same (cached) runs.
-            count.0 -= self.compression.len();
+            // The second statistic reads the same (cached) solves.
+            count.0 -= self.elastic.len();
         }
         self.history.push(Evaluation {
             phase,
@@ -895,6 +909,13 @@ impl Stage for ModelCalibrationStage {
             p: &p,
             targets: p.targets(),
             compression: ensemble_inputs(ctx, "compression", p.packings, true, "`packings`")?,
+            elastic: ensemble_inputs(
+                ctx,
+                "compression",
+                p.elastic_packings.unwrap_or(p.packings),
+                true,
+                "`elastic_packings`",
+            )?,
             brazilian: ensemble_inputs(
                 ctx,
                 "brazilian",
@@ -1033,7 +1054,7 @@ impl Calibrator<'_> {
             .iter()
             .rev()
             .find(|e| {
-                let elastic = matches!(e.phase, Phase::PoissonRatio | Phase::YoungsModulus);
+                let elastic = e.phase.is_elastic();
                 same(e)
                     && if strength {
                         e.phase == Phase::Strengths
@@ -1058,6 +1079,29 @@ fn insert_unmet(s: &mut Map<String, Json>, c: &Calibrator, mut misses: Vec<Strin
     if !misses.is_empty() {
         s.insert("unmet".into(), json!(misses.join("; ")));
     }
+}
+
+/// `dem_runs`, `static_solves` and how many of each ran: the elastic
+/// phases solve statically, the others run the DEM.
+fn insert_run_counts(s: &mut Map<String, Json>, c: &Calibrator) {
+    let (elastic, dynamic): (Vec<&Evaluation>, Vec<&Evaluation>) =
+        c.history.iter().partition(|e| e.phase.is_elastic());
+    s.insert(
+        "dem_runs".into(),
+        json!(dynamic.iter().map(|e| e.runs).sum::<usize>()),
+    );
+    s.insert(
+        "dem_runs_ran".into(),
+        json!(dynamic.iter().map(|e| e.ran).sum::<usize>()),
+    );
+    s.insert(
+        "static_solves".into(),
+        json!(elastic.iter().map(|e| e.runs).sum::<usize>()),
+    );
+    s.insert(
+        "static_solves_ran".into(),
+        json!(elastic.iter().map(|e| e.ran).sum::<usize>()),
+    );
 }
 
 /// The summary: per target, target / achieved ± std / error; per unknown,
@@ -1147,14 +1191,7 @@ fn summarise(
     if c.ratio_brackets > 1 {
         s.insert("strength_ratio_brackets".into(), json!(c.ratio_brackets));
     }
-    s.insert(
-        "dem_runs".into(),
-        json!(c.history.iter().map(|e| e.runs).sum::<usize>()),
-    );
-    s.insert(
-        "dem_runs_ran".into(),
-        json!(c.history.iter().map(|e| e.ran).sum::<usize>()),
-    );
+    insert_run_counts(&mut s, c);
     s.insert("evaluations".into(), json!(c.history.len()));
     s.insert(
         "bond_law".into(),
