@@ -270,16 +270,32 @@ impl<'a> Calibrator<'a> {
         key: &str,
         count: &mut (usize, usize),
     ) -> Result<Stat, StageError> {
-        let mut v = Vec::with_capacity(packings.len());
+        let [s] = self.ensembles(stage, params, packings, [key], count)?;
+        Ok(s)
+    }
+
+    /// Ensemble statistics of each of `keys` over the same runs of `stage`
+    /// on `packings` (each run counted once).
+    fn ensembles<const K: usize>(
+        &self,
+        stage: &str,
+        params: &Map<String, Json>,
+        packings: &[InputRef],
+        keys: [&str; K],
+        count: &mut (usize, usize),
+    ) -> Result<[Stat; K], StageError> {
+        let mut v: [Vec<f64>; K] = std::array::from_fn(|_| Vec::with_capacity(packings.len()));
         for pk in packings {
             let (r, ran) = self.run(stage, params.clone(), pk)?;
             count.0 += 1;
             count.1 += usize::from(ran);
-            v.push(r.summary_f64(key).ok_or_else(|| {
-                StageError::failed(format!("dynamic {stage} on {} wrote no `{key}`", pk.id))
-            })?);
+            for (key, values) in keys.iter().zip(v.iter_mut()) {
+                values.push(r.summary_f64(key).ok_or_else(|| {
+                    StageError::failed(format!("dynamic {stage} on {} wrote no `{key}`", pk.id))
+                })?);
+            }
         }
-        Ok(Stat::of(&v))
+        Ok(std::array::from_fn(|k| Stat::of(&v[k])))
     }
 
     /// Evaluate `m` in `phase`: elastic runs, or strength runs.
@@ -339,22 +355,15 @@ impl<'a> Calibrator<'a> {
             }
             e.insert("load".into(), json!("platen"));
             e.insert("bottom".into(), json!("roller"));
-            out.youngs_modulus = Some(self.ensemble(
+            let [e_stat, nu_stat] = self.ensembles(
                 "elastic_run",
                 &e,
                 &self.elastic,
-                "effective_modulus",
+                ["effective_modulus", "poisson_ratio"],
                 &mut count,
-            )?);
-            out.poisson_ratio = Some(self.ensemble(
-                "elastic_run",
-                &e,
-                &self.elastic,
-                "poisson_ratio",
-                &mut count,
-            )?);
-            // The second statistic reads the same (cached) solves.
-            count.0 -= self.elastic.len();
+            )?;
+            out.youngs_modulus = Some(e_stat);
+            out.poisson_ratio = Some(nu_stat);
         }
         self.history.push(Evaluation {
             phase,
