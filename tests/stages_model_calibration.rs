@@ -101,6 +101,56 @@ fn twin_calibration_meets_its_targets_and_transfers_to_the_lab_packings() {
     assert_eq!(count(&run_json(d, "cal.yaml", &[]), "ran"), 0);
 }
 
+/// The twin of README's "Calibrating to a lab sheet" (first set of
+/// `scripts/model_twin.py`, which the calibration bench also runs): α = 1,
+/// ν = 0.2, σ_b = 5 MPa, c = 7.5 MPa; the lab's E and ν from static solves
+/// of 320 rectangles, its UCS and direct tensile strength from 24; the
+/// calibration on 320 + 24 others. The direct test fails in tension alone
+/// at this c/σ_b, so it fixes σ_b and UCS then fixes c; with the Brazilian
+/// instead, UCS/σ_t hardly moves with c/σ_b (docs/method.md, section 4.5).
+#[test]
+fn a_twin_with_the_direct_tension_test_recovers_every_micro_parameter_within_ten_per_cent() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("twin.json");
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/scripts/model_twin.py");
+    let o = std::process::Command::new("python3")
+        .arg(script)
+        .args(["--sets", "1", "--json"])
+        .arg(&out)
+        .env("BPMCAL", bin())
+        .env("BPMCAL_STORE", dir.path().join("store"))
+        .output()
+        .expect("python3 runs");
+    eprintln!("{}", stdout(&o));
+    assert!(o.status.success(), "{}", stderr(&o));
+    let doc: Value = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    let set = &doc[0];
+    let c = &set["calibration"];
+    assert_eq!(c["converged"], true, "{c}");
+    // The bar: every micro-parameter within 10 % of its chosen
+    // value (measured on this set: α 0.0 %, ν +1.2 %, σ_b +0.3 %,
+    // c +4.2 %; over three sets, README).
+    for name in ["alpha", "nu", "tensile_strength", "cohesion"] {
+        let e = set["errors"][name].as_f64().unwrap();
+        assert!(e.abs() <= 0.10, "{name}: {:+.1} %", 100.0 * e);
+    }
+    // Every target within 5 % on the lab's own packings, the Brazilian
+    // strength (never fitted) included, and UCS and the direct tensile
+    // strength of a 3 × 6 cm specimen within 5 % of the chosen model's.
+    for (table, key) in [
+        ("transfer", "youngs_modulus"),
+        ("transfer", "poisson_ratio"),
+        ("transfer", "ucs"),
+        ("transfer", "direct"),
+        ("transfer", "brazilian"),
+        ("large", "bigtrue:peak_stress"),
+        ("large", "bigtruedt:peak_stress"),
+    ] {
+        let e = set[table][key].as_f64().unwrap();
+        assert!(e.abs() <= 0.05, "{table} {key}: {:+.1} %", 100.0 * e);
+    }
+}
+
 #[test]
 fn a_granite_sheet_is_refused_with_the_conflict_and_the_closest_reachable_values() {
     let dir = tempfile::tempdir().unwrap();

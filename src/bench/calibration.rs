@@ -2,6 +2,9 @@
 //! of `tests/stages_model_calibration.rs` through the real CLI, cold, then
 //! a rerun, then one changed target; DEM runs and wall time per row, the
 //! largest target error on the calibration's own packings as the error.
+//! Then (not with `--quick`) the direct-tension twin of
+//! `scripts/model_twin.py`, embedded and run with python3: its cold
+//! calibration's wall time, runs and largest micro-parameter error.
 
 use super::Row;
 
@@ -78,6 +81,10 @@ fn summary<'a>(doc: &'a serde_json::Value, id: &str) -> &'a serde_json::Value {
         .map_or(&serde_json::Value::Null, |s| &s["summary"])
 }
 
+/// The twin script of README's "Calibrating to a lab sheet" (one
+/// definition: the test and this bench run the same file).
+const MODEL_TWIN: &str = include_str!("../../scripts/model_twin.py");
+
 fn row(case: &str, time_s: f64, error: Option<f64>, note: String) -> Row {
     Row {
         stage: "calibration".into(),
@@ -91,7 +98,7 @@ fn row(case: &str, time_s: f64, error: Option<f64>, note: String) -> Row {
     }
 }
 
-pub fn run_group(_quick: bool, rows: &mut Vec<Row>) -> Result<(), String> {
+pub fn run_group(quick: bool, rows: &mut Vec<Row>) -> Result<(), String> {
     let dir = super::engine::tempfile_dir()?;
     let w = |f: &str, t: &str| std::fs::write(dir.join(f), t).map_err(|e| e.to_string());
     w("lab.yaml", &lab_pipeline())?;
@@ -145,6 +152,61 @@ pub fn run_group(_quick: bool, rows: &mut Vec<Row>) -> Result<(), String> {
             s["dem_runs_ran"], s["dem_runs"]
         ),
     ));
+    if !quick {
+        rows.push(direct_twin(&dir)?);
+    }
     let _ = std::fs::remove_dir_all(&dir);
     Ok(())
+}
+
+/// The direct-tension twin (one set of `scripts/model_twin.py`, cold).
+fn direct_twin(dir: &std::path::Path) -> Result<Row, String> {
+    let script = dir.join("model_twin.py");
+    let out = dir.join("twin.json");
+    std::fs::write(&script, MODEL_TWIN).map_err(|e| e.to_string())?;
+    let o = std::process::Command::new("python3")
+        .arg(&script)
+        .args(["--sets", "1", "--json"])
+        .arg(&out)
+        .env("BPMCAL", super::exe()?)
+        .env("BPMCAL_STORE", dir.join("twin-store"))
+        .output()
+        .map_err(|e| format!("python3 {}: {e}", script.display()))?;
+    if !o.status.success() {
+        return Err(format!(
+            "model_twin.py: {}",
+            String::from_utf8_lossy(&o.stderr).trim()
+        ));
+    }
+    let text = std::fs::read_to_string(&out).map_err(|e| e.to_string())?;
+    let doc: serde_json::Value = serde_json::from_str(&text).map_err(|e| e.to_string())?;
+    let set = &doc[0];
+    let c = &set["calibration"];
+    let errors: Vec<(String, f64)> = set["errors"]
+        .as_object()
+        .into_iter()
+        .flatten()
+        .filter_map(|(k, v)| Some((k.clone(), v.as_f64()?)))
+        .collect();
+    let worst = errors.iter().fold(0.0f64, |a, (_, e)| a.max(e.abs()));
+    Ok(Row {
+        stage: "calibration".into(),
+        case: "direct-tension twin, cold (scripts/model_twin.py --sets 1)".into(),
+        resolution: "24 strength + 320 elastic packings a side".into(),
+        time_s: set["wall_s"]["calibration"].as_f64().unwrap_or(f64::NAN),
+        error: Some(worst),
+        reference: "the chosen α, ν, σ_b, c (largest relative error)".into(),
+        note: format!(
+            "converged {}, {} DEM runs, {} static solves; errors {}; the lab's own runs {:.0} s more",
+            c["converged"],
+            c["dem_runs"],
+            c["static_solves"],
+            errors
+                .iter()
+                .map(|(k, e)| format!("{k} {:+.1} %", 100.0 * e))
+                .collect::<Vec<_>>()
+                .join(", "),
+            set["wall_s"]["lab"].as_f64().unwrap_or(f64::NAN)
+        ),
+    })
 }
