@@ -122,11 +122,12 @@ pub fn run_group(quick: bool, rows: &mut Vec<Row>) -> Result<(), String> {
         cold,
         Some(worst),
         format!(
-            "converged {}, {} evaluations, {} DEM runs ({} ran); α {:.3}, ν {:.3}, σ_b {:.3} MPa, c {:.2} MPa (chosen 1, 0.2, 5, 10)",
+            "converged {}, {} evaluations, {} DEM runs ({} ran), {} static solves; α {:.3}, ν {:.3}, σ_b {:.3} MPa, c {:.2} MPa (chosen 1, 0.2, 5, 10)",
             s["converged"],
             s["evaluations"],
             s["dem_runs"],
             s["dem_runs_ran"],
+            s["static_solves"],
             f("alpha"),
             f("nu"),
             f("tensile_strength") / 1e6,
@@ -148,8 +149,8 @@ pub fn run_group(quick: bool, rows: &mut Vec<Row>) -> Result<(), String> {
         changed,
         None,
         format!(
-            "{} of {} DEM runs ran (the elastic runs and the strength samples are cached)",
-            s["dem_runs_ran"], s["dem_runs"]
+            "{} of {} DEM runs and {} of {} static solves ran (the elastic solves and the strength samples are cached)",
+            s["dem_runs_ran"], s["dem_runs"], s["static_solves_ran"], s["static_solves"]
         ),
     ));
     if !quick {
