@@ -3,7 +3,7 @@
 //! down at the platen velocity; axial strain = platen displacement / H, axial
 //! stress = Σ Fy(top) / (W t). Stops after a post-peak drop or at a strain limit.
 
-use super::engine::{BreakEvent, BreakMode, Engine, Ledger, FIX_Y};
+use super::engine::{BreakEvent, BreakMode, Engine, Ledger, PrefixState, FIX_Y};
 use super::{check, DemError, EngineParams};
 use crate::model::{trimmed_mean, Specimen};
 use std::time::Instant;
@@ -214,6 +214,9 @@ pub enum StopReason {
     CrackSpan,
     StrainLimit,
     StepLimit,
+    /// Stopped where the first bond reached its strength envelope (a
+    /// checkpoint run, [`super::restart::run_to_divergence`]).
+    FirstOnset,
 }
 
 /// Summary numbers.
@@ -696,19 +699,62 @@ pub fn run_compression(
     params: &CompressionParams,
     progress: &mut dyn FnMut(&RunProgress),
 ) -> Result<CompressionResult, DemError> {
-    check_params(spec, params)?;
-    let mut eng = Engine::new(spec, &params.engine)?;
-    hold_platens(spec, params, &mut eng)?;
-    let notched = cut_notch(spec, &mut eng, params.notch_depth);
-    let lo = Loading::new(spec, params, &eng);
-    let (dt, h) = (eng.dt, lo.height);
-    let mut m = Measured::new(params);
+    let mut run = UniaxialRun::new(spec, params)?;
     let start = Instant::now();
-    let bond_steps0 = eng.bond_steps;
-    while eng.step < params.max_steps {
+    while run.step(progress)? {}
+    Ok(run.finish(start.elapsed().as_secs_f64(), progress))
+}
+
+/// A uniaxial run between steps: the engine, the loading and what has been
+/// measured. [`super::restart`] stops one at the point where runs that
+/// differ only in G_f part, and continues one from there.
+pub(super) struct UniaxialRun<'a> {
+    pub(super) params: &'a CompressionParams,
+    pub(super) eng: Engine,
+    lo: Loading,
+    m: Measured,
+    notched: usize,
+    /// The engine's bond-step count when this process took over.
+    bond_steps0: u64,
+}
+
+impl<'a> UniaxialRun<'a> {
+    /// The run at step 0: platens held, the notch cut.
+    pub(super) fn new(spec: &Specimen, params: &'a CompressionParams) -> Result<Self, DemError> {
+        check_params(spec, params)?;
+        let mut eng = Engine::new(spec, &params.engine)?;
+        hold_platens(spec, params, &mut eng)?;
+        let notched = cut_notch(spec, &mut eng, params.notch_depth);
+        let lo = Loading::new(spec, params, &eng);
+        Ok(UniaxialRun {
+            params,
+            bond_steps0: eng.bond_steps,
+            eng,
+            lo,
+            m: Measured::new(params),
+            notched,
+        })
+    }
+
+    /// Whether the run goes on after this point (not at the step limit,
+    /// no stop decided and measured).
+    pub(super) fn going(&self) -> bool {
+        self.eng.step < self.params.max_steps
+    }
+
+    /// One time step with its measurements; `false` once the run is over.
+    pub(super) fn step(
+        &mut self,
+        progress: &mut dyn FnMut(&RunProgress),
+    ) -> Result<bool, DemError> {
+        if !self.going() {
+            return Ok(false);
+        }
+        let (params, lo, m, eng) = (self.params, &self.lo, &mut self.m, &mut self.eng);
+        let (dt, h) = (eng.dt, lo.height);
         let strain = m.displacement / h;
         eng.strain_tag = strain;
-        m.take_snapshots(&eng, &params.snapshot_strains, strain);
+        m.take_snapshots(eng, &params.snapshot_strains, strain);
         // platen velocity for the half step n+1/2
         let vel = lo.velocity_at(eng.time + 0.5 * dt);
         for &p in &lo.top {
@@ -716,11 +762,11 @@ pub fn run_compression(
         }
         let measure = m.finishing || eng.step.is_multiple_of(params.output_interval);
         eng.step(measure)?;
-        m.tally_breaks(&eng, params.crack_band.as_ref());
-        let stress = lo.stress(&eng);
+        m.tally_breaks(eng, params.crack_band.as_ref());
+        let stress = lo.stress(eng);
         m.track_peak(stress, strain, eng.time - dt);
         if measure {
-            m.record(&eng, &lo, strain, stress);
+            m.record(eng, lo, strain, stress);
             progress(&RunProgress {
                 strain,
                 max_strain: params.max_strain,
@@ -733,32 +779,109 @@ pub fn run_compression(
         }
         m.displacement += dt * vel;
         if m.finishing {
-            break;
+            return Ok(false);
         }
         m.check_stop(params, strain, stress, h);
+        Ok(true)
     }
-    let wall = start.elapsed().as_secs_f64();
-    progress(&RunProgress {
-        strain: m.displacement / h,
-        max_strain: params.max_strain,
-        stress: 0.0,
-        peak: m.peak,
-        past_peak: true,
-        stop_drop: params.stop_drop,
-        done: true,
-    });
-    let run = FinishedRun {
-        notched,
-        wall,
-        bond_steps: eng.bond_steps - bond_steps0,
-    };
-    let summary = summarise(&eng, params, &lo, &m, &run);
-    Ok(CompressionResult {
-        series: m.series,
-        breaks: std::mem::take(&mut eng.breaks),
-        snapshots: m.snapshots,
-        summary,
-    })
+
+    /// The result, after the last step; `wall` is the stepping loop's time (s).
+    pub(super) fn finish(
+        mut self,
+        wall: f64,
+        progress: &mut dyn FnMut(&RunProgress),
+    ) -> CompressionResult {
+        let (params, m) = (self.params, &self.m);
+        progress(&RunProgress {
+            strain: m.displacement / self.lo.height,
+            max_strain: params.max_strain,
+            stress: 0.0,
+            peak: m.peak,
+            past_peak: true,
+            stop_drop: params.stop_drop,
+            done: true,
+        });
+        let run = FinishedRun {
+            notched: self.notched,
+            wall,
+            bond_steps: self.eng.bond_steps - self.bond_steps0,
+        };
+        let summary = summarise(&self.eng, params, &self.lo, m, &run);
+        CompressionResult {
+            series: std::mem::take(&mut self.m.series),
+            breaks: std::mem::take(&mut self.eng.breaks),
+            snapshots: std::mem::take(&mut self.m.snapshots),
+            summary,
+        }
+    }
+
+    /// Take over at `s` (a run that has not stepped yet).
+    pub(super) fn restore(
+        &mut self,
+        s: &PrefixState,
+        d: &DriverState,
+        series: &[SeriesRow],
+    ) -> Result<(), DemError> {
+        self.eng.restore_prefix(s)?;
+        self.bond_steps0 = self.eng.bond_steps;
+        let m = &mut self.m;
+        m.series = series.to_vec();
+        m.displacement = d.displacement;
+        m.peak = d.peak;
+        m.peak_strain = d.peak_strain;
+        m.peak_time = d.peak_time;
+        m.closure_max = d.closure_max;
+        Ok(())
+    }
+
+    /// A point a checkpoint may be taken at: the top of a measured step,
+    /// no stop decided, the step limit not reached.
+    pub(super) fn at_row_boundary(&self) -> bool {
+        self.going()
+            && !self.m.finishing
+            && self.eng.step.is_multiple_of(self.params.output_interval)
+    }
+
+    /// End the run here: a bond has reached its envelope (a checkpoint run).
+    pub(super) fn stop_at_onset(&mut self) {
+        self.m.stop = StopReason::FirstOnset;
+    }
+
+    /// The series rows so far.
+    pub(super) fn series(&self) -> &[SeriesRow] {
+        &self.m.series
+    }
+
+    /// Specimen height (m).
+    pub(super) fn height(&self) -> f64 {
+        self.lo.height
+    }
+
+    /// The driver's side of the state before any bond reached its envelope.
+    pub(super) fn driver_state(&self) -> DriverState {
+        let m = &self.m;
+        DriverState {
+            displacement: m.displacement,
+            peak: m.peak,
+            peak_strain: m.peak_strain,
+            peak_time: m.peak_time,
+            closure_max: m.closure_max,
+        }
+    }
+}
+
+/// What the uniaxial driver carries between steps before any bond has
+/// reached its envelope (besides its series rows).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DriverState {
+    /// Platen displacement (m).
+    pub displacement: f64,
+    /// Largest axial stress so far (Pa; −∞ before the first step), its strain and time (s).
+    pub peak: f64,
+    pub peak_strain: f64,
+    pub peak_time: f64,
+    /// Largest |ledger closure| of the rows so far.
+    pub closure_max: f64,
 }
 
 /// The counts of a finished run that are not in the series.

@@ -472,6 +472,38 @@ pub struct Engine {
     ledger: Ledger,
 }
 
+/// What an engine carries from one step to the next before any bond has
+/// reached its strength envelope ([`Engine::prefix_state`]): displacements,
+/// velocities, the contact list with its shear springs, the clock, the
+/// contact search's displacement bound and the ledger's accumulators (J,
+/// whole thickness). The static model (masses, bonds, G_f) is not part of
+/// it: it is rebuilt from the specimen and the parameters, which is what
+/// lets runs that differ only in G_f share the state.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PrefixState {
+    /// [ux, uy, θ] (m, m, rad) and half-step velocities [vx, vy, ω].
+    pub u: Vec<[f64; 3]>,
+    pub v: Vec<[f64; 3]>,
+    pub contacts: Vec<Contact>,
+    pub step: u64,
+    /// s
+    pub time: f64,
+    pub rebuilds: usize,
+    pub bond_steps: u64,
+    /// Bound on the displacement since the last contact rebuild (m).
+    pub disp_bound: f64,
+    /// U + K at the first step (J); `None` before it.
+    pub initial: Option<f64>,
+    /// Damping and external work of the last step's second half, booked next step (J).
+    pub pending: [f64; 2],
+    pub external_work: f64,
+    pub damping: f64,
+    pub friction: f64,
+    /// Σ Fy per force-sum group at the last step (N).
+    pub group_fy: [f64; 3],
+    pub ledger: Ledger,
+}
+
 /// Mass and rotational inertia of every disk: the mass of its slice of the
 /// section, m = ρ π r² t (mass-scaled), I = ½ m r² (docs/method.md, 1.3).
 fn particle_masses(
@@ -754,6 +786,83 @@ impl Engine {
             frac_soft: 0.0,
             ledger: Ledger::default(),
         })
+    }
+
+    /// Whether no bond has reached its strength envelope yet: nothing has
+    /// broken, started to soften or been corrected, so nothing that depends
+    /// on G_f has acted.
+    pub fn untouched(&self) -> bool {
+        self.breaks.is_empty()
+            && self.softening_bonds == 0
+            && self.snap_back_bonds == 0
+            && self.debts.is_empty()
+            && self.frac_rel == 0.0
+            && self.frac_corr == 0.0
+            && self.frac_soft == 0.0
+    }
+
+    /// The evolving state between steps, while [`Engine::untouched`]; `None`
+    /// once a bond has reached its envelope.
+    pub fn prefix_state(&self) -> Option<PrefixState> {
+        self.untouched().then(|| PrefixState {
+            u: self.u.clone(),
+            v: self.v.clone(),
+            contacts: self.contacts.clone(),
+            step: self.step,
+            time: self.time,
+            rebuilds: self.rebuilds,
+            bond_steps: self.bond_steps,
+            disp_bound: self.disp_bound,
+            initial: self.initial,
+            pending: self.pending,
+            external_work: self.wext,
+            damping: self.damp,
+            friction: self.friction,
+            group_fy: self.group_fy,
+            ledger: self.ledger,
+        })
+    }
+
+    /// Continue from `s` in an engine built from the same specimen and
+    /// parameters (G_f aside) that has not stepped yet: the following steps
+    /// are then bit for bit those of the run `s` was taken from.
+    pub fn restore_prefix(&mut self, s: &PrefixState) -> Result<(), DemError> {
+        if self.step != 0 || !self.untouched() {
+            return Err(DemError::Checkpoint(
+                "a prefix state restores into an engine that has not stepped".into(),
+            ));
+        }
+        if s.u.len() != self.n || s.v.len() != self.n {
+            return Err(DemError::Checkpoint(format!(
+                "the prefix state holds {} particles, the specimen {}",
+                s.u.len(),
+                self.n
+            )));
+        }
+        if s.contacts
+            .iter()
+            .any(|c| c.i as usize >= self.n || c.j as usize >= self.n)
+        {
+            return Err(DemError::Checkpoint(
+                "the prefix state names a contact particle the specimen lacks".into(),
+            ));
+        }
+        self.u.clone_from(&s.u);
+        self.v.clone_from(&s.v);
+        self.contacts.clone_from(&s.contacts);
+        self.step = s.step;
+        self.time = s.time;
+        self.rebuilds = s.rebuilds;
+        self.bond_steps = s.bond_steps;
+        self.disp_bound = s.disp_bound;
+        self.initial = s.initial;
+        self.pending = s.pending;
+        self.wext = s.external_work;
+        self.damp = s.damping;
+        self.friction = s.friction;
+        self.group_fy = s.group_fy;
+        self.ledger = s.ledger;
+        Ok(())
     }
 
     /// Prescribe DOFs `mask` of particle p with velocities `vel` ([vx, vy, ω]).

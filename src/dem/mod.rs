@@ -33,7 +33,8 @@
 //!
 //! Modules: [`engine`] (integrator, breakage, ledger), [`contact`] (cell grid,
 //! Verlet list, frictional contacts), [`correction`] (eqs 9–11 group
-//! rescaling), [`compression`] (the uniaxial test driver), [`brazilian`] (the
+//! rescaling), [`compression`] (the uniaxial test driver), [`restart`] (its
+//! shared-prefix checkpoints), [`brazilian`] (the
 //! Brazilian disc test on that driver).
 
 pub mod brazilian;
@@ -41,18 +42,23 @@ pub mod compression;
 pub mod contact;
 pub mod correction;
 pub mod engine;
+pub mod restart;
 
 #[cfg(test)]
 mod tests;
 
 pub use brazilian::{run_brazilian, BrazilianParams, BrazilianResult, BrazilianSummary};
+pub use compression::DriverState;
 pub use compression::{
     run_compression, CompressionParams, CompressionResult, CompressionSummary, CrackBand,
     LoadDirection, RunProgress, SeriesRow, Snapshot, StopReason,
 };
 pub use contact::Contact;
 pub use correction::{rescale_group, CorrectionOutcome};
-pub use engine::{BreakEvent, BreakMode, Engine, Ledger, SoftState, FIX_T, FIX_X, FIX_Y};
+pub use engine::{
+    BreakEvent, BreakMode, Engine, Ledger, PrefixState, SoftState, FIX_T, FIX_X, FIX_Y,
+};
+pub use restart::{resume_compression, run_to_divergence, Checkpoint, PrefixEnd};
 
 use crate::model::{Section, Stiffness};
 
@@ -82,6 +88,9 @@ pub enum DemError {
     /// The specimen cannot be simulated.
     #[error("invalid specimen: {0}")]
     InvalidSpecimen(String),
+    /// A checkpoint that cannot start this run ([`restart`]).
+    #[error("checkpoint: {0}")]
+    Checkpoint(String),
 }
 
 fn check(name: &'static str, value: f64, ok: bool, reason: &'static str) -> Result<(), DemError> {

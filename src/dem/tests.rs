@@ -1142,3 +1142,156 @@ fn progress_fraction_follows_the_stop_criterion_not_only_the_strain_limit() {
     r.done = true;
     assert_eq!(r.fraction(), 1.0);
 }
+
+// ---- shared-prefix restarts (src/dem/restart.rs) ----
+
+/// Every f64 of a result as bits, so that NaN compares and −0 ≠ +0.
+fn result_bits(r: &CompressionResult) -> (Vec<u64>, String) {
+    let mut bits = Vec::new();
+    for x in &r.series {
+        bits.push(x.step);
+        for v in [
+            x.time,
+            x.axial_strain,
+            x.axial_stress,
+            x.d_total,
+            x.d_tension,
+            x.d_shear,
+            x.lateral_strain,
+            x.platen_displacement,
+            x.boundary_force,
+        ] {
+            bits.push(v.to_bits());
+        }
+        let l = x.ledger;
+        for v in [
+            l.initial,
+            l.external_work,
+            l.elastic_bonds,
+            l.elastic_contacts,
+            l.kinetic,
+            l.kinetic_mid,
+            l.damping,
+            l.fracture_released,
+            l.fracture_correction,
+            l.fracture_softening,
+            l.friction,
+            l.unpaid_debt,
+            l.closure,
+        ] {
+            bits.push(v.to_bits());
+        }
+    }
+    // the summary less its wall times and rates
+    let mut s = r.summary;
+    s.wall_time_s = 0.0;
+    s.bond_steps_per_s = 0.0;
+    s.pass_time = [0.0; 4];
+    (bits, format!("{:?} {:?}", r.breaks, s))
+}
+
+/// The uninterrupted run at `gf`, and the run resumed at `gf` from a
+/// checkpoint taken at another G_f.
+fn resumed_and_uninterrupted(
+    spec: &Specimen,
+    at: &CompressionParams,
+    other: &CompressionParams,
+) -> (CompressionResult, CompressionResult, super::Checkpoint) {
+    let whole = run_compression(spec, at, &mut |_| {}).unwrap();
+    let (ck, _) = super::run_to_divergence(spec, other, &mut |_| {}).unwrap();
+    let resumed = super::resume_compression(spec, at, &ck, &mut |_| {}).unwrap();
+    (whole, resumed, ck)
+}
+
+#[test]
+fn a_run_resumed_from_another_gfs_checkpoint_equals_the_uninterrupted_run_bit_for_bit() {
+    let spec = hex(12, 21, 0.5e-3, 0.05, 0.03);
+    let cases = [
+        (
+            "softening",
+            softening_failure_params(1.0),
+            softening_failure_params(7.0),
+        ),
+        (
+            "brittle + correction",
+            no_snapshots(small_failure_params(Some(5.0))),
+            no_snapshots(small_failure_params(Some(0.5))),
+        ),
+    ];
+    for (name, at, other) in cases {
+        let (whole, resumed, ck) = resumed_and_uninterrupted(&spec, &at, &other);
+        let super::PrefixEnd::Onset { step } = ck.end else {
+            panic!("{name}: the prefix ended without an onset")
+        };
+        eprintln!(
+            "{name}: checkpoint at step {} of {} (onset in step {step}), {} contacts, {} rows",
+            ck.engine.step,
+            whole.summary.steps,
+            ck.engine.contacts.len(),
+            ck.series.len()
+        );
+        // the checkpoint saves a real share of the run, not step 0
+        assert!(
+            ck.engine.step > whole.summary.steps / 5,
+            "{name}: checkpoint at step {}",
+            ck.engine.step
+        );
+        assert!(step >= ck.engine.step && step < ck.engine.step + at.output_interval);
+        assert!(
+            whole.summary.breaks > 10,
+            "{name}: the run must break bonds"
+        );
+        assert_eq!(result_bits(&whole), result_bits(&resumed), "{name}");
+    }
+}
+
+#[test]
+fn a_tension_run_resumed_with_a_later_strain_limit_equals_the_uninterrupted_run() {
+    let spec = hex(12, 21, 0.5e-3, 0.05, 0.03);
+    let mut at = softening_failure_params(2.0);
+    at.direction = super::LoadDirection::Tension;
+    at.max_strain = 4e-3;
+    let mut other = softening_failure_params(0.3);
+    other.direction = super::LoadDirection::Tension;
+    other.max_strain = 2e-3;
+    other.stop_drop = 0.3;
+    let (whole, resumed, ck) = resumed_and_uninterrupted(&spec, &at, &other);
+    assert!(matches!(ck.end, super::PrefixEnd::Onset { .. }));
+    assert_eq!(result_bits(&whole), result_bits(&resumed));
+}
+
+#[test]
+fn a_run_of_stronger_bonds_resumed_from_a_weaker_runs_checkpoint_equals_the_uninterrupted_run() {
+    let spec = hex(12, 21, 0.5e-3, 0.05, 0.03);
+    let at = no_snapshots(small_failure_params(Some(5.0)));
+    let mut weaker = at.clone();
+    weaker.engine.material.tensile_strength *= 0.8;
+    weaker.engine.material.cohesion *= 0.6;
+    let (whole, resumed, ck) = resumed_and_uninterrupted(&spec, &at, &weaker);
+    assert!(ck.engine.step > whole.summary.steps / 5);
+    assert_eq!(result_bits(&whole), result_bits(&resumed));
+}
+
+#[test]
+fn a_checkpoint_is_refused_by_a_run_with_another_time_step_or_an_earlier_strain_limit() {
+    let spec = hex(12, 21, 0.5e-3, 0.05, 0.03);
+    let p = softening_failure_params(1.0);
+    let (ck, _) = super::run_to_divergence(&spec, &p, &mut |_| {}).unwrap();
+    let mut q = p.clone();
+    q.engine.time_step.safety *= 0.9;
+    let e = super::resume_compression(&spec, &q, &ck, &mut |_| {}).unwrap_err();
+    assert!(e.to_string().contains("time step"), "{e}");
+    let mut q = p.clone();
+    q.max_strain = 0.5 * ck.driver.displacement / spec.height;
+    let e = super::resume_compression(&spec, &q, &ck, &mut |_| {}).unwrap_err();
+    assert!(e.to_string().contains("max_strain"), "{e}");
+    let mut q = p.clone();
+    q.output_interval = 7;
+    let e = super::resume_compression(&spec, &q, &ck, &mut |_| {}).unwrap_err();
+    assert!(e.to_string().contains("output_interval"), "{e}");
+}
+
+fn no_snapshots(mut p: CompressionParams) -> CompressionParams {
+    p.snapshot_strains.clear();
+    p
+}
