@@ -14,7 +14,7 @@ is the scatter of the recovered micro-parameters over the sets.
     python3 scripts/model_twin.py [--sets 3] [--packings 24]
         [--elastic-packings 320] [--tensile-test direct|brazilian]
         [--sigma-b 5e6] [--cohesion 7.5e6] [--nu 0.2] [--alpha 1.0]
-        [--json FILE]
+        [--restarts true|false] [--json FILE]
 
 --json writes every set's numbers (lab values, the calibration's summary,
 the micro-parameters' relative errors, the transfer checks) for a test.
@@ -102,7 +102,7 @@ def one_set(k, a, tmp):
             f"target_poisson_ratio: {lab_values['poisson_ratio'][0]!r}, "
             f"target_ucs: {lab_values['ucs'][0]:e}, target_tensile_strength: {tensile:e}, "
             f"tensile_test: {a.tensile_test}, poisson_ratio_tolerance: {a.poisson_ratio_tolerance}, "
-            f"E: 30.0e9, packings: {n}, elastic_packings: {ne}, {v}",
+            f"E: 30.0e9, packings: {n}, elastic_packings: {ne}, restarts: {a.restarts}, {v}",
         )
     models = packing("mrect", RECT, model_seeds) + packing("mdisc", DISC, model_seeds[:n])
     cals, cal_s = run(models + cal_stage, os.path.join(tmp, f"cal{k}.yaml"))
@@ -140,6 +140,12 @@ def main():
     ap.add_argument("--alpha", type=float, default=1.0)
     ap.add_argument("--poisson-ratio-tolerance", type=float, default=0.005)
     ap.add_argument("--platen-velocity", type=float, default=0.01)
+    ap.add_argument(
+        "--restarts",
+        choices=["true", "false"],
+        default="true",
+        help="model_calibration's shared-prefix restarts (same results, fewer steps)",
+    )
     ap.add_argument("--json", help="also write the numbers as JSON to this file")
     a = ap.parse_args()
     report = []

@@ -32,6 +32,7 @@ params:
   gf_tolerance: {type: float, min: 0, exclusive_min: true, default: 0.02, doc: "stop when the bracket is narrower than this fraction of G_f (dimensionless)"}
   f_tolerance: {type: float, min: 0, exclusive_min: true, default: 0.002, doc: "…or when |f| < this fraction of A_1 (dimensionless)"}
   max_evaluations: {type: int, min: 2, max: 200, default: 16, doc: "cap on G_f evaluations, samples included (each is `packings` runs)"}
+  restarts: {type: bool, default: true, doc: "shared-prefix restarts: each ensemble member first runs the template with checkpoint: true (to the first bond's strength envelope, where the candidates' runs part) and every candidate resumes from that checkpoint; the candidates' artifacts are identical to runs from the start (docs/method.md, section 4.6); false runs every candidate from step 0"}
 inputs:
   template: {stage: [compression_test, tension_test], doc: "the model: its packing (re-seeded for the ensemble), α fit and parameters are reused with fracture_energy = G_f, run to final_strain"}
 outputs:
@@ -53,6 +54,9 @@ summary:
   identifiable: {doc: "true (the stage refuses otherwise)"}
   evaluations: {doc: "G_f evaluations (samples included)"}
   dem_runs: {doc: "evaluations × packings"}
+  dem_steps: {doc: "DEM time steps a run from an empty store takes: the checkpoint runs' and the candidates' from their checkpoints on"}
+  restart_steps_saved: {doc: "steps the candidates did not run again: Σ over candidate runs of the step they resumed at (0 with restarts: false)"}
+  restart_checkpoints: {doc: "checkpoint runs (one per ensemble member with restarts, else 0)"}
   packings: {doc: "ensemble size"}
   f_noise: {unit: "J/m³", doc: "noise of f: the experiment's realisation scatter (one specimen's in full, or over √m with m specimens) combined with the ensemble mean's standard error"}
   a_noise: {unit: "J/m³", doc: "realisation noise of A_f at the root: one packing's spread pooled over the evaluations between the bracketing samples (the σ of gf_std)"}

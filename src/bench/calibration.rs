@@ -122,7 +122,7 @@ pub fn run_group(quick: bool, rows: &mut Vec<Row>) -> Result<(), String> {
         cold,
         Some(worst),
         format!(
-            "converged {}, {} evaluations, {} DEM runs ({} ran), {} static solves; α {:.3}, ν {:.3}, σ_b {:.3} MPa, c {:.2} MPa (chosen 1, 0.2, 5, 10)",
+            "converged {}, {} evaluations, {} DEM runs ({} ran), {} static solves; α {:.3}, ν {:.3}, σ_b {:.3} MPa, c {:.2} MPa (chosen 1, 0.2, 5, 10); restarts: {} DEM steps, {} shared through {} checkpoints",
             s["converged"],
             s["evaluations"],
             s["dem_runs"],
@@ -131,9 +131,13 @@ pub fn run_group(quick: bool, rows: &mut Vec<Row>) -> Result<(), String> {
             f("alpha"),
             f("nu"),
             f("tensile_strength") / 1e6,
-            f("cohesion") / 1e6
+            f("cohesion") / 1e6,
+            s["dem_steps"],
+            s["restart_steps_saved"],
+            s["restart_checkpoints"]
         ),
     ));
+    rows.push(without_restarts(&dir, s, cold)?);
     let (_, warm) = super::run_cli(&dir, "cal.yaml", &["--target", "cal"])?;
     rows.push(row(
         "twin calibration, rerun",
@@ -158,6 +162,43 @@ pub fn run_group(quick: bool, rows: &mut Vec<Row>) -> Result<(), String> {
     }
     let _ = std::fs::remove_dir_all(&dir);
     Ok(())
+}
+
+/// The same calibration with `restarts: false` (its DEM runs cold: their
+/// keys have no checkpoint input), which must find the same material bit
+/// for bit in more steps.
+fn without_restarts(
+    dir: &std::path::Path,
+    with: &serde_json::Value,
+    with_s: f64,
+) -> Result<Row, String> {
+    let (doc, cold) = super::run_cli(
+        dir,
+        "cal.yaml",
+        &["--target", "cal", "--set", "cal.restarts=false"],
+    )?;
+    let s = summary(&doc, "cal");
+    for k in ["alpha", "nu", "tensile_strength", "cohesion"] {
+        if s[k] != with[k] {
+            return Err(format!(
+                "restarts changed the calibrated {k}: {} with, {} without",
+                with[k], s[k]
+            ));
+        }
+    }
+    let steps = |v: &serde_json::Value| v["dem_steps"].as_f64().unwrap_or(f64::NAN);
+    Ok(row(
+        "twin calibration, cold, restarts: false",
+        cold,
+        None,
+        format!(
+            "the same α, ν, σ_b, c bit for bit; {} DEM steps against {} with restarts ({:.1} % fewer), wall {:.2}× the time with restarts",
+            s["dem_steps"],
+            with["dem_steps"],
+            100.0 * (1.0 - steps(with) / steps(s)),
+            cold / with_s
+        ),
+    ))
 }
 
 /// The direct-tension twin (one set of `scripts/model_twin.py`, cold).

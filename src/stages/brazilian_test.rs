@@ -47,6 +47,7 @@ impl BrazilianStageParams {
             ));
         }
         rest.insert("notch_depth".into(), json!(0.0));
+        rest.insert("checkpoint".into(), json!(false));
         Ok(BrazilianStageParams {
             test: typed_params("brazilian_test", &rest)?,
             loading_arc,

@@ -60,6 +60,8 @@ pub struct CompressionStageParams {
     pub output_interval: u64,
     pub snapshot_strains: Vec<f64>,
     pub debt_interval: u32,
+    /// Stop at the first bond's strength envelope and write the state there.
+    pub checkpoint: bool,
     #[serde(flatten)]
     _unknown: NoUnknownKeys,
 }
@@ -315,12 +317,56 @@ fn run_test(ctx: &StageContext, direction: LoadDirection) -> Result<Map<String, 
     let alpha = a.value;
     let cp = p.to_test_params(alpha, direction)?;
     let mut progress = progress_reporter(ctx);
-    let r = dem::run_compression(&spec, &cp, &mut progress).map_err(dem_error)?;
+    let (r, restart) = run_or_resume(ctx, &p, &spec, &cp, &mut progress)?;
     write_test_outputs(ctx, &spec, &r)?;
     let mut m = summary(&p, &a, &spec, &r.summary);
     insert_break_modes(&mut m, &r.breaks);
     insert_material(&mut m, &material);
+    for (k, v) in restart {
+        m.insert(k, v);
+    }
     Ok(m)
+}
+
+/// The run from the start, from a `checkpoint` input, or (`checkpoint:
+/// true`) to the first bond's envelope with the checkpoint written; and
+/// the summary keys that say which.
+fn run_or_resume(
+    ctx: &StageContext,
+    p: &CompressionStageParams,
+    spec: &Specimen,
+    cp: &CompressionParams,
+    progress: &mut dyn FnMut(&dem::RunProgress),
+) -> Result<(dem::CompressionResult, Map<String, Json>), StageError> {
+    let mut keys = Map::new();
+    let given = ctx.input_opt("checkpoint");
+    if p.checkpoint {
+        if given.is_some() {
+            return Err(StageError::bad(
+                "parameter `checkpoint` = true with a `checkpoint` input: a checkpoint run starts from step 0",
+            ));
+        }
+        let (ck, r) = dem::run_to_divergence(spec, cp, progress).map_err(dem_error)?;
+        super::checkpoint::write(ctx, &ck)?;
+        keys.insert("checkpoint_step".into(), json!(ck.engine.step));
+        keys.insert(
+            "checkpoint_end".into(),
+            json!(match ck.end {
+                dem::PrefixEnd::Onset { step } => format!("first onset in step {step}"),
+                dem::PrefixEnd::Stopped => "stopped before any onset".to_string(),
+            }),
+        );
+        return Ok((r, keys));
+    }
+    let r = match given {
+        Some(input) => {
+            let ck = super::checkpoint::read(ctx, input)?;
+            keys.insert("resumed_from_step".into(), json!(ck.engine.step));
+            dem::resume_compression(spec, cp, &ck, progress)
+        }
+        None => dem::run_compression(spec, cp, progress),
+    };
+    Ok((r.map_err(dem_error)?, keys))
 }
 
 /// A `material` input's micro-parameters (a model calibration's) replace

@@ -48,6 +48,7 @@ pub struct GfParams {
     pub gf_tolerance: f64,
     pub f_tolerance: f64,
     pub max_evaluations: usize,
+    pub restarts: bool,
 }
 
 /// Root-finding method inside the bracket.
@@ -285,6 +286,10 @@ struct Eval {
     role: &'static str,
     /// The first member's curve (the template's own packing).
     curve: (Vec<f64>, Vec<f64>),
+    /// Steps the members' runs took from their checkpoints on, and the
+    /// steps before those (not run again: shared through the checkpoint).
+    steps: u64,
+    steps_shared: u64,
     /// Run facts, for the manifest's telemetry only (never an artifact).
     wall_s: f64,
     cached: bool,
@@ -370,6 +375,9 @@ struct Problem<'a> {
     template: &'a InputRef,
     /// Inputs of each ensemble member (the template's, packing replaced).
     members: Vec<BTreeMap<String, Vec<InputRef>>>,
+    /// Each member's checkpoint (with `restarts`): the state before the
+    /// first bond reaches its envelope, which every candidate G_f shares.
+    checkpoints: Vec<Option<InputRef>>,
     final_strain: f64,
     a1: f64,
 }
@@ -377,20 +385,29 @@ struct Problem<'a> {
 impl Problem<'_> {
     /// A_f at `gf` over the ensemble: one cached dynamic run per member.
     fn evaluate(&self, gf: f64, role: &'static str) -> Result<Eval, StageError> {
-        let mut params = self.template.params.clone();
-        params.insert("fracture_energy".into(), json!(gf));
-        params.insert("stop_drop".into(), json!(1e-6));
-        params.insert("max_strain".into(), json!(self.final_strain));
-        params.insert("unbreakable".into(), json!(false));
+        let params = candidate_params(self.template, gf, self.final_strain);
         let mut a = Vec::with_capacity(self.members.len());
         let mut curve = (Vec::new(), Vec::new());
         let t0 = std::time::Instant::now();
         let mut cached = true;
+        let (mut steps, mut steps_shared) = (0, 0);
         for (k, inputs) in self.members.iter().enumerate() {
-            let (r, ran) =
-                self.ctx
-                    .run_dynamic(&self.template.stage, params.clone(), inputs.clone())?;
+            let mut inputs = inputs.clone();
+            if let Some(ck) = &self.checkpoints[k] {
+                inputs.insert("checkpoint".into(), vec![ck.clone()]);
+            }
+            let (r, ran) = self
+                .ctx
+                .run_dynamic(&self.template.stage, params.clone(), inputs)?;
             cached &= !ran;
+            let shared = r
+                .summary
+                .get("resumed_from_step")
+                .and_then(Json::as_u64)
+                .unwrap_or(0);
+            let total = r.summary.get("steps").and_then(Json::as_u64).unwrap_or(0);
+            steps += total - shared.min(total);
+            steps_shared += shared;
             let series = r.table("series")?;
             let e: Vec<f64> = series
                 .f64s("series", "axial_strain")?
@@ -432,10 +449,57 @@ impl Problem<'_> {
             a,
             role,
             curve,
+            steps,
+            steps_shared,
             wall_s: t0.elapsed().as_secs_f64(),
             cached,
         })
     }
+
+    /// The members' checkpoints: one `checkpoint: true` run of the template
+    /// per member at a fixed placeholder G_f (G_f is not read before the
+    /// first bond reaches its envelope, so the checkpoint is every
+    /// candidate's); none when the template takes snapshots.
+    fn take_checkpoints(&mut self, restarts: bool) -> Result<u64, StageError> {
+        let snapshots = self
+            .template
+            .params
+            .get("snapshot_strains")
+            .and_then(Json::as_array)
+            .is_some_and(|a| !a.is_empty());
+        if !restarts || snapshots {
+            self.checkpoints = vec![None; self.members.len()];
+            return Ok(0);
+        }
+        let mut params = candidate_params(self.template, CHECKPOINT_GF, self.final_strain);
+        params.insert("checkpoint".into(), json!(true));
+        let mut steps = 0;
+        self.checkpoints.clear();
+        for inputs in &self.members {
+            let (ck, _) =
+                self.ctx
+                    .run_dynamic(&self.template.stage, params.clone(), inputs.clone())?;
+            steps += ck.summary.get("steps").and_then(Json::as_u64).unwrap_or(0);
+            self.checkpoints.push(Some(ck));
+        }
+        Ok(steps)
+    }
+}
+
+/// The G_f a checkpoint run is made at (J/m²): any value gives the same
+/// state, this one fixes its key.
+const CHECKPOINT_GF: f64 = 1.0;
+
+/// A candidate run's parameters: the template's at `gf`, run past the peak
+/// to `final_strain` (or full separation).
+fn candidate_params(template: &InputRef, gf: f64, final_strain: f64) -> Map<String, Json> {
+    let mut params = template.params.clone();
+    params.insert("fracture_energy".into(), json!(gf));
+    params.insert("stop_drop".into(), json!(1e-6));
+    params.insert("max_strain".into(), json!(final_strain));
+    params.insert("unbreakable".into(), json!(false));
+    params.insert("checkpoint".into(), json!(false));
+    params
 }
 
 /// The ensemble: the template's packing and `n − 1` re-seeded copies.
@@ -495,13 +559,15 @@ impl Stage for GfCalibrationStage {
         let experiment = Experiment::new(&curves, p.final_strain);
         let a1 = experiment.a1;
         let inputs = template_inputs(ctx, template)?;
-        let problem = Problem {
+        let mut problem = Problem {
             ctx,
             template,
             members: ensemble(ctx, &inputs, p.packings, p.seed_offset)?,
+            checkpoints: Vec::new(),
             final_strain: p.final_strain,
             a1,
         };
+        let checkpoint_steps = problem.take_checkpoints(p.restarts)?;
         let mut ev = Evaluator {
             problem: &problem,
             max_evaluations: p.max_evaluations,
@@ -535,6 +601,12 @@ impl Stage for GfCalibrationStage {
                 noise,
                 evaluations: evals.len(),
                 a_model_at_root: nearest.mean(),
+                steps: Steps {
+                    checkpoint_runs: problem.checkpoints.iter().flatten().count(),
+                    checkpoints: checkpoint_steps,
+                    resumed: evals.iter().map(|e| e.steps).sum(),
+                    shared: evals.iter().map(|e| e.steps_shared).sum(),
+                },
             },
         ))
     }
@@ -547,6 +619,9 @@ fn template_inputs(
 ) -> Result<BTreeMap<String, Vec<InputRef>>, StageError> {
     let mut inputs = BTreeMap::new();
     for (name, keys) in &template.input_keys {
+        if name == "checkpoint" {
+            continue;
+        }
         let refs = keys
             .iter()
             .map(|k| ctx.instance(k))
@@ -803,6 +878,18 @@ struct Calibration {
     evaluations: usize,
     /// A_f of the evaluation nearest the root.
     a_model_at_root: f64,
+    steps: Steps,
+}
+
+/// The DEM steps of a calibration run from an empty store.
+struct Steps {
+    checkpoint_runs: usize,
+    /// Of the checkpoint runs.
+    checkpoints: u64,
+    /// Of the candidate runs, from their checkpoints on.
+    resumed: u64,
+    /// Before the checkpoints, which the candidates did not run again.
+    shared: u64,
 }
 
 /// The stage's summary.
@@ -816,6 +903,10 @@ fn summary(p: &GfParams, template: &InputRef, c: &Calibration) -> Map<String, Js
     m.insert("identifiable".into(), json!(true));
     m.insert("evaluations".into(), json!(c.evaluations));
     m.insert("dem_runs".into(), json!(dem_runs));
+    let st = &c.steps;
+    m.insert("dem_steps".into(), json!(st.checkpoints + st.resumed));
+    m.insert("restart_steps_saved".into(), json!(st.shared));
+    m.insert("restart_checkpoints".into(), json!(st.checkpoint_runs));
     m.insert("packings".into(), json!(p.packings));
     m.insert("f_noise".into(), json!(u.f_noise));
     m.insert("a_noise".into(), json!(u.local));

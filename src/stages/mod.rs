@@ -5,6 +5,7 @@
 pub mod alpha_fit;
 pub mod alpha_source;
 pub mod brazilian_test;
+pub mod checkpoint;
 pub mod choices;
 pub mod command;
 pub mod compression_test;

@@ -91,6 +91,7 @@ pub struct ModelCalibrationParams {
     pub fracture_platen_velocity: f64,
     pub fracture_packings: usize,
     pub fracture_rounds: usize,
+    pub restarts: bool,
 }
 
 /// The targets in the model's (in-plane) terms, with their tolerances.
@@ -179,6 +180,20 @@ struct Evaluation {
     measured: Measured,
     runs: usize,
     ran: usize,
+    /// DEM steps its runs took from their checkpoints on, and the steps
+    /// before those that they shared through them.
+    steps: u64,
+    shared: u64,
+}
+
+/// The runs of one evaluation: how many, how many ran (not cached), their
+/// steps and the steps shared through checkpoints.
+#[derive(Debug, Clone, Copy, Default)]
+struct RunCount {
+    runs: usize,
+    ran: usize,
+    steps: u64,
+    shared: u64,
 }
 
 /// The calibration's state: the ensemble, the evaluations so far.
@@ -207,6 +222,25 @@ struct Calibrator<'a> {
     ratio_noise: Option<f64>,
     ratio_identifiable: Option<bool>,
     ratio_brackets: usize,
+    /// The strength runs' checkpoints so far: key → its run's steps.
+    checkpoints: std::cell::RefCell<BTreeMap<String, u64>>,
+}
+
+/// A summary count of `r` (0 when absent).
+fn summary_steps(r: &InputRef, key: &str) -> u64 {
+    r.summary.get(key).and_then(Json::as_u64).unwrap_or(0)
+}
+
+/// The strength (Pa) a strength run's checkpoint is taken at: `x` rounded
+/// down to the grid 2^(k/4) Pa, so that it never exceeds `x`.
+fn checkpoint_strength(x: f64) -> f64 {
+    let k = (4.0 * x.log2()).floor();
+    let g = (k / 4.0).exp2();
+    if g > x {
+        ((k - 1.0) / 4.0).exp2()
+    } else {
+        g
+    }
 }
 
 /// The sampled UCS/σ_t must change by this many of its standard errors
@@ -261,6 +295,57 @@ impl<'a> Calibrator<'a> {
         self.ctx.run_dynamic(stage, params, inputs)
     }
 
+    /// One run of `stage` on `packing`, counted in `count`. With
+    /// `restarts`, a compression or tension run resumes from the checkpoint
+    /// of the same test with its strengths rounded down to a quarter-octave
+    /// grid ([`checkpoint_strength`]): no bond reaches the weaker envelope
+    /// before that checkpoint, so the run is the one from step 0, and
+    /// evaluations whose strengths round alike share it.
+    fn run_test(
+        &self,
+        stage: &str,
+        params: &Map<String, Json>,
+        packing: &InputRef,
+        count: &mut RunCount,
+    ) -> Result<(InputRef, bool), StageError> {
+        count.runs += 1;
+        let resumable = matches!(stage, "compression_test" | "tension_test");
+        if !(self.p.restarts && resumable) {
+            let (r, ran) = self.run(stage, params.clone(), packing)?;
+            count.ran += usize::from(ran);
+            count.steps += summary_steps(&r, "steps");
+            return Ok((r, ran));
+        }
+        let mut ck = params.clone();
+        for k in ["tensile_strength", "cohesion"] {
+            let v = ck.get(k).and_then(Json::as_f64).unwrap_or(f64::NAN);
+            ck.insert(k.into(), json!(checkpoint_strength(v)));
+        }
+        if ck.contains_key("fracture_energy") {
+            ck.insert("fracture_energy".into(), json!(1.0));
+        }
+        ck.insert("checkpoint".into(), json!(true));
+        let (ck, _) = self.run(stage, ck, packing)?;
+        let ck_steps = summary_steps(&ck, "steps");
+        if self
+            .checkpoints
+            .borrow_mut()
+            .insert(ck.key.clone(), ck_steps)
+            .is_none()
+        {
+            count.steps += ck_steps;
+        }
+        let mut inputs = BTreeMap::new();
+        inputs.insert("packing".to_string(), vec![packing.clone()]);
+        inputs.insert("checkpoint".to_string(), vec![ck]);
+        let (r, ran) = self.ctx.run_dynamic(stage, params.clone(), inputs)?;
+        count.ran += usize::from(ran);
+        let shared = summary_steps(&r, "resumed_from_step");
+        count.steps += summary_steps(&r, "steps") - shared;
+        count.shared += shared;
+        Ok((r, ran))
+    }
+
     /// Ensemble statistics of `key` over runs of `stage` on `packings`.
     fn ensemble(
         &self,
@@ -268,7 +353,7 @@ impl<'a> Calibrator<'a> {
         params: &Map<String, Json>,
         packings: &[InputRef],
         key: &str,
-        count: &mut (usize, usize),
+        count: &mut RunCount,
     ) -> Result<Stat, StageError> {
         let [s] = self.ensembles(stage, params, packings, [key], count)?;
         Ok(s)
@@ -282,13 +367,11 @@ impl<'a> Calibrator<'a> {
         params: &Map<String, Json>,
         packings: &[InputRef],
         keys: [&str; K],
-        count: &mut (usize, usize),
+        count: &mut RunCount,
     ) -> Result<[Stat; K], StageError> {
         let mut v: [Vec<f64>; K] = std::array::from_fn(|_| Vec::with_capacity(packings.len()));
         for pk in packings {
-            let (r, ran) = self.run(stage, params.clone(), pk)?;
-            count.0 += 1;
-            count.1 += usize::from(ran);
+            let (r, _) = self.run_test(stage, params, pk, count)?;
             for (key, values) in keys.iter().zip(v.iter_mut()) {
                 values.push(r.summary_f64(key).ok_or_else(|| {
                     StageError::failed(format!("dynamic {stage} on {} wrote no `{key}`", pk.id))
@@ -307,7 +390,7 @@ impl<'a> Calibrator<'a> {
             }
             return Err(Stop::Cap);
         }
-        let mut count = (0, 0);
+        let mut count = RunCount::default();
         let mut out = Measured::default();
         let base = self.test_params(&m);
         if phase == Phase::Strengths {
@@ -369,8 +452,10 @@ impl<'a> Calibrator<'a> {
             phase,
             micro: m,
             measured: out,
-            runs: count.0,
-            ran: count.1,
+            runs: count.runs,
+            ran: count.ran,
+            steps: count.steps,
+            shared: count.shared,
         });
         let done = self.history.len() as u64;
         self.ctx.progress(
@@ -833,6 +918,7 @@ fn calibrate_fracture_energy(c: &mut Calibrator, m: &Micro) -> Result<GfOutcome,
     g.insert("gf_high".into(), json!(p.gf_high));
     g.insert("samples".into(), json!(p.gf_samples));
     g.insert("packings".into(), json!(p.fracture_packings));
+    g.insert("restarts".into(), json!(p.restarts));
     let mut inputs = BTreeMap::new();
     inputs.insert("template".to_string(), vec![template]);
     let what = |e: StageError| {
@@ -860,6 +946,8 @@ fn calibrate_fracture_energy(c: &mut Calibrator, m: &Micro) -> Result<GfOutcome,
         // A G_f calibration that ran ran its DEM runs: each round has other
         // strengths than the last, so its runs were never cached before.
         ran: if gf_ran { runs } else { 0 } + usize::from(template_ran),
+        steps: summary_steps(&r, "dem_steps"),
+        shared: summary_steps(&r, "restart_steps_saved"),
     });
     Ok(GfOutcome {
         gf,
@@ -948,6 +1036,7 @@ impl Stage for ModelCalibrationStage {
             ratio_noise: None,
             ratio_identifiable: None,
             ratio_brackets: 0,
+            checkpoints: Default::default(),
         };
         let mut m = Micro {
             alpha: p.alpha_start,
@@ -1102,6 +1191,18 @@ fn insert_run_counts(s: &mut Map<String, Json>, c: &Calibrator) {
     s.insert(
         "dem_runs_ran".into(),
         json!(dynamic.iter().map(|e| e.ran).sum::<usize>()),
+    );
+    s.insert(
+        "dem_steps".into(),
+        json!(dynamic.iter().map(|e| e.steps).sum::<u64>()),
+    );
+    s.insert(
+        "restart_steps_saved".into(),
+        json!(dynamic.iter().map(|e| e.shared).sum::<u64>()),
+    );
+    s.insert(
+        "restart_checkpoints".into(),
+        json!(c.checkpoints.borrow().len()),
     );
     s.insert(
         "static_solves".into(),

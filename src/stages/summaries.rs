@@ -154,6 +154,8 @@ pub enum StopReason {
     CrackSpan,
     StrainLimit,
     StepLimit,
+    /// A `checkpoint: true` run, stopped at the first bond's envelope.
+    FirstOnset,
 }
 
 /// `compression_test`, `tension_test`, `brazilian_test`: what fracture
