@@ -55,7 +55,7 @@ summary:
   evaluations: {doc: "G_f evaluations (samples included)"}
   dem_runs: {doc: "evaluations × packings"}
   dem_steps: {doc: "DEM time steps a run from an empty store takes: the checkpoint runs' and the candidates' from their checkpoints on"}
-  restart_steps_saved: {doc: "steps the candidates did not run again: Σ over candidate runs of the step they resumed at (0 with restarts: false)"}
+  restart_steps_saved: {doc: "steps saved by the restarts: Σ over candidate runs of the step they resumed at, less the checkpoint runs' own steps (dem_steps with restarts: false less dem_steps; 0 with restarts: false)"}
   restart_checkpoints: {doc: "checkpoint runs (one per ensemble member with restarts, else 0)"}
   packings: {doc: "ensemble size"}
   f_noise: {unit: "J/m³", doc: "noise of f: the experiment's realisation scatter (one specimen's in full, or over √m with m specimens) combined with the ensemble mean's standard error"}

@@ -58,7 +58,7 @@ params:
   fracture_platen_velocity: {type: float, unit: m/s, default: 0.01, min: 0, exclusive_min: true, max: 10.0, doc: "platen speed of the G_f tension runs"}
   fracture_packings: {type: int, min: 2, max: 64, default: 6, doc: "ensemble size of the G_f calibration: the `fracture` packing and fracture_packings − 1 re-seeded ones. The experiment's realisation noise that dominates G_f's σ is measured from their spread: with 3 the reported σ was half the scatter over five lab specimens, with 6 it was 0.8 of it (docs/method.md, 4.5)"}
   fracture_rounds: {type: int, min: 1, max: 10, default: 3, doc: "cap on the rounds G_f, then the strengths with the softening bond at that G_f; the rounds stop earlier when the strengths need no change or G_f moves by less than half its σ"}
-  restarts: {type: bool, default: true, doc: "shared-prefix restarts: each compression or tension strength run resumes from a checkpoint of the same test whose strengths are rounded down to the quarter-octave grid 2^(k/4) Pa (no bond reaches the weaker envelope before it, so the run equals one from step 0; evaluations whose strengths round alike share the checkpoint), and the G_f calibration shares one checkpoint per specimen among its candidates (docs/method.md, section 4.6); the Brazilian test runs from step 0"}
+  restarts: {type: bool, default: true, doc: "shared-prefix restarts: each compression or tension strength run resumes from a checkpoint of the same test at its strengths, and that checkpoint starts from the latest one taken with weaker bonds (σ_t and c at most these; no bond reaches the weaker envelope before it), so the steps before the weakest evaluation's first onset run once per specimen; the runs equal runs from step 0 bit for bit. The G_f calibration shares one checkpoint per specimen among its candidates (docs/method.md, section 4.6); the Brazilian test runs from step 0"}
 inputs:
   compression: {stage: [packing], many: true, doc: "rectangular specimen packings (a sweep is the ensemble): the compression (and, with tensile_test direct, tension) specimens"}
   brazilian: {stage: [packing], many: true, optional: true, doc: "disc packings (shape disc), required with tensile_test brazilian and a tensile-strength target"}
@@ -76,9 +76,9 @@ summary:
   unmet: {optional: true, doc: "when converged is false: each target outside its tolerance (its relative error and the tolerance) and each phase that stopped at max_evaluations"}
   dem_runs: {doc: "DEM runs of every evaluation (cached ones included)"}
   dem_runs_ran: {doc: "of which ran in this calibration (not cached)"}
-  dem_steps: {doc: "DEM time steps of the strength evaluations' runs from an empty store: the checkpoint runs' (each once) and the resumed runs' from their checkpoints on, and the G_f calibrations' dem_steps (their templates aside)"}
-  restart_steps_saved: {doc: "steps the strength and G_f runs did not run again: Σ of the steps they resumed at (0 with restarts: false)"}
-  restart_checkpoints: {doc: "distinct checkpoint runs of the strength evaluations"}
+  dem_steps: {doc: "DEM time steps of the strength evaluations from an empty store: each checkpoint's and each run's steps past the checkpoint it started from, and the G_f calibrations' dem_steps (their templates aside)"}
+  restart_steps_saved: {doc: "steps the strength and G_f runs would take from step 0 less dem_steps (0 with restarts: false)"}
+  restart_checkpoints: {doc: "checkpoint runs of the strength evaluations"}
   static_solves: {doc: "static elastic solves of the elastic phases (cached ones included)"}
   static_solves_ran: {doc: "of which ran in this calibration (not cached)"}
   evaluations: {doc: "ensemble evaluations"}

@@ -165,12 +165,10 @@ fn a_gf_calibration_gives_the_same_gf_and_history_with_and_without_restarts() {
     assert_eq!(num(a, "restart_checkpoints"), 2.0);
     assert_eq!(num(b, "restart_checkpoints"), 0.0);
     assert_eq!(num(b, "restart_steps_saved"), 0.0);
-    // the steps saved are the ones not run: the totals differ by them, less
-    // the checkpoint runs' own steps past their checkpoints
+    // the steps saved are the ones not run: the totals differ by them
     let saved = num(a, "restart_steps_saved");
     assert!(saved > 0.0);
-    assert!(num(a, "dem_steps") < num(b, "dem_steps"));
-    assert!(num(b, "dem_steps") - num(a, "dem_steps") <= saved);
+    assert_eq!(num(b, "dem_steps") - num(a, "dem_steps"), saved);
     let hist = |doc: &Value| {
         let f = stage(doc, "gf")["outputs"]["history"]
             .as_str()
@@ -209,4 +207,35 @@ fn a_checkpoint_of_a_stronger_bond_or_another_friction_angle_is_refused_naming_t
         assert!(!o.status.success(), "{change}");
         assert!(needles.iter().all(|n| e.contains(n)), "{change}: {e}");
     }
+}
+
+#[test]
+fn a_model_calibration_finds_the_same_material_with_and_without_restarts_in_fewer_steps() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let grains = "method: random, distribution: uniform, r_min: 0.3e-3, r_max: 0.55e-3, packing_fraction: 0.895";
+    let cal = |restarts: bool| {
+        format!(
+            "stages:\n  rect:\n    uses: packing\n    with: {{{grains}, width: 0.015, height: 0.03}}\n    sweep: {{seed: [5001, 5002]}}\n  cal:\n    uses: model_calibration\n    inputs: {{compression: rect}}\n    with: {{target_ucs: 9.0e6, target_tensile_strength: 2.1e6, tensile_test: direct, E: 30.0e9, packings: 2, platen_velocity: 0.01, restarts: {restarts}}}\n"
+        )
+    };
+    write(d, "on.yaml", &cal(true));
+    write(d, "off.yaml", &cal(false));
+    let (on, off) = (run_json(d, "on.yaml", &[]), run_json(d, "off.yaml", &[]));
+    let (a, b) = (stage(&on, "cal"), stage(&off, "cal"));
+    eprintln!(
+        "model calibration: {} DEM runs, {} steps with restarts ({} saved, {} checkpoints), {} without",
+        num(a, "dem_runs"),
+        num(a, "dem_steps"),
+        num(a, "restart_steps_saved"),
+        num(a, "restart_checkpoints"),
+        num(b, "dem_steps")
+    );
+    for k in ["alpha", "nu", "tensile_strength", "cohesion"] {
+        assert_eq!(num(a, k).to_bits(), num(b, k).to_bits(), "{k}");
+    }
+    let saved = num(a, "restart_steps_saved");
+    assert!(saved > 0.0);
+    assert_eq!(num(b, "dem_steps") - num(a, "dem_steps"), saved);
+    assert_eq!(num(b, "restart_steps_saved"), 0.0);
 }

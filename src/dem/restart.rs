@@ -42,15 +42,22 @@ pub enum PrefixEnd {
 
 /// Run the test until the first bond reaches its strength envelope and
 /// return the state at the last series row before it, with the run as far
-/// as it went (stop reason `FirstOnset` when a bond got there). Snapshots
-/// are refused: a checkpoint does not carry them.
+/// as it went (stop reason `FirstOnset` when a bond got there); `from`, a
+/// checkpoint of the same test with weaker bonds, starts it past step 0.
+/// Snapshots are refused: a checkpoint does not carry them.
 pub fn run_to_divergence(
     spec: &Specimen,
     params: &CompressionParams,
+    from: Option<&Checkpoint>,
     progress: &mut dyn FnMut(&RunProgress),
 ) -> Result<(Checkpoint, CompressionResult), DemError> {
     no_snapshots(params)?;
     let mut run = UniaxialRun::new(spec, params)?;
+    // An earlier checkpoint (of weaker bonds) is a prefix of this one.
+    if let Some(ck) = from {
+        check_fits(&run, params, ck)?;
+        run.restore(&ck.engine, &ck.driver, &ck.series)?;
+    }
     let mut saved: Option<(PrefixState, DriverState, usize)> = None;
     let start = Instant::now();
     let end = loop {

@@ -1198,7 +1198,7 @@ fn resumed_and_uninterrupted(
     other: &CompressionParams,
 ) -> (CompressionResult, CompressionResult, super::Checkpoint) {
     let whole = run_compression(spec, at, &mut |_| {}).unwrap();
-    let (ck, _) = super::run_to_divergence(spec, other, &mut |_| {}).unwrap();
+    let (ck, _) = super::run_to_divergence(spec, other, None, &mut |_| {}).unwrap();
     let resumed = super::resume_compression(spec, at, &ck, &mut |_| {}).unwrap();
     (whole, resumed, ck)
 }
@@ -1270,13 +1270,19 @@ fn a_run_of_stronger_bonds_resumed_from_a_weaker_runs_checkpoint_equals_the_unin
     let (whole, resumed, ck) = resumed_and_uninterrupted(&spec, &at, &weaker);
     assert!(ck.engine.step > whole.summary.steps / 5);
     assert_eq!(result_bits(&whole), result_bits(&resumed));
+    // a checkpoint of the stronger bonds taken from the weaker one's equals
+    // the one taken from step 0
+    let (direct, _) = super::run_to_divergence(&spec, &at, None, &mut |_| {}).unwrap();
+    let (chained, _) = super::run_to_divergence(&spec, &at, Some(&ck), &mut |_| {}).unwrap();
+    assert!(direct.engine.step > ck.engine.step);
+    assert_eq!(format!("{direct:?}"), format!("{chained:?}"));
 }
 
 #[test]
 fn a_checkpoint_is_refused_by_a_run_with_another_time_step_or_an_earlier_strain_limit() {
     let spec = hex(12, 21, 0.5e-3, 0.05, 0.03);
     let p = softening_failure_params(1.0);
-    let (ck, _) = super::run_to_divergence(&spec, &p, &mut |_| {}).unwrap();
+    let (ck, _) = super::run_to_divergence(&spec, &p, None, &mut |_| {}).unwrap();
     let mut q = p.clone();
     q.engine.time_step.safety *= 0.9;
     let e = super::resume_compression(&spec, &q, &ck, &mut |_| {}).unwrap_err();

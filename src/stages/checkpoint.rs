@@ -363,6 +363,7 @@ fn check_inputs(ctx: &StageContext, input: &InputRef) -> Result<(), StageError> 
     let theirs: std::collections::BTreeMap<&str, Vec<&str>> = input
         .input_keys
         .iter()
+        .filter(|(n, _)| n.as_str() != "checkpoint")
         .map(|(n, v)| (n.as_str(), v.iter().map(String::as_str).collect()))
         .collect();
     if mine != theirs {

@@ -341,12 +341,15 @@ fn run_or_resume(
     let mut keys = Map::new();
     let given = ctx.input_opt("checkpoint");
     if p.checkpoint {
-        if given.is_some() {
-            return Err(StageError::bad(
-                "parameter `checkpoint` = true with a `checkpoint` input: a checkpoint run starts from step 0",
-            ));
+        // A checkpoint of weaker bonds is a prefix of this one.
+        let from = given
+            .map(|input| super::checkpoint::read(ctx, input))
+            .transpose()?;
+        if let Some(f) = &from {
+            keys.insert("resumed_from_step".into(), json!(f.engine.step));
         }
-        let (ck, r) = dem::run_to_divergence(spec, cp, progress).map_err(dem_error)?;
+        let (ck, r) =
+            dem::run_to_divergence(spec, cp, from.as_ref(), progress).map_err(dem_error)?;
         super::checkpoint::write(ctx, &ck)?;
         keys.insert("checkpoint_step".into(), json!(ck.engine.step));
         keys.insert(

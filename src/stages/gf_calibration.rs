@@ -905,7 +905,11 @@ fn summary(p: &GfParams, template: &InputRef, c: &Calibration) -> Map<String, Js
     m.insert("dem_runs".into(), json!(dem_runs));
     let st = &c.steps;
     m.insert("dem_steps".into(), json!(st.checkpoints + st.resumed));
-    m.insert("restart_steps_saved".into(), json!(st.shared));
+    // what the candidates would run from step 0 less what the checkpoints ran
+    m.insert(
+        "restart_steps_saved".into(),
+        json!(st.shared.saturating_sub(st.checkpoints)),
+    );
     m.insert("restart_checkpoints".into(), json!(st.checkpoint_runs));
     m.insert("packings".into(), json!(p.packings));
     m.insert("f_noise".into(), json!(u.f_noise));

@@ -180,20 +180,32 @@ struct Evaluation {
     measured: Measured,
     runs: usize,
     ran: usize,
-    /// DEM steps its runs took from their checkpoints on, and the steps
-    /// before those that they shared through them.
+    /// DEM steps its runs (and new checkpoints) took, and the steps its
+    /// runs would take from step 0.
     steps: u64,
-    shared: u64,
+    full: u64,
 }
 
-/// The runs of one evaluation: how many, how many ran (not cached), their
-/// steps and the steps shared through checkpoints.
+/// The runs of one evaluation: how many, how many ran (not cached), the
+/// steps they and their new checkpoints took past the checkpoints they
+/// started from, and the steps they would take from step 0.
 #[derive(Debug, Clone, Copy, Default)]
 struct RunCount {
     runs: usize,
     ran: usize,
     steps: u64,
-    shared: u64,
+    full: u64,
+}
+
+/// A strength run's checkpoint: the test, packing and parameters but the
+/// strengths and G_f (`family`), the strengths (Pa), the step it holds.
+#[derive(Debug, Clone)]
+struct Taken {
+    family: String,
+    tensile_strength: f64,
+    cohesion: f64,
+    step: u64,
+    input: InputRef,
 }
 
 /// The calibration's state: the ensemble, the evaluations so far.
@@ -222,25 +234,13 @@ struct Calibrator<'a> {
     ratio_noise: Option<f64>,
     ratio_identifiable: Option<bool>,
     ratio_brackets: usize,
-    /// The strength runs' checkpoints so far: key → its run's steps.
-    checkpoints: std::cell::RefCell<BTreeMap<String, u64>>,
+    /// The strength runs' checkpoints so far, in the order taken.
+    checkpoints: std::cell::RefCell<Vec<Taken>>,
 }
 
 /// A summary count of `r` (0 when absent).
 fn summary_steps(r: &InputRef, key: &str) -> u64 {
     r.summary.get(key).and_then(Json::as_u64).unwrap_or(0)
-}
-
-/// The strength (Pa) a strength run's checkpoint is taken at: `x` rounded
-/// down to the grid 2^(k/4) Pa, so that it never exceeds `x`.
-fn checkpoint_strength(x: f64) -> f64 {
-    let k = (4.0 * x.log2()).floor();
-    let g = (k / 4.0).exp2();
-    if g > x {
-        ((k - 1.0) / 4.0).exp2()
-    } else {
-        g
-    }
 }
 
 /// The sampled UCS/σ_t must change by this many of its standard errors
@@ -296,11 +296,14 @@ impl<'a> Calibrator<'a> {
     }
 
     /// One run of `stage` on `packing`, counted in `count`. With
-    /// `restarts`, a compression or tension run resumes from the checkpoint
-    /// of the same test with its strengths rounded down to a quarter-octave
-    /// grid ([`checkpoint_strength`]): no bond reaches the weaker envelope
-    /// before that checkpoint, so the run is the one from step 0, and
-    /// evaluations whose strengths round alike share it.
+    /// `restarts`, a compression or tension run resumes from a checkpoint of
+    /// the same test at its own strengths (taken once, then reused by any
+    /// evaluation at them), and that checkpoint itself starts from the
+    /// latest checkpoint already taken with weaker bonds (σ_t and c both at
+    /// most these) and otherwise the same parameters: no bond reached the
+    /// weaker envelope before it, so every run equals the one from step 0,
+    /// and the calibration runs the steps before the first onset of its
+    /// weakest evaluation once.
     fn run_test(
         &self,
         stage: &str,
@@ -314,36 +317,77 @@ impl<'a> Calibrator<'a> {
             let (r, ran) = self.run(stage, params.clone(), packing)?;
             count.ran += usize::from(ran);
             count.steps += summary_steps(&r, "steps");
+            count.full += summary_steps(&r, "steps");
             return Ok((r, ran));
         }
-        let mut ck = params.clone();
-        for k in ["tensile_strength", "cohesion"] {
-            let v = ck.get(k).and_then(Json::as_f64).unwrap_or(f64::NAN);
-            ck.insert(k.into(), json!(checkpoint_strength(v)));
-        }
-        if ck.contains_key("fracture_energy") {
-            ck.insert("fracture_energy".into(), json!(1.0));
-        }
-        ck.insert("checkpoint".into(), json!(true));
-        let (ck, _) = self.run(stage, ck, packing)?;
-        let ck_steps = summary_steps(&ck, "steps");
-        if self
-            .checkpoints
-            .borrow_mut()
-            .insert(ck.key.clone(), ck_steps)
-            .is_none()
-        {
-            count.steps += ck_steps;
-        }
+        let ck = self.checkpoint(stage, params, packing, count)?;
         let mut inputs = BTreeMap::new();
         inputs.insert("packing".to_string(), vec![packing.clone()]);
         inputs.insert("checkpoint".to_string(), vec![ck]);
         let (r, ran) = self.ctx.run_dynamic(stage, params.clone(), inputs)?;
         count.ran += usize::from(ran);
-        let shared = summary_steps(&r, "resumed_from_step");
-        count.steps += summary_steps(&r, "steps") - shared;
-        count.shared += shared;
+        let total = summary_steps(&r, "steps");
+        count.steps += total - summary_steps(&r, "resumed_from_step").min(total);
+        count.full += total;
         Ok((r, ran))
+    }
+
+    /// The checkpoint of `stage` on `packing` at the strengths of `params`,
+    /// taken from the strongest weaker one when there is one; its own steps
+    /// are counted the first time.
+    fn checkpoint(
+        &self,
+        stage: &str,
+        params: &Map<String, Json>,
+        packing: &InputRef,
+        count: &mut RunCount,
+    ) -> Result<InputRef, StageError> {
+        let strength = |k: &str| params.get(k).and_then(Json::as_f64).unwrap_or(f64::NAN);
+        let (st, c) = (strength("tensile_strength"), strength("cohesion"));
+        let mut rest = params.clone();
+        for k in [
+            "tensile_strength",
+            "cohesion",
+            "fracture_energy",
+            "checkpoint",
+        ] {
+            rest.remove(k);
+        }
+        let family = format!("{stage} {} {}", packing.key, Json::Object(rest));
+        let taken = self.checkpoints.borrow();
+        let same = taken.iter().filter(|t| t.family == family);
+        if let Some(t) = same
+            .clone()
+            .find(|t| t.tensile_strength == st && t.cohesion == c)
+        {
+            return Ok(t.input.clone());
+        }
+        let base = same
+            .filter(|t| t.tensile_strength <= st && t.cohesion <= c)
+            .max_by_key(|t| t.step)
+            .map(|t| t.input.clone());
+        drop(taken);
+        let mut ck = params.clone();
+        if ck.contains_key("fracture_energy") {
+            ck.insert("fracture_energy".into(), json!(1.0));
+        }
+        ck.insert("checkpoint".into(), json!(true));
+        let mut inputs = BTreeMap::new();
+        inputs.insert("packing".to_string(), vec![packing.clone()]);
+        if let Some(b) = base {
+            inputs.insert("checkpoint".to_string(), vec![b]);
+        }
+        let (ck, _) = self.ctx.run_dynamic(stage, ck, inputs)?;
+        let total = summary_steps(&ck, "steps");
+        count.steps += total - summary_steps(&ck, "resumed_from_step").min(total);
+        self.checkpoints.borrow_mut().push(Taken {
+            family,
+            tensile_strength: st,
+            cohesion: c,
+            step: summary_steps(&ck, "checkpoint_step"),
+            input: ck.clone(),
+        });
+        Ok(ck)
     }
 
     /// Ensemble statistics of `key` over runs of `stage` on `packings`.
@@ -455,7 +499,7 @@ impl<'a> Calibrator<'a> {
             runs: count.runs,
             ran: count.ran,
             steps: count.steps,
-            shared: count.shared,
+            full: count.full,
         });
         let done = self.history.len() as u64;
         self.ctx.progress(
@@ -947,7 +991,7 @@ fn calibrate_fracture_energy(c: &mut Calibrator, m: &Micro) -> Result<GfOutcome,
         // strengths than the last, so its runs were never cached before.
         ran: if gf_ran { runs } else { 0 } + usize::from(template_ran),
         steps: summary_steps(&r, "dem_steps"),
-        shared: summary_steps(&r, "restart_steps_saved"),
+        full: summary_steps(&r, "dem_steps") + summary_steps(&r, "restart_steps_saved"),
     });
     Ok(GfOutcome {
         gf,
@@ -1196,9 +1240,11 @@ fn insert_run_counts(s: &mut Map<String, Json>, c: &Calibrator) {
         "dem_steps".into(),
         json!(dynamic.iter().map(|e| e.steps).sum::<u64>()),
     );
+    let full: u64 = dynamic.iter().map(|e| e.full).sum();
+    let steps: u64 = dynamic.iter().map(|e| e.steps).sum();
     s.insert(
         "restart_steps_saved".into(),
-        json!(dynamic.iter().map(|e| e.shared).sum::<u64>()),
+        json!(full.saturating_sub(steps)),
     );
     s.insert(
         "restart_checkpoints".into(),
