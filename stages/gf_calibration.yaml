@@ -1,5 +1,5 @@
 name: gf_calibration
-version: 5
+version: 6
 doc: >-
   Fracture energy G_f by inverse analysis (paper section 4; docs/method.md,
   section 3): f(G_f) = A_1 − A_f, the work of the experiment's boundary force

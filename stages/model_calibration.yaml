@@ -1,5 +1,5 @@
 name: model_calibration
-version: 4
+version: 5
 doc: >-
   Calibrates the bond model's micro-parameters to a rock's lab sheet
   (docs/method.md, section 4.5): the stiffness formula's ν to the Poisson's
