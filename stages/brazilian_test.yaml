@@ -40,10 +40,12 @@ params:
   output_interval: {type: int, min: 1, default: 100, doc: "steps between time-series rows (and ledger checks)"}
   snapshot_strains: {type: float_list, default: [], min: 0, doc: "axial strains at which particle snapshots (Parquet and VTK) are taken (at most 4 VTK files)"}
   debt_interval: {type: int, min: 1, default: 10, doc: "energy debts of the fracture-energy correction (docs/method.md, section 2) are paid from the group's kinetic energy every this many steps; paying every step acts as strong local damping at cracks (peak 32.7 vs 15.2 MPa on a small test)"}
+  checkpoint: {type: bool, default: false, doc: "a restart point instead of a whole run: stop at the first step in which a bond reaches its strength envelope and write the state at the last series row before it (outputs checkpoint_*), the series and breaks up to that step, stop_reason FirstOnset. Nothing before that step reads G_f, so runs that differ only in fracture_energy, or in a later max_strain, max_steps or stop_drop, resume from it (input checkpoint) with artifacts byte-identical to a run from the start (docs/method.md, section 4.6); refused with snapshot_strains"}
 inputs:
   packing: {stage: [packing], doc: "the disc specimen (packing with shape disc)"}
   alpha_fit: {stage: [alpha_fit], optional: true, doc: "a calibration whose α law gives α at this packing"}
   material: {stage: [model_calibration], optional: true, doc: "a model calibration's micro-parameters: they replace E, nu, alpha, tensile_strength, cohesion, friction_angle, density, section and slab_thickness (stiffness eq6), so the lineage reaches the lab sheet"}
+  checkpoint: {stage: [brazilian_test], optional: true, doc: "a `checkpoint: true` run of the same packing, inputs and parameters but fracture_energy, max_strain, max_steps and stop_drop (the checkpoint must lie before this run's strain and step limits): this run resumes from its state instead of step 0, byte-identical to running from the start; a checkpoint that does not fit is refused, naming the parameter"}
 outputs:
   series:
     doc: one row per output interval
@@ -59,6 +61,22 @@ outputs:
   snapshot_1: {format: vtk, optional: true, doc: second snapshot (VTK)}
   snapshot_2: {format: vtk, optional: true, doc: third snapshot (VTK)}
   snapshot_3: {format: vtk, optional: true, doc: fourth snapshot (VTK)}
+  checkpoint_state:
+    optional: true
+    doc: "checkpoint runs: per particle, the displacements and half-step velocities at the checkpoint"
+    columns: {ux: "f64, m", uy: "f64, m", theta: "f64, rad", vx: "f64, m/s", vy: "f64, m/s", omega: "f64, rad/s"}
+  checkpoint_contacts:
+    optional: true
+    doc: "checkpoint runs: the contact list in its order, with the shear springs' forces"
+    columns: {i: u32, j: u32, d_ref: "f64, m", kn: "f64, N/m", ks: "f64, N/m", fs: "f64, N"}
+  checkpoint_scalars:
+    optional: true
+    doc: "checkpoint runs: the step, time (s), contact-search bound (m), the ledger's accumulators (J, whole thickness) and last ledger (ledger_*, J/m), the platen displacement (m), peak so far, time step (s) and, when a bond reached its envelope, onset_step"
+    columns: {name: string, value: f64}
+  checkpoint_series:
+    optional: true
+    doc: "checkpoint runs: the series rows before the checkpoint with every ledger term apart (ledger_*, J/m)"
+    columns: {step: i64, time: "f64, s", axial_strain: f64, axial_stress: "f64, Pa", d_total: f64, d_tension: f64, d_shear: f64, lateral_strain: f64, platen_displacement: "f64, m", boundary_force: "f64, N/m", ledger_initial: f64, ledger_external_work: f64, ledger_elastic_bonds: f64, ledger_elastic_contacts: f64, ledger_kinetic: f64, ledger_kinetic_mid: f64, ledger_damping: f64, ledger_fracture_released: f64, ledger_fracture_correction: f64, ledger_fracture_softening: f64, ledger_friction: f64, ledger_unpaid_debt: f64, ledger_closure: f64}
 summary:
   diametral_stiffness: {unit: "Pa", doc: "P / (t δ) over the elastic window, δ the jaw displacement: the disc's structural stiffness (not a Young's modulus; a compression test measures that)"}
   elastic_window: {doc: "[from, to] axial strain of the elastic window"}
@@ -92,7 +110,7 @@ summary:
   breaks: {doc: "bonds broken"}
   breaks_tension: {doc: "bonds broken in tension"}
   breaks_shear: {doc: "bonds broken in shear (Mohr–Coulomb)"}
-  stop_reason: {doc: "why the run stopped: PostPeakDrop | StrainLimit | StepLimit"}
+  stop_reason: {doc: "why the run stopped: PostPeakDrop | CrackSpan | StrainLimit | StepLimit | FirstOnset (a checkpoint run)"}
   alpha: {doc: "α used"}
   alpha_source: {doc: "parameter | default | law | exact_fit | exact_specimen (alpha_detail says which law or instances)"}
   alpha_detail: {doc: "which law, parameter or instances gave α"}
@@ -120,3 +138,6 @@ summary:
   first_central_break_centre_stress: {unit: "Pa", optional: true, doc: "Hondros's σ_xx at the centre under first_central_break_load: the centre's tensile stress when it cracked"}
   crack_angle_deg: {unit: "deg", optional: true, doc: "orientation of the broken contact points' area-weighted covariance from +x (90 = along the loaded diameter)"}
   crack_anisotropy: {optional: true, doc: "(λ1 − λ2)/(λ1 + λ2) of that covariance (1 = a straight crack)"}
+  checkpoint_step: {optional: true, doc: "checkpoint runs: the step the checkpoint holds the state at (the top of; a multiple of output_interval)"}
+  checkpoint_end: {optional: true, doc: "checkpoint runs: \"first onset in step N\" or \"stopped before any onset\""}
+  resumed_from_step: {optional: true, doc: "runs with a checkpoint input: the step they resumed at (the steps before it were not run again)"}

@@ -239,3 +239,31 @@ fn a_model_calibration_finds_the_same_material_with_and_without_restarts_in_fewe
     assert_eq!(num(b, "dem_steps") - num(a, "dem_steps"), saved);
     assert_eq!(num(b, "restart_steps_saved"), 0.0);
 }
+
+#[test]
+fn a_brazilian_run_resumed_from_a_weaker_discs_checkpoint_writes_the_uninterrupted_runs_tables() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let disc = "{shape: disc, diameter: 0.02, method: random, distribution: uniform, r_min: 0.3e-3, r_max: 0.55e-3, packing_fraction: 0.895, seed: 4}";
+    let yaml = format!(
+        "stages:\n  disc:\n    uses: packing\n    with: {disc}\n  whole:\n    uses: brazilian_test\n    inputs: {{packing: disc}}\n    with: {{{TEST}}}\n  ck:\n    uses: brazilian_test\n    inputs: {{packing: disc}}\n    with: {{{TEST}, tensile_strength: 2.0e6, checkpoint: true}}\n  resumed:\n    uses: brazilian_test\n    inputs: {{packing: disc, checkpoint: ck}}\n    with: {{{TEST}}}\n"
+    );
+    write(d, "p.yaml", &yaml);
+    let store = d.join("S");
+    let doc = run_json(d, "p.yaml", &["--store", store.to_str().unwrap()]);
+    let (at, steps) = (
+        num(stage(&doc, "ck"), "checkpoint_step"),
+        num(stage(&doc, "whole"), "steps"),
+    );
+    eprintln!("brazilian_test: checkpoint at step {at} of {steps}");
+    assert!(at > 0.0 && at < steps);
+    assert_eq!(num(stage(&doc, "resumed"), "resumed_from_step"), at);
+    assert_eq!(
+        contents(&store, &doc, "whole"),
+        contents(&store, &doc, "resumed")
+    );
+    assert_eq!(
+        summary_less_times(&doc, "whole"),
+        summary_less_times(&doc, "resumed")
+    );
+}

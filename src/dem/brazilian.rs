@@ -24,9 +24,8 @@
 //! σ_yy = −(2P/πDt)·(sin 2α + α)/sin α, P the vertical resultant; both tend
 //! to Hertz's point-load values 2P/πDt and −6P/πDt as α → 0.
 
-use super::compression::{
-    run_compression, CompressionParams, CompressionResult, CrackBand, RunProgress,
-};
+use super::compression::{CompressionParams, CompressionResult, CrackBand, RunProgress};
+use super::restart::{run_from, Checkpoint, Start};
 use super::{DemError, LoadDirection};
 use crate::model::Specimen;
 use std::f64::consts::PI;
@@ -159,6 +158,17 @@ pub fn run_brazilian(
     params: &BrazilianParams,
     progress: &mut dyn FnMut(&RunProgress),
 ) -> Result<BrazilianResult, DemError> {
+    Ok(run_brazilian_from(spec, params, Start::Zero, progress)?.0)
+}
+
+/// The Brazilian test from `start` (a restart, [`super::restart`]), and the
+/// checkpoint of a checkpoint run.
+pub fn run_brazilian_from(
+    spec: &Specimen,
+    params: &BrazilianParams,
+    start: Start,
+    progress: &mut dyn FnMut(&RunProgress),
+) -> Result<(BrazilianResult, Option<Checkpoint>), DemError> {
     let j = jaws(spec, params.loading_arc_deg)?;
     let mut loaded = spec.clone();
     loaded.top.clone_from(&j.top);
@@ -170,7 +180,7 @@ pub fn run_brazilian(
         crack_band: Some(split_band(spec)),
         ..params.test.clone()
     };
-    let r = run_compression(&loaded, &test, progress)?;
+    let (r, checkpoint) = run_from(&loaded, &test, start, progress)?;
     let t = test.engine.material.section.thickness(spec.mean_radius());
     // The driver's stress is F / (D t).
     let load_at = |strain: f64| interpolate_load(&r, strain) * d * t;
@@ -206,7 +216,7 @@ pub fn run_brazilian(
         first_break: first(f64::INFINITY),
         first_central_break: first(0.5),
     };
-    Ok(BrazilianResult { test: r, brazilian })
+    Ok((BrazilianResult { test: r, brazilian }, checkpoint))
 }
 
 /// The band whose spanning crack is the disc's split: within D/8 of the

@@ -47,7 +47,9 @@ pub mod restart;
 #[cfg(test)]
 mod tests;
 
-pub use brazilian::{run_brazilian, BrazilianParams, BrazilianResult, BrazilianSummary};
+pub use brazilian::{
+    run_brazilian, run_brazilian_from, BrazilianParams, BrazilianResult, BrazilianSummary,
+};
 pub use compression::DriverState;
 pub use compression::{
     run_compression, CompressionParams, CompressionResult, CompressionSummary, CrackBand,
@@ -58,7 +60,7 @@ pub use correction::{rescale_group, CorrectionOutcome};
 pub use engine::{
     BreakEvent, BreakMode, Engine, Ledger, PrefixState, SoftState, FIX_T, FIX_X, FIX_Y,
 };
-pub use restart::{resume_compression, run_to_divergence, Checkpoint, PrefixEnd};
+pub use restart::{resume_compression, run_from, run_to_divergence, Checkpoint, PrefixEnd, Start};
 
 use crate::model::{Section, Stiffness};
 

@@ -105,6 +105,35 @@ pub fn resume_compression(
     Ok(run.finish(start.elapsed().as_secs_f64(), progress))
 }
 
+/// Where a uniaxial run starts, and whether it stops at the first onset.
+#[derive(Debug, Clone, Copy)]
+pub enum Start<'a> {
+    /// From step 0 to the test's own stop.
+    Zero,
+    /// From a checkpoint to the test's own stop.
+    Resume(&'a Checkpoint),
+    /// To the first bond's envelope, from step 0 or from a checkpoint of
+    /// weaker bonds: a checkpoint run.
+    Checkpoint(Option<&'a Checkpoint>),
+}
+
+/// The run `start` asks for, and the checkpoint when it is a checkpoint run.
+pub fn run_from(
+    spec: &Specimen,
+    params: &CompressionParams,
+    start: Start,
+    progress: &mut dyn FnMut(&RunProgress),
+) -> Result<(CompressionResult, Option<Checkpoint>), DemError> {
+    Ok(match start {
+        Start::Zero => (super::run_compression(spec, params, progress)?, None),
+        Start::Resume(ck) => (resume_compression(spec, params, ck, progress)?, None),
+        Start::Checkpoint(from) => {
+            let (ck, r) = run_to_divergence(spec, params, from, progress)?;
+            (r, Some(ck))
+        }
+    })
+}
+
 /// Whether `ck` can start this run: same time step, a step at a series row
 /// boundary with its rows, before this run's step and strain limits.
 fn check_fits(

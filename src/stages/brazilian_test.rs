@@ -13,8 +13,8 @@ use crate::pipeline::stage::{typed_params, Stage, StageContext, StageError};
 use super::alpha_source::{self, AlphaRequest, PLATEN_ROLLER};
 use super::choices::SpecimenShape;
 use super::compression_test::{
-    apply_material, check_test_params, dem_error, insert_break_modes, insert_material,
-    progress_reporter, summary, write_test_outputs, CompressionStageParams,
+    apply_material, check_test_params, insert_break_modes, insert_material, progress_reporter,
+    run_or_resume, summary, write_test_outputs, CompressionStageParams,
 };
 use super::packing::load_specimen;
 use super::summaries::PackingSummary;
@@ -47,7 +47,7 @@ impl BrazilianStageParams {
             ));
         }
         rest.insert("notch_depth".into(), json!(0.0));
-        rest.insert("checkpoint".into(), json!(false));
+        rest.entry("checkpoint").or_insert(json!(false));
         Ok(BrazilianStageParams {
             test: typed_params("brazilian_test", &rest)?,
             loading_arc,
@@ -96,7 +96,9 @@ impl Stage for BrazilianTestStage {
             loading_arc_deg: p.loading_arc,
         };
         let mut progress = progress_reporter(ctx);
-        let r = dem::run_brazilian(&spec, &bp, &mut progress).map_err(dem_error)?;
+        let (r, restart) = run_or_resume(ctx, p.test.checkpoint, |start| {
+            dem::run_brazilian_from(&spec, &bp, start, &mut progress)
+        })?;
         write_test_outputs(ctx, &spec, &r.test)?;
         let mut m = summary(&p.test, &a, &spec, &r.test.summary);
         // A disc's stress/strain slope is a structural stiffness, not a
@@ -120,6 +122,7 @@ impl Stage for BrazilianTestStage {
         insert_break_modes(&mut m, &r.test.breaks);
         insert_brazilian(&mut m, &r);
         insert_material(&mut m, &material);
+        m.extend(restart);
         Ok(m)
     }
 }

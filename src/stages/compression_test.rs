@@ -317,7 +317,9 @@ fn run_test(ctx: &StageContext, direction: LoadDirection) -> Result<Map<String, 
     let alpha = a.value;
     let cp = p.to_test_params(alpha, direction)?;
     let mut progress = progress_reporter(ctx);
-    let (r, restart) = run_or_resume(ctx, &p, &spec, &cp, &mut progress)?;
+    let (r, restart) = run_or_resume(ctx, p.checkpoint, |start| {
+        dem::run_from(&spec, &cp, start, &mut progress)
+    })?;
     write_test_outputs(ctx, &spec, &r)?;
     let mut m = summary(&p, &a, &spec, &r.summary);
     insert_break_modes(&mut m, &r.breaks);
@@ -329,27 +331,29 @@ fn run_test(ctx: &StageContext, direction: LoadDirection) -> Result<Map<String, 
 }
 
 /// The run from the start, from a `checkpoint` input, or (`checkpoint:
-/// true`) to the first bond's envelope with the checkpoint written; and
-/// the summary keys that say which.
-fn run_or_resume(
+/// true`) to the first bond's envelope with the checkpoint written, from
+/// step 0 or from a `checkpoint` input of weaker bonds; and the summary
+/// keys that say which. `run` is the test's own driver from a start.
+pub(super) fn run_or_resume<R>(
     ctx: &StageContext,
-    p: &CompressionStageParams,
-    spec: &Specimen,
-    cp: &CompressionParams,
-    progress: &mut dyn FnMut(&dem::RunProgress),
-) -> Result<(dem::CompressionResult, Map<String, Json>), StageError> {
+    checkpoint: bool,
+    run: impl FnOnce(dem::Start) -> Result<(R, Option<dem::Checkpoint>), dem::DemError>,
+) -> Result<(R, Map<String, Json>), StageError> {
     let mut keys = Map::new();
-    let given = ctx.input_opt("checkpoint");
-    if p.checkpoint {
-        // A checkpoint of weaker bonds is a prefix of this one.
-        let from = given
-            .map(|input| super::checkpoint::read(ctx, input))
-            .transpose()?;
-        if let Some(f) = &from {
-            keys.insert("resumed_from_step".into(), json!(f.engine.step));
-        }
-        let (ck, r) =
-            dem::run_to_divergence(spec, cp, from.as_ref(), progress).map_err(dem_error)?;
+    let from = ctx
+        .input_opt("checkpoint")
+        .map(|input| super::checkpoint::read(ctx, input))
+        .transpose()?;
+    if let Some(f) = &from {
+        keys.insert("resumed_from_step".into(), json!(f.engine.step));
+    }
+    let start = match (checkpoint, &from) {
+        (true, f) => dem::Start::Checkpoint(f.as_ref()),
+        (false, Some(f)) => dem::Start::Resume(f),
+        (false, None) => dem::Start::Zero,
+    };
+    let (r, ck) = run(start).map_err(dem_error)?;
+    if let Some(ck) = ck {
         super::checkpoint::write(ctx, &ck)?;
         keys.insert("checkpoint_step".into(), json!(ck.engine.step));
         keys.insert(
@@ -359,17 +363,8 @@ fn run_or_resume(
                 dem::PrefixEnd::Stopped => "stopped before any onset".to_string(),
             }),
         );
-        return Ok((r, keys));
     }
-    let r = match given {
-        Some(input) => {
-            let ck = super::checkpoint::read(ctx, input)?;
-            keys.insert("resumed_from_step".into(), json!(ck.engine.step));
-            dem::resume_compression(spec, cp, &ck, progress)
-        }
-        None => dem::run_compression(spec, cp, progress),
-    };
-    Ok((r.map_err(dem_error)?, keys))
+    Ok((r, keys))
 }
 
 /// A `material` input's micro-parameters (a model calibration's) replace

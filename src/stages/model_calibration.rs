@@ -296,7 +296,7 @@ impl<'a> Calibrator<'a> {
     }
 
     /// One run of `stage` on `packing`, counted in `count`. With
-    /// `restarts`, a compression or tension run resumes from a checkpoint of
+    /// `restarts`, a compression, tension or Brazilian run resumes from a checkpoint of
     /// the same test at its own strengths (taken once, then reused by any
     /// evaluation at them), and that checkpoint itself starts from the
     /// latest checkpoint already taken with weaker bonds (σ_t and c both at
@@ -312,7 +312,10 @@ impl<'a> Calibrator<'a> {
         count: &mut RunCount,
     ) -> Result<(InputRef, bool), StageError> {
         count.runs += 1;
-        let resumable = matches!(stage, "compression_test" | "tension_test");
+        let resumable = matches!(
+            stage,
+            "compression_test" | "tension_test" | "brazilian_test"
+        );
         if !(self.p.restarts && resumable) {
             let (r, ran) = self.run(stage, params.clone(), packing)?;
             count.ran += usize::from(ran);
