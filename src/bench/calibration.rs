@@ -192,7 +192,7 @@ fn without_restarts(
         cold,
         None,
         format!(
-            "the same α, ν, σ_b, c bit for bit; {} DEM steps against {} with restarts ({:.1} % fewer), wall {:.2}× the time with restarts",
+            "the same α, ν, σ_b, c bit for bit; {} DEM steps against {} with restarts (restarts run {:.1} % fewer), wall {:.2}× the time with restarts",
             s["dem_steps"],
             with["dem_steps"],
             100.0 * (1.0 - steps(with) / steps(s)),
