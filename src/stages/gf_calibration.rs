@@ -1046,7 +1046,7 @@ mod tests {
                 "final_strain": final_strain, "gf_low": 5.0, "gf_high": 80.0, "samples": 4,
                 "packings": 3, "seed_offset": 1000, "identifiability_factor": 3.0,
                 "method": "illinois", "gf_tolerance": 0.02, "f_tolerance": 0.002,
-                "max_evaluations": 16, "specimen_column": null
+                "max_evaluations": 16, "specimen_column": null, "restarts": true
             }))
             .unwrap(),
         )
