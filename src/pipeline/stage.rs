@@ -84,6 +84,10 @@ impl InputRef {
     pub fn summary_f64(&self, key: &str) -> Option<f64> {
         self.summary.get(key).and_then(Json::as_f64)
     }
+    /// A count in this input's summary (steps, runs); 0 when absent.
+    pub fn summary_count(&self, key: &str) -> u64 {
+        self.summary.get(key).and_then(Json::as_u64).unwrap_or(0)
+    }
 }
 
 /// Runs another stage type's instance on behalf of a stage (the G_f root

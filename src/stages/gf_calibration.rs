@@ -400,12 +400,8 @@ impl Problem<'_> {
                 .ctx
                 .run_dynamic(&self.template.stage, params.clone(), inputs)?;
             cached &= !ran;
-            let shared = r
-                .summary
-                .get("resumed_from_step")
-                .and_then(Json::as_u64)
-                .unwrap_or(0);
-            let total = r.summary.get("steps").and_then(Json::as_u64).unwrap_or(0);
+            let shared = r.summary_count("resumed_from_step");
+            let total = r.summary_count("steps");
             steps += total - shared.min(total);
             steps_shared += shared;
             let series = r.table("series")?;
@@ -479,7 +475,7 @@ impl Problem<'_> {
             let (ck, _) =
                 self.ctx
                     .run_dynamic(&self.template.stage, params.clone(), inputs.clone())?;
-            steps += ck.summary.get("steps").and_then(Json::as_u64).unwrap_or(0);
+            steps += ck.summary_count("steps");
             self.checkpoints.push(Some(ck));
         }
         Ok(steps)

@@ -238,11 +238,6 @@ struct Calibrator<'a> {
     checkpoints: std::cell::RefCell<Vec<Taken>>,
 }
 
-/// A summary count of `r` (0 when absent).
-fn summary_steps(r: &InputRef, key: &str) -> u64 {
-    r.summary.get(key).and_then(Json::as_u64).unwrap_or(0)
-}
-
 /// The sampled UCS/σ_t must change by this many of its standard errors
 /// over [cohesion_ratio_min, cohesion_ratio_max] for c/σ_b to be identified.
 const IDENTIFIABILITY_FACTOR: f64 = 3.0;
@@ -319,8 +314,8 @@ impl<'a> Calibrator<'a> {
         if !(self.p.restarts && resumable) {
             let (r, ran) = self.run(stage, params.clone(), packing)?;
             count.ran += usize::from(ran);
-            count.steps += summary_steps(&r, "steps");
-            count.full += summary_steps(&r, "steps");
+            count.steps += r.summary_count("steps");
+            count.full += r.summary_count("steps");
             return Ok((r, ran));
         }
         let ck = self.checkpoint(stage, params, packing, count)?;
@@ -329,8 +324,8 @@ impl<'a> Calibrator<'a> {
         inputs.insert("checkpoint".to_string(), vec![ck]);
         let (r, ran) = self.ctx.run_dynamic(stage, params.clone(), inputs)?;
         count.ran += usize::from(ran);
-        let total = summary_steps(&r, "steps");
-        count.steps += total - summary_steps(&r, "resumed_from_step").min(total);
+        let total = r.summary_count("steps");
+        count.steps += total - r.summary_count("resumed_from_step").min(total);
         count.full += total;
         Ok((r, ran))
     }
@@ -381,13 +376,13 @@ impl<'a> Calibrator<'a> {
             inputs.insert("checkpoint".to_string(), vec![b]);
         }
         let (ck, _) = self.ctx.run_dynamic(stage, ck, inputs)?;
-        let total = summary_steps(&ck, "steps");
-        count.steps += total - summary_steps(&ck, "resumed_from_step").min(total);
+        let total = ck.summary_count("steps");
+        count.steps += total - ck.summary_count("resumed_from_step").min(total);
         self.checkpoints.borrow_mut().push(Taken {
             family,
             tensile_strength: st,
             cohesion: c,
-            step: summary_steps(&ck, "checkpoint_step"),
+            step: ck.summary_count("checkpoint_step"),
             input: ck.clone(),
         });
         Ok(ck)
@@ -993,8 +988,8 @@ fn calibrate_fracture_energy(c: &mut Calibrator, m: &Micro) -> Result<GfOutcome,
         // A G_f calibration that ran ran its DEM runs: each round has other
         // strengths than the last, so its runs were never cached before.
         ran: if gf_ran { runs } else { 0 } + usize::from(template_ran),
-        steps: summary_steps(&r, "dem_steps"),
-        full: summary_steps(&r, "dem_steps") + summary_steps(&r, "restart_steps_saved"),
+        steps: r.summary_count("dem_steps"),
+        full: r.summary_count("dem_steps") + r.summary_count("restart_steps_saved"),
     });
     Ok(GfOutcome {
         gf,
