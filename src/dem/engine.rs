@@ -1480,8 +1480,36 @@ struct PCtx<'a> {
 impl PCtx<'_> {
     /// Gather the bond (and contact) forces of particles base.., apply damping,
     /// kick and drift (leapfrog), and return the chunk's partial sums.
-    #[inline(never)]
+    ///
+    /// The flags pick one of eight specialised loops (no branch on them per
+    /// particle); every loop does the same floating-point operations in the
+    /// same order, so the results are bit-identical whichever runs.
     fn chunk(
+        &self,
+        base: usize,
+        uc: &mut [[f64; 3]],
+        vc: &mut [[f64; 3]],
+        ac: &mut [[f64; 3]],
+        dc: &mut [[f64; 3]],
+    ) -> Sums {
+        match (self.measure, self.hist, self.has_ext) {
+            (false, false, false) => self.chunk_with::<false, false, false>(base, uc, vc, ac, dc),
+            (false, false, true) => self.chunk_with::<false, false, true>(base, uc, vc, ac, dc),
+            (false, true, false) => self.chunk_with::<false, true, false>(base, uc, vc, ac, dc),
+            (false, true, true) => self.chunk_with::<false, true, true>(base, uc, vc, ac, dc),
+            (true, false, false) => self.chunk_with::<true, false, false>(base, uc, vc, ac, dc),
+            (true, false, true) => self.chunk_with::<true, false, true>(base, uc, vc, ac, dc),
+            (true, true, false) => self.chunk_with::<true, true, false>(base, uc, vc, ac, dc),
+            (true, true, true) => self.chunk_with::<true, true, true>(base, uc, vc, ac, dc),
+        }
+    }
+
+    /// [`PCtx::chunk`] for one combination of the flags: `M` measure (kinetic
+    /// energies), `H` keep the history (accelerations and damping forces),
+    /// `X` add the contact forces. A particle with no prescribed component
+    /// (nearly all of them) takes a straight-line path.
+    #[inline(never)]
+    fn chunk_with<const M: bool, const H: bool, const X: bool>(
         &self,
         base: usize,
         uc: &mut [[f64; 3]],
@@ -1493,9 +1521,6 @@ impl PCtx<'_> {
             alpha,
             beta,
             dt,
-            has_ext,
-            hist,
-            measure,
             bf,
             off,
             ent,
@@ -1504,17 +1529,34 @@ impl PCtx<'_> {
             pres,
             group,
             ext,
+            ..
         } = *self;
-        let mut s = Sums::default();
-        let (mut damp0, mut damp1, mut w0, mut w1) = (0.0, 0.0, 0.0, 0.0);
-        let (mut ke, mut ke_mid, mut vmax2) = (0.0, 0.0, 0.0f64);
-        let mut fy = [0.0f64; 3];
-        let mut bad = false;
         let n = uc.len().min(vc.len());
+        // the chunk's own ranges, so the loop indexes without bound checks
+        let off = &off[base..=base + n];
+        let (pstat, fixed, group) = (
+            &pstat[base..base + n],
+            &fixed[base..base + n],
+            &group[base..base + n],
+        );
+        let ext = if X { &ext[base..base + n] } else { &[][..] };
+        let (ac, dc) = if H {
+            (&mut ac[..n], &mut dc[..n])
+        } else {
+            (&mut [][..], &mut [][..])
+        };
+        let (uc, vc) = (&mut uc[..n], &mut vc[..n]);
+        // The accumulators that every particle touches stay in registers;
+        // the external work of prescribed components (a few platen
+        // particles) lives in memory, updated off the hot path.
+        let (mut damp0, mut damp1) = (0.0, 0.0);
+        let mut wext = [0.0f64; 2];
+        let (mut ke, mut ke_mid, mut vmax2) = (0.0, 0.0, 0.0f64);
+        let (mut fy0, mut fy1, mut fy2) = (0.0f64, 0.0f64, 0.0f64);
+        let mut bad = false;
         for l in 0..n {
-            let p = base + l;
             let mut f = [0.0f64; 3];
-            for &e in &ent[off[p] as usize..off[p + 1] as usize] {
+            for &e in &ent[off[l] as usize..off[l + 1] as usize] {
                 let q = bf[(e >> 1) as usize];
                 // side 0 (bond's i) gets +F, side 1 gets −F (branch-free)
                 let sg = 1.0 - 2.0 * (e & 1) as f64;
@@ -1522,63 +1564,80 @@ impl PCtx<'_> {
                 f[1] += sg * q[1];
                 f[2] += q[2];
             }
-            let ps = &pstat[p];
+            let ps = &pstat[l];
             f[2] *= ps.r;
-            if has_ext {
-                f[0] += ext[p][0];
-                f[1] += ext[p][1];
-                f[2] += ext[p][2];
+            if X {
+                f[0] += ext[l][0];
+                f[1] += ext[l][1];
+                f[2] += ext[l][2];
             }
-            let fl = fixed[p];
+            let fl = fixed[l];
             let (im, ms) = (&ps.inv, &ps.m);
             let mut chk = 0.0f64;
+            let (v, u) = (&mut vc[l], &mut uc[l]);
             for k in 0..3 {
-                let vo = vc[l][k];
+                let vo = v[k];
                 let vn;
-                if fl & (1 << k) != 0 {
-                    vn = pres[p][k];
-                    // reaction −f does work on the prescribed motion
-                    w0 -= f[k] * 0.5 * vo * dt;
-                    w1 -= f[k] * 0.5 * vn * dt;
-                    if hist {
+                if fl != 0 && fl & (1 << k) != 0 {
+                    vn = prescribed(&mut wext, pres[base + l][k], f[k], vo, dt);
+                    if H {
                         ac[l][k] = 0.0;
                         dc[l][k] = 0.0;
                     }
                 } else {
                     let sg = (vo > 0.0) as i32 as f64 - (vo < 0.0) as i32 as f64;
+                    // local (Cundall) and viscous damping
                     let fd = -alpha * f[k].abs() * sg - beta * ms[k] * vo;
                     let a = (f[k] + fd) * im[k];
                     vn = vo + dt * a;
-                    let vm = 0.5 * (vo + vn);
                     damp0 -= fd * 0.5 * vo * dt;
                     damp1 -= fd * 0.5 * vn * dt;
-                    if measure {
+                    if M {
+                        let vm = 0.5 * (vo + vn);
                         ke += 0.5 * ms[k] * vo * vn;
                         ke_mid += 0.5 * ms[k] * vm * vm;
                     }
-                    if hist {
+                    if H {
                         ac[l][k] = a;
                         dc[l][k] = fd;
                     }
                 }
-                vc[l][k] = vn;
-                uc[l][k] += dt * vn;
+                v[k] = vn;
+                u[k] += dt * vn;
                 // NaN/Inf propagate through the sum; checked once per particle
-                chk += vn + uc[l][k] + f[k];
+                chk += vn + u[k] + f[k];
             }
-            vmax2 = vmax2.max(vc[l][0] * vc[l][0] + vc[l][1] * vc[l][1]);
-            fy[group[p] as usize % 3] += f[1];
+            vmax2 = vmax2.max(v[0] * v[0] + v[1] * v[1]);
+            // the same single addition as `fy[group % 3] += f[1]`
+            match group[l] % 3 {
+                0 => fy0 += f[1],
+                1 => fy1 += f[1],
+                _ => fy2 += f[1],
+            }
             bad |= !chk.is_finite();
         }
-        s.damp = [damp0, damp1];
-        s.wext = [w0, w1];
-        s.ke = ke;
-        s.ke_mid = ke_mid;
-        s.vmax2 = vmax2;
-        s.fy = fy;
-        s.bad = bad;
-        s
+        let (w0, w1) = (wext[0], wext[1]);
+        let fy = [fy0, fy1, fy2];
+        Sums {
+            damp: [damp0, damp1],
+            wext: [w0, w1],
+            ke,
+            ke_mid,
+            vmax2,
+            fy,
+            bad,
+        }
     }
+}
+
+/// A prescribed velocity component: `vn`, with the work the reaction −f does
+/// on the motion booked in `wext` (halves before and after the full step).
+#[cold]
+#[inline(never)]
+fn prescribed(wext: &mut [f64; 2], vn: f64, f: f64, vo: f64, dt: f64) -> f64 {
+    wext[0] -= f * 0.5 * vo * dt;
+    wext[1] -= f * 0.5 * vn * dt;
+    vn
 }
 
 #[inline(always)]
