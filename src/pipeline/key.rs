@@ -52,10 +52,17 @@ pub fn instance_key(
     };
     // Serialised into one buffer and hashed in one call: the serialiser's
     // many small writes straight into the hasher cost more than the copy.
-    let mut buf = Vec::with_capacity(2048);
-    buf.extend_from_slice(KEY_DOMAIN.as_bytes());
-    serde_json::to_writer(&mut buf, &doc).expect("JSON values serialise");
-    blake3::hash(&buf).to_hex().to_string()
+    // The buffer is the thread's own and keeps its capacity: a fresh 2 KiB
+    // allocation per key cost as much as the serialisation.
+    thread_local! {
+        static BUF: std::cell::RefCell<Vec<u8>> = const { std::cell::RefCell::new(Vec::new()) };
+    }
+    BUF.with_borrow_mut(|buf| {
+        buf.clear();
+        buf.extend_from_slice(KEY_DOMAIN.as_bytes());
+        serde_json::to_writer(&mut *buf, &doc).expect("JSON values serialise");
+        blake3::hash(buf).to_hex().to_string()
+    })
 }
 
 #[cfg(test)]

@@ -28,7 +28,6 @@
 
 use std::collections::{BTreeMap, HashMap};
 use std::fs;
-use std::os::unix::fs::MetadataExt;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
@@ -62,17 +61,23 @@ impl Fingerprint {
     /// The fingerprint of a regular file (never through a symlink), or
     /// None when it is missing or not a regular file.
     pub fn of(path: &Path) -> Option<Fingerprint> {
-        Fingerprint::of_metadata(&fs::symlink_metadata(path).ok()?)
+        Fingerprint::of_stat(&rustix::fs::lstat(path).ok()?)
     }
 
-    /// The fingerprint `md` describes, if it is a regular file's.
-    pub fn of_metadata(md: &fs::Metadata) -> Option<Fingerprint> {
-        md.file_type().is_file().then(|| Fingerprint {
-            dev: md.dev(),
-            ino: md.ino(),
-            size: md.size(),
-            mtime: (md.mtime(), md.mtime_nsec()),
-            ctime: (md.ctime(), md.ctime_nsec()),
+    /// The fingerprint `st` describes, if it is a regular file's. Every
+    /// fingerprint is taken through this one function, so a recorded and a
+    /// fresh one compare field by field whichever `stat` call made them.
+    // the `stat` field types differ between targets and back ends
+    #[allow(clippy::unnecessary_cast)]
+    pub fn of_stat(st: &rustix::fs::Stat) -> Option<Fingerprint> {
+        let regular = rustix::fs::FileType::from_raw_mode(st.st_mode as _)
+            == rustix::fs::FileType::RegularFile;
+        regular.then_some(Fingerprint {
+            dev: st.st_dev as u64,
+            ino: st.st_ino as u64,
+            size: st.st_size as u64,
+            mtime: (st.st_mtime as i64, st.st_mtime_nsec as i64),
+            ctime: (st.st_ctime as i64, st.st_ctime_nsec as i64),
         })
     }
 
@@ -186,7 +191,11 @@ impl LastIndex {
         key: &str,
     ) -> Option<Arc<BTreeMap<String, OutputRecord>>> {
         let e = self.unchanged_objects(store, id, key)?;
-        if Fingerprint::of(&store.manifest_path(key)) != e.manifest {
+        if store
+            .stat_manifest(key)
+            .and_then(|st| Fingerprint::of_stat(&st))
+            != e.manifest
+        {
             return None;
         }
         Some(e.outputs.clone())
@@ -200,7 +209,7 @@ impl LastIndex {
         use std::io::Read;
         let e = self.unchanged_objects(store, id, key)?;
         let mut f = fs::File::open(store.manifest_path(key)).ok()?;
-        if Fingerprint::of_metadata(&f.metadata().ok()?) != e.manifest {
+        if Fingerprint::of_stat(&rustix::fs::fstat(&f).ok()?) != e.manifest {
             return None;
         }
         let mut bytes = Vec::new();
@@ -217,7 +226,7 @@ impl LastIndex {
             .filter(|e| e.key == key && e.manifest.is_some())
             .cloned()?;
         for (o, fp) in e.outputs.values().zip(&e.objects) {
-            if fp.is_none() || Fingerprint::of(&store.object_path(&o.hash, &o.format)) != *fp {
+            if fp.is_none() || object_fingerprint(store, o) != *fp {
                 return None;
             }
         }
@@ -229,12 +238,14 @@ impl LastIndex {
     pub fn record_checked(&self, store: &Store, id: &str, m: &Manifest) {
         let entry = Entry {
             key: m.key.clone(),
-            manifest: Fingerprint::of(&store.manifest_path(&m.key)),
+            manifest: store
+                .stat_manifest(&m.key)
+                .and_then(|st| Fingerprint::of_stat(&st)),
             outputs: Arc::new(m.outputs.clone()),
             objects: m
                 .outputs
                 .values()
-                .map(|o| Fingerprint::of(&store.object_path(&o.hash, &o.format)))
+                .map(|o| object_fingerprint(store, o))
                 .collect(),
         };
         let mut map = relock(&self.entries);
@@ -277,6 +288,11 @@ impl LastIndex {
         }
         self.flush(store)
     }
+}
+
+/// The fingerprint of an output's object file.
+fn object_fingerprint(store: &Store, o: &OutputRecord) -> Option<Fingerprint> {
+    Fingerprint::of_stat(&store.stat_object(&o.hash, &o.format)?)
 }
 
 /// `\`, tab, newline and carriage return escaped, so an id is one field.

@@ -159,8 +159,23 @@ impl<'r> RunState<'r> {
         relock(&self.first_failure).clone()
     }
 
+    /// The reports in plan order. The rest of the state (the `last/`
+    /// index, the queue, the slots: millions of small allocations in a
+    /// 10⁵-instance run) is freed on a thread of its own, off the run's
+    /// critical path; a process that exits right after never waits for it.
     fn into_reports(self) -> Vec<InstanceReport> {
-        self.reports
+        let RunState {
+            reports,
+            queue,
+            readers,
+            slots,
+            last,
+            needed,
+            forced,
+            ..
+        } = self;
+        drop_in_background((queue, readers, slots, last, needed, forced));
+        reports
             .into_iter()
             .map(|r| {
                 r.into_inner()
@@ -169,6 +184,14 @@ impl<'r> RunState<'r> {
             })
             .collect()
     }
+}
+
+/// Drop `value` on a detached thread (inline when no thread can be started:
+/// the refused closure, and `value` with it, is dropped here).
+fn drop_in_background<T: Send + 'static>(value: T) {
+    let _ = std::thread::Builder::new()
+        .name("bpmcal-drop".into())
+        .spawn(move || drop(value));
 }
 
 /// The settled upstream records of an instance, per input name in the
@@ -240,9 +263,10 @@ impl<'a> Runner<'a> {
                 eprintln!("bpmcal: warning: the run's last/ index was not written: {e}");
             }
         }
+        let stages = run.into_reports();
         Ok(RunReport {
             pipeline: plan.name.clone(),
-            stages: run.into_reports(),
+            stages,
             wall_s: t0.elapsed().as_secs_f64(),
         })
     }

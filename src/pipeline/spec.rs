@@ -924,39 +924,47 @@ fn expand_stage(
         fixed_given.remove(key);
     }
     let base = resolve_params(cx, &name, decl, fixed_given, d.shared, &sweep.keys)?;
-    let mut k = 0;
-    for member in &fan_members {
-        for combo in combos {
-            let mut params = base.clone();
-            let mut sweep_values = serde_json::Map::new();
-            for (key, val) in sweep.keys.iter().zip(combo) {
-                let v = resolve_param(cx, &name, decl, key, val, d.shared)?;
-                params.insert(key.clone(), v);
-                sweep_values.insert(key.clone(), val.clone());
-            }
-            let mut inputs = fixed.clone();
-            if let (Some((iname, _)), Some((m, out))) = (&fan, member) {
-                inputs.insert(iname.clone(), vec![(*m, out.clone())]);
-                if sweep_values.is_empty() {
-                    sweep_values.insert(iname.clone(), Json::String(instances[*m].id.clone()));
-                }
-            }
-            let id = if total == 1 {
-                name.clone()
-            } else {
-                format!("{name}[{k}]")
-            };
-            of_stage[si].push(instances.len());
-            instances.push(Instance {
-                id,
-                stage: si,
-                uses: rs.uses.clone(),
-                params,
-                inputs,
-                sweep_values,
-            });
-            k += 1;
+    // Instance k is member k / |combos| with combination k % |combos|; each
+    // is built on its own (in parallel: a sweep may have 10⁵ members), then
+    // appended in order, and the first failing one in that order is named.
+    let upstream: &[Instance] = instances;
+    let build = |k: usize| -> Result<Instance, SpecError> {
+        let (member, combo) = (fan_members[k / combos.len()], &combos[k % combos.len()]);
+        let mut params = base.clone();
+        let mut sweep_values = serde_json::Map::new();
+        for (key, val) in sweep.keys.iter().zip(combo) {
+            let v = resolve_param(cx, &name, decl, key, val, d.shared)?;
+            params.insert(key.clone(), v);
+            sweep_values.insert(key.clone(), val.clone());
         }
+        let mut inputs = fixed.clone();
+        if let (Some((iname, _)), Some((m, out))) = (&fan, member) {
+            inputs.insert(iname.clone(), vec![(*m, out.clone())]);
+            if sweep_values.is_empty() {
+                sweep_values.insert(iname.clone(), Json::String(upstream[*m].id.clone()));
+            }
+        }
+        let id = if total == 1 {
+            name.clone()
+        } else {
+            format!("{name}[{k}]")
+        };
+        Ok(Instance {
+            id,
+            stage: si,
+            uses: rs.uses.clone(),
+            params,
+            inputs,
+            sweep_values,
+        })
+    };
+    use rayon::prelude::*;
+    let built: Vec<Result<Instance, SpecError>> = (0..total).into_par_iter().map(build).collect();
+    instances.reserve(total);
+    of_stage[si].reserve(total);
+    for inst in built {
+        of_stage[si].push(instances.len());
+        instances.push(inst?);
     }
     Ok(())
 }

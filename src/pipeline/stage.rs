@@ -256,7 +256,9 @@ pub fn typed_params<T: DeserializeOwned>(
     stage: &str,
     params: &serde_json::Map<String, Json>,
 ) -> Result<T, StageError> {
-    serde_json::from_value(Json::Object(params.clone()))
+    // deserialised from the borrowed map: no copy of the parameters (every
+    // instance of a 10⁵-member sweep is validated)
+    T::deserialize(params)
         .map_err(|e| StageError::bad(format!("stage type `{stage}`: parameters: {e}")))
 }
 

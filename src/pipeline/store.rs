@@ -161,6 +161,36 @@ pub fn is_hex_hash(s: &str) -> bool {
 
 pub struct Store {
     pub root: PathBuf,
+    /// Handles on `objects/00` … `objects/ff` and `instances/`, opened on
+    /// first use, for `stat` relative to them ([`Store::stat_object`]).
+    dirs: DirHandles,
+}
+
+/// Lazily opened directory handles: 256 object subdirectories, then
+/// `instances/`. A directory that cannot be opened yet (an object
+/// subdirectory is created with its first object) is tried again next time.
+struct DirHandles(Box<[std::sync::OnceLock<rustix::fd::OwnedFd>]>);
+
+impl DirHandles {
+    const INSTANCES: usize = 256;
+
+    fn new() -> DirHandles {
+        DirHandles((0..=Self::INSTANCES).map(|_| Default::default()).collect())
+    }
+
+    /// Handle `k`, opening `dir` for it if it is not open yet.
+    fn get(&self, k: usize, dir: impl FnOnce() -> PathBuf) -> Option<&rustix::fd::OwnedFd> {
+        use rustix::fs::{Mode, OFlags};
+        let cell = &self.0[k];
+        if let Some(fd) = cell.get() {
+            return Some(fd);
+        }
+        let flags = OFlags::DIRECTORY | OFlags::RDONLY | OFlags::CLOEXEC;
+        let fd = rustix::fs::open(dir(), flags, Mode::empty()).ok()?;
+        // a racing thread may have set it first: either handle will do
+        let _ = cell.set(fd);
+        cell.get()
+    }
 }
 
 /// blake3 of a file's bytes, hex.
@@ -316,9 +346,7 @@ impl Store {
             let d = root.join(sub);
             fs::create_dir_all(&d).map_err(io(&d))?;
         }
-        Ok(Store {
-            root: root.to_path_buf(),
-        })
+        Ok(Store::at(root))
     }
 
     /// Open an existing store without creating anything (for `gc`).
@@ -331,9 +359,7 @@ impl Store {
                 problems: vec!["it has no `instances/` directory: not a bpmcal store".into()],
             });
         }
-        Ok(Store {
-            root: root.to_path_buf(),
-        })
+        Ok(Store::at(root))
     }
 
     /// The store directory: `--store`, else `$BPMCAL_STORE`, else `.bpmcal`.
@@ -385,16 +411,69 @@ impl Store {
         Ok(f)
     }
 
+    fn at(root: &Path) -> Store {
+        Store {
+            root: root.to_path_buf(),
+            dirs: DirHandles::new(),
+        }
+    }
+
+    /// `stat` (not following a symlink) of object `hash.format`, relative to
+    /// the handle on its subdirectory: the kernel then looks up one name
+    /// instead of walking the whole path (a no-op rerun stats every object).
+    pub fn stat_object(&self, hash: &str, format: &str) -> Option<rustix::fs::Stat> {
+        let sub = hash.get(..2).and_then(|d| u8::from_str_radix(d, 16).ok());
+        let plain = is_hex_hash(hash) && format.bytes().all(|b| b.is_ascii_alphanumeric());
+        match sub {
+            Some(k) if plain => {
+                let dir = self
+                    .dirs
+                    .get(k as usize, || self.root.join("objects").join(&hash[..2]))?;
+                let name = format!("{hash}.{format}");
+                rustix::fs::statat(dir, name.as_str(), rustix::fs::AtFlags::SYMLINK_NOFOLLOW).ok()
+            }
+            _ => rustix::fs::lstat(self.object_path(hash, format)).ok(),
+        }
+    }
+
+    /// `stat` (not following a symlink) of `key`'s manifest, relative to the
+    /// handle on `instances/`.
+    pub fn stat_manifest(&self, key: &str) -> Option<rustix::fs::Stat> {
+        if !is_hex_hash(key) {
+            return rustix::fs::lstat(self.manifest_path(key)).ok();
+        }
+        let dir = self
+            .dirs
+            .get(DirHandles::INSTANCES, || self.root.join("instances"))?;
+        let name = format!("{key}.json");
+        rustix::fs::statat(dir, name.as_str(), rustix::fs::AtFlags::SYMLINK_NOFOLLOW).ok()
+    }
+
+    /// `objects/<first two digits>/<hash>.<format>`.
     pub fn object_path(&self, hash: &str, format: &str) -> PathBuf {
         let sub = hash.get(..2).unwrap_or("__");
-        self.root
-            .join("objects")
-            .join(sub)
-            .join(format!("{hash}.{format}"))
+        self.under_root(&["objects/", sub, "/", hash, ".", format])
     }
 
     pub fn manifest_path(&self, key: &str) -> PathBuf {
-        self.root.join("instances").join(format!("{key}.json"))
+        self.under_root(&["instances/", key, ".json"])
+    }
+
+    /// The root joined with the concatenation of `parts`, built in one
+    /// buffer (every cached instance's manifest and outputs are located on
+    /// every run); the same path `root.join(..)` gives.
+    fn under_root(&self, parts: &[&str]) -> PathBuf {
+        let root = self.root.as_os_str();
+        let len = root.len() + 1 + parts.iter().map(|p| p.len()).sum::<usize>();
+        let mut p = std::ffi::OsString::with_capacity(len);
+        p.push(root);
+        if !root.is_empty() && !root.as_encoded_bytes().ends_with(b"/") {
+            p.push("/");
+        }
+        for part in parts {
+            p.push(part);
+        }
+        PathBuf::from(p)
     }
 
     /// Write `bytes` to `path` (inside the store) atomically, through a
@@ -995,5 +1074,62 @@ mod tests {
         assert!(e.contains("give key"), "{e}");
         // A path that is not a key is never read.
         assert!(s.read_manifest("../../etc/passwd").is_err());
+    }
+
+    #[test]
+    fn object_and_manifest_paths_are_the_joined_paths_whatever_the_root_spelling() {
+        for root in ["", "rel", "/abs/store", "/abs/store/"] {
+            let st = Store::at(Path::new(root));
+            let h = "ab".to_string() + &"c".repeat(62);
+            let want = PathBuf::from(root)
+                .join("objects")
+                .join("ab")
+                .join(format!("{h}.parquet"));
+            assert_eq!(st.object_path(&h, "parquet").as_os_str(), want.as_os_str());
+            let want = PathBuf::from(root)
+                .join("instances")
+                .join(format!("{h}.json"));
+            assert_eq!(st.manifest_path(&h).as_os_str(), want.as_os_str());
+        }
+    }
+
+    #[test]
+    #[allow(clippy::unnecessary_cast)] // `stat` field types differ between targets
+    fn a_directory_missing_at_the_first_stat_is_opened_once_it_exists() {
+        use std::os::unix::fs::MetadataExt;
+        let d = tempfile::tempdir().unwrap();
+        let st = Store::open(d.path()).unwrap();
+        let h = "ab".to_string() + &"c".repeat(62);
+        assert!(st.stat_object(&h, "parquet").is_none(), "missing");
+        assert!(st.stat_manifest(&h).is_none(), "missing");
+        let obj = st.object_path(&h, "parquet");
+        fs::create_dir_all(obj.parent().unwrap()).unwrap();
+        fs::write(&obj, b"12345").unwrap();
+        fs::write(st.manifest_path(&h), b"{}").unwrap();
+        for (got, path) in [
+            (st.stat_object(&h, "parquet").unwrap(), obj.clone()),
+            (st.stat_manifest(&h).unwrap(), st.manifest_path(&h)),
+        ] {
+            let md = fs::symlink_metadata(&path).unwrap();
+            assert_eq!(
+                (
+                    got.st_ino as u64,
+                    got.st_size as u64,
+                    got.st_ctime_nsec as i64
+                ),
+                (md.ino(), md.size(), md.ctime_nsec())
+            );
+        }
+        // replaced under the same name after the handle was opened: the
+        // handle looks the name up afresh
+        let before = st.stat_object(&h, "parquet").unwrap().st_ino;
+        let other = d.path().join("other");
+        fs::write(&other, b"123456").unwrap();
+        fs::rename(&other, &obj).unwrap();
+        let after = st.stat_object(&h, "parquet").unwrap();
+        assert_ne!(after.st_ino, before);
+        assert_eq!(after.st_size, 6);
+        // a name that is not a hash takes the path, and still answers
+        assert!(st.stat_object("../../x", "parquet").is_none());
     }
 }
