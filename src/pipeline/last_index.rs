@@ -23,7 +23,10 @@
 //!
 //! The index is a cache: a missing, unreadable or edited one (its checksum
 //! no longer matches) is ignored and rewritten, and every result is then
-//! checked in full. Ids without an entry fall back to the per-id
+//! checked in full. A loaded index keeps its text: a line is decoded only
+//! when its id is looked up, and written back as it was read unless this
+//! run recorded the id anew (a 10⁵-instance index is about 56 MB, and
+//! decoding it whole cost more than the run's `stat`s). Ids without an entry fall back to the per-id
 //! `last/<pipeline>/<id>.json` records older versions wrote.
 
 use std::collections::{BTreeMap, HashMap};
@@ -146,12 +149,22 @@ impl Entry {
     }
 }
 
+/// One id's record: its line in the loaded index (a byte range of
+/// [`LastIndex::text`], decoded when looked up), or what this run recorded.
+#[derive(Debug, Clone)]
+enum Stored {
+    Line(std::ops::Range<usize>),
+    Entry(Arc<Entry>),
+}
+
 /// The index of one pipeline, loaded once per run and written back (when
 /// it changed) by [`LastIndex::flush`].
 pub struct LastIndex {
     path: PathBuf,
     legacy_dir: PathBuf,
-    entries: Mutex<HashMap<String, Arc<Entry>>>,
+    /// The loaded index file's text (empty when there was none).
+    text: String,
+    entries: Mutex<HashMap<String, Stored>>,
     dirty: AtomicBool,
     /// When the index was last written, and how long that took.
     flushed: Mutex<(Instant, Duration)>,
@@ -163,19 +176,31 @@ impl LastIndex {
     pub fn load(store: &Store, pipeline: &str) -> LastIndex {
         let dir = store.last_dir(pipeline);
         let path = dir.join("INDEX");
-        let entries = read_index(&path).unwrap_or_default();
+        let (text, entries) = read_index(&path).unwrap_or_default();
         LastIndex {
             path,
             legacy_dir: dir,
+            text,
             entries: Mutex::new(entries),
             dirty: AtomicBool::new(false),
             flushed: Mutex::new((Instant::now(), Duration::ZERO)),
         }
     }
 
+    /// `id`'s entry, decoded from its line when it was read from the file
+    /// (the lock is held only to find it). A line that does not decode
+    /// (the checksum held, so only a bug writes one) counts as no entry.
+    fn entry(&self, id: &str) -> Option<Arc<Entry>> {
+        let stored = relock(&self.entries).get(id).cloned()?;
+        match stored {
+            Stored::Entry(e) => Some(e),
+            Stored::Line(r) => decode_line(&self.text[r]).ok().map(|(_, e)| Arc::new(e)),
+        }
+    }
+
     /// The key last recorded for instance `id`.
     pub fn key(&self, id: &str) -> Option<String> {
-        if let Some(e) = relock(&self.entries).get(id) {
+        if let Some(e) = self.entry(id) {
             return Some(e.key.clone());
         }
         super::store::read_last_record(&self.legacy_dir, id)
@@ -221,10 +246,9 @@ impl LastIndex {
     /// `id`'s entry if it records `key`, a checked manifest, and objects
     /// that all still have their recorded fingerprints.
     fn unchanged_objects(&self, store: &Store, id: &str, key: &str) -> Option<Arc<Entry>> {
-        let e = relock(&self.entries)
-            .get(id)
-            .filter(|e| e.key == key && e.manifest.is_some())
-            .cloned()?;
+        let e = self
+            .entry(id)
+            .filter(|e| e.key == key && e.manifest.is_some())?;
         for (o, fp) in e.outputs.values().zip(&e.objects) {
             if fp.is_none() || object_fingerprint(store, o) != *fp {
                 return None;
@@ -248,9 +272,8 @@ impl LastIndex {
                 .map(|o| object_fingerprint(store, o))
                 .collect(),
         };
-        let mut map = relock(&self.entries);
-        if map.get(id).map(|e| &**e) != Some(&entry) {
-            map.insert(id.to_string(), Arc::new(entry));
+        if self.entry(id).as_deref() != Some(&entry) {
+            relock(&self.entries).insert(id.to_string(), Stored::Entry(Arc::new(entry)));
             self.dirty.store(true, Ordering::Relaxed);
         }
     }
@@ -268,7 +291,7 @@ impl LastIndex {
         // a snapshot (ids and `Arc`s) under the lock, the encoding outside
         // it, so workers recording results are not held up by the encoding
         let snapshot = relock(&self.entries).clone();
-        let text = encode(&snapshot, now);
+        let text = encode(&snapshot, &self.text, now);
         drop(snapshot);
         let written = store.write_atomic(&self.path, text.as_bytes());
         *relock(&self.flushed) = (Instant::now(), t0.elapsed());
@@ -332,7 +355,7 @@ fn unescape(s: &str) -> Result<String, ()> {
 
 /// The index text: entries sorted by id, fingerprints younger than
 /// [`RACY_S`] at `now` left out.
-fn encode(map: &HashMap<String, Arc<Entry>>, now: i128) -> String {
+fn encode(map: &HashMap<String, Stored>, loaded: &str, now: i128) -> String {
     let mut ids: Vec<&String> = map.keys().collect();
     ids.sort();
     let fp = |f: &Option<Fingerprint>, out: &mut String| match f {
@@ -341,7 +364,16 @@ fn encode(map: &HashMap<String, Arc<Entry>>, now: i128) -> String {
     };
     let mut body = String::with_capacity(map.len() * 320);
     for id in ids {
-        let e = &map[id];
+        let e = match &map[id] {
+            // as read: its fingerprints were older than the racy window
+            // when that index was written, so they still are
+            Stored::Line(r) => {
+                body.push_str(&loaded[r.clone()]);
+                body.push('\n');
+                continue;
+            }
+            Stored::Entry(e) => e,
+        };
         escape(id, &mut body);
         body.push('\t');
         body.push_str(&e.key);
@@ -367,28 +399,39 @@ fn encode(map: &HashMap<String, Arc<Entry>>, now: i128) -> String {
     format!("{HEADER} {sum}\n{body}")
 }
 
-/// The entries of an index file, or None when there is none or it cannot
-/// be trusted (wrong header or checksum, a malformed line).
-fn read_index(path: &Path) -> Option<HashMap<String, Arc<Entry>>> {
+/// An index file's text and its ids (each with its line's byte range in
+/// that text), or None when there is none or it cannot be trusted (wrong
+/// header or checksum, a line without a well-formed id, key and field
+/// count). The lines themselves are decoded when looked up.
+fn read_index(path: &Path) -> Option<(String, HashMap<String, Stored>)> {
     let md = fs::symlink_metadata(path).ok()?;
     if !md.file_type().is_file() || md.len() > INDEX_MAX_BYTES {
         return None;
     }
-    let bytes = fs::read(path).ok()?;
-    let text = std::str::from_utf8(&bytes).ok()?;
+    let text = String::from_utf8(fs::read(path).ok()?).ok()?;
     let (head, body) = text.split_once('\n')?;
     let sum = head.strip_prefix(HEADER)?.strip_prefix(' ')?;
     if blake3::hash(body.as_bytes()).to_hex().as_str() != sum {
         return None;
     }
-    // Lines decode independently: in parallel (a 10⁵-instance index is
-    // about 50 MB).
+    // Lines are split and their ids read in parallel (a 10⁵-instance index
+    // is about 56 MB); each keeps its range in `text`.
     use rayon::prelude::*;
-    let entries: Result<Vec<(String, Arc<Entry>)>, ()> = body
+    let start = text.as_ptr() as usize;
+    let ids: Option<Vec<(String, Stored)>> = body
         .par_lines()
-        .map(|l| decode_line(l).map(|(id, e)| (id, Arc::new(e))))
+        .map(|l| {
+            let at = l.as_ptr() as usize - start;
+            let mut f = l.splitn(4, '\t');
+            let (id, key, _manifest) = (f.next()?, f.next()?, f.next()?);
+            let fields = 3 + f.next().map_or(0, |rest| rest.split('\t').count());
+            let ok = is_hex_hash(key) && (fields - 3).is_multiple_of(6);
+            ok.then_some(())?;
+            Some((unescape(id).ok()?, Stored::Line(at..at + l.len())))
+        })
         .collect();
-    Some(entries.ok()?.into_iter().collect())
+    let map = ids?.into_iter().collect();
+    Some((text, map))
 }
 
 fn decode_line(line: &str) -> Result<(String, Entry), ()> {
@@ -423,6 +466,23 @@ mod tests {
 
     const NS: i128 = 1_000_000_000;
 
+    /// Entries as this run would record them.
+    fn stored(map: &HashMap<String, Arc<Entry>>) -> HashMap<String, Stored> {
+        map.iter()
+            .map(|(id, e)| (id.clone(), Stored::Entry(e.clone())))
+            .collect()
+    }
+
+    /// An index file's entries, every line decoded.
+    fn read_decoded(p: &Path) -> Option<HashMap<String, Arc<Entry>>> {
+        let (text, map) = read_index(p)?;
+        let decode = |s: Stored| match s {
+            Stored::Entry(e) => e,
+            Stored::Line(r) => Arc::new(decode_line(&text[r]).unwrap().1),
+        };
+        Some(map.into_iter().map(|(id, s)| (id, decode(s))).collect())
+    }
+
     fn record(c: char) -> OutputRecord {
         OutputRecord {
             hash: c.to_string().repeat(64),
@@ -453,13 +513,13 @@ mod tests {
             let e = Entry::new("a".repeat(64), fp(1_000), outputs);
             map.insert(id.to_string(), Arc::new(e));
         }
-        let text = encode(&map, 10_000 * NS);
+        let text = encode(&stored(&map), "", 10_000 * NS);
         let d = tempfile::tempdir().unwrap();
         let p = d.path().join("INDEX");
         fs::write(&p, &text).unwrap();
-        assert_eq!(read_index(&p).unwrap(), map);
+        assert_eq!(read_decoded(&p).unwrap(), map);
         // Deterministic: the same entries give the same bytes.
-        assert_eq!(encode(&map.clone(), 10_000 * NS), text);
+        assert_eq!(encode(&stored(&map.clone()), "", 10_000 * NS), text);
     }
 
     #[test]
@@ -473,12 +533,54 @@ mod tests {
         map.insert("x".to_string(), Arc::new(e));
         let d = tempfile::tempdir().unwrap();
         let p = d.path().join("INDEX");
-        fs::write(&p, encode(&map, (1_000 + RACY_S as i128) * NS)).unwrap();
-        let back = &read_index(&p).unwrap()["x"];
+        fs::write(&p, encode(&stored(&map), "", (1_000 + RACY_S as i128) * NS)).unwrap();
+        let back = &read_decoded(&p).unwrap()["x"];
         assert_eq!(back.manifest, None, "ctime 1000.999999999 is racy at 1002");
         assert_eq!(back.objects[0], fp(999), "ctime 999.999999999 is not");
-        fs::write(&p, encode(&map, (1_001 + RACY_S as i128) * NS)).unwrap();
-        assert_eq!(read_index(&p).unwrap()["x"], map["x"]);
+        fs::write(&p, encode(&stored(&map), "", (1_001 + RACY_S as i128) * NS)).unwrap();
+        assert_eq!(read_decoded(&p).unwrap()["x"], map["x"]);
+    }
+
+    #[test]
+    fn a_line_read_and_not_recorded_again_is_written_back_as_it_was_read() {
+        let mut map = HashMap::new();
+        for (id, c) in [("a[0]", 'b'), ("a[1]", 'd'), ("we\tird", 'e')] {
+            let outputs = vec![("o".into(), record(c), fp(1_000))];
+            map.insert(
+                id.to_string(),
+                Arc::new(Entry::new("a".repeat(64), fp(1_000), outputs)),
+            );
+        }
+        let text = encode(&stored(&map), "", 10_000 * NS);
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("INDEX");
+        fs::write(&p, &text).unwrap();
+        let (loaded, mut lines) = read_index(&p).unwrap();
+        assert!(lines.values().all(|s| matches!(s, Stored::Line(_))));
+        // later, every line kept as read: the same bytes
+        assert_eq!(encode(&lines, &loaded, 20_000 * NS), text);
+        // one id recorded anew: its line changes, the others stay
+        let e = Entry::new(
+            "f".repeat(64),
+            fp(1_000),
+            vec![("o".into(), record('d'), fp(1_000))],
+        );
+        lines.insert("a[1]".into(), Stored::Entry(Arc::new(e.clone())));
+        map.insert("a[1]".into(), Arc::new(e));
+        assert_eq!(
+            encode(&lines, &loaded, 20_000 * NS),
+            encode(&stored(&map), "", 20_000 * NS)
+        );
+        // a line whose id field is malformed (checksum recomputed as a bug
+        // would write it): the whole index is refused
+        let body = text
+            .split_once('\n')
+            .unwrap()
+            .1
+            .replacen(&"a".repeat(64), "nothex", 1);
+        let sum = blake3::hash(body.as_bytes()).to_hex();
+        fs::write(&p, format!("{HEADER} {sum}\n{body}")).unwrap();
+        assert!(read_index(&p).is_none());
     }
 
     #[test]
@@ -490,7 +592,7 @@ mod tests {
             vec![("o".into(), record('b'), fp(1))],
         );
         map.insert("x".to_string(), Arc::new(e));
-        let text = encode(&map, 100 * NS);
+        let text = encode(&stored(&map), "", 100 * NS);
         let d = tempfile::tempdir().unwrap();
         let p = d.path().join("INDEX");
         // Point the output at another object: the checksum no longer holds.
