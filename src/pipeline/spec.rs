@@ -444,8 +444,9 @@ pub fn parse_override(s: &str) -> Json {
     }
 }
 
-/// Memory per plan instance, engine state included (measured 8.4 KiB per
-/// instance on a 10⁵-instance no-op rerun).
+/// Memory per plan instance, engine state included: an upper bound (a
+/// 10⁵-instance no-op rerun measured 8.4 KiB per instance, and 5.9 KiB
+/// since the `last/` index decodes its lines only when looked up).
 const PLAN_BYTES_PER_INSTANCE: f64 = 8.6e3;
 
 /// Refuse a plan that would not fit in memory, before its sweep is expanded.
