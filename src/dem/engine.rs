@@ -1218,7 +1218,13 @@ impl Engine {
             .zip(sums.par_iter_mut())
             .enumerate()
             .for_each(|(c, ((((uc, vc), ac), dc), out))| {
-                *out = ctx.chunk(c * PART_CHUNK, uc, vc, ac, dc)
+                let state = ChunkState {
+                    u: uc,
+                    v: vc,
+                    acc: ac,
+                    fdamp: dc,
+                };
+                *out = ctx.chunk(c * PART_CHUNK, state)
             });
         let mut tot = Sums::default();
         for s in sums.iter() {
@@ -1458,6 +1464,16 @@ impl Engine {
     }
 }
 
+/// One chunk's particle state the particle pass updates: displacements,
+/// half-step velocities, and (with the history kept) accelerations and
+/// damping forces.
+struct ChunkState<'a> {
+    u: &'a mut [[f64; 3]],
+    v: &'a mut [[f64; 3]],
+    acc: &'a mut [[f64; 3]],
+    fdamp: &'a mut [[f64; 3]],
+}
+
 /// Read-only context of the particle pass.
 #[derive(Clone, Copy)]
 struct PCtx<'a> {
@@ -1484,23 +1500,16 @@ impl PCtx<'_> {
     /// The flags pick one of eight specialised loops (no branch on them per
     /// particle); every loop does the same floating-point operations in the
     /// same order, so the results are bit-identical whichever runs.
-    fn chunk(
-        &self,
-        base: usize,
-        uc: &mut [[f64; 3]],
-        vc: &mut [[f64; 3]],
-        ac: &mut [[f64; 3]],
-        dc: &mut [[f64; 3]],
-    ) -> Sums {
+    fn chunk(&self, base: usize, state: ChunkState<'_>) -> Sums {
         match (self.measure, self.hist, self.has_ext) {
-            (false, false, false) => self.chunk_with::<false, false, false>(base, uc, vc, ac, dc),
-            (false, false, true) => self.chunk_with::<false, false, true>(base, uc, vc, ac, dc),
-            (false, true, false) => self.chunk_with::<false, true, false>(base, uc, vc, ac, dc),
-            (false, true, true) => self.chunk_with::<false, true, true>(base, uc, vc, ac, dc),
-            (true, false, false) => self.chunk_with::<true, false, false>(base, uc, vc, ac, dc),
-            (true, false, true) => self.chunk_with::<true, false, true>(base, uc, vc, ac, dc),
-            (true, true, false) => self.chunk_with::<true, true, false>(base, uc, vc, ac, dc),
-            (true, true, true) => self.chunk_with::<true, true, true>(base, uc, vc, ac, dc),
+            (false, false, false) => self.chunk_with::<false, false, false>(base, state),
+            (false, false, true) => self.chunk_with::<false, false, true>(base, state),
+            (false, true, false) => self.chunk_with::<false, true, false>(base, state),
+            (false, true, true) => self.chunk_with::<false, true, true>(base, state),
+            (true, false, false) => self.chunk_with::<true, false, false>(base, state),
+            (true, false, true) => self.chunk_with::<true, false, true>(base, state),
+            (true, true, false) => self.chunk_with::<true, true, false>(base, state),
+            (true, true, true) => self.chunk_with::<true, true, true>(base, state),
         }
     }
 
@@ -1512,11 +1521,14 @@ impl PCtx<'_> {
     fn chunk_with<const M: bool, const H: bool, const X: bool>(
         &self,
         base: usize,
-        uc: &mut [[f64; 3]],
-        vc: &mut [[f64; 3]],
-        ac: &mut [[f64; 3]],
-        dc: &mut [[f64; 3]],
+        state: ChunkState<'_>,
     ) -> Sums {
+        let ChunkState {
+            u: uc,
+            v: vc,
+            acc: ac,
+            fdamp: dc,
+        } = state;
         let PCtx {
             alpha,
             beta,
@@ -1743,5 +1755,190 @@ fn soft_chunk<const E: bool>(
         dissipated,
         friction,
         onsets,
+    }
+}
+
+#[cfg(test)]
+mod particle_pass_tests {
+    use super::*;
+
+    /// The particle pass as one generic loop with the flags tested per
+    /// component: what the specialised loops replaced, kept as their
+    /// reference.
+    fn reference_chunk(ctx: &PCtx<'_>, base: usize, st: ChunkState<'_>) -> Sums {
+        let (uc, vc, ac, dc) = (st.u, st.v, st.acc, st.fdamp);
+        let (alpha, beta, dt) = (ctx.alpha, ctx.beta, ctx.dt);
+        let mut s = Sums::default();
+        let (mut damp0, mut damp1, mut w0, mut w1) = (0.0, 0.0, 0.0, 0.0);
+        let (mut ke, mut ke_mid, mut vmax2) = (0.0, 0.0, 0.0f64);
+        let mut fy = [0.0f64; 3];
+        let mut bad = false;
+        for l in 0..uc.len().min(vc.len()) {
+            let p = base + l;
+            let mut f = [0.0f64; 3];
+            for &e in &ctx.ent[ctx.off[p] as usize..ctx.off[p + 1] as usize] {
+                let q = ctx.bf[(e >> 1) as usize];
+                let sg = 1.0 - 2.0 * (e & 1) as f64;
+                f[0] += sg * q[0];
+                f[1] += sg * q[1];
+                f[2] += q[2];
+            }
+            let ps = &ctx.pstat[p];
+            f[2] *= ps.r;
+            if ctx.has_ext {
+                for (fk, ek) in f.iter_mut().zip(ctx.ext[p]) {
+                    *fk += ek;
+                }
+            }
+            let fl = ctx.fixed[p];
+            let mut chk = 0.0f64;
+            for k in 0..3 {
+                let vo = vc[l][k];
+                let vn;
+                if fl & (1 << k) != 0 {
+                    vn = ctx.pres[p][k];
+                    w0 -= f[k] * 0.5 * vo * dt;
+                    w1 -= f[k] * 0.5 * vn * dt;
+                    if ctx.hist {
+                        ac[l][k] = 0.0;
+                        dc[l][k] = 0.0;
+                    }
+                } else {
+                    let sg = (vo > 0.0) as i32 as f64 - (vo < 0.0) as i32 as f64;
+                    let fd = -alpha * f[k].abs() * sg - beta * ps.m[k] * vo;
+                    let a = (f[k] + fd) * ps.inv[k];
+                    vn = vo + dt * a;
+                    let vm = 0.5 * (vo + vn);
+                    damp0 -= fd * 0.5 * vo * dt;
+                    damp1 -= fd * 0.5 * vn * dt;
+                    if ctx.measure {
+                        ke += 0.5 * ps.m[k] * vo * vn;
+                        ke_mid += 0.5 * ps.m[k] * vm * vm;
+                    }
+                    if ctx.hist {
+                        ac[l][k] = a;
+                        dc[l][k] = fd;
+                    }
+                }
+                vc[l][k] = vn;
+                uc[l][k] += dt * vn;
+                chk += vn + uc[l][k] + f[k];
+            }
+            vmax2 = vmax2.max(vc[l][0] * vc[l][0] + vc[l][1] * vc[l][1]);
+            fy[ctx.group[p] as usize % 3] += f[1];
+            bad |= !chk.is_finite();
+        }
+        s.damp = [damp0, damp1];
+        s.wext = [w0, w1];
+        (s.ke, s.ke_mid, s.vmax2, s.fy, s.bad) = (ke, ke_mid, vmax2, fy, bad);
+        s
+    }
+
+    fn bits(s: &Sums) -> Vec<u64> {
+        let mut b: Vec<u64> = s.damp.iter().chain(&s.wext).map(|x| x.to_bits()).collect();
+        b.extend([s.ke, s.ke_mid, s.vmax2].map(f64::to_bits));
+        b.extend(s.fy.map(f64::to_bits));
+        b.push(s.bad as u64);
+        b
+    }
+
+    #[test]
+    fn the_specialised_particle_loops_give_the_generic_loops_bits() {
+        // a small linear congruential generator: reproducible, no dependency
+        let mut seed = 0x2545_f491_4f6c_dd1du64;
+        let mut rnd = move || {
+            seed = seed.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let (n, nb) = (300usize, 500usize);
+        let mut signed = |scale: f64| (rnd() - 0.5) * scale;
+        let bf: Vec<[f64; 3]> = (0..nb)
+            .map(|b| {
+                if b % 7 == 0 {
+                    [0.0; 3] // a broken bond's zero force
+                } else {
+                    [signed(2e3), signed(2e3), signed(5e2)]
+                }
+            })
+            .collect();
+        let mut off = vec![0u32];
+        let mut ent = Vec::new();
+        for p in 0..n {
+            for k in 0..(p * 7 + 3) % 8 {
+                ent.push((((p * 31 + k * 17) % nb) as u32) << 1 | (k as u32 & 1));
+            }
+            off.push(ent.len() as u32);
+        }
+        let mut rnd2 = {
+            let mut s = 0x9e37_79b9_7f4a_7c15u64;
+            move || {
+                s = s.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1);
+                (s >> 11) as f64 / (1u64 << 53) as f64
+            }
+        };
+        let pstat: Vec<PStat> = (0..n)
+            .map(|_| {
+                let (m, i) = (1e-6 * (1.0 + rnd2()), 1e-13 * (1.0 + rnd2()));
+                PStat {
+                    m: [m, m, i],
+                    inv: [1.0 / m, 1.0 / m, 1.0 / i],
+                    r: 3e-4 * (1.0 + rnd2()),
+                }
+            })
+            .collect();
+        let fixed: Vec<u8> = (0..n)
+            .map(|p| if p % 11 == 0 { (p % 8) as u8 } else { 0 })
+            .collect();
+        let pres: Vec<[f64; 3]> = (0..n).map(|_| [rnd2() - 0.5, 0.05, 0.0]).collect();
+        let group: Vec<u8> = (0..n).map(|p| (p % 5) as u8).collect();
+        let ext: Vec<[f64; 3]> = (0..n).map(|_| [rnd2() - 0.5, rnd2() - 0.5, 0.0]).collect();
+        let u0: Vec<[f64; 3]> = (0..n)
+            .map(|_| [rnd2() * 1e-6, rnd2() * 1e-6, 0.0])
+            .collect();
+        // some velocity components exactly zero (the damping's sign is 0)
+        let v0: Vec<[f64; 3]> = (0..n)
+            .map(|p| {
+                let z = if p % 13 == 0 { 0.0 } else { 1.0 };
+                [z * (rnd2() - 0.5), rnd2() - 0.5, z * (rnd2() - 0.5) * 1e2]
+            })
+            .collect();
+        for flags in 0..8u8 {
+            let ctx = PCtx {
+                alpha: 0.7,
+                beta: 0.05,
+                dt: 4e-8,
+                measure: flags & 1 != 0,
+                hist: flags & 2 != 0,
+                has_ext: flags & 4 != 0,
+                bf: &bf,
+                off: &off,
+                ent: &ent,
+                pstat: &pstat,
+                fixed: &fixed,
+                pres: &pres,
+                group: &group,
+                ext: &ext,
+            };
+            let run = |specialised: bool| {
+                let (mut u, mut v) = (u0.clone(), v0.clone());
+                let (mut a, mut d) = (vec![[7.0; 3]; n], vec![[7.0; 3]; n]);
+                let st = ChunkState {
+                    u: &mut u,
+                    v: &mut v,
+                    acc: &mut a,
+                    fdamp: &mut d,
+                };
+                let s = if specialised {
+                    ctx.chunk(0, st)
+                } else {
+                    reference_chunk(&ctx, 0, st)
+                };
+                let flat = |x: &[[f64; 3]]| -> Vec<u64> {
+                    x.iter().flatten().map(|v| v.to_bits()).collect()
+                };
+                (bits(&s), flat(&u), flat(&v), flat(&a), flat(&d))
+            };
+            assert_eq!(run(true), run(false), "flags {flags:03b}");
+        }
     }
 }

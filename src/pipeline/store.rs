@@ -424,29 +424,39 @@ impl Store {
     pub fn stat_object(&self, hash: &str, format: &str) -> Option<rustix::fs::Stat> {
         let sub = hash.get(..2).and_then(|d| u8::from_str_radix(d, 16).ok());
         let plain = is_hex_hash(hash) && format.bytes().all(|b| b.is_ascii_alphanumeric());
-        match sub {
-            Some(k) if plain => {
-                let dir = self
-                    .dirs
-                    .get(k as usize, || self.root.join("objects").join(&hash[..2]))?;
+        let dir = match sub {
+            Some(k) if plain => self
+                .dirs
+                .get(k as usize, || self.root.join("objects").join(&hash[..2])),
+            _ => None,
+        };
+        match dir {
+            Some(dir) => {
                 let name = format!("{hash}.{format}");
                 rustix::fs::statat(dir, name.as_str(), rustix::fs::AtFlags::SYMLINK_NOFOLLOW).ok()
             }
-            _ => rustix::fs::lstat(self.object_path(hash, format)).ok(),
+            // no handle (not a hash, no such directory yet, or no file
+            // descriptor left): the whole path
+            None => rustix::fs::lstat(self.object_path(hash, format)).ok(),
         }
     }
 
     /// `stat` (not following a symlink) of `key`'s manifest, relative to the
-    /// handle on `instances/`.
+    /// handle on `instances/` (the whole path when there is none).
     pub fn stat_manifest(&self, key: &str) -> Option<rustix::fs::Stat> {
-        if !is_hex_hash(key) {
-            return rustix::fs::lstat(self.manifest_path(key)).ok();
+        let dir = if is_hex_hash(key) {
+            self.dirs
+                .get(DirHandles::INSTANCES, || self.root.join("instances"))
+        } else {
+            None
+        };
+        match dir {
+            Some(dir) => {
+                let name = format!("{key}.json");
+                rustix::fs::statat(dir, name.as_str(), rustix::fs::AtFlags::SYMLINK_NOFOLLOW).ok()
+            }
+            None => rustix::fs::lstat(self.manifest_path(key)).ok(),
         }
-        let dir = self
-            .dirs
-            .get(DirHandles::INSTANCES, || self.root.join("instances"))?;
-        let name = format!("{key}.json");
-        rustix::fs::statat(dir, name.as_str(), rustix::fs::AtFlags::SYMLINK_NOFOLLOW).ok()
     }
 
     /// `objects/<first two digits>/<hash>.<format>`.
