@@ -1567,15 +1567,7 @@ impl PCtx<'_> {
         let (mut fy0, mut fy1, mut fy2) = (0.0f64, 0.0f64, 0.0f64);
         let mut bad = false;
         for l in 0..n {
-            let mut f = [0.0f64; 3];
-            for &e in &ent[off[l] as usize..off[l + 1] as usize] {
-                let q = bf[(e >> 1) as usize];
-                // side 0 (bond's i) gets +F, side 1 gets −F (branch-free)
-                let sg = 1.0 - 2.0 * (e & 1) as f64;
-                f[0] += sg * q[0];
-                f[1] += sg * q[1];
-                f[2] += q[2];
-            }
+            let mut f = gather_bond_forces(&ent[off[l] as usize..off[l + 1] as usize], bf);
             let ps = &pstat[l];
             f[2] *= ps.r;
             if X {
@@ -1640,6 +1632,22 @@ impl PCtx<'_> {
             bad,
         }
     }
+}
+
+/// The bond forces on one particle, `row` its CSR entries (`bond << 1 |
+/// side`): Σ ±(Fx, Fy) and Σ Fs (the moment's factor, times r by the caller).
+#[inline(always)]
+fn gather_bond_forces(row: &[u32], bf: &[[f64; 3]]) -> [f64; 3] {
+    let mut f = [0.0f64; 3];
+    for &e in row {
+        let q = bf[(e >> 1) as usize];
+        // side 0 (bond's i) gets +F, side 1 gets −F (branch-free)
+        let sg = 1.0 - 2.0 * (e & 1) as f64;
+        f[0] += sg * q[0];
+        f[1] += sg * q[1];
+        f[2] += q[2];
+    }
+    f
 }
 
 /// A prescribed velocity component: `vn`, with the work the reaction −f does
