@@ -1582,6 +1582,7 @@ impl PCtx<'_> {
             for k in 0..3 {
                 let vo = v[k];
                 let vn;
+                // `fl != 0` first: one test per particle on the common path
                 if fl != 0 && fl & (1 << k) != 0 {
                     vn = prescribed(&mut wext, pres[base + l][k], f[k], vo, dt);
                     if H {

@@ -26,8 +26,9 @@
 //! checked in full. A loaded index keeps its text: a line is decoded only
 //! when its id is looked up, and written back as it was read unless this
 //! run recorded the id anew (a 10⁵-instance index is about 56 MB, and
-//! decoding it whole cost more than the run's `stat`s). Ids without an entry fall back to the per-id
-//! `last/<pipeline>/<id>.json` records older versions wrote.
+//! decoding it whole cost more than the run's `stat`s). Ids without an
+//! entry fall back to the per-id `last/<pipeline>/<id>.json` records
+//! older versions wrote.
 
 use std::collections::{BTreeMap, HashMap};
 use std::fs;
@@ -216,11 +217,7 @@ impl LastIndex {
         key: &str,
     ) -> Option<Arc<BTreeMap<String, OutputRecord>>> {
         let e = self.unchanged_objects(store, id, key)?;
-        if store
-            .stat_manifest(key)
-            .and_then(|st| Fingerprint::of_stat(&st))
-            != e.manifest
-        {
+        if manifest_fingerprint(store, key) != e.manifest {
             return None;
         }
         Some(e.outputs.clone())
@@ -262,9 +259,7 @@ impl LastIndex {
     pub fn record_checked(&self, store: &Store, id: &str, m: &Manifest) {
         let entry = Entry {
             key: m.key.clone(),
-            manifest: store
-                .stat_manifest(&m.key)
-                .and_then(|st| Fingerprint::of_stat(&st)),
+            manifest: manifest_fingerprint(store, &m.key),
             outputs: Arc::new(m.outputs.clone()),
             objects: m
                 .outputs
@@ -311,6 +306,11 @@ impl LastIndex {
         }
         self.flush(store)
     }
+}
+
+/// The fingerprint of `key`'s manifest file.
+fn manifest_fingerprint(store: &Store, key: &str) -> Option<Fingerprint> {
+    Fingerprint::of_stat(&store.stat_manifest(key)?)
 }
 
 /// The fingerprint of an output's object file.
