@@ -42,6 +42,7 @@ pub mod compression;
 pub mod contact;
 pub mod correction;
 pub mod engine;
+mod particle_pass;
 pub mod restart;
 
 #[cfg(test)]
