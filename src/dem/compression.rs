@@ -264,7 +264,8 @@ pub struct CompressionSummary {
     /// Intact bonds × steps per second of the time-stepping loop.
     pub bond_steps_per_s: f64,
     pub wall_time_s: f64,
-    /// Seconds in the bond pass, breaks + contacts, particle pass, corrections + ledger.
+    /// Seconds in the bond pass (old contacts alongside), breaks + new contacts,
+    /// particle pass, corrections + ledger.
     pub pass_time: [f64; 4],
     pub contact_search_ran: bool,
     /// Bonds removed by the notch.

@@ -115,17 +115,18 @@ pub struct ContactSums {
 
 /// Contact forces, scattered sequentially (fixed order → deterministic) into
 /// `ext[p] = [fx, fy, mz]` (zeroed by the caller). `pos[p] = x0 + u`, `v` the
-/// half-step velocities (their product with dt is the last displacement increment).
+/// half-step velocities (their product with dt is the last displacement
+/// increment), `(dt, mu)` the time step and friction coefficient. The sums
+/// continue `sums`, so that a list done in two parts sums as one.
 pub fn contact_forces(
     contacts: &mut [Contact],
     pos: impl Fn(usize) -> [f64; 2],
     r: &[f64],
     v: &[[f64; 3]],
-    dt: f64,
-    mu: f64,
+    (dt, mu): (f64, f64),
     ext: &mut [[f64; 3]],
+    mut sums: ContactSums,
 ) -> ContactSums {
-    let mut sums = ContactSums::default();
     for c in contacts.iter_mut() {
         let (i, j) = (c.i as usize, c.j as usize);
         let (pi, pj) = (pos(i), pos(j));

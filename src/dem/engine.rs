@@ -6,7 +6,7 @@
 //! and energy ledger. Results are bit-identical for any thread count: every
 //! sum is a fixed-chunk partial reduced in chunk order.
 
-use super::contact::{contact_energy, contact_forces, grid_pairs, Contact};
+use super::contact::{contact_energy, contact_forces, grid_pairs, Contact, ContactSums};
 use super::correction::rescale_group;
 use super::particle_pass::{ChunkState, PCtx, PStat, Sums};
 use super::{BondLaw, ContactSearch, DemError, EngineParams};
@@ -417,8 +417,9 @@ pub struct Engine {
     /// Σ over steps of intact bonds (for bond-steps/s).
     pub bond_steps: u64,
     pub intact: usize,
-    /// Wall time (s) spent in the bond pass, breaks + contacts, particle pass
-    /// and corrections/ledger (profiling aid).
+    /// Wall time (s) spent in the bond pass (with the contacts that existed
+    /// before the step's breaks, alongside), breaks + the contacts they add,
+    /// particle pass and corrections/ledger (profiling aid).
     pub pass_time: [f64; 4],
     /// Last step's force sums Σ Fy over particles of group g (N).
     pub group_fy: [f64; 3],
@@ -1027,7 +1028,8 @@ impl Engine {
         }
         let dt = self.dt;
         let t0 = Instant::now();
-        let e_bonds = self.bond_pass(measure);
+        let (e_bonds, old_contacts) = self.bond_and_contact_pass(measure);
+        let n_old = old_contacts.0;
         self.bond_steps += self.intact as u64;
         let t1 = Instant::now();
         // ---- breaks (sequential, bond order) ----
@@ -1040,7 +1042,7 @@ impl Engine {
             }
         }
         self.broken = broken;
-        let (has_ext, e_contacts) = self.contact_pass();
+        let (has_ext, e_contacts) = self.new_contact_pass(n_old, old_contacts.1);
         let t2 = Instant::now();
         let tot = self.particle_pass(measure, has_ext);
         let t3 = Instant::now();
@@ -1078,51 +1080,55 @@ impl Engine {
     /// reached their strength into `broken`, in bond order. The per-chunk
     /// sums and lists live in scratch buffers that keep their capacity, so a
     /// step allocates nothing once the lists have grown.
-    fn bond_pass(&mut self, measure: bool) -> f64 {
-        let tan_phi = self.tan_phi;
-        let u = &self.u;
-        let chunks = self.bonds.len().div_ceil(BOND_CHUNK);
-        let scratch = &mut self.chunk_scratch;
-        if scratch.broken.len() != chunks {
-            scratch.broken.resize_with(chunks, Vec::new);
-            scratch.soft.resize(chunks, SoftChunk::default());
-        }
+    ///
+    /// Alongside it (`rayon::join`: this thread takes the contacts while the
+    /// pool starts on the bond chunks; in turn on one thread) the contacts that
+    /// existed before this step's breaks: they read only positions and
+    /// velocities, which no pass of this step has changed yet. Their sums
+    /// (`old_contacts`, continued by [`Engine::new_contact_pass`] over the
+    /// contacts the breaks add) are booked after the bond pass's, as when
+    /// the passes ran one after the other.
+    fn bond_and_contact_pass(&mut self, measure: bool) -> (f64, (usize, ContactSums)) {
+        let n_old = self.contacts.len();
+        let old = ContactPass {
+            dt: self.dt,
+            mu: self.tan_phi,
+            x0: &self.x0,
+            y0: &self.y0,
+            u: &self.u,
+            r: &self.r,
+            v: &self.v,
+        };
+        let (contacts, ext) = (&mut self.contacts, &mut self.ext);
+        let bonds = BondPass {
+            tan_phi: self.tan_phi,
+            u: &self.u,
+            bonds: &self.bonds,
+            bf: &mut self.bf,
+            soft: &mut self.soft,
+            scratch: &mut self.chunk_scratch,
+        };
+        let (old_contacts, ()) = rayon::join(
+            || {
+                if n_old > 0 {
+                    ext.iter_mut().for_each(|e| *e = [0.0; 3]);
+                }
+                old.run(contacts, ext, ContactSums::default())
+            },
+            || bonds.run(measure),
+        );
+        (self.reduce_bond_pass(), (n_old, old_contacts))
+    }
+
+    /// The bond pass's chunk sums and break lists, in chunk order.
+    fn reduce_bond_pass(&mut self) -> f64 {
+        let scratch = &self.chunk_scratch;
         let mut e_bonds = 0.0;
         if self.soft.is_empty() {
-            self.bf
-                .par_chunks_mut(BOND_CHUNK)
-                .zip(self.bonds.par_chunks(BOND_CHUNK))
-                .zip(scratch.soft.par_iter_mut())
-                .zip(scratch.broken.par_iter_mut())
-                .enumerate()
-                .for_each(|(c, (((out, bonds), sums), broken))| {
-                    broken.clear();
-                    sums.energy = if measure {
-                        bond_chunk::<true>(bonds, out, u, tan_phi, c * BOND_CHUNK, broken)
-                    } else {
-                        bond_chunk::<false>(bonds, out, u, tan_phi, c * BOND_CHUNK, broken)
-                    };
-                });
             for p in &scratch.soft {
                 e_bonds += p.energy;
             }
         } else {
-            self.bf
-                .par_chunks_mut(BOND_CHUNK)
-                .zip(self.bonds.par_chunks(BOND_CHUNK))
-                .zip(self.soft.par_chunks_mut(BOND_CHUNK))
-                .zip(scratch.soft.par_iter_mut())
-                .zip(scratch.broken.par_iter_mut())
-                .enumerate()
-                .for_each(|(c, ((((out, bonds), soft), sums), broken))| {
-                    broken.clear();
-                    let base = c * BOND_CHUNK;
-                    *sums = if measure {
-                        soft_chunk::<true>(bonds, soft, out, u, tan_phi, base, broken)
-                    } else {
-                        soft_chunk::<false>(bonds, soft, out, u, tan_phi, base, broken)
-                    };
-                });
             for p in &scratch.soft {
                 e_bonds += p.energy;
                 self.frac_soft += p.dissipated;
@@ -1137,31 +1143,129 @@ impl Engine {
         e_bonds
     }
 
-    /// The frictional contacts (sequential): their forces into `ext`;
-    /// whether there are any, and their elastic energy.
-    fn contact_pass(&mut self) -> (bool, f64) {
-        let (dt, tan_phi) = (self.dt, self.tan_phi);
+    /// The frictional contacts the breaks of this step added (sequential,
+    /// after those of [`Engine::bond_and_contact_pass`], `sums` continued):
+    /// whether there are any contacts, and their elastic energy.
+    fn new_contact_pass(&mut self, n_old: usize, sums: ContactSums) -> (bool, f64) {
         let has_ext = !self.contacts.is_empty();
-        let mut e_contacts = 0.0;
-        if has_ext {
-            self.ext.iter_mut().for_each(|e| *e = [0.0; 3]);
-            let (x0, y0, uu) = (&self.x0, &self.y0, &self.u);
-            let mu = tan_phi;
-            let s = contact_forces(
-                &mut self.contacts,
-                |p| [x0[p] + uu[p][0], y0[p] + uu[p][1]],
-                &self.r,
-                &self.v,
-                dt,
-                mu,
-                &mut self.ext,
-            );
-            self.friction += s.friction;
-            e_contacts = s.energy;
+        if !has_ext {
+            return (false, 0.0);
         }
-        (has_ext, e_contacts)
+        if n_old == 0 {
+            self.ext.iter_mut().for_each(|e| *e = [0.0; 3]);
+        }
+        let pass = ContactPass {
+            dt: self.dt,
+            mu: self.tan_phi,
+            x0: &self.x0,
+            y0: &self.y0,
+            u: &self.u,
+            r: &self.r,
+            v: &self.v,
+        };
+        let s = pass.run(&mut self.contacts[n_old..], &mut self.ext, sums);
+        self.friction += s.friction;
+        (true, s.energy)
     }
+}
 
+/// The bond pass's inputs and outputs, borrowed apart from the contacts so
+/// that the two passes can run side by side.
+struct BondPass<'a> {
+    tan_phi: f64,
+    u: &'a [[f64; 3]],
+    bonds: &'a [BondRt],
+    bf: &'a mut [[f64; 3]],
+    soft: &'a mut [SoftState],
+    scratch: &'a mut ChunkScratch,
+}
+
+impl BondPass<'_> {
+    /// Every intact bond's forces into `bf`, per chunk its energy (and with
+    /// the softening law its dissipation) and the bonds that reached their
+    /// strength, into the chunk scratch.
+    fn run(self, measure: bool) {
+        let BondPass {
+            tan_phi,
+            u,
+            bonds,
+            bf,
+            soft,
+            scratch,
+        } = self;
+        let chunks = bonds.len().div_ceil(BOND_CHUNK);
+        if scratch.broken.len() != chunks {
+            scratch.broken.resize_with(chunks, Vec::new);
+            scratch.soft.resize(chunks, SoftChunk::default());
+        }
+        if soft.is_empty() {
+            bf.par_chunks_mut(BOND_CHUNK)
+                .zip(bonds.par_chunks(BOND_CHUNK))
+                .zip(scratch.soft.par_iter_mut())
+                .zip(scratch.broken.par_iter_mut())
+                .enumerate()
+                .for_each(|(c, (((out, bonds), sums), broken))| {
+                    broken.clear();
+                    sums.energy = if measure {
+                        bond_chunk::<true>(bonds, out, u, tan_phi, c * BOND_CHUNK, broken)
+                    } else {
+                        bond_chunk::<false>(bonds, out, u, tan_phi, c * BOND_CHUNK, broken)
+                    };
+                });
+        } else {
+            bf.par_chunks_mut(BOND_CHUNK)
+                .zip(bonds.par_chunks(BOND_CHUNK))
+                .zip(soft.par_chunks_mut(BOND_CHUNK))
+                .zip(scratch.soft.par_iter_mut())
+                .zip(scratch.broken.par_iter_mut())
+                .enumerate()
+                .for_each(|(c, ((((out, bonds), soft), sums), broken))| {
+                    broken.clear();
+                    let base = c * BOND_CHUNK;
+                    *sums = if measure {
+                        soft_chunk::<true>(bonds, soft, out, u, tan_phi, base, broken)
+                    } else {
+                        soft_chunk::<false>(bonds, soft, out, u, tan_phi, base, broken)
+                    };
+                });
+        }
+    }
+}
+
+/// What the contact law reads of the particles (positions x0 + u, radii,
+/// half-step velocities) and its constants.
+struct ContactPass<'a> {
+    dt: f64,
+    mu: f64,
+    x0: &'a [f64],
+    y0: &'a [f64],
+    u: &'a [[f64; 3]],
+    r: &'a [f64],
+    v: &'a [[f64; 3]],
+}
+
+impl ContactPass<'_> {
+    /// `contacts`' forces added into `ext` in list order, `sums` continued.
+    fn run(
+        &self,
+        contacts: &mut [Contact],
+        ext: &mut [[f64; 3]],
+        sums: ContactSums,
+    ) -> ContactSums {
+        let (x0, y0, u) = (self.x0, self.y0, self.u);
+        contact_forces(
+            contacts,
+            |p| [x0[p] + u[p][0], y0[p] + u[p][1]],
+            self.r,
+            self.v,
+            (self.dt, self.mu),
+            ext,
+            sums,
+        )
+    }
+}
+
+impl Engine {
     /// The particle pass (parallel gather, kick, drift) and its sums,
     /// reduced in chunk order.
     fn particle_pass(&mut self, measure: bool, has_ext: bool) -> Sums {
