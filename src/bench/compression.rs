@@ -119,6 +119,7 @@ pub fn run(quick: bool, rows: &mut Vec<Row>) -> Result<(), String> {
         ),
     });
     yade_peer(&s, &res, rows);
+    two_core_ceiling(&s, &res, rows)?;
     // LAMMPS BPM: bpmcal's own stiffness ratio, a fixed step count, the
     // platen's speed from step 0 (the peer has no ramp)
     let mut p = params(0.5, 1.0);
@@ -177,6 +178,7 @@ fn yade_peer(s: &Specimen, res: &str, rows: &mut Vec<Row>) {
     p.max_steps = PEER_STEPS;
     p.ramp_time = Some(0.0);
     for threads in [1usize, 2] {
+        let steal = super::StealMeter::start();
         let bpm = peer_run(s, &p, threads);
         let yade = std::process::Command::new("yade")
             .args([
@@ -223,12 +225,13 @@ fn yade_peer(s: &Specimen, res: &str, rows: &mut Vec<Row>) {
                     error: None,
                     reference: "the same packing and bonds in YADE 2023.02a (JCFpm, walls, damping 0.7), loop time only".into(),
                     note: format!(
-                        "bpmcal {bw:.2} s for {steps} steps, YADE {yw:.2} s for {}: bpmcal {:.1}× faster per step; bonds {} (bpmcal {}); YADE dt {:.2e} s; {threads} thread(s), load {}",
+                        "bpmcal {bw:.2} s for {steps} steps, YADE {yw:.2} s for {}: bpmcal {:.1}× faster per step; bonds {} (bpmcal {}); YADE dt {:.2e} s; {threads} thread(s), steal {:.0} %, load {}",
                         y["steps"],
                         (yw / y["steps"].as_f64().unwrap_or(f64::NAN)) / (bw / steps as f64),
                         y["bonds"],
                         s.bonds.len(),
                         y["dt"].as_f64().unwrap_or(f64::NAN),
+                        100.0 * steal.share(),
                         super::loadavg()
                     ),
                 });
@@ -237,6 +240,55 @@ fn yade_peer(s: &Specimen, res: &str, rows: &mut Vec<Row>) {
         }
     }
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// What two cores can give here: the peer comparison's 2 000 steps on one
+/// thread alone, then two such runs at once (one thread each, sharing
+/// nothing but the machine), then one run on two threads. Two independent
+/// runs are the best any parallel code can do, so 2 × (alone / at once) is
+/// the machine's own ceiling for the two-thread speed-up; the row quotes
+/// it beside bpmcal's, with the share of CPU time the hypervisor took
+/// (steal) over the three measurements.
+fn two_core_ceiling(s: &Specimen, res: &str, rows: &mut Vec<Row>) -> Result<(), String> {
+    let mut p = params(0.5, 1.0);
+    p.max_steps = PEER_STEPS;
+    p.ramp_time = Some(0.0);
+    let steal = super::StealMeter::start();
+    let best = |runs: &[Result<PeerRun, String>]| -> Result<f64, String> {
+        runs.iter().try_fold(f64::INFINITY, |m, r| {
+            r.as_ref().map(|r| m.min(r.loop_s)).map_err(Clone::clone)
+        })
+    };
+    // the fastest of three, for each way of running
+    let alone = best(&(0..3).map(|_| peer_run(s, &p, 1)).collect::<Vec<_>>())?;
+    let mut at_once = f64::INFINITY;
+    for _ in 0..3 {
+        let (a, b) = std::thread::scope(|sc| {
+            let a = sc.spawn(|| peer_run(s, &p, 1));
+            let b = peer_run(s, &p, 1);
+            (a.join().unwrap_or_else(|_| Err("panicked".into())), b)
+        });
+        // the pair's time is its slower run's
+        at_once = at_once.min(best(&[a])?.max(best(&[b])?));
+    }
+    let two = best(&(0..3).map(|_| peer_run(s, &p, 2)).collect::<Vec<_>>())?;
+    let ceiling = 2.0 * alone / at_once;
+    rows.push(Row {
+        stage: "compression".into(),
+        case: format!("two cores: {PEER_STEPS} steps, 2 threads against 1, and the machine's ceiling"),
+        resolution: res.to_string(),
+        time_s: two,
+        error: None,
+        reference: "two independent one-thread runs at once (the best two cores give on this machine)".into(),
+        note: format!(
+            "1 thread {alone:.3} s, 2 threads {two:.3} s: {:.2}×; two 1-thread runs at once {at_once:.3} s each, so the machine's ceiling is {ceiling:.2}× (bpmcal reaches {:.0} % of it); fastest of 3 each; steal {:.0} %, load {}",
+            alone / two,
+            100.0 * (alone / two) / ceiling,
+            100.0 * steal.share(),
+            super::loadavg()
+        ),
+    });
+    Ok(())
 }
 
 /// bpmcal's side of a peer comparison (one `run_compression`).

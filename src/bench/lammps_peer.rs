@@ -289,6 +289,7 @@ pub fn lammps_peer(s: &Specimen, p: &CompressionParams, res: &str, rows: &mut Ve
         ));
     }
     for threads in [1usize, 2] {
+        let steal = super::StealMeter::start();
         let bpm = peer_run(s, &p, threads);
         let lammps = run_lammps(&lmp, &dir, threads, &model.vars);
         match (bpm, lammps) {
@@ -307,12 +308,13 @@ pub fn lammps_peer(s: &Specimen, p: &CompressionParams, res: &str, rows: &mut Ve
                 error: None,
                 reference: "the same packing, bonds, kn/ks, masses, dt and damping in LAMMPS BPM (PyPI wheel), LAMMPS's loop time against bpmcal's".into(),
                 note: format!(
-                    "bpmcal {bw:.2} s for {bsteps} steps, LAMMPS {lw:.2} s for {steps} on {threads} MPI rank(s): bpmcal {:.1}× faster per step; σ_top at the last step LAMMPS/bpmcal {:.3} ({:.3} / {:.3} MPa); {} bonds; {threads} thread(s), load {}",
+                    "bpmcal {bw:.2} s for {bsteps} steps, LAMMPS {lw:.2} s for {steps} on {threads} MPI rank(s): bpmcal {:.1}× faster per step; σ_top at the last step LAMMPS/bpmcal {:.3} ({:.3} / {:.3} MPa); {} bonds; {threads} thread(s), steal {:.0} %, load {}",
                     (lw / steps as f64) / (bw / bsteps as f64),
                     lsig / bsig,
                     lsig / 1e6,
                     bsig / 1e6,
                     s.bonds.len(),
+                    100.0 * steal.share(),
                     super::loadavg()
                 ),
             }),

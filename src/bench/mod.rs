@@ -95,6 +95,43 @@ pub fn loadavg() -> String {
         .unwrap_or_else(|| "?".into())
 }
 
+/// The share of the machine's CPU time the hypervisor gave to others
+/// ("steal", /proc/stat) since [`StealMeter::start`]: what a load average
+/// inside a virtual machine does not show.
+pub struct StealMeter {
+    start: Option<(u64, u64)>,
+}
+
+impl StealMeter {
+    pub fn start() -> Self {
+        StealMeter {
+            start: Self::read(),
+        }
+    }
+
+    /// (steal, total) jiffies of all CPUs.
+    fn read() -> Option<(u64, u64)> {
+        let text = std::fs::read_to_string("/proc/stat").ok()?;
+        let line = text.lines().next()?.strip_prefix("cpu ")?;
+        // user nice system idle iowait irq softirq steal (guest time is in user)
+        let f: Vec<u64> = line
+            .split_whitespace()
+            .take(8)
+            .map(|x| x.parse().ok())
+            .collect::<Option<_>>()?;
+        (f.len() == 8).then(|| (f[7], f.iter().sum()))
+    }
+
+    /// Steal over total CPU time since the start, 0..1 (NaN when /proc/stat
+    /// cannot be read).
+    pub fn share(&self) -> f64 {
+        match (self.start, Self::read()) {
+            (Some((s0, t0)), Some((s1, t1))) if t1 > t0 => (s1 - s0) as f64 / (t1 - t0) as f64,
+            _ => f64::NAN,
+        }
+    }
+}
+
 /// User + system CPU time of this process (s), from /proc/self/stat
 /// (clock ticks assumed 100 Hz, the Linux default).
 pub fn cpu_seconds() -> f64 {
