@@ -34,8 +34,6 @@ pub struct BondRt {
     /// Normal and shear stiffness (N/m); 0 once broken.
     pub kn: f64,
     pub ks: f64,
-    pub ri: f64,
-    pub rj: f64,
     /// Tensile limit σ_t a_c (N); ∞ once broken.
     pub fn_max: f64,
     /// Cohesion c a_c (N); ∞ once broken.
@@ -555,8 +553,6 @@ fn runtime_bonds(spec: &Specimen, params: &EngineParams) -> Result<RuntimeBonds,
             ny: dy / d,
             kn,
             ks,
-            ri,
-            rj,
             fn_max: mat.tensile_strength * ac,
             coh: mat.cohesion * ac,
         });
@@ -597,14 +593,14 @@ fn bond_csr(n: usize, bonds: &[BondRt]) -> (Vec<u32>, Vec<u32>) {
 
 /// The critical time step 2/√λ_max, λ_max bounded by Gershgorin's theorem
 /// on M^{-1/2} K M^{-1/2} of the bonds (∞ without bonds).
-fn critical_time_step(bonds: &[BondRt], mass: &[f64], inertia: &[f64]) -> f64 {
+fn critical_time_step(bonds: &[BondRt], mass: &[f64], inertia: &[f64], r: &[f64]) -> f64 {
     let n = mass.len();
     // critical step: Gershgorin bound of M^{-1/2} K M^{-1/2}
     let mut rows = vec![[0.0f64; 3]; n];
     for b in bonds {
         let (i, j) = (b.i as usize, b.j as usize);
         let bn = [-b.nx, -b.ny, 0.0, b.nx, b.ny, 0.0];
-        let bs = [b.ny, -b.nx, -b.ri, -b.ny, b.nx, -b.rj];
+        let bs = [b.ny, -b.nx, -r[i], -b.ny, b.nx, -r[j]];
         let dm = [mass[i], mass[i], inertia[i], mass[j], mass[j], inertia[j]];
         for a in 0..6 {
             let mut s = 0.0;
@@ -673,7 +669,7 @@ impl Engine {
             bond_k0,
         } = runtime_bonds(spec, params)?;
         let (deg, ent) = bond_csr(n, &bonds);
-        let dt_crit = critical_time_step(&bonds, &mass, &inertia);
+        let dt_crit = critical_time_step(&bonds, &mass, &inertia, &spec.r);
         let dt = time_step(params, dt_crit)?;
         let contact_search = match params.contact.search {
             ContactSearch::Always => true,
@@ -684,7 +680,7 @@ impl Engine {
         let max_excess = bonds
             .iter()
             .zip(&bond_d0)
-            .map(|(b, &d0)| d0 - b.ri - b.rj)
+            .map(|(b, &d0)| d0 - spec.r[b.i as usize] - spec.r[b.j as usize])
             .fold(0.0, f64::max);
         let pstat = (0..n)
             .map(|p| PStat {
@@ -869,7 +865,7 @@ impl Engine {
             .iter()
             .enumerate()
             .map(|(k, b)| {
-                let (un, us) = bond_strain(b, u);
+                let (un, us) = bond_strain(b, u, &self.r);
                 match self.soft.get(k) {
                     Some(s) if s.kappa > 0.0 => {
                         let (up, uc) = (un.max(0.0), un.min(0.0));
@@ -1103,6 +1099,7 @@ impl Engine {
         let bonds = BondPass {
             tan_phi: self.tan_phi,
             u: &self.u,
+            r: &self.r,
             bonds: &self.bonds,
             bf: &mut self.bf,
             soft: &mut self.soft,
@@ -1174,6 +1171,8 @@ impl Engine {
 struct BondPass<'a> {
     tan_phi: f64,
     u: &'a [[f64; 3]],
+    /// Radii (m): the shear strain's lever arms.
+    r: &'a [f64],
     bonds: &'a [BondRt],
     bf: &'a mut [[f64; 3]],
     soft: &'a mut [SoftState],
@@ -1188,6 +1187,7 @@ impl BondPass<'_> {
         let BondPass {
             tan_phi,
             u,
+            r,
             bonds,
             bf,
             soft,
@@ -1207,9 +1207,9 @@ impl BondPass<'_> {
                 .for_each(|(c, (((out, bonds), sums), broken))| {
                     broken.clear();
                     sums.energy = if measure {
-                        bond_chunk::<true>(bonds, out, u, tan_phi, c * BOND_CHUNK, broken)
+                        bond_chunk::<true>(bonds, out, (u, r), tan_phi, c * BOND_CHUNK, broken)
                     } else {
-                        bond_chunk::<false>(bonds, out, u, tan_phi, c * BOND_CHUNK, broken)
+                        bond_chunk::<false>(bonds, out, (u, r), tan_phi, c * BOND_CHUNK, broken)
                     };
                 });
         } else {
@@ -1223,9 +1223,9 @@ impl BondPass<'_> {
                     broken.clear();
                     let base = c * BOND_CHUNK;
                     *sums = if measure {
-                        soft_chunk::<true>(bonds, soft, out, u, tan_phi, base, broken)
+                        soft_chunk::<true>(bonds, soft, out, (u, r), tan_phi, base, broken)
                     } else {
-                        soft_chunk::<false>(bonds, soft, out, u, tan_phi, base, broken)
+                        soft_chunk::<false>(bonds, soft, out, (u, r), tan_phi, base, broken)
                     };
                 });
         }
@@ -1403,7 +1403,7 @@ impl Engine {
     /// a snap-back; neither gets the kinetic correction.
     fn break_bond(&mut self, b: usize) -> Option<f64> {
         let bd = self.bonds[b];
-        let (un, us) = bond_strain(&bd, &self.u);
+        let (un, us) = bond_strain(&bd, &self.u, &self.r);
         // (slider force, its stored energy), handed on to the contact
         let (mut slider, mut e_slider) = (0.0, 0.0);
         let softened = match self.soft.get_mut(b) {
@@ -1461,7 +1461,8 @@ impl Engine {
             None
         };
         let it = 1.0 / self.thickness;
-        let off = bd.ri + 0.5 * (d - bd.ri - bd.rj);
+        let (ri, rj) = (self.r[i], self.r[j]);
+        let off = ri + 0.5 * (d - ri - rj);
         self.breaks.push(BreakEvent {
             bond: b as u32,
             i: bd.i,
@@ -1549,12 +1550,13 @@ impl Engine {
 }
 
 #[inline(always)]
-fn bond_strain(b: &BondRt, u: &[[f64; 3]]) -> (f64, f64) {
+fn bond_strain(b: &BondRt, u: &[[f64; 3]], r: &[f64]) -> (f64, f64) {
     let (ui, uj) = (u[b.i as usize], u[b.j as usize]);
     let (dx, dy) = (uj[0] - ui[0], uj[1] - ui[1]);
     // docs/method.md, section 1: un = n·Δu, us = t·Δu − ri θi − rj θj, t = (−ny, nx)
     let un = b.nx * dx + b.ny * dy;
-    let us = -b.ny * dx + b.nx * dy - b.ri * ui[2] - b.rj * uj[2];
+    let (ri, rj) = (r[b.i as usize], r[b.j as usize]);
+    let us = -b.ny * dx + b.nx * dy - ri * ui[2] - rj * uj[2];
     (un, us)
 }
 
@@ -1565,14 +1567,14 @@ fn bond_strain(b: &BondRt, u: &[[f64; 3]]) -> (f64, f64) {
 fn bond_chunk<const E: bool>(
     bonds: &[BondRt],
     out: &mut [[f64; 3]],
-    u: &[[f64; 3]],
+    (u, r): (&[[f64; 3]], &[f64]),
     tan_phi: f64,
     base: usize,
     broken: &mut Vec<u32>,
 ) -> f64 {
     let mut energy = 0.0;
     for (k, (b, o)) in bonds.iter().zip(out.iter_mut()).enumerate() {
-        let (un, us) = bond_strain(b, u);
+        let (un, us) = bond_strain(b, u, r);
         let f_n = b.kn * un;
         let f_s = b.ks * us;
         // tension: Fn/a_c > σ_t; shear: |Fs|/a_c > c + σ_n tan φ, σ_n = −Fn/a_c
@@ -1606,7 +1608,7 @@ fn soft_chunk<const E: bool>(
     bonds: &[BondRt],
     soft: &mut [SoftState],
     out: &mut [[f64; 3]],
-    u: &[[f64; 3]],
+    (u, r): (&[[f64; 3]], &[f64]),
     tan_phi: f64,
     base: usize,
     broken: &mut Vec<u32>,
@@ -1621,7 +1623,7 @@ fn soft_chunk<const E: bool>(
         .zip(out.iter_mut())
         .enumerate()
     {
-        let (un, us) = bond_strain(b, u);
+        let (un, us) = bond_strain(b, u, r);
         let SoftForce {
             f_n,
             f_s,
