@@ -211,9 +211,11 @@ fn yade_peer(s: &Specimen, res: &str, rows: &mut Vec<Row>) {
             });
         match (bpm, yade) {
             (
-                Ok(PeerRun {
-                    loop_s: bw, steps, ..
-                }),
+                Ok(
+                    bpm @ PeerRun {
+                        loop_s: bw, steps, ..
+                    },
+                ),
                 Ok(y),
             ) => {
                 let yw = y["wall_s"].as_f64().unwrap_or(f64::NAN);
@@ -225,7 +227,8 @@ fn yade_peer(s: &Specimen, res: &str, rows: &mut Vec<Row>) {
                     error: None,
                     reference: "the same packing and bonds in YADE 2023.02a (JCFpm, walls, damping 0.7), loop time only".into(),
                     note: format!(
-                        "bpmcal {bw:.2} s for {steps} steps, YADE {yw:.2} s for {}: bpmcal {:.1}× faster per step; bonds {} (bpmcal {}); YADE dt {:.2e} s; {threads} thread(s), steal {:.0} %, load {}",
+                        "bpmcal {} for {steps} steps, YADE {yw:.2} s for {}: bpmcal {:.1}× faster per step; bonds {} (bpmcal {}); YADE dt {:.2e} s; {threads} thread(s), steal {:.0} %, load {}",
+                        bpm.loop_text(),
                         y["steps"],
                         (yw / y["steps"].as_f64().unwrap_or(f64::NAN)) / (bw / steps as f64),
                         y["bonds"],
@@ -254,24 +257,19 @@ fn two_core_ceiling(s: &Specimen, res: &str, rows: &mut Vec<Row>) -> Result<(), 
     p.max_steps = PEER_STEPS;
     p.ramp_time = Some(0.0);
     let steal = super::StealMeter::start();
-    let best = |runs: &[Result<PeerRun, String>]| -> Result<f64, String> {
-        runs.iter().try_fold(f64::INFINITY, |m, r| {
-            r.as_ref().map(|r| m.min(r.loop_s)).map_err(Clone::clone)
-        })
-    };
-    // the fastest of three, for each way of running
-    let alone = best(&(0..3).map(|_| peer_run(s, &p, 1)).collect::<Vec<_>>())?;
-    let mut at_once = f64::INFINITY;
-    for _ in 0..3 {
+    let alone = peer_run(s, &p, 1)?.loop_s;
+    let mut pairs = Vec::new();
+    for _ in 0..PEER_REPEATS {
         let (a, b) = std::thread::scope(|sc| {
-            let a = sc.spawn(|| peer_run(s, &p, 1));
-            let b = peer_run(s, &p, 1);
+            let a = sc.spawn(|| peer_run_once(s, &p, 1));
+            let b = peer_run_once(s, &p, 1);
             (a.join().unwrap_or_else(|_| Err("panicked".into())), b)
         });
         // the pair's time is its slower run's
-        at_once = at_once.min(best(&[a])?.max(best(&[b])?));
+        pairs.push(a?.loop_s.max(b?.loop_s));
     }
-    let two = best(&(0..3).map(|_| peer_run(s, &p, 2)).collect::<Vec<_>>())?;
+    let at_once = super::median(&pairs);
+    let two = peer_run(s, &p, 2)?.loop_s;
     let ceiling = 2.0 * alone / at_once;
     rows.push(Row {
         stage: "compression".into(),
@@ -281,7 +279,7 @@ fn two_core_ceiling(s: &Specimen, res: &str, rows: &mut Vec<Row>) -> Result<(), 
         error: None,
         reference: "two independent one-thread runs at once (the best two cores give on this machine)".into(),
         note: format!(
-            "1 thread {alone:.3} s, 2 threads {two:.3} s: {:.2}×; two 1-thread runs at once {at_once:.3} s each, so the machine's ceiling is {ceiling:.2}× (bpmcal reaches {:.0} % of it); fastest of 3 each; steal {:.0} %, load {}",
+            "1 thread {alone:.3} s, 2 threads {two:.3} s: {:.2}×; two 1-thread runs at once {at_once:.3} s each, so the machine's ceiling is {ceiling:.2}× (bpmcal reaches {:.0} % of it); medians of {PEER_REPEATS} each; steal {:.0} %, load {}",
             alone / two,
             100.0 * (alone / two) / ceiling,
             100.0 * steal.share(),
@@ -299,14 +297,48 @@ pub(super) struct PeerRun {
     pub steps: u64,
     /// The last series row's axial stress, Pa.
     pub last_stress: f64,
+    /// The fastest and slowest loop of the runs `loop_s` is the median of.
+    pub range: (f64, f64),
 }
 
-/// Run `p` on `s` on a pool of `threads` rayon threads.
+impl PeerRun {
+    /// "0.78 s (median of 3: 0.75–0.91 s)".
+    pub fn loop_text(&self) -> String {
+        format!(
+            "{:.2} s (median of {PEER_REPEATS}: {:.2}–{:.2} s)",
+            self.loop_s, self.range.0, self.range.1
+        )
+    }
+}
+
+/// bpmcal's runs per peer comparison: a run is under a second, so one short
+/// stall of this virtual machine (steal) moves a single run by tens of per
+/// cent; the median of three does not follow one stall. The peers' runs
+/// (tens of seconds each) are timed once.
+pub(super) const PEER_REPEATS: usize = 3;
+
+/// [`peer_run_once`] [`PEER_REPEATS`] times: the median loop time, and the
+/// fastest and slowest (the results are the same bits every time).
 pub(super) fn peer_run(
     s: &Specimen,
     p: &CompressionParams,
     threads: usize,
 ) -> Result<PeerRun, String> {
+    let runs = (0..PEER_REPEATS)
+        .map(|_| peer_run_once(s, p, threads))
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut t: Vec<f64> = runs.iter().map(|r| r.loop_s).collect();
+    t.sort_by(f64::total_cmp);
+    let first = &runs[0];
+    Ok(PeerRun {
+        loop_s: super::median(&t),
+        range: (t[0], t[t.len() - 1]),
+        ..*first
+    })
+}
+
+/// Run `p` on `s` once on a pool of `threads` rayon threads.
+fn peer_run_once(s: &Specimen, p: &CompressionParams, threads: usize) -> Result<PeerRun, String> {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
@@ -314,10 +346,12 @@ pub(super) fn peer_run(
     let r = pool
         .install(|| run_compression(s, p, &mut |_| {}))
         .map_err(|e| e.to_string())?;
+    let loop_s = r.summary.wall_time_s;
     Ok(PeerRun {
-        loop_s: r.summary.wall_time_s,
+        loop_s,
         steps: r.summary.steps,
         last_stress: r.series.last().map_or(f64::NAN, |row| row.axial_stress),
+        range: (loop_s, loop_s),
     })
 }
 

@@ -294,11 +294,14 @@ pub fn lammps_peer(s: &Specimen, p: &CompressionParams, res: &str, rows: &mut Ve
         let lammps = run_lammps(&lmp, &dir, threads, &model.vars);
         match (bpm, lammps) {
             (
-                Ok(PeerRun {
-                    loop_s: bw,
-                    steps: bsteps,
-                    last_stress: bsig,
-                }),
+                Ok(
+                    bpm @ PeerRun {
+                        loop_s: bw,
+                        steps: bsteps,
+                        last_stress: bsig,
+                        ..
+                    },
+                ),
                 Ok((lw, lsig)),
             ) => rows.push(Row {
                 stage: "compression".into(),
@@ -308,7 +311,8 @@ pub fn lammps_peer(s: &Specimen, p: &CompressionParams, res: &str, rows: &mut Ve
                 error: None,
                 reference: "the same packing, bonds, kn/ks, masses, dt and damping in LAMMPS BPM (PyPI wheel), LAMMPS's loop time against bpmcal's".into(),
                 note: format!(
-                    "bpmcal {bw:.2} s for {bsteps} steps, LAMMPS {lw:.2} s for {steps} on {threads} MPI rank(s): bpmcal {:.1}× faster per step; σ_top at the last step LAMMPS/bpmcal {:.3} ({:.3} / {:.3} MPa); {} bonds; {threads} thread(s), steal {:.0} %, load {}",
+                    "bpmcal {} for {bsteps} steps, LAMMPS {lw:.2} s for {steps} on {threads} MPI rank(s): bpmcal {:.1}× faster per step; σ_top at the last step LAMMPS/bpmcal {:.3} ({:.3} / {:.3} MPa); {} bonds; {threads} thread(s), steal {:.0} %, load {}",
+                    bpm.loop_text(),
                     (lw / steps as f64) / (bw / bsteps as f64),
                     lsig / bsig,
                     lsig / 1e6,
