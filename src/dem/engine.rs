@@ -23,6 +23,23 @@ pub const FIX_T: u8 = 4;
 const BOND_CHUNK: usize = 1024;
 const PART_CHUNK: usize = 512;
 
+/// The [`ContactPass`] view of an engine, as a macro so that it borrows
+/// only the fields it names (the contact list and `ext` stay free to borrow
+/// mutably beside it).
+macro_rules! contact_pass {
+    ($e:expr) => {
+        ContactPass {
+            dt: $e.dt,
+            mu: $e.tan_phi,
+            x0: &$e.x0,
+            y0: &$e.y0,
+            u: &$e.u,
+            r: &$e.r,
+            v: &$e.v,
+        }
+    };
+}
+
 /// Hot per-bond data (reference geometry, stiffness, strength as forces).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BondRt {
@@ -1086,15 +1103,7 @@ impl Engine {
     /// the passes ran one after the other.
     fn bond_and_contact_pass(&mut self, measure: bool) -> (f64, (usize, ContactSums)) {
         let n_old = self.contacts.len();
-        let old = ContactPass {
-            dt: self.dt,
-            mu: self.tan_phi,
-            x0: &self.x0,
-            y0: &self.y0,
-            u: &self.u,
-            r: &self.r,
-            v: &self.v,
-        };
+        let old = contact_pass!(self);
         let (contacts, ext) = (&mut self.contacts, &mut self.ext);
         let bonds = BondPass {
             tan_phi: self.tan_phi,
@@ -1151,15 +1160,7 @@ impl Engine {
         if n_old == 0 {
             self.ext.iter_mut().for_each(|e| *e = [0.0; 3]);
         }
-        let pass = ContactPass {
-            dt: self.dt,
-            mu: self.tan_phi,
-            x0: &self.x0,
-            y0: &self.y0,
-            u: &self.u,
-            r: &self.r,
-            v: &self.v,
-        };
+        let pass = contact_pass!(self);
         let s = pass.run(&mut self.contacts[n_old..], &mut self.ext, sums);
         self.friction += s.friction;
         (true, s.energy)

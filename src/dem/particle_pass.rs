@@ -68,6 +68,24 @@ pub(super) struct PCtx<'a> {
     pub(super) ext: &'a [[f64; 3]],
 }
 
+/// `ctx.LOOP::<M, H, X>(base, state)` for the context's flags (measure,
+/// history, contact forces): one monomorphised loop per flag set, no branch
+/// on them per particle.
+macro_rules! by_flags {
+    ($ctx:expr, $loop:ident, $base:expr, $state:expr) => {
+        match ($ctx.measure, $ctx.hist, $ctx.has_ext) {
+            (false, false, false) => $ctx.$loop::<false, false, false>($base, $state),
+            (false, false, true) => $ctx.$loop::<false, false, true>($base, $state),
+            (false, true, false) => $ctx.$loop::<false, true, false>($base, $state),
+            (false, true, true) => $ctx.$loop::<false, true, true>($base, $state),
+            (true, false, false) => $ctx.$loop::<true, false, false>($base, $state),
+            (true, false, true) => $ctx.$loop::<true, false, true>($base, $state),
+            (true, true, false) => $ctx.$loop::<true, true, false>($base, $state),
+            (true, true, true) => $ctx.$loop::<true, true, true>($base, $state),
+        }
+    };
+}
+
 impl PCtx<'_> {
     /// Gather the bond (and contact) forces of particles base.., apply damping,
     /// kick and drift (leapfrog), and return the chunk's partial sums.
@@ -88,16 +106,7 @@ impl PCtx<'_> {
 
     /// The scalar build, whatever the CPU.
     fn chunk_scalar(&self, base: usize, state: ChunkState<'_>) -> Sums {
-        match (self.measure, self.hist, self.has_ext) {
-            (false, false, false) => self.chunk_with::<false, false, false>(base, state),
-            (false, false, true) => self.chunk_with::<false, false, true>(base, state),
-            (false, true, false) => self.chunk_with::<false, true, false>(base, state),
-            (false, true, true) => self.chunk_with::<false, true, true>(base, state),
-            (true, false, false) => self.chunk_with::<true, false, false>(base, state),
-            (true, false, true) => self.chunk_with::<true, false, true>(base, state),
-            (true, true, false) => self.chunk_with::<true, true, false>(base, state),
-            (true, true, true) => self.chunk_with::<true, true, true>(base, state),
-        }
+        by_flags!(self, chunk_with, base, state)
     }
 
     /// The AVX2 build, one loop per flag set as [`PCtx::chunk_scalar`].
@@ -107,16 +116,7 @@ impl PCtx<'_> {
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     unsafe fn chunk_avx2_flags(&self, base: usize, state: ChunkState<'_>) -> Sums {
-        match (self.measure, self.hist, self.has_ext) {
-            (false, false, false) => self.chunk_avx2::<false, false, false>(base, state),
-            (false, false, true) => self.chunk_avx2::<false, false, true>(base, state),
-            (false, true, false) => self.chunk_avx2::<false, true, false>(base, state),
-            (false, true, true) => self.chunk_avx2::<false, true, true>(base, state),
-            (true, false, false) => self.chunk_avx2::<true, false, false>(base, state),
-            (true, false, true) => self.chunk_avx2::<true, false, true>(base, state),
-            (true, true, false) => self.chunk_avx2::<true, true, false>(base, state),
-            (true, true, true) => self.chunk_avx2::<true, true, true>(base, state),
-        }
+        by_flags!(self, chunk_avx2, base, state)
     }
 
     /// [`PCtx::chunk_with`] with a particle's (x, y, θ) in one AVX2 vector,
