@@ -1042,7 +1042,6 @@ impl Engine {
         let dt = self.dt;
         let t0 = Instant::now();
         let (e_bonds, old_contacts) = self.bond_and_contact_pass(measure);
-        let n_old = old_contacts.0;
         self.bond_steps += self.intact as u64;
         let t1 = Instant::now();
         // ---- breaks (sequential, bond order) ----
@@ -1055,7 +1054,7 @@ impl Engine {
             }
         }
         self.broken = broken;
-        let (has_ext, e_contacts) = self.new_contact_pass(n_old, old_contacts.1);
+        let (has_ext, e_contacts) = self.new_contact_pass(old_contacts);
         let t2 = Instant::now();
         let tot = self.particle_pass(measure, has_ext);
         let t3 = Instant::now();
@@ -1098,10 +1097,10 @@ impl Engine {
     /// pool starts on the bond chunks; in turn on one thread) the contacts that
     /// existed before this step's breaks: they read only positions and
     /// velocities, which no pass of this step has changed yet. Their sums
-    /// (`old_contacts`, continued by [`Engine::new_contact_pass`] over the
+    /// ([`OldContacts`], continued by [`Engine::new_contact_pass`] over the
     /// contacts the breaks add) are booked after the bond pass's, as when
     /// the passes ran one after the other.
-    fn bond_and_contact_pass(&mut self, measure: bool) -> (f64, (usize, ContactSums)) {
+    fn bond_and_contact_pass(&mut self, measure: bool) -> (f64, OldContacts) {
         let n_old = self.contacts.len();
         let old = contact_pass!(self);
         let (contacts, ext) = (&mut self.contacts, &mut self.ext);
@@ -1114,7 +1113,7 @@ impl Engine {
             soft: &mut self.soft,
             scratch: &mut self.chunk_scratch,
         };
-        let (old_contacts, ()) = rayon::join(
+        let (sums, ()) = rayon::join(
             || {
                 if n_old > 0 {
                     ext.iter_mut().for_each(|e| *e = [0.0; 3]);
@@ -1123,7 +1122,7 @@ impl Engine {
             },
             || bonds.run(measure),
         );
-        (self.reduce_bond_pass(), (n_old, old_contacts))
+        (self.reduce_bond_pass(), OldContacts { n: n_old, sums })
     }
 
     /// The bond pass's chunk sums and break lists, in chunk order.
@@ -1152,7 +1151,8 @@ impl Engine {
     /// The frictional contacts the breaks of this step added (sequential,
     /// after those of [`Engine::bond_and_contact_pass`], `sums` continued):
     /// whether there are any contacts, and their elastic energy.
-    fn new_contact_pass(&mut self, n_old: usize, sums: ContactSums) -> (bool, f64) {
+    fn new_contact_pass(&mut self, old: OldContacts) -> (bool, f64) {
+        let OldContacts { n: n_old, sums } = old;
         let has_ext = !self.contacts.is_empty();
         if !has_ext {
             return (false, 0.0);
@@ -1165,6 +1165,13 @@ impl Engine {
         self.friction += s.friction;
         (true, s.energy)
     }
+}
+
+/// The contacts a step's bond pass ran beside: how many (the list's first
+/// `n`, those that existed before the step's breaks) and their sums so far.
+struct OldContacts {
+    n: usize,
+    sums: ContactSums,
 }
 
 /// The bond pass's inputs and outputs, borrowed apart from the contacts so
