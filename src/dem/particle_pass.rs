@@ -272,20 +272,10 @@ impl PCtx<'_> {
     #[inline(always)]
     fn particle<const M: bool, const H: bool>(
         &self,
-        acc: Acc,
+        mut acc: Acc,
         p: Particle<'_>,
         f: [f64; 3],
     ) -> Acc {
-        let Acc {
-            mut damp0,
-            mut damp1,
-            mut wext,
-            mut ke,
-            mut ke_mid,
-            mut vmax2,
-            mut fy,
-            mut bad,
-        } = acc;
         let (alpha, beta, dt) = (self.alpha, self.beta, self.dt);
         let Particle {
             ps,
@@ -304,7 +294,7 @@ impl PCtx<'_> {
             let vn;
             // `fl != 0` first: one test per particle on the common path
             if fl != 0 && fl & (1 << k) != 0 {
-                vn = prescribed(&mut wext, pres[k], f[k], vo, dt);
+                vn = prescribed(&mut acc.wext, pres[k], f[k], vo, dt);
                 if H {
                     ac[k] = 0.0;
                     dc[k] = 0.0;
@@ -315,12 +305,12 @@ impl PCtx<'_> {
                 let fd = -alpha * f[k].abs() * sg - beta * ms[k] * vo;
                 let a = (f[k] + fd) * im[k];
                 vn = vo + dt * a;
-                damp0 -= fd * 0.5 * vo * dt;
-                damp1 -= fd * 0.5 * vn * dt;
+                acc.damp0 -= fd * 0.5 * vo * dt;
+                acc.damp1 -= fd * 0.5 * vn * dt;
                 if M {
                     let vm = 0.5 * (vo + vn);
-                    ke += 0.5 * ms[k] * vo * vn;
-                    ke_mid += 0.5 * ms[k] * vm * vm;
+                    acc.ke += 0.5 * ms[k] * vo * vn;
+                    acc.ke_mid += 0.5 * ms[k] * vm * vm;
                 }
                 if H {
                     ac[k] = a;
@@ -332,19 +322,10 @@ impl PCtx<'_> {
             // NaN/Inf propagate through the sum; checked once per particle
             chk += vn + u[k] + f[k];
         }
-        vmax2 = vmax2.max(v[0] * v[0] + v[1] * v[1]);
-        fy = fy.add(group, f[1]);
-        bad |= !chk.is_finite();
-        Acc {
-            damp0,
-            damp1,
-            wext,
-            ke,
-            ke_mid,
-            vmax2,
-            fy,
-            bad,
-        }
+        acc.vmax2 = acc.vmax2.max(v[0] * v[0] + v[1] * v[1]);
+        acc.fy = acc.fy.add(group, f[1]);
+        acc.bad |= !chk.is_finite();
+        acc
     }
 }
 
