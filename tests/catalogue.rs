@@ -1,6 +1,7 @@
 //! The embedded stage catalogue agrees with the Rust parameter types.
 
 use bpmcal::pipeline::catalogue::{check_value, default_value, yaml_to_json, Catalogue, ParamType};
+use bpmcal::pipeline::params::Params;
 
 fn params_for(
     stage: &bpmcal::pipeline::catalogue::StageDecl,
@@ -52,12 +53,12 @@ fn every_declared_stage_has_an_implementation_that_accepts_its_declared_paramete
         let params = params_for(s);
         // deny_unknown_fields: a catalogue parameter the Rust type lacks fails;
         // a required Rust field the catalogue lacks fails too.
-        imp.validate(&params)
+        imp.validate(&Params::from(params.clone()))
             .unwrap_or_else(|e| panic!("{}: declared defaults/examples rejected: {e}", s.name));
         let mut extra = params.clone();
         extra.insert("no_such_parameter".into(), serde_json::json!(1));
         assert!(
-            imp.validate(&extra).is_err(),
+            imp.validate(&Params::from(extra)).is_err(),
             "{} accepts an unknown parameter",
             s.name
         );

@@ -127,6 +127,46 @@ params:
     );
 }
 
+/// A sweep's members share the stage's resolved parameters and hold only
+/// their swept values; a member must still be keyed, run and recorded
+/// exactly as the same parameters written out in full (swept keys that sort
+/// before, between and after the fixed ones, a shared `${r}` among them).
+#[test]
+fn a_sweep_member_is_the_instance_its_parameters_written_out_would_be() {
+    let dir = tempfile::tempdir().unwrap();
+    let swept = r#"
+params:
+  r: 1.0e-3
+stages:
+  p:
+    uses: packing
+    with: {method: lattice, lattice: square, ny: 2}
+    sweep: {tol: [1.0e-6, 2.0e-6], nx: [2, 3], radius: ["${r}", 2.0e-3]}
+"#;
+    write(dir.path(), "swept.yaml", swept);
+    let all = run_json(dir.path(), "swept.yaml", &[]);
+    assert_eq!(count(&all, "ran"), 8);
+    let member_keys: Vec<String> = statuses(&all).into_iter().map(|s| s.2).collect();
+    let mut seen = std::collections::BTreeSet::new();
+    for tol in ["1.0e-6", "2.0e-6"] {
+        for nx in ["2", "3"] {
+            for radius in ["\"${r}\"", "2.0e-3"] {
+                let fixed = format!(
+                    "params:\n  r: 1.0e-3\nstages:\n  p:\n    uses: packing\n    with: {{radius: {radius}, nx: {nx}, method: lattice, tol: {tol}, lattice: square, ny: 2}}\n"
+                );
+                write(dir.path(), "fixed.yaml", &fixed);
+                let one = run_json(dir.path(), "fixed.yaml", &[]);
+                let s = statuses(&one);
+                assert_eq!(s.len(), 1);
+                assert_eq!(s[0].1, "cached", "{fixed}: a sweep member already ran it");
+                assert!(member_keys.contains(&s[0].2), "{fixed}: key {}", s[0].2);
+                seen.insert(s[0].2.clone());
+            }
+        }
+    }
+    assert_eq!(seen.len(), 8, "eight distinct members");
+}
+
 #[test]
 fn incremental_rerun_override_revert_and_early_cutoff() {
     let dir = tempfile::tempdir().unwrap();

@@ -9,6 +9,7 @@ use serde_json::Value as Json;
 use super::catalogue::{check_value, default_value};
 use super::execute::Job;
 use super::key::instance_key;
+use super::params::Params;
 use super::runner::Runner;
 use super::stage::{DynamicRunner, InputRef, StageError};
 
@@ -56,6 +57,7 @@ impl DynamicRunner for Runner<'_> {
             .catalogue
             .implementation(decl)
             .ok_or_else(|| StageError::bad(format!("no stage `{uses}`")))?;
+        let params = Params::whole(params);
         imp.validate(&params)?;
         let mut hashes = BTreeMap::new();
         let mut keys = BTreeMap::new();

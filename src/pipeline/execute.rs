@@ -11,6 +11,7 @@ use std::time::Instant;
 use serde_json::Value as Json;
 
 use super::catalogue::StageDecl;
+use super::params::Params;
 use super::runner::Runner;
 use super::stage::{InputRef, StageContext, StageError};
 use super::store::{now_utc, Manifest, OutputRecord};
@@ -19,7 +20,7 @@ use super::store::{now_utc, Manifest, OutputRecord};
 pub struct Job<'j> {
     pub id: &'j str,
     pub uses: &'j str,
-    pub params: &'j serde_json::Map<String, Json>,
+    pub params: &'j super::params::Params,
     /// Input name -> upstream instances as the stage sees them.
     pub inputs: BTreeMap<String, Vec<InputRef>>,
     /// Input name -> content hashes (what the key is made of).
@@ -128,7 +129,7 @@ impl Runner<'_> {
             version: decl.version,
             instance: job.id.to_string(),
             pipeline: self.pipeline.clone(),
-            params: job.params.clone(),
+            params: job.params.to_map(),
             inputs: job.hashes,
             input_keys: job.input_keys,
             outputs,
@@ -179,7 +180,7 @@ impl Runner<'_> {
             stage: uses.to_string(),
             version: decl.version,
             key: job.key.clone(),
-            params: job.params,
+            params: job.params.map(),
             inputs,
             input_hashes: &job.hashes,
             out_dir: scratch.to_path_buf(),
@@ -268,7 +269,7 @@ impl Runner<'_> {
             id: job.id.to_string(),
             uses: job.uses.to_string(),
             pipeline: self.pipeline.clone(),
-            params: job.params.clone(),
+            params: job.params.to_map(),
             inputs,
             hashes: job.hashes.clone(),
             input_keys: job.input_keys.clone(),
@@ -301,7 +302,7 @@ impl Runner<'_> {
         self.execute(Job {
             id: &spec.id,
             uses: &spec.uses,
-            params: &spec.params,
+            params: &Params::whole(spec.params.clone()),
             inputs,
             hashes: spec.hashes.clone(),
             input_keys: spec.input_keys.clone(),

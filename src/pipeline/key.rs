@@ -31,17 +31,19 @@ pub fn canonical(v: &Json) -> String {
 /// JSON object, without copying the parameters into a temporary value
 /// (every instance of every run is keyed, and every manifest read re-keys).
 #[derive(serde::Serialize)]
-struct KeyDoc<'a> {
+struct KeyDoc<'a, P: serde::Serialize + ?Sized> {
     inputs: &'a BTreeMap<String, Vec<String>>,
-    params: &'a serde_json::Map<String, Json>,
+    params: &'a P,
     stage: &'a str,
     version: u32,
 }
 
-pub fn instance_key(
+/// `params` is the resolved parameter map, or a view that serialises as
+/// one ([`super::params::Params`]).
+pub fn instance_key<P: serde::Serialize + ?Sized>(
     stage: &str,
     version: u32,
-    params: &serde_json::Map<String, Json>,
+    params: &P,
     inputs: &BTreeMap<String, Vec<String>>,
 ) -> String {
     let doc = KeyDoc {

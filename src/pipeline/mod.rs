@@ -11,6 +11,7 @@ pub mod last_index;
 pub mod limits;
 pub mod lineage;
 pub mod outcome;
+pub mod params;
 pub mod progress;
 pub mod queue;
 pub mod record;

@@ -23,6 +23,7 @@ pub use super::executor::{Executor, Local};
 use super::key::instance_key;
 use super::last_index::LastIndex;
 use super::outcome::{DirtyReason, Failure, Outcome, SkipReason, Unusable};
+use super::params::Params;
 use super::progress::{heartbeat_interval, ProgressMode, ProgressUi};
 use super::queue::{JobQueue, SharedQueue};
 use super::record::Record;
@@ -732,7 +733,7 @@ impl<'a> Runner<'a> {
         &self,
         last: &LastIndex,
         id: &str,
-        params: &serde_json::Map<String, Json>,
+        params: &Params,
         hashes: &BTreeMap<String, Vec<String>>,
         version: u32,
     ) -> DirtyReason {
@@ -768,7 +769,7 @@ impl<'a> Runner<'a> {
 /// What differs between an instance's last manifest and its recipe now.
 fn changes(
     old: &Manifest,
-    params: &serde_json::Map<String, Json>,
+    params: &Params,
     hashes: &BTreeMap<String, Vec<String>>,
     version: u32,
 ) -> Vec<super::outcome::Change> {
@@ -780,7 +781,7 @@ fn changes(
             to: version,
         });
     }
-    for (k, v) in params {
+    for (k, v) in params.iter() {
         match old.params.get(k) {
             Some(o) if o == v => {}
             Some(o) => why.push(Change::Param {
@@ -918,7 +919,7 @@ fn named(plan: &Plan, names: &[String], flag: &str) -> Result<Vec<usize>, String
 pub(super) fn add_source_files(
     base: &std::path::Path,
     decl: &super::catalogue::StageDecl,
-    params: &serde_json::Map<String, Json>,
+    params: &(impl super::stage::ParamSet + ?Sized),
     hashes: &mut BTreeMap<String, Vec<String>>,
 ) -> Result<(), String> {
     for (name, pd) in &decl.params {

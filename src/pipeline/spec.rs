@@ -4,11 +4,13 @@
 //! resolved, canonical parameters and the instances its inputs come from.
 
 use std::collections::{BTreeMap, HashMap};
+use std::sync::Arc;
 
 use serde::Deserialize;
 use serde_json::Value as Json;
 
 use super::catalogue::{check_value, default_value, yaml_to_json, Catalogue};
+use super::params::{Params, SweptKeys};
 
 /// A spec error, with the file and (where known) line and column.
 #[derive(Debug, Clone, PartialEq)]
@@ -108,12 +110,11 @@ pub struct Instance {
     /// Index of the declared stage in [`Plan::stages`].
     pub stage: usize,
     pub uses: String,
-    /// Resolved parameters, canonical, defaults filled in.
-    pub params: serde_json::Map<String, Json>,
+    /// Resolved parameters, canonical, defaults filled in (a sweep's
+    /// members share what they have in common).
+    pub params: Params,
     /// Input name -> (instance index, output name or None) in order.
     pub inputs: BTreeMap<String, Vec<(usize, Option<String>)>>,
-    /// The swept parameter values of this instance (for display).
-    pub sweep_values: serde_json::Map<String, Json>,
 }
 
 /// One `publish:` entry: after a run, every instance of `stage` that has
@@ -924,26 +925,35 @@ fn expand_stage(
     for key in &sweep.keys {
         fixed_given.remove(key);
     }
-    let base = resolve_params(cx, &name, decl, fixed_given, d.shared, &sweep.keys)?;
+    let base = Arc::new(resolve_params(
+        cx,
+        &name,
+        decl,
+        fixed_given,
+        d.shared,
+        &sweep.keys,
+    )?);
+    let swept = SweptKeys::new(&sweep.keys);
     // Instance k is member k / |combos| with combination k % |combos|; each
-    // is built on its own (in parallel: a sweep may have 10⁵ members), then
+    // is built on its own (in parallel: a sweep may have 10⁶ members), then
     // appended in order, and the first failing one in that order is named.
-    let upstream: &[Instance] = instances;
+    // A member holds the shared base and its own swept values only.
     let build = |k: usize| -> Result<Instance, SpecError> {
         let (member, combo) = (fan_members[k / combos.len()], &combos[k % combos.len()]);
-        let mut params = base.clone();
-        let mut sweep_values = serde_json::Map::new();
-        for (key, val) in sweep.keys.iter().zip(combo) {
-            let v = resolve_param(cx, &name, decl, key, val, d.shared)?;
-            params.insert(key.clone(), v);
-            sweep_values.insert(key.clone(), val.clone());
-        }
+        let params = if sweep.keys.is_empty() {
+            Params::shared(base.clone())
+        } else {
+            let values = sweep
+                .keys
+                .iter()
+                .zip(combo)
+                .map(|(key, val)| resolve_param(cx, &name, decl, key, val, d.shared))
+                .collect::<Result<Vec<Json>, SpecError>>()?;
+            Params::swept(base.clone(), &swept, swept.sorted_values(values))
+        };
         let mut inputs = fixed.clone();
         if let (Some((iname, _)), Some((m, out))) = (&fan, member) {
             inputs.insert(iname.clone(), vec![(*m, out.clone())]);
-            if sweep_values.is_empty() {
-                sweep_values.insert(iname.clone(), Json::String(upstream[*m].id.clone()));
-            }
         }
         let id = if total == 1 {
             name.clone()
@@ -956,7 +966,6 @@ fn expand_stage(
             uses: rs.uses.clone(),
             params,
             inputs,
-            sweep_values,
         })
     };
     use rayon::prelude::*;

@@ -8,6 +8,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+use crate::pipeline::params::Params;
 use serde::de::DeserializeOwned;
 use serde_json::Value as Json;
 
@@ -250,22 +251,50 @@ impl StageContext<'_> {
     }
 }
 
+/// Resolved parameters as a whole map ([`serde_json::Map`], what a running
+/// stage sees) or as a plan's shared view ([`Params`], what validation sees).
+pub trait ParamSet {
+    /// The parameters deserialised into `T`.
+    fn typed<T: DeserializeOwned>(&self) -> Result<T, serde_json::Error>;
+    /// The value of parameter `key`.
+    fn get(&self, key: &str) -> Option<&Json>;
+}
+
+impl ParamSet for serde_json::Map<String, Json> {
+    fn typed<T: DeserializeOwned>(&self) -> Result<T, serde_json::Error> {
+        T::deserialize(self)
+    }
+    fn get(&self, key: &str) -> Option<&Json> {
+        serde_json::Map::get(self, key)
+    }
+}
+
+impl ParamSet for Params {
+    fn typed<T: DeserializeOwned>(&self) -> Result<T, serde_json::Error> {
+        T::deserialize(self.deserializer())
+    }
+    fn get(&self, key: &str) -> Option<&Json> {
+        Params::get(self, key)
+    }
+}
+
 /// Deserialize resolved parameters into a stage's typed struct
 /// (`#[serde(deny_unknown_fields)]`).
 pub fn typed_params<T: DeserializeOwned>(
     stage: &str,
-    params: &serde_json::Map<String, Json>,
+    params: &(impl ParamSet + ?Sized),
 ) -> Result<T, StageError> {
-    // deserialised from the borrowed map: no copy of the parameters (every
-    // instance of a 10⁵-member sweep is validated)
-    T::deserialize(params)
+    // deserialised from the borrowed map or the shared view: no copy of the
+    // parameters (every instance of a 10⁶-member sweep is validated)
+    params
+        .typed()
         .map_err(|e| StageError::bad(format!("stage type `{stage}`: parameters: {e}")))
 }
 
 /// A stage implementation.
 pub trait Stage: Sync {
     /// Cross-parameter checks run before anything executes (exit 2).
-    fn validate(&self, params: &serde_json::Map<String, Json>) -> Result<(), StageError>;
+    fn validate(&self, params: &Params) -> Result<(), StageError>;
     /// Checks against the planned upstream instances (e.g. that an α fit
     /// was made with this stage's material), run before anything executes.
     fn validate_plan(

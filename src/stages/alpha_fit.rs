@@ -124,7 +124,7 @@ pub fn alpha_from_law(
 }
 
 impl Stage for AlphaFitStage {
-    fn validate(&self, params: &Map<String, Json>) -> Result<(), StageError> {
+    fn validate(&self, params: &crate::pipeline::params::Params) -> Result<(), StageError> {
         let _: AlphaFitParams = typed_params("alpha_fit", params)?;
         Ok(())
     }

@@ -16,7 +16,7 @@ use std::collections::BTreeMap;
 use serde_json::{json, Map, Value as Json};
 
 use crate::pipeline::spec::Plan;
-use crate::pipeline::stage::{InputRef, StageContext, StageError};
+use crate::pipeline::stage::{InputRef, ParamSet, StageContext, StageError};
 
 use super::alpha_fit::alpha_from_law;
 
@@ -136,9 +136,9 @@ pub struct AlphaRequest<'a> {
 
 /// Refuse a use whose material differs from the fit's: `what` names both
 /// sides in the message.
-pub fn check_material(
-    fit_params: &Map<String, Json>,
-    use_params: &Map<String, Json>,
+pub fn check_material<F: ParamSet + ?Sized, U: ParamSet + ?Sized>(
+    fit_params: &F,
+    use_params: &U,
     fit_name: &str,
     use_name: &str,
 ) -> Result<(), StageError> {
@@ -151,7 +151,7 @@ pub fn check_material(
         if !applies {
             continue;
         }
-        let (a, b) = (fit_params.get(*k), use_params.get(*k));
+        let (a, b) = (fit_params.get(k), use_params.get(k));
         let same = match (a.and_then(Json::as_f64), b.and_then(Json::as_f64)) {
             (Some(x), Some(y)) => x == y,
             _ => a == b,
@@ -200,8 +200,8 @@ pub fn check_plan(plan: &Plan, inst: usize) -> Result<(), StageError> {
 /// `alpha` is given) or a model calibration's ν (a `material` input) would
 /// not belong to those bonds, so the pair is refused. `has_input` says
 /// whether the stage has an input of that name.
-pub fn check_ks_kn(
-    params: &Map<String, Json>,
+pub fn check_ks_kn<P: ParamSet + ?Sized>(
+    params: &P,
     has_input: impl Fn(&str) -> bool,
 ) -> Result<(), StageError> {
     if params.get("ks_kn").is_none_or(Json::is_null) {

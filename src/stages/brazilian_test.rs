@@ -58,8 +58,8 @@ impl BrazilianStageParams {
 pub struct BrazilianTestStage;
 
 impl Stage for BrazilianTestStage {
-    fn validate(&self, params: &Map<String, Json>) -> Result<(), StageError> {
-        let p = BrazilianStageParams::parse(params)?;
+    fn validate(&self, params: &crate::pipeline::params::Params) -> Result<(), StageError> {
+        let p = BrazilianStageParams::parse(params.map())?;
         check_test_params(&p.test)?;
         if !(p.loading_arc > 0.0 && p.loading_arc <= 90.0) {
             return Err(StageError::bad(format!(

@@ -72,7 +72,7 @@ fn render(template: &str, ctx: &StageContext, decl: &Decl) -> Result<String, Sta
 }
 
 impl Stage for CommandStage<'_> {
-    fn validate(&self, _params: &Map<String, Json>) -> Result<(), StageError> {
+    fn validate(&self, _params: &crate::pipeline::params::Params) -> Result<(), StageError> {
         match &self.decl.command {
             Some(c) if !c.is_empty() => Ok(()),
             _ => Err(StageError::bad(format!(

@@ -16,6 +16,7 @@ use crate::dem::{
     TimeStep,
 };
 use crate::model::Specimen;
+use crate::pipeline::params::Params;
 use crate::pipeline::spec::Plan;
 use crate::pipeline::stage::{typed_params, Stage, StageContext, StageError};
 
@@ -253,7 +254,7 @@ pub struct TensionTestStage;
 /// Bytes of one series row (its 19 columns).
 const SERIES_ROW_BYTES: f64 = 19.0 * 8.0;
 
-fn validate_test(stage: &str, params: &Map<String, Json>) -> Result<(), StageError> {
+fn validate_test(stage: &str, params: &Params) -> Result<(), StageError> {
     check_test_params(&typed_params(stage, params)?)
 }
 
@@ -273,7 +274,7 @@ pub(super) fn check_test_params(p: &CompressionStageParams) -> Result<(), StageE
 }
 
 impl Stage for CompressionTestStage {
-    fn validate(&self, params: &Map<String, Json>) -> Result<(), StageError> {
+    fn validate(&self, params: &crate::pipeline::params::Params) -> Result<(), StageError> {
         validate_test("compression_test", params)
     }
 
@@ -287,7 +288,7 @@ impl Stage for CompressionTestStage {
 }
 
 impl Stage for TensionTestStage {
-    fn validate(&self, params: &Map<String, Json>) -> Result<(), StageError> {
+    fn validate(&self, params: &crate::pipeline::params::Params) -> Result<(), StageError> {
         validate_test("tension_test", params)
     }
 

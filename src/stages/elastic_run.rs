@@ -69,7 +69,7 @@ const PACKING_KEYS: &[&str] = &[
 pub struct ElasticRunStage;
 
 impl Stage for ElasticRunStage {
-    fn validate(&self, params: &Map<String, Json>) -> Result<(), StageError> {
+    fn validate(&self, params: &crate::pipeline::params::Params) -> Result<(), StageError> {
         let p: ElasticStageParams = typed_params("elastic_run", params)?;
         p.to_params(p.material.alpha.unwrap_or(1.0))?
             .validate()

@@ -107,7 +107,7 @@ fn region_name(r: fem::Region) -> String {
 }
 
 impl Stage for FemReferenceStage {
-    fn validate(&self, params: &Map<String, Json>) -> Result<(), StageError> {
+    fn validate(&self, params: &crate::pipeline::params::Params) -> Result<(), StageError> {
         let p: FemStageParams = typed_params("fem_reference", params)?;
         p.to_fem()
             .validate()

@@ -28,7 +28,7 @@ fn bad(e: fracture::FractureError) -> StageError {
 }
 
 impl Stage for FractureStatisticsStage {
-    fn validate(&self, params: &Map<String, Json>) -> Result<(), StageError> {
+    fn validate(&self, params: &crate::pipeline::params::Params) -> Result<(), StageError> {
         let p: FractureParams = typed_params("fracture_statistics", params)?;
         if p.state == FractureState::Strain && p.strain.is_none() {
             return Err(StageError::bad(

@@ -530,7 +530,7 @@ fn ensemble(
 }
 
 impl Stage for GfCalibrationStage {
-    fn validate(&self, params: &Map<String, Json>) -> Result<(), StageError> {
+    fn validate(&self, params: &crate::pipeline::params::Params) -> Result<(), StageError> {
         let p: GfParams = typed_params("gf_calibration", params)?;
         if p.gf_low >= p.gf_high {
             return Err(StageError::bad(format!(
@@ -1036,7 +1036,7 @@ mod tests {
     fn curve_params(final_strain: f64) -> GfParams {
         typed_params(
             "gf_calibration",
-            &serde_json::from_value(json!({
+            &serde_json::from_value::<Map<String, Json>>(json!({
                 "curve": "c.csv", "curve_kind": "stress_strain", "x_column": "strain",
                 "y_column": "stress", "x_unit": "1", "y_unit": "Pa", "curve_thickness": null,
                 "final_strain": final_strain, "gf_low": 5.0, "gf_high": 80.0, "samples": 4,

@@ -59,7 +59,7 @@ struct Wrap(&'static dyn Stage);
 impl Stage for Wrap {
     fn validate(
         &self,
-        p: &serde_json::Map<String, serde_json::Value>,
+        p: &crate::pipeline::params::Params,
     ) -> Result<(), crate::pipeline::stage::StageError> {
         self.0.validate(p)
     }

@@ -1003,7 +1003,7 @@ fn calibrate_fracture_energy(c: &mut Calibrator, m: &Micro) -> Result<GfOutcome,
 pub struct ModelCalibrationStage;
 
 impl Stage for ModelCalibrationStage {
-    fn validate(&self, params: &Map<String, Json>) -> Result<(), StageError> {
+    fn validate(&self, params: &crate::pipeline::params::Params) -> Result<(), StageError> {
         let p: ModelCalibrationParams = typed_params("model_calibration", params)?;
         let none = p.target_youngs_modulus.is_none()
             && p.target_poisson_ratio.is_none()

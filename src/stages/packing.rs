@@ -329,7 +329,7 @@ fn check_disks(what: &str, n: f64) -> Result<(), StageError> {
 }
 
 impl Stage for PackingStage {
-    fn validate(&self, params: &Map<String, Json>) -> Result<(), StageError> {
+    fn validate(&self, params: &crate::pipeline::params::Params) -> Result<(), StageError> {
         let p: PackingParams = typed_params("packing", params)?;
         // The geometry must be representable before anything is derived
         // from it (a radius of 1e308 squares to infinity, a subnormal one
