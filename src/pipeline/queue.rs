@@ -113,14 +113,22 @@ impl JobQueue {
 
 /// A [`JobQueue`] shared by the workers of a run.
 pub struct SharedQueue {
-    queue: Mutex<JobQueue>,
+    queue: Mutex<Guarded>,
     wake: Condvar,
+}
+
+/// The queue and the number of workers asleep on it, under one lock: a
+/// settle wakes workers only when one sleeps (a wake is a system call, and
+/// a 10⁵-instance no-op rerun settles 10⁵ instances while nobody waits).
+struct Guarded {
+    queue: JobQueue,
+    sleepers: usize,
 }
 
 impl SharedQueue {
     pub fn new(queue: JobQueue) -> Self {
         SharedQueue {
-            queue: Mutex::new(queue),
+            queue: Mutex::new(Guarded { queue, sleepers: 0 }),
             wake: Condvar::new(),
         }
     }
@@ -129,44 +137,54 @@ impl SharedQueue {
     /// instances running (itself included); `None` once every instance is
     /// settled.
     pub fn next(&self) -> Option<(usize, usize)> {
-        let mut q = self.lock();
+        let mut g = self.lock();
         loop {
-            if let Some(i) = q.pop() {
-                return Some((i, q.running()));
+            if let Some(i) = g.queue.pop() {
+                return Some((i, g.queue.running()));
             }
-            if q.finished() {
-                self.wake.notify_all();
+            if g.queue.finished() {
+                if g.sleepers > 0 {
+                    self.wake.notify_all();
+                }
                 return None;
             }
             // Nothing ready while instances run: a settle wakes us. (With
             // nothing running and nothing ready the plan would have a
             // cycle, which the spec refuses.)
-            debug_assert!(q.running() > 0, "a plan with a cycle reached the queue");
-            q = self
+            debug_assert!(
+                g.queue.running() > 0,
+                "a plan with a cycle reached the queue"
+            );
+            g.sleepers += 1;
+            g = self
                 .wake
-                .wait(q)
+                .wait(g)
                 .unwrap_or_else(std::sync::PoisonError::into_inner);
+            g.sleepers -= 1;
         }
     }
 
-    /// Settle instance `i` and wake the waiting workers.
+    /// Settle instance `i` and wake the waiting workers, if any.
     pub fn settle(&self, i: usize) {
-        self.lock().settle(i);
-        self.wake.notify_all();
+        let mut g = self.lock();
+        g.queue.settle(i);
+        if g.sleepers > 0 {
+            self.wake.notify_all();
+        }
     }
 
     pub fn dependent_count(&self, i: usize) -> usize {
-        self.lock().dependent_count(i)
+        self.lock().queue.dependent_count(i)
     }
 
     /// Instances running now.
     pub fn running(&self) -> usize {
-        self.lock().running()
+        self.lock().queue.running()
     }
 
     /// The queue even when a panicking thread poisoned its mutex (every
     /// update leaves it consistent).
-    fn lock(&self) -> std::sync::MutexGuard<'_, JobQueue> {
+    fn lock(&self) -> std::sync::MutexGuard<'_, Guarded> {
         self.queue
             .lock()
             .unwrap_or_else(std::sync::PoisonError::into_inner)
@@ -201,6 +219,40 @@ mod tests {
         q.settle(4);
         assert!(q.finished());
         assert_eq!(q.running(), 0);
+    }
+
+    /// A settle wakes workers only when one sleeps: a worker asleep while
+    /// the only running instance runs must be woken by the settle that
+    /// readies two more (so both run at once, on two workers), and by the
+    /// last settle (else it sleeps for ever).
+    #[test]
+    fn a_sleeping_worker_is_woken_by_the_settle_that_readies_work() {
+        // 0 fans out to 1 and 2, which 3 gathers
+        let q = std::sync::Arc::new(SharedQueue::new(queue(&[&[], &[0], &[0], &[1, 2]])));
+        let (done, finished) = std::sync::mpsc::channel();
+        for worker in 0..3 {
+            let (q, done) = (q.clone(), done.clone());
+            std::thread::spawn(move || {
+                while let Some((i, _)) = q.next() {
+                    std::thread::sleep(std::time::Duration::from_millis(100));
+                    done.send((i, worker)).unwrap();
+                    q.settle(i);
+                }
+            });
+        }
+        drop(done);
+        let mut by = [usize::MAX; 4];
+        for _ in 0..4 {
+            let (i, worker) = finished
+                .recv_timeout(std::time::Duration::from_secs(10))
+                .expect("every instance runs: no worker is left asleep");
+            by[i] = worker;
+        }
+        assert_ne!(by[1], by[2], "1 and 2 ran on two workers at once");
+        // and every worker returns once all is settled
+        assert!(finished
+            .recv_timeout(std::time::Duration::from_secs(10))
+            .is_err());
     }
 
     #[test]

@@ -245,16 +245,10 @@ impl<'a> Runner<'a> {
     /// Execute a plan.
     pub fn run(&self, plan: &Plan, opts: &RunOptions) -> Result<RunReport, RunError> {
         let t0 = Instant::now();
-        self.validate(plan)?;
+        let (_lock, last) = self.validate_and_load(plan, opts)?;
         let needed = needed_set(plan, &opts.targets).map_err(RunError::BadInput)?;
         let forced = named_set(plan, &opts.force, "--force").map_err(RunError::BadInput)?;
         self.repair.store(!opts.dry_run, Ordering::Relaxed);
-        let _lock = if opts.dry_run {
-            None
-        } else {
-            Some(self.lock(opts.wait_lock)?)
-        };
-        let last = LastIndex::load(self.store, &self.pipeline);
         let run = RunState::new(plan, opts, (needed, forced), last);
         self.ui.overall(plan.instances.len() as u64);
         self.drive(&run);
@@ -270,6 +264,37 @@ impl<'a> Runner<'a> {
             stages,
             wall_s: t0.elapsed().as_secs_f64(),
         })
+    }
+
+    /// The plan validated, the store locked (not in a dry run) and the
+    /// pipeline's last index read. When the lock is free at once, the index
+    /// (10⁵ lines to check and split) is read beside the validation; when it
+    /// is not, the plan is validated first, so a bad plan is reported
+    /// without waiting for another run. The index is read only under the
+    /// lock (or in a dry run, which never writes it back).
+    fn validate_and_load(
+        &self,
+        plan: &Plan,
+        opts: &RunOptions,
+    ) -> Result<(Option<std::fs::File>, LastIndex), RunError> {
+        let at_once = if opts.dry_run {
+            Some(None)
+        } else {
+            self.store.lock(false).ok().map(Some)
+        };
+        let load = || LastIndex::load(self.store, &self.pipeline);
+        match at_once {
+            Some(lock) => {
+                let (valid, last) = rayon::join(|| self.validate(plan), load);
+                valid?;
+                Ok((lock, last))
+            }
+            None => {
+                self.validate(plan)?;
+                let lock = self.lock(opts.wait_lock)?;
+                Ok((Some(lock), load()))
+            }
+        }
     }
 
     /// Every instance's parameters through its stage's own checks, then the
