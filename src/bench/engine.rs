@@ -93,7 +93,70 @@ pub fn run(quick: bool, rows: &mut Vec<Row>) -> Result<(), String> {
         let _ = std::fs::remove_dir_all(&dir);
         rows.push(snakemake_peer(n, chain, reduce, what, median(&noop), quick));
     }
-    scale(quick, &exe, rows)
+    scale(quick, &exe, rows)?;
+    if !quick {
+        rows.push(million_dry_run(&exe)?);
+    }
+    Ok(())
+}
+
+/// A `side` × `side` grid sweep of the same one-disk packing (seed and
+/// radius), `side`² instances.
+pub fn grid_text(side: usize) -> String {
+    let seeds: Vec<String> = (0..side).map(|i| i.to_string()).collect();
+    let radii: Vec<String> = (0..side)
+        .map(|i| format!("{:.6e}", 1.0e-3 + i as f64 * 1.0e-7))
+        .collect();
+    format!(
+        "stages:\n  p:\n    uses: packing\n    with: {{method: lattice, lattice: square, nx: 1, ny: 1}}\n    sweep: {{seed: [{}], radius: [{}]}}\n",
+        seeds.join(", "),
+        radii.join(", ")
+    )
+}
+
+/// The dry run of a 10⁶-instance grid sweep on an empty store: planning,
+/// validating and keying every instance, and saying why each would run.
+fn million_dry_run(exe: &Path) -> Result<Row, String> {
+    let side = 1000;
+    let n = side * side;
+    let dir = tempfile_dir()?;
+    std::fs::write(dir.join("p.yaml"), grid_text(side)).map_err(|e| e.to_string())?;
+    let runs: Vec<(f64, u64)> = (0..3)
+        .map(|_| timed_run(&dir, exe, &["--dry-run"], true))
+        .collect::<Result<_, _>>()?;
+    let out = std::fs::read_to_string(dir.join("stdout.txt")).unwrap_or_default();
+    let _ = std::fs::remove_dir_all(&dir);
+    if !out.contains(&format!("{n} would run")) {
+        return Err(format!(
+            "{n}-instance dry run: {}",
+            out.lines().last().unwrap_or("")
+        ));
+    }
+    let walls: Vec<f64> = runs.iter().map(|r| r.0).collect();
+    let rss = runs.iter().map(|r| r.1).max().unwrap_or(0);
+    let t = median(&walls);
+    Ok(Row {
+        stage: "engine".into(),
+        case: format!("{n}-instance grid sweep ({side} seeds × {side} radii), dry run"),
+        resolution: format!("{n} instances"),
+        time_s: t,
+        error: None,
+        reference: "`bpmcal run --dry-run` on an empty store (every instance would run), median of 3 runs".into(),
+        note: super::note(
+            &format!(
+                "{:.1} µs per instance; runs {}; peak RSS {:.0} MiB ({:.2} KiB per instance); goal under 10 s",
+                t / n as f64 * 1e6,
+                walls
+                    .iter()
+                    .map(|w| format!("{w:.2} s"))
+                    .collect::<Vec<_>>()
+                    .join(", "),
+                rss as f64 / (1 << 20) as f64,
+                rss as f64 / n as f64 / 1024.0
+            ),
+            f64::NAN,
+        ),
+    })
 }
 
 /// An n-way sweep of the cheapest built-in instance: a one-disk lattice

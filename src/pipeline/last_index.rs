@@ -195,7 +195,7 @@ impl LastIndex {
         let stored = relock(&self.entries).get(id).cloned()?;
         match stored {
             Stored::Entry(e) => Some(e),
-            Stored::Line(r) => decode_line(&self.text[r]).ok().map(|(_, e)| Arc::new(e)),
+            Stored::Line(r) => decode_entry(&self.text[r]).ok().map(Arc::new),
         }
     }
 
@@ -434,30 +434,36 @@ fn read_index(path: &Path) -> Option<(String, HashMap<String, Stored>)> {
     Some((text, map))
 }
 
-fn decode_line(line: &str) -> Result<(String, Entry), ()> {
-    let f: Vec<&str> = line.split('\t').collect();
-    if f.len() < 3 || !(f.len() - 3).is_multiple_of(6) || !is_hex_hash(f[1]) {
+/// An index line's entry, its id field left undecoded (a lookup knows it):
+/// `<id> <key> <manifest fp>` and six fields per output.
+fn decode_entry(line: &str) -> Result<Entry, ()> {
+    let mut f = line.split('\t');
+    let _id = f.next().ok_or(())?;
+    let key = f.next().ok_or(())?;
+    let manifest = Fingerprint::decode(f.next().ok_or(())?)?;
+    if !is_hex_hash(key) {
         return Err(());
     }
-    let mut outputs = Vec::with_capacity((f.len() - 3) / 6);
-    for o in f[3..].chunks(6) {
-        let ok = is_hex_hash(o[1])
-            && is_hex_hash(o[2])
-            && !o[3].is_empty()
-            && o[3].bytes().all(|b| b.is_ascii_alphanumeric());
+    let mut outputs = Vec::with_capacity(2);
+    while let Some(name) = f.next() {
+        let mut field = || f.next().ok_or(());
+        let (hash, content, format, bytes, fp) = (field()?, field()?, field()?, field()?, field()?);
+        let ok = is_hex_hash(hash)
+            && is_hex_hash(content)
+            && !format.is_empty()
+            && format.bytes().all(|b| b.is_ascii_alphanumeric());
         if !ok {
             return Err(());
         }
         let rec = OutputRecord {
-            hash: o[1].to_string(),
-            content: o[2].to_string(),
-            format: o[3].to_string(),
-            bytes: o[4].parse().map_err(|_| ())?,
+            hash: hash.to_string(),
+            content: content.to_string(),
+            format: format.to_string(),
+            bytes: bytes.parse().map_err(|_| ())?,
         };
-        outputs.push((unescape(o[0])?, rec, Fingerprint::decode(o[5])?));
+        outputs.push((unescape(name)?, rec, Fingerprint::decode(fp)?));
     }
-    let e = Entry::new(f[1].to_string(), Fingerprint::decode(f[2])?, outputs);
-    Ok((unescape(f[0])?, e))
+    Ok(Entry::new(key.to_string(), manifest, outputs))
 }
 
 #[cfg(test)]
@@ -478,7 +484,7 @@ mod tests {
         let (text, map) = read_index(p)?;
         let decode = |s: Stored| match s {
             Stored::Entry(e) => e,
-            Stored::Line(r) => Arc::new(decode_line(&text[r]).unwrap().1),
+            Stored::Line(r) => Arc::new(decode_entry(&text[r]).unwrap()),
         };
         Some(map.into_iter().map(|(id, s)| (id, decode(s))).collect())
     }
