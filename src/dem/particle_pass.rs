@@ -167,8 +167,23 @@ impl PCtx<'_> {
             _mm256_setr_pd(1.0, 1.0, 1.0, 0.0),
             _mm256_setr_pd(-1.0, -1.0, 1.0, 0.0),
         ];
+        // Σ Fy per group as (fy_0, fy_1, fy_2, 0): a particle adds its Fy to
+        // its group's lane and +0 to the others. A lane that starts at +0 is
+        // never −0 (x + y is −0 only when both are), so adding +0 leaves it
+        // as it is: the scalar sums bit for bit.
+        let group_lane = [
+            _mm256_castsi256_pd(_mm256_setr_epi64x(-1, 0, 0, 0)),
+            _mm256_castsi256_pd(_mm256_setr_epi64x(0, -1, 0, 0)),
+            _mm256_castsi256_pd(_mm256_setr_epi64x(0, 0, -1, 0)),
+        ];
+        let first_three = _mm256_castsi256_pd(three);
         let mut c = Chunk::new(self, base, state, X, H);
         let mut acc = Acc::default();
+        let mut fy = zero;
+        // 0 in every lane while every checked value is finite, NaN after one
+        // that is not (x · 0 is NaN for x = ±∞ or NaN)
+        let mut nan = zero;
+        let mut vmax2 = _mm_setzero_pd();
         let mut spare = [[0.0; 3]; 2];
         for l in 0..c.n {
             let mut f = zero;
@@ -187,8 +202,15 @@ impl PCtx<'_> {
                 f = _mm256_add_pd(f, load3(c.ext[l].as_ptr()));
             }
             if c.fixed[l] != 0 {
+                // the scalar body continues the running sums kept here
                 let [f0, f1, f2, _] = lanes(f);
+                let [a, b, g, _] = lanes(fy);
+                acc.fy = GroupForces(a, b, g);
+                acc.vmax2 = _mm_cvtsd_f64(vmax2);
                 acc = self.particle_cold::<M, H>(acc, c.particle::<H>(l, &mut spare), [f0, f1, f2]);
+                let GroupForces(a, b, g) = acc.fy;
+                fy = _mm256_setr_pd(a, b, g, 0.0);
+                vmax2 = _mm_set_sd(acc.vmax2);
                 continue;
             }
             let vo = load_followed(c.v, l);
@@ -223,13 +245,20 @@ impl PCtx<'_> {
                 let [k0, k1, k2, _] = lanes(_mm256_mul_pd(_mm256_mul_pd(m_half, vm), vm));
                 acc.ke_mid = acc.ke_mid + k0 + k1 + k2;
             }
-            let [w0, w1, _, _] = lanes(_mm256_mul_pd(vn, vn));
-            acc.vmax2 = acc.vmax2.max(w0 + w1);
-            let [_, f1, _, _] = lanes(f);
-            acc.fy = acc.fy.add(c.group[l], f1);
-            let [c0, c1, c2, _] = lanes(_mm256_add_pd(_mm256_add_pd(vn, un), f));
-            acc.bad |= !(0.0 + c0 + c1 + c2).is_finite();
+            // w0 + w1, then max (maxsd keeps its second operand when the first
+            // is NaN, as f64::max does; the running max is never NaN)
+            let w = _mm256_castpd256_pd128(_mm256_mul_pd(vn, vn));
+            vmax2 = _mm_max_sd(_mm_add_sd(w, _mm_unpackhi_pd(w, w)), vmax2);
+            let fy_all = _mm256_permute4x64_pd::<0x55>(f);
+            let lane = group_lane[(c.group[l] % 3) as usize];
+            fy = _mm256_add_pd(fy, _mm256_and_pd(fy_all, lane));
+            let checked = _mm256_and_pd(_mm256_add_pd(_mm256_add_pd(vn, un), f), first_three);
+            nan = _mm256_add_pd(nan, _mm256_mul_pd(checked, zero));
         }
+        let [a, b, g, _] = lanes(fy);
+        acc.fy = GroupForces(a, b, g);
+        acc.vmax2 = _mm_cvtsd_f64(vmax2);
+        acc.bad |= _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_UNORD_Q>(nan, nan)) != 0;
         acc.sums()
     }
 
@@ -319,12 +348,12 @@ impl PCtx<'_> {
             }
             v[k] = vn;
             u[k] += dt * vn;
-            // NaN/Inf propagate through the sum; checked once per particle
-            chk += vn + u[k] + f[k];
+            // 0 for a finite value, NaN otherwise; checked once per particle
+            chk += (vn + u[k] + f[k]) * 0.0;
         }
         acc.vmax2 = acc.vmax2.max(v[0] * v[0] + v[1] * v[1]);
         acc.fy = acc.fy.add(group, f[1]);
-        acc.bad |= !chk.is_finite();
+        acc.bad |= chk.is_nan();
         acc
     }
 }
@@ -576,11 +605,11 @@ mod tests {
                 }
                 vc[l][k] = vn;
                 uc[l][k] += dt * vn;
-                chk += vn + uc[l][k] + f[k];
+                chk += (vn + uc[l][k] + f[k]) * 0.0;
             }
             vmax2 = vmax2.max(vc[l][0] * vc[l][0] + vc[l][1] * vc[l][1]);
             fy[ctx.group[p] as usize % 3] += f[1];
-            bad |= !chk.is_finite();
+            bad |= chk.is_nan();
         }
         s.damp = [damp0, damp1];
         s.wext = [w0, w1];
