@@ -167,15 +167,8 @@ impl PCtx<'_> {
             _mm256_setr_pd(1.0, 1.0, 1.0, 0.0),
             _mm256_setr_pd(-1.0, -1.0, 1.0, 0.0),
         ];
-        // Σ Fy per group as (fy_0, fy_1, fy_2, 0): a particle adds its Fy to
-        // its group's lane and +0 to the others. A lane that starts at +0 is
-        // never −0 (x + y is −0 only when both are), so adding +0 leaves it
-        // as it is: the scalar sums bit for bit.
-        let group_lane = [
-            _mm256_castsi256_pd(_mm256_setr_epi64x(-1, 0, 0, 0)),
-            _mm256_castsi256_pd(_mm256_setr_epi64x(0, -1, 0, 0)),
-            _mm256_castsi256_pd(_mm256_setr_epi64x(0, 0, -1, 0)),
-        ];
+        // Σ Fy per group as (fy_0, fy_1, fy_2, 0), see `group_lanes`
+        let group_lane = group_lanes();
         let first_three = _mm256_castsi256_pd(three);
         let mut c = Chunk::new(self, base, state, X, H);
         let mut acc = Acc::default();
@@ -202,15 +195,8 @@ impl PCtx<'_> {
                 f = _mm256_add_pd(f, load3(c.ext[l].as_ptr()));
             }
             if c.fixed[l] != 0 {
-                // the scalar body continues the running sums kept here
-                let [f0, f1, f2, _] = lanes(f);
-                let [a, b, g, _] = lanes(fy);
-                acc.fy = GroupForces(a, b, g);
-                acc.vmax2 = _mm_cvtsd_f64(vmax2);
-                acc = self.particle_cold::<M, H>(acc, c.particle::<H>(l, &mut spare), [f0, f1, f2]);
-                let GroupForces(a, b, g) = acc.fy;
-                fy = _mm256_setr_pd(a, b, g, 0.0);
-                vmax2 = _mm_set_sd(acc.vmax2);
+                let p = c.particle::<H>(l, &mut spare);
+                acc = self.prescribed_avx2::<M, H>(acc, p, f, (&mut fy, &mut vmax2));
                 continue;
             }
             let vo = load_followed(c.v, l);
@@ -263,16 +249,33 @@ impl PCtx<'_> {
     }
 
     /// [`PCtx::particle`] off the AVX2 build's hot path (the few particles
-    /// with a prescribed component).
+    /// with a prescribed component): the scalar body continues the running
+    /// group sums and speed bound that the vector loop keeps in registers.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
     #[cold]
     #[inline(never)]
-    fn particle_cold<const M: bool, const H: bool>(
+    fn prescribed_avx2<const M: bool, const H: bool>(
         &self,
-        acc: Acc,
+        mut acc: Acc,
         p: Particle<'_>,
-        f: [f64; 3],
+        f: std::arch::x86_64::__m256d,
+        (fy, vmax2): (
+            &mut std::arch::x86_64::__m256d,
+            &mut std::arch::x86_64::__m128d,
+        ),
     ) -> Acc {
-        self.particle::<M, H>(acc, p, f)
+        use std::arch::x86_64::*;
+        // SAFETY: a vector of four f64 is four f64.
+        let lanes = |x: __m256d| unsafe { std::mem::transmute::<__m256d, [f64; 4]>(x) };
+        let ([f0, f1, f2, _], [a, b, g, _]) = (lanes(f), lanes(*fy));
+        acc.fy = GroupForces(a, b, g);
+        acc.vmax2 = _mm_cvtsd_f64(*vmax2);
+        acc = self.particle::<M, H>(acc, p, [f0, f1, f2]);
+        let GroupForces(a, b, g) = acc.fy;
+        *fy = _mm256_setr_pd(a, b, g, 0.0);
+        *vmax2 = _mm_set_sd(acc.vmax2);
+        acc
     }
 
     /// [`PCtx::chunk`] for one combination of the flags: `M` measure (kinetic
@@ -529,6 +532,21 @@ fn gather_bond_forces(row: &[u32], bf: &[[f64; 3]]) -> [f64; 3] {
         f[2] += q[2];
     }
     f
+}
+
+/// The masks of lanes 0, 1 and 2, by which a particle adds its Fy to its
+/// group's lane of a running (fy_0, fy_1, fy_2, 0) and +0 to the others. A
+/// lane that starts at +0 is never −0 (x + y is −0 only when both are), so
+/// adding +0 leaves it as it is: the scalar sums bit for bit.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn group_lanes() -> [std::arch::x86_64::__m256d; 3] {
+    use std::arch::x86_64::*;
+    [
+        _mm256_castsi256_pd(_mm256_setr_epi64x(-1, 0, 0, 0)),
+        _mm256_castsi256_pd(_mm256_setr_epi64x(0, -1, 0, 0)),
+        _mm256_castsi256_pd(_mm256_setr_epi64x(0, 0, -1, 0)),
+    ]
 }
 
 /// A prescribed velocity component: `vn`, with the work the reaction −f does
