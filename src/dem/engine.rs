@@ -6,6 +6,7 @@
 //! and energy ledger. Results are bit-identical for any thread count: every
 //! sum is a fixed-chunk partial reduced in chunk order.
 
+use super::bond_kernel::{bond_forces, BondArrays, BondChunk, BondOut};
 use super::contact::{contact_energy, contact_forces, grid_pairs, Contact, ContactSums};
 use super::correction::rescale_group;
 use super::particle_pass::{ChunkState, PCtx, PStat, Sums};
@@ -397,6 +398,8 @@ pub struct Engine {
     /// Force-sum group 0..3 (the driver uses 1 = bottom, 2 = top).
     pub group: Vec<u8>,
     pub bonds: Vec<BondRt>,
+    /// The brittle law's copy of the bonds' constants, one array per field.
+    bond_arrays: BondArrays,
     pub bond_area: Vec<f64>,
     pub bond_d0: Vec<f64>,
     bond_k0: Vec<[f64; 2]>,
@@ -730,6 +733,7 @@ impl Engine {
             fixed: vec![0; n],
             prescribed: vec![[0.0; 3]; n],
             group: vec![0; n],
+            bond_arrays: BondArrays::new(&bonds, n),
             bonds,
             bond_area,
             bond_d0,
@@ -1109,6 +1113,7 @@ impl Engine {
             u: &self.u,
             r: &self.r,
             bonds: &self.bonds,
+            arrays: &self.bond_arrays,
             bf: &mut self.bf,
             soft: &mut self.soft,
             scratch: &mut self.chunk_scratch,
@@ -1182,6 +1187,8 @@ struct BondPass<'a> {
     /// Radii (m): the shear strain's lever arms.
     r: &'a [f64],
     bonds: &'a [BondRt],
+    /// The same bonds, one array per field (the brittle law's loop).
+    arrays: &'a BondArrays,
     bf: &'a mut [[f64; 3]],
     soft: &'a mut [SoftState],
     scratch: &'a mut ChunkScratch,
@@ -1197,6 +1204,7 @@ impl BondPass<'_> {
             u,
             r,
             bonds,
+            arrays,
             bf,
             soft,
             scratch,
@@ -1208,16 +1216,17 @@ impl BondPass<'_> {
         }
         if soft.is_empty() {
             bf.par_chunks_mut(BOND_CHUNK)
-                .zip(bonds.par_chunks(BOND_CHUNK))
                 .zip(scratch.soft.par_iter_mut())
                 .zip(scratch.broken.par_iter_mut())
                 .enumerate()
-                .for_each(|(c, (((out, bonds), sums), broken))| {
+                .for_each(|(c, ((out, sums), broken))| {
                     broken.clear();
+                    let base = c * BOND_CHUNK;
+                    let bonds = arrays.chunk(base, BOND_CHUNK);
                     sums.energy = if measure {
-                        bond_chunk::<true>(bonds, out, (u, r), tan_phi, c * BOND_CHUNK, broken)
+                        bond_chunk::<true>(bonds, out, (u, r), tan_phi, base, broken)
                     } else {
-                        bond_chunk::<false>(bonds, out, (u, r), tan_phi, c * BOND_CHUNK, broken)
+                        bond_chunk::<false>(bonds, out, (u, r), tan_phi, base, broken)
                     };
                 });
         } else {
@@ -1513,6 +1522,7 @@ impl Engine {
         k.ks = 0.0;
         k.fn_max = f64::INFINITY;
         k.coh = f64::INFINITY;
+        self.bond_arrays.set(b, &self.bonds[b]);
         self.bf[b] = [0.0; 3];
         self.bond_broken[b] = true;
         self.intact -= 1;
@@ -1570,31 +1580,63 @@ fn bond_strain(b: &BondRt, u: &[[f64; 3]], r: &[f64]) -> (f64, f64) {
 
 /// Per-bond forces of one chunk: out\[b\] = [Fx, Fy, Fs] with (Fx, Fy) the force
 /// on particle i (j gets the opposite) and Fs the shear force (moment Fs·r on
-/// both). Breaks (tension first, then Mohr–Coulomb) are returned in bond order.
+/// both), by [`bond_forces`]; its breaks (tension first, then Mohr–Coulomb)
+/// into `broken` in bond order, and with `E` the intact bonds' energy summed
+/// in bond order.
 #[inline(never)]
 fn bond_chunk<const E: bool>(
-    bonds: &[BondRt],
+    bonds: BondChunk<'_>,
     out: &mut [[f64; 3]],
     (u, r): (&[[f64; 3]], &[f64]),
     tan_phi: f64,
     base: usize,
     broken: &mut Vec<u32>,
 ) -> f64 {
+    let m = bonds.len();
+    let mut broke = [0u8; BOND_CHUNK];
+    let broke = &mut broke[..m];
     let mut energy = 0.0;
-    for (k, (b, o)) in bonds.iter().zip(out.iter_mut()).enumerate() {
-        let (un, us) = bond_strain(b, u, r);
-        let f_n = b.kn * un;
-        let f_s = b.ks * us;
-        // tension: Fn/a_c > σ_t; shear: |Fs|/a_c > c + σ_n tan φ, σ_n = −Fn/a_c
-        if f_n > b.fn_max || f_s.abs() > b.coh - f_n * tan_phi {
-            broken.push((base + k) as u32);
-            *o = [0.0; 3];
-            continue;
+    let any = if E {
+        let mut e = [0.0f64; BOND_CHUNK];
+        let e = &mut e[..m];
+        let force = &mut *out;
+        let any = bond_forces::<true>(
+            bonds,
+            u,
+            r,
+            tan_phi,
+            BondOut {
+                force,
+                energy: e,
+                broke,
+            },
+        );
+        for (ek, &bk) in e.iter().zip(broke.iter()) {
+            if bk == 0 {
+                energy += *ek;
+            }
         }
-        if E {
-            energy += 0.5 * (f_n * un + f_s * us);
+        any
+    } else {
+        let force = &mut *out;
+        bond_forces::<false>(
+            bonds,
+            u,
+            r,
+            tan_phi,
+            BondOut {
+                force,
+                energy: &mut [],
+                broke,
+            },
+        )
+    };
+    if any {
+        for (k, &bk) in broke.iter().enumerate() {
+            if bk != 0 {
+                broken.push((base + k) as u32);
+            }
         }
-        *o = [f_n * b.nx - f_s * b.ny, f_n * b.ny + f_s * b.nx, f_s];
     }
     energy
 }

@@ -31,12 +31,14 @@
 //! that reaches the envelope soften under an energy-norm damage law until it
 //! has dissipated a_c G_f, then turns it into a contact (no kinetic correction).
 //!
-//! Modules: [`engine`] (integrator, breakage, ledger), [`contact`] (cell grid,
+//! Modules: [`engine`] (integrator, breakage, ledger), `bond_kernel` (the
+//! brittle law's per-bond forces, vectorised), [`contact`] (cell grid,
 //! Verlet list, frictional contacts), [`correction`] (eqs 9–11 group
 //! rescaling), [`compression`] (the uniaxial test driver), [`restart`] (its
 //! shared-prefix checkpoints), [`brazilian`] (the
 //! Brazilian disc test on that driver).
 
+mod bond_kernel;
 pub mod brazilian;
 pub mod compression;
 pub mod contact;
