@@ -7,6 +7,7 @@
 //! sum is a fixed-chunk partial reduced in chunk order.
 
 use super::bond_kernel::{bond_forces, BondArrays, BondChunk, BondOut};
+use super::bond_rows::BondRows;
 use super::contact::{contact_energy, contact_forces, grid_pairs, Contact, ContactSums};
 use super::correction::rescale_group;
 use super::particle_pass::{ChunkState, PCtx, PStat, Sums};
@@ -406,8 +407,8 @@ pub struct Engine {
     pub bond_broken: Vec<bool>,
     /// Softening-law state per bond (empty with the brittle law).
     pub soft: Vec<SoftState>,
-    csr_off: Vec<u32>,
-    csr_ent: Vec<u32>,
+    /// Which bonds act on each particle (CSR and padded rows).
+    rows: BondRows,
     /// Section thickness t (m).
     pub thickness: f64,
     pub tan_phi: f64,
@@ -442,6 +443,8 @@ pub struct Engine {
     /// Last step's force sums Σ Fy over particles of group g (N).
     pub group_fy: [f64; 3],
     // ---- scratch ----
+    /// Bond forces (Fx, Fy, Fs) per bond, then the absent bond's two −0
+    /// slots that the padded rows point to ([`BondRows::force_slots`]).
     bf: Vec<[f64; 3]>,
     acc: Vec<[f64; 3]>,
     fdamp: Vec<[f64; 3]>,
@@ -588,29 +591,6 @@ fn runtime_bonds(spec: &Specimen, params: &EngineParams) -> Result<RuntimeBonds,
     })
 }
 
-/// CSR adjacency: particle → (bond << 1 | side), side 0 = the bond's i.
-fn bond_csr(n: usize, bonds: &[BondRt]) -> (Vec<u32>, Vec<u32>) {
-    // CSR adjacency: particle → (bond << 1 | side), side 0 = bond's i.
-    let mut deg = vec![0u32; n + 1];
-    for b in bonds {
-        deg[b.i as usize + 1] += 1;
-        deg[b.j as usize + 1] += 1;
-    }
-    for k in 0..n {
-        deg[k + 1] += deg[k];
-    }
-    let mut fill = deg.clone();
-    let mut ent = vec![0u32; 2 * bonds.len()];
-    for (bi, b) in bonds.iter().enumerate() {
-        for (side, p) in [(0u32, b.i), (1u32, b.j)] {
-            let s = &mut fill[p as usize];
-            ent[*s as usize] = ((bi as u32) << 1) | side;
-            *s += 1;
-        }
-    }
-    (deg, ent)
-}
-
 /// The critical time step 2/√λ_max, λ_max bounded by Gershgorin's theorem
 /// on M^{-1/2} K M^{-1/2} of the bonds (∞ without bonds).
 fn critical_time_step(bonds: &[BondRt], mass: &[f64], inertia: &[f64], r: &[f64]) -> f64 {
@@ -688,7 +668,7 @@ impl Engine {
             bond_d0,
             bond_k0,
         } = runtime_bonds(spec, params)?;
-        let (deg, ent) = bond_csr(n, &bonds);
+        let rows = BondRows::new(n, bonds.iter().map(|b| (b.i, b.j)));
         let dt_crit = critical_time_step(&bonds, &mass, &inertia, &spec.r);
         let dt = time_step(params, dt_crit)?;
         let contact_search = match params.contact.search {
@@ -740,8 +720,6 @@ impl Engine {
             bond_k0,
             bond_broken: vec![false; nb],
             soft,
-            csr_off: deg,
-            csr_ent: ent,
             thickness: t,
             tan_phi,
             params: *params,
@@ -762,7 +740,8 @@ impl Engine {
             intact: nb,
             group_fy: [0.0; 3],
             pass_time: [0.0; 4],
-            bf: vec![[0.0; 3]; nb],
+            bf: rows.force_slots(),
+            rows,
             acc: vec![[0.0; 3]; n],
             fdamp: vec![[0.0; 3]; n],
             ext: vec![[0.0; 3]; n],
@@ -920,7 +899,7 @@ impl Engine {
             let (iu, ju) = (i as usize, j as usize);
             // bonded?
             let mut bonded = None;
-            for &e in &self.csr_ent[self.csr_off[iu] as usize..self.csr_off[iu + 1] as usize] {
+            for &e in self.rows.row(iu) {
                 let b = (e >> 1) as usize;
                 let other = if e & 1 == 0 {
                     self.bonds[b].j
@@ -981,7 +960,7 @@ impl Engine {
         push(i as u32, &mut g);
         push(j as u32, &mut g);
         for p in [i, j] {
-            for &e in &self.csr_ent[self.csr_off[p] as usize..self.csr_off[p + 1] as usize] {
+            for &e in self.rows.row(p) {
                 let b = &self.bonds[(e >> 1) as usize];
                 let other = if e & 1 == 0 { b.j } else { b.i };
                 push(other, &mut g);
@@ -1114,7 +1093,7 @@ impl Engine {
             r: &self.r,
             bonds: &self.bonds,
             arrays: &self.bond_arrays,
-            bf: &mut self.bf,
+            bf: &mut self.bf[..self.bonds.len()],
             soft: &mut self.soft,
             scratch: &mut self.chunk_scratch,
         };
@@ -1289,7 +1268,7 @@ impl Engine {
         let dt = self.dt;
         let alpha = self.params.damping.local;
         let beta = self.params.damping.viscous;
-        let (bf, off, ent) = (&self.bf, &self.csr_off, &self.csr_ent);
+        let (bf, rows) = (&self.bf, &self.rows);
         let pstat = &self.pstat;
         let hist = self.keep_history;
         let (fixed, pres, group, ext) = (&self.fixed, &self.prescribed, &self.group, &self.ext);
@@ -1301,8 +1280,7 @@ impl Engine {
             hist,
             measure,
             bf,
-            off,
-            ent,
+            rows,
             pstat,
             fixed,
             pres,

@@ -32,13 +32,16 @@
 //! has dissipated a_c G_f, then turns it into a contact (no kinetic correction).
 //!
 //! Modules: [`engine`] (integrator, breakage, ledger), `bond_kernel` (the
-//! brittle law's per-bond forces, vectorised), [`contact`] (cell grid,
+//! brittle law's per-bond forces, vectorised), `bond_rows` (the particle →
+//! bond adjacency, padded to fixed-width rows), `particle_pass` (gather,
+//! damping, kick and drift), [`contact`] (cell grid,
 //! Verlet list, frictional contacts), [`correction`] (eqs 9–11 group
 //! rescaling), [`compression`] (the uniaxial test driver), [`restart`] (its
 //! shared-prefix checkpoints), [`brazilian`] (the
 //! Brazilian disc test on that driver).
 
 mod bond_kernel;
+mod bond_rows;
 pub mod brazilian;
 pub mod compression;
 pub mod contact;

@@ -13,7 +13,11 @@
 //! AVX2, as a build that holds (x, y, θ) in one vector; both do the same
 //! IEEE operations in the same order (no fused multiply-add), and every
 //! chunk's sums are reduced in particle order, so the two agree bit for bit,
-//! which the tests below pin.
+//! which the tests below pin. The AVX2 build gathers a particle's bond
+//! forces over its padded row ([`super::bond_rows`]): a loop of fixed trip
+//! count, the absent bond's −0 adding nothing, so the sum is the CSR row's.
+
+use super::bond_rows::{BondRows, ROW_PAD};
 
 #[derive(Debug, Clone, Copy, Default)]
 pub(super) struct Sums {
@@ -58,9 +62,9 @@ pub(super) struct PCtx<'a> {
     pub(super) has_ext: bool,
     pub(super) hist: bool,
     pub(super) measure: bool,
+    /// Bond forces, the absent bond's slots of `rows` included.
     pub(super) bf: &'a [[f64; 3]],
-    pub(super) off: &'a [u32],
-    pub(super) ent: &'a [u32],
+    pub(super) rows: &'a BondRows,
     pub(super) pstat: &'a [PStat],
     pub(super) fixed: &'a [u8],
     pub(super) pres: &'a [[f64; 3]],
@@ -84,6 +88,42 @@ macro_rules! by_flags {
             (true, true, true) => $ctx.$loop::<true, true, true>($base, $state),
         }
     };
+}
+
+/// Σ ±(Fx, Fy) and Σ Fs over particle `l`'s bonds in chunk `c` (`sides`
+/// the factors of side 0 and 1) as an AVX2 vector (x, y, θ, ·): over the
+/// padded row, a loop of fixed trip count, then the rare entries past it;
+/// the CSR row's order, the absent bond's −0 adding nothing. A macro, not a
+/// function: an AVX2 function cannot be forced inline, and the call costs
+/// more than the loop.
+#[cfg(target_arch = "x86_64")]
+macro_rules! bond_resultant_avx2 {
+    ($c:expr, $l:expr, $sides:expr) => {{
+        use std::arch::x86_64::*;
+        let (c, l, sides) = (&$c, $l, &$sides);
+        let bf = c.bf.as_ptr() as *const f64;
+        let add = |f: __m256d, e: u32, q: __m256d| {
+            _mm256_add_pd(f, _mm256_mul_pd(sides[(e & 1) as usize], q))
+        };
+        let mut f = c.padded[l].iter().fold(_mm256_setzero_pd(), |f, &e| {
+            // SAFETY: a padded entry's bond is at most the absent bond, and
+            // `Chunk::new` checked that two slots follow that one, so the
+            // four f64 from slot e >> 1 are in `bf`.
+            add(f, e, unsafe {
+                _mm256_loadu_pd(bf.add(3 * (e >> 1) as usize))
+            })
+        });
+        let row = c.row(l);
+        if row.len() > ROW_PAD {
+            let three = _mm256_setr_epi64x(-1, -1, -1, 0);
+            for &e in &row[ROW_PAD..] {
+                let q = &c.bf[(e >> 1) as usize];
+                // SAFETY: `q` is three readable f64; the mask reads no fourth.
+                f = add(f, e, unsafe { _mm256_maskload_pd(q.as_ptr(), three) });
+            }
+        }
+        f
+    }};
 }
 
 impl PCtx<'_> {
@@ -179,11 +219,7 @@ impl PCtx<'_> {
         let mut vmax2 = _mm_setzero_pd();
         let mut spare = [[0.0; 3]; 2];
         for l in 0..c.n {
-            let mut f = zero;
-            for &e in c.row(l) {
-                let q = load_followed(c.bf, (e >> 1) as usize);
-                f = _mm256_add_pd(f, _mm256_mul_pd(sides[(e & 1) as usize], q));
-            }
+            let mut f = bond_resultant_avx2!(c, l, sides);
             // m = (m_x, m_y, I, ·), inv = (1/m_x, 1/m_y, 1/I, r): PStat is repr(C)
             let ps = (&c.pstat[l]) as *const PStat as *const f64;
             // SAFETY: PStat is seven f64 in declaration order.
@@ -368,6 +404,7 @@ struct Chunk<'a> {
     n: usize,
     off: &'a [u32],
     ent: &'a [u32],
+    padded: &'a [[u32; ROW_PAD]],
     bf: &'a [[f64; 3]],
     pstat: &'a [PStat],
     fixed: &'a [u8],
@@ -389,10 +426,16 @@ impl<'a> Chunk<'a> {
         } else {
             (&mut [][..], &mut [][..])
         };
+        let (off, ent) = ctx.rows.csr();
+        assert!(
+            ctx.bf.len() >= ctx.rows.absent() + 2,
+            "bond forces without the absent bond's slots"
+        );
         Chunk {
             n,
-            off: &ctx.off[base..=base + n],
-            ent: ctx.ent,
+            off: &off[base..=base + n],
+            ent,
+            padded: &ctx.rows.padded()[base..base + n],
             bf: ctx.bf,
             pstat: &ctx.pstat[base..base + n],
             fixed: &ctx.fixed[base..base + n],
@@ -577,7 +620,7 @@ mod tests {
         for l in 0..uc.len().min(vc.len()) {
             let p = base + l;
             let mut f = [0.0f64; 3];
-            for &e in &ctx.ent[ctx.off[p] as usize..ctx.off[p + 1] as usize] {
+            for &e in ctx.rows.row(p) {
                 let q = ctx.bf[(e >> 1) as usize];
                 let sg = 1.0 - 2.0 * (e & 1) as f64;
                 f[0] += sg * q[0];
@@ -661,7 +704,7 @@ mod tests {
         };
         let (n, nb) = (300usize, 500usize);
         let mut signed = |scale: f64| (rnd() - 0.5) * scale;
-        let bf: Vec<[f64; 3]> = (0..nb)
+        let mut bf: Vec<[f64; 3]> = (0..nb)
             .map(|b| {
                 if b % 7 == 0 {
                     [0.0; 3] // a broken bond's zero force
@@ -670,10 +713,13 @@ mod tests {
                 }
             })
             .collect();
+        // the absent bond's slots, as `BondRows::force_slots` makes them
+        bf.extend([[-0.0; 3]; 2]);
         let mut off = vec![0u32];
         let mut ent = Vec::new();
+        // 0 to 9 bonds per particle: padded rows full, short and overflowing
         for p in 0..n {
-            for k in 0..(p * 7 + 3) % 8 {
+            for k in 0..(p * 7 + 3) % 10 {
                 ent.push((((p * 31 + k * 17) % nb) as u32) << 1 | (k as u32 & 1));
             }
             off.push(ent.len() as u32);
@@ -711,6 +757,7 @@ mod tests {
                 [z * (rnd2() - 0.5), rnd2() - 0.5, z * (rnd2() - 0.5) * 1e2]
             })
             .collect();
+        let rows = BondRows::from_csr(off, ent, nb);
         for flags in 0..8u8 {
             let ctx = PCtx {
                 alpha: 0.7,
@@ -720,8 +767,7 @@ mod tests {
                 hist: flags & 2 != 0,
                 has_ext: flags & 4 != 0,
                 bf: &bf,
-                off: &off,
-                ent: &ent,
+                rows: &rows,
                 pstat: &pstat,
                 fixed: &fixed,
                 pres: &pres,
@@ -766,9 +812,14 @@ mod tests {
     /// scalar and the dispatched build alike, on the particle's own chunk.
     #[test]
     fn a_non_finite_bond_force_is_flagged_by_every_build() {
-        let bf = vec![[1.0, 2.0, 3.0], [f64::INFINITY, 0.0, 0.0]];
+        let bf = vec![
+            [1.0, 2.0, 3.0],
+            [f64::INFINITY, 0.0, 0.0],
+            [-0.0; 3],
+            [-0.0; 3],
+        ];
         // particle 0 holds bond 0 (side 0), particle 1 bond 1 (side 1)
-        let (off, ent) = (vec![0u32, 1, 2], vec![0u32, 1 << 1 | 1]);
+        let rows = BondRows::from_csr(vec![0u32, 1, 2], vec![0u32, 1 << 1 | 1], 2);
         let pstat = vec![
             PStat {
                 m: [1.0, 1.0, 0.1],
@@ -787,8 +838,7 @@ mod tests {
             hist: false,
             has_ext: false,
             bf: &bf,
-            off: &off,
-            ent: &ent,
+            rows: &rows,
             pstat: &pstat,
             fixed: &fixed,
             pres: &pres,
