@@ -19,7 +19,11 @@
 //! agree bit for bit, as the packing's pair kernel does; a unit test checks
 //! it against the per-bond reference. The loop writes a broken bond's force
 //! as zero and flags it; the caller lists the flagged bonds in bond order
-//! and sums the energies of the others in bond order.
+//! and sums the energies of the others in bond order. The endpoints' radii
+//! r_i, r_j are stored per bond beside its other constants: read in bond
+//! order with them, not through the endpoints' indices (the vectorised loop
+//! assembles every indexed value from scalar loads, so two fewer per bond;
+//! about 5 % of the pass in interleaved runs).
 
 use super::engine::BondRt;
 
@@ -34,6 +38,9 @@ pub(super) struct BondArrays {
     j: Vec<u32>,
     nx: Vec<f64>,
     ny: Vec<f64>,
+    /// The endpoints' radii r_i, r_j (m): the shear strain's lever arms.
+    ri: Vec<f64>,
+    rj: Vec<f64>,
     /// Normal and shear stiffness (N/m); 0 once the spring is out.
     kn: Vec<f64>,
     ks: Vec<f64>,
@@ -43,8 +50,10 @@ pub(super) struct BondArrays {
 }
 
 impl BondArrays {
-    /// The arrays of `bonds`; panics if an endpoint is not below `n`.
-    pub(super) fn new(bonds: &[BondRt], n: usize) -> BondArrays {
+    /// The arrays of `bonds` between particles of radii `r`; panics if an
+    /// endpoint is not below `r.len()`.
+    pub(super) fn new(bonds: &[BondRt], r: &[f64]) -> BondArrays {
+        let n = r.len();
         let mut a = BondArrays {
             n,
             ..Default::default()
@@ -58,6 +67,8 @@ impl BondArrays {
             a.j.push(b.j);
             a.nx.push(b.nx);
             a.ny.push(b.ny);
+            a.ri.push(r[b.i as usize]);
+            a.rj.push(r[b.j as usize]);
             a.kn.push(b.kn);
             a.ks.push(b.ks);
             a.fn_max.push(b.fn_max);
@@ -88,6 +99,8 @@ impl BondArrays {
             j: &self.j[start..end],
             nx: &self.nx[start..end],
             ny: &self.ny[start..end],
+            ri: &self.ri[start..end],
+            rj: &self.rj[start..end],
             kn: &self.kn[start..end],
             ks: &self.ks[start..end],
             fn_max: &self.fn_max[start..end],
@@ -104,6 +117,8 @@ pub(super) struct BondChunk<'a> {
     j: &'a [u32],
     nx: &'a [f64],
     ny: &'a [f64],
+    ri: &'a [f64],
+    rj: &'a [f64],
     kn: &'a [f64],
     ks: &'a [f64],
     fn_max: &'a [f64],
@@ -130,32 +145,27 @@ pub(super) struct BondOut<'a> {
 /// Every bond's force of `bonds` into `out`; whether any reached its
 /// strength. `E`: also the energies.
 ///
-/// Panics unless `u` and `r` hold the particles the bonds were checked
-/// against and every array of `out` is as long as `bonds` (`energy` only
-/// with `E`).
+/// Panics unless `u` holds the particles the bonds were checked against and
+/// every array of `out` is as long as `bonds` (`energy` only with `E`).
 pub(super) fn bond_forces<const E: bool>(
     bonds: BondChunk<'_>,
     u: &[[f64; 3]],
-    r: &[f64],
     tan_phi: f64,
     out: BondOut<'_>,
 ) -> bool {
     let m = bonds.len();
-    assert!(
-        u.len() == bonds.n && r.len() == bonds.n,
-        "particle arrays differ"
-    );
+    assert!(u.len() == bonds.n, "particle arrays differ");
     assert!(out.force.len() == m && out.broke.len() == m && (!E || out.energy.len() == m));
     #[cfg(target_arch = "x86_64")]
     {
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU supports AVX2 (checked just above); lengths
             // checked above, endpoints below `n` by `BondArrays::new`.
-            return unsafe { bond_forces_avx2::<E>(bonds, u, r, tan_phi, out) };
+            return unsafe { bond_forces_avx2::<E>(bonds, u, tan_phi, out) };
         }
     }
     // SAFETY: as above.
-    unsafe { bond_forces_body::<E>(bonds, u, r, tan_phi, out) }
+    unsafe { bond_forces_body::<E>(bonds, u, tan_phi, out) }
 }
 
 /// # Safety
@@ -166,23 +176,20 @@ pub(super) fn bond_forces<const E: bool>(
 unsafe fn bond_forces_avx2<const E: bool>(
     bonds: BondChunk<'_>,
     u: &[[f64; 3]],
-    r: &[f64],
     tan_phi: f64,
     out: BondOut<'_>,
 ) -> bool {
     // SAFETY: forwarded from the caller.
-    unsafe { bond_forces_body::<E>(bonds, u, r, tan_phi, out) }
+    unsafe { bond_forces_body::<E>(bonds, u, tan_phi, out) }
 }
 
 /// # Safety
 /// Every array of `bonds` and `out` is `bonds.len()` long (`energy` only
-/// with `E`), `u` and `r` are `bonds.n` long and every endpoint is below
-/// `bonds.n`.
+/// with `E`), `u` is `bonds.n` long and every endpoint is below `bonds.n`.
 #[inline(always)]
 unsafe fn bond_forces_body<const E: bool>(
     bonds: BondChunk<'_>,
     u: &[[f64; 3]],
-    r: &[f64],
     tan_phi: f64,
     out: BondOut<'_>,
 ) -> bool {
@@ -191,6 +198,8 @@ unsafe fn bond_forces_body<const E: bool>(
         j: jj,
         nx,
         ny,
+        ri,
+        rj,
         kn,
         ks,
         fn_max,
@@ -199,12 +208,12 @@ unsafe fn bond_forces_body<const E: bool>(
     } = bonds;
     let mut any = 0u8;
     for k in 0..ii.len() {
-        // SAFETY: k < len for every array, endpoints < u.len() = r.len()
-        // (the function's contract).
+        // SAFETY: k < len for every array, endpoints < u.len() (the
+        // function's contract).
         unsafe {
             let (i, j) = (*ii.get_unchecked(k) as usize, *jj.get_unchecked(k) as usize);
             let (ui, uj) = (*u.get_unchecked(i), *u.get_unchecked(j));
-            let (ri, rj) = (*r.get_unchecked(i), *r.get_unchecked(j));
+            let (ri, rj) = (*ri.get_unchecked(k), *rj.get_unchecked(k));
             let (nx, ny) = (*nx.get_unchecked(k), *ny.get_unchecked(k));
             let (dx, dy) = (uj[0] - ui[0], uj[1] - ui[1]);
             // docs/method.md, section 1: un = n·Δu, us = t·Δu − ri θi − rj θj
@@ -254,7 +263,7 @@ mod tests {
         u: &[[f64; 3]],
         r: &[f64],
     ) -> [(Vec<[f64; 3]>, Vec<f64>, Vec<u8>, bool); 2] {
-        let a = BondArrays::new(bonds, u.len());
+        let a = BondArrays::new(bonds, r);
         let m = bonds.len();
         let run = |scalar: bool| {
             let (mut force, mut energy, mut broke) = (vec![[9.0; 3]; m], vec![9.0; m], vec![9; m]);
@@ -265,9 +274,9 @@ mod tests {
             };
             let any = if scalar {
                 // SAFETY: arrays of m bonds, endpoints checked by `new`.
-                unsafe { bond_forces_body::<true>(a.chunk(0, m), u, r, 0.5, out) }
+                unsafe { bond_forces_body::<true>(a.chunk(0, m), u, 0.5, out) }
             } else {
-                bond_forces::<true>(a.chunk(0, m), u, r, 0.5, out)
+                bond_forces::<true>(a.chunk(0, m), u, 0.5, out)
             };
             (force, energy, broke, any)
         };

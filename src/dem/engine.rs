@@ -713,7 +713,7 @@ impl Engine {
             fixed: vec![0; n],
             prescribed: vec![[0.0; 3]; n],
             group: vec![0; n],
-            bond_arrays: BondArrays::new(&bonds, n),
+            bond_arrays: BondArrays::new(&bonds, &spec.r),
             bonds,
             bond_area,
             bond_d0,
@@ -1203,9 +1203,9 @@ impl BondPass<'_> {
                     let base = c * BOND_CHUNK;
                     let bonds = arrays.chunk(base, BOND_CHUNK);
                     sums.energy = if measure {
-                        bond_chunk::<true>(bonds, out, (u, r), tan_phi, base, broken)
+                        bond_chunk::<true>(bonds, out, u, tan_phi, base, broken)
                     } else {
-                        bond_chunk::<false>(bonds, out, (u, r), tan_phi, base, broken)
+                        bond_chunk::<false>(bonds, out, u, tan_phi, base, broken)
                     };
                 });
         } else {
@@ -1565,7 +1565,7 @@ fn bond_strain(b: &BondRt, u: &[[f64; 3]], r: &[f64]) -> (f64, f64) {
 fn bond_chunk<const E: bool>(
     bonds: BondChunk<'_>,
     out: &mut [[f64; 3]],
-    (u, r): (&[[f64; 3]], &[f64]),
+    u: &[[f64; 3]],
     tan_phi: f64,
     base: usize,
     broken: &mut Vec<u32>,
@@ -1581,7 +1581,6 @@ fn bond_chunk<const E: bool>(
         let any = bond_forces::<true>(
             bonds,
             u,
-            r,
             tan_phi,
             BondOut {
                 force,
@@ -1600,7 +1599,6 @@ fn bond_chunk<const E: bool>(
         bond_forces::<false>(
             bonds,
             u,
-            r,
             tan_phi,
             BondOut {
                 force,
