@@ -154,8 +154,8 @@ pub fn stiffness_contrast_dem() -> Result<String, String> {
         .collect();
     let stiffen = |e: &mut Engine| {
         for &b in &band {
-            e.bonds[b].kn *= 1e4;
-            e.bonds[b].ks *= 1e4;
+            let k = e.bonds()[b];
+            e.set_bond_stiffness(b, k.kn * 1e4, k.ks * 1e4);
         }
     };
     let soft = unbreakable_undamped(explicit(), TimeStep::default());

@@ -398,7 +398,10 @@ pub struct Engine {
     pub prescribed: Vec<[f64; 3]>,
     /// Force-sum group 0..3 (the driver uses 1 = bottom, 2 = top).
     pub group: Vec<u8>,
-    pub bonds: Vec<BondRt>,
+    /// The bonds as the engine built them; read them with [`Engine::bonds`],
+    /// change a stiffness with [`Engine::set_bond_stiffness`] (the bond pass
+    /// reads its own copy, `bond_arrays`, which must change with them).
+    pub(super) bonds: Vec<BondRt>,
     /// The brittle law's copy of the bonds' constants, one array per field.
     bond_arrays: BondArrays,
     pub bond_area: Vec<f64>,
@@ -1491,6 +1494,25 @@ impl Engine {
             ks: self.bond_k0[b][1],
             fs: 0.0,
         }
+    }
+
+    /// The bonds (endpoints, normals, stiffness and strengths; a removed
+    /// spring's stiffness is 0 and its strengths ∞).
+    pub fn bonds(&self) -> &[BondRt] {
+        &self.bonds
+    }
+
+    /// Bond b's normal and shear stiffness (N/m) set to `kn`, `ks`, in the
+    /// bond list, in the bond pass's arrays, and as the stiffness its contact
+    /// takes over if it breaks. The time step is not recomputed: a caller
+    /// that stiffens bonds past the critical step gets the blow-up it asked
+    /// for (reported as [`DemError::NonFinite`]).
+    pub fn set_bond_stiffness(&mut self, b: usize, kn: f64, ks: f64) {
+        let k = &mut self.bonds[b];
+        k.kn = kn;
+        k.ks = ks;
+        self.bond_k0[b] = [kn, ks];
+        self.bond_arrays.set(b, &self.bonds[b]);
     }
 
     /// Take bond b's spring out of the network.

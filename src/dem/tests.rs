@@ -300,6 +300,40 @@ fn pair_engine(mat: Material) -> Engine {
     e
 }
 
+/// A stiffness changed after the engine was built acts in the bond pass:
+/// the bench's stiffness-contrast case once scaled `bonds[b].kn` directly,
+/// which the bond pass (reading its own per-field copy) never saw.
+#[test]
+fn a_bond_stiffened_through_the_engine_pulls_harder_in_the_bond_pass() {
+    let mat = Material::default();
+    let pull = |factor: f64| {
+        let mut e = pair_engine(mat);
+        let k = e.bonds()[0];
+        e.set_bond_stiffness(0, factor * k.kn, factor * k.ks);
+        assert_eq!(
+            (e.bonds()[0].kn, e.bonds()[0].ks),
+            (factor * k.kn, factor * k.ks)
+        );
+        // a stretch of 1e-3 of the tensile limit: far from breaking
+        let un = 1e-3 * mat.tensile_strength * e.bond_area[0] / k.kn;
+        e.u[1][0] = un;
+        e.step(false).unwrap();
+        // undamped, from rest: v = Δt F / m, F = −kn un along the bond
+        (e.v[1][0], -e.dt * factor * k.kn * un / e.mass[1])
+    };
+    let (v1, by_hand1) = pull(1.0);
+    let (v3, by_hand3) = pull(3.0);
+    assert!(v1 < 0.0, "the stretched bond pulls particle 1 back: {v1}");
+    assert!(
+        (v3 / v1 - 3.0).abs() < 1e-12,
+        "three times stiffer: {}",
+        v3 / v1
+    );
+    for (v, h) in [(v1, by_hand1), (v3, by_hand3)] {
+        assert!((v / h - 1.0).abs() < 1e-6, "{v} against {h} by hand");
+    }
+}
+
 #[test]
 fn pair_breaks_at_tensile_limit() {
     let mat = Material::default();
