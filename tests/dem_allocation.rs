@@ -3,28 +3,45 @@
 //! lists and the particle pass's sums used to be collected into new vectors
 //! every step. A counting global allocator in this test binary (its only
 //! test, so no other test allocates meanwhile) counts every allocation on
-//! every thread while a 2 400-disk lattice is compressed, on one thread and
-//! on two.
+//! the threads of the pool that steps the engine (the rayon workers, which
+//! run the passes and the sequential parts alike) while a 2 400-disk lattice
+//! is compressed, on one thread and on two. Threads outside the pool are not
+//! counted: the test harness's own thread, waiting on the test with a
+//! timeout, once allocated inside the measured window under load (2
+//! allocations, on a CI run where every warm step was clean).
 
 use bpmcal::dem::{Engine, EngineParams, FIX_T, FIX_X, FIX_Y};
 use bpmcal::model::Specimen;
 use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 struct Counting;
 
 static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
 
+thread_local! {
+    /// Set on the stepping pool's threads (a `const` cell: no allocation,
+    /// no destructor, so the allocator may read it).
+    static IN_POOL: Cell<bool> = const { Cell::new(false) };
+}
+
+fn count() {
+    if IN_POOL.with(Cell::get) {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+    }
+}
+
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        count();
         unsafe { System.alloc(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        count();
         unsafe { System.realloc(ptr, layout, new_size) }
     }
 }
@@ -71,6 +88,7 @@ fn lattice(nx: usize, ny: usize, r: f64) -> Specimen {
 fn allocations_while_stepping(threads: usize, warm: usize, steps: usize) -> usize {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
+        .start_handler(|_| IN_POOL.with(|c| c.set(true)))
         .build()
         .unwrap();
     pool.install(|| {
@@ -91,6 +109,7 @@ fn allocations_while_stepping(threads: usize, warm: usize, steps: usize) -> usiz
             e.step(k % 10 == 0).unwrap();
         }
         let after = ALLOCATIONS.load(Ordering::SeqCst);
+        assert!(IN_POOL.with(Cell::get), "the engine stepped on the pool");
         // the specimen is loaded: every bond carries force
         assert!(e.ledger().elastic_bonds > 0.0);
         after - before
