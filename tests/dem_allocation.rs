@@ -6,9 +6,10 @@
 //! the threads of the pool that steps the engine (the rayon workers, which
 //! run the passes and the sequential parts alike) while a 2 400-disk lattice
 //! is compressed, on one thread and on two. Threads outside the pool are not
-//! counted: the test harness's own thread, waiting on the test with a
-//! timeout, once allocated inside the measured window under load (2
-//! allocations, on a CI run where every warm step was clean).
+//! counted: on one loaded CI run, 2 allocations fell in the measured window
+//! on two threads and never again in local reruns; the engine does nothing
+//! there that depends on timing, so they most likely came from outside the
+//! pool (the test harness's thread, which waits on the test with a timeout).
 
 use bpmcal::dem::{Engine, EngineParams, FIX_T, FIX_X, FIX_Y};
 use bpmcal::model::Specimen;
