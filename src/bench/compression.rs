@@ -43,7 +43,9 @@ pub fn params(safety: f64, mass_scaling: f64) -> CompressionParams {
     }
 }
 
-pub fn run(quick: bool, rows: &mut Vec<Row>) -> Result<(), String> {
+/// The group's specimen (5 × 10 cm, or 2 × 4 cm with `quick`) and its
+/// resolution text.
+pub(super) fn bench_specimen(quick: bool) -> Result<(Specimen, String), String> {
     let (w, h) = if quick { (0.02, 0.04) } else { (0.05, 0.1) };
     let s = specimen(w, h)?;
     let res = format!(
@@ -53,6 +55,11 @@ pub fn run(quick: bool, rows: &mut Vec<Row>) -> Result<(), String> {
         w * 1e3,
         h * 1e3
     );
+    Ok((s, res))
+}
+
+pub fn run(quick: bool, rows: &mut Vec<Row>) -> Result<(), String> {
+    let (s, res) = bench_specimen(quick)?;
     // finest first: it is the reference
     let cases = [
         (0.2, 1.0),
@@ -141,36 +148,17 @@ const PEER_STEPS: u64 = 2000;
 /// is not installed or fails.
 fn yade_peer(s: &Specimen, res: &str, rows: &mut Vec<Row>) {
     let case = |t: usize| format!("peer: YADE JCFpm, {PEER_STEPS} steps, {t} thread(s)");
-    let found = std::process::Command::new("yade")
-        .arg("--version")
-        .output()
-        .map(|o| o.status.success())
-        .unwrap_or(false);
-    if !found {
-        rows.push(skipped(
-            "compression",
-            &case(1),
-            "yade not installed (Debian package `yade`)",
-        ));
-        return;
-    }
-    let dir = std::env::temp_dir().join(format!("bpmcal-yade-peer-{}", super::unique()));
-    let setup = std::fs::create_dir_all(&dir)
-        .and_then(|_| std::fs::write(dir.join("peer.py"), YADE_PEER))
-        .and_then(|_| {
-            std::fs::write(
-                dir.join("pack.spheres"),
-                crate::stages::point_file::yade_sphere_text(&s.x, &s.y, &s.r, None),
-            )
-        });
-    if let Err(e) = setup {
-        rows.push(skipped(
-            "compression",
-            &case(1),
-            &format!("{}: {e}", dir.display()),
-        ));
-        return;
-    }
+    let dir = match yade_dir(s) {
+        Ok(Some(dir)) => dir,
+        Ok(None) => {
+            return rows.push(skipped(
+                "compression",
+                &case(1),
+                "yade not installed (Debian package `yade`)",
+            ))
+        }
+        Err(e) => return rows.push(skipped("compression", &case(1), &e)),
+    };
     // bpmcal with YADE's shear-to-normal ratio (JCFpm's `poisson`) and a
     // fixed step count; the platen's speed as in YADE, no ramp.
     let mut p = params(0.5, 1.0);
@@ -187,6 +175,7 @@ fn yade_peer(s: &Specimen, res: &str, rows: &mut Vec<Row>) {
                 "-x",
                 "peer.py",
                 "pack.spheres",
+                "platens.txt",
             ])
             .arg(PEER_STEPS.to_string())
             .arg(p.platen_velocity.to_string())
@@ -225,7 +214,7 @@ fn yade_peer(s: &Specimen, res: &str, rows: &mut Vec<Row>) {
                     resolution: res.to_string(),
                     time_s: yw,
                     error: None,
-                    reference: "the same packing and bonds in YADE 2023.02a (JCFpm, walls, damping 0.7), loop time only".into(),
+                    reference: "the same packing, bonds and platen disks in YADE 2023.02a (JCFpm, damping 0.7), loop time only".into(),
                     note: format!(
                         "bpmcal {} for {steps} steps, YADE {yw:.2} s for {}: bpmcal {:.1}× faster per step; bonds {} (bpmcal {}); YADE dt {:.2e} s; {threads} thread(s), steal {:.0} %, load {}",
                         bpm.loop_text(),
@@ -243,6 +232,46 @@ fn yade_peer(s: &Specimen, res: &str, rows: &mut Vec<Row>) {
         }
     }
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A fresh directory holding the YADE peer's script (`peer.py`), `s` as
+/// YADE spheres (`pack.spheres`) and its platen disks (`platens.txt`: the
+/// top edge's indices, then the bottom edge's); `None` when `yade` does not
+/// run here.
+pub(super) fn yade_dir(s: &Specimen) -> Result<Option<std::path::PathBuf>, String> {
+    let found = std::process::Command::new("yade")
+        .arg("--version")
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false);
+    if !found {
+        return Ok(None);
+    }
+    let dir = std::env::temp_dir().join(format!("bpmcal-yade-peer-{}", super::unique()));
+    std::fs::create_dir_all(&dir)
+        .and_then(|_| std::fs::write(dir.join("peer.py"), YADE_PEER))
+        .and_then(|_| {
+            std::fs::write(
+                dir.join("pack.spheres"),
+                crate::stages::point_file::yade_sphere_text(&s.x, &s.y, &s.r, None),
+            )
+        })
+        .and_then(|_| std::fs::write(dir.join("platens.txt"), platen_ids(s)))
+        .map_err(|e| format!("{}: {e}", dir.display()))?;
+    Ok(Some(dir))
+}
+
+/// The platen disks of `s` for the YADE peer: a line of the top edge's
+/// indices, a line of the bottom edge's.
+fn platen_ids(s: &Specimen) -> String {
+    let line = |flags: &[bool]| {
+        let ids: Vec<String> = (0..flags.len())
+            .filter(|&i| flags[i])
+            .map(|i| i.to_string())
+            .collect();
+        ids.join(" ")
+    };
+    format!("{}\n{}\n", line(&s.top), line(&s.bottom))
 }
 
 /// What two cores can give here: the peer comparison's 2 000 steps on one

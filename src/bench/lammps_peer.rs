@@ -25,12 +25,14 @@ use crate::dem::{CompressionParams, Engine};
 use crate::model::Specimen;
 
 /// The LAMMPS input: reads `pack.data`, `bondcoeffs.lmp`, `groups.lmp`;
-/// prints `RESULT <sig_top>` after the run; LAMMPS's own "Loop time" line
-/// is the timed part.
+/// prints σ_top every `thermo_every` steps (the post-peak run's series) and
+/// `RESULT <sig_top>` after the run; LAMMPS's own "Loop time" line is the
+/// timed part. Bonds break by `bpm/rotational`'s own rule (the strengths are
+/// bpmcal's); a broken pair then interacts as a frictional contact.
 pub const INPUT: &str = r#"# bpmcal bench: the LAMMPS BPM peer (see src/bench/lammps_peer.rs)
 units           si
 dimension       2
-boundary        f f p
+boundary        m m p
 atom_style      bpm/sphere
 atom_modify     map array
 newton          on off
@@ -58,7 +60,7 @@ velocity        top set NULL -${vel} NULL units box
 velocity        bot set NULL 0.0 NULL units box
 variable        sig_top equal f_ftop[2]/(v_W*v_thick)
 thermo_style    custom step v_sig_top
-thermo          ${nsteps}
+thermo          ${thermo_every}
 run             ${nsteps}
 print           "RESULT ${sig_top}"
 "#;
@@ -150,6 +152,7 @@ pub fn lammps_model(s: &Specimen, p: &CompressionParams, dt: f64, steps: u64) ->
     let kn_mean = kn_sum / nb.max(1) as f64;
     let vars = vec![
         ("nsteps", steps.to_string()),
+        ("thermo_every", steps.to_string()),
         ("vel", format!("{:.15e}", p.platen_velocity)),
         ("dt", format!("{dt:.15e}")),
         ("damping", format!("{}", p.engine.damping.local)),
@@ -204,13 +207,39 @@ pub fn find_lmp() -> Option<PathBuf> {
     })
 }
 
-/// One LAMMPS run in `dir` on `ranks` MPI ranks: (loop wall s, σ_top Pa).
+/// What one LAMMPS run reports.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LammpsRun {
+    /// LAMMPS's "Loop time" (s).
+    pub loop_s: f64,
+    /// σ_top after the last step (Pa).
+    pub last_stress: f64,
+    /// The largest σ_top of the thermo rows (every `thermo_every` steps, Pa).
+    pub peak_stress: f64,
+}
+
+/// The σ_top column of the thermo table in a LAMMPS log: the rows between
+/// the `Step v_sig_top` header and the "Loop time" line.
+pub fn thermo_stress(log: &str) -> Vec<f64> {
+    log.lines()
+        .skip_while(|l| l.split_whitespace().next() != Some("Step"))
+        .skip(1)
+        .take_while(|l| !l.starts_with("Loop time"))
+        .filter_map(|l| {
+            let mut f = l.split_whitespace();
+            let _step = f.next()?.parse::<u64>().ok()?;
+            f.next()?.parse::<f64>().ok()
+        })
+        .collect()
+}
+
+/// One LAMMPS run in `dir` on `ranks` MPI ranks.
 pub fn run_lammps(
     lmp: &Path,
     dir: &Path,
     ranks: usize,
     vars: &[(&str, String)],
-) -> Result<(f64, f64), String> {
+) -> Result<LammpsRun, String> {
     let mut cmd = if ranks > 1 {
         let mpirun = lmp.with_file_name("mpirun");
         let mut c = std::process::Command::new(if mpirun.exists() {
@@ -243,8 +272,13 @@ pub fn run_lammps(
     let sig = log
         .lines()
         .find_map(|l| l.strip_prefix("RESULT ")?.trim().parse::<f64>().ok());
+    let peak = thermo_stress(&log).into_iter().fold(f64::NAN, f64::max);
     match (loop_s, sig) {
-        (Some(t), Some(s)) => Ok((t, s)),
+        (Some(loop_s), Some(last_stress)) => Ok(LammpsRun {
+            loop_s,
+            last_stress,
+            peak_stress: peak.max(last_stress),
+        }),
         _ => Err(format!(
             "no loop time in the LAMMPS log (exit {:?}): {}",
             o.status.code(),
@@ -302,7 +336,11 @@ pub fn lammps_peer(s: &Specimen, p: &CompressionParams, res: &str, rows: &mut Ve
                         ..
                     },
                 ),
-                Ok((lw, lsig)),
+                Ok(LammpsRun {
+                    loop_s: lw,
+                    last_stress: lsig,
+                    ..
+                }),
             ) => rows.push(Row {
                 stage: "compression".into(),
                 case: case(threads),

@@ -13,6 +13,7 @@ pub mod fem;
 pub mod fuzz;
 pub mod lammps_peer;
 pub mod packing;
+pub mod post_peak_peer;
 pub mod skips;
 pub mod stress;
 
@@ -230,6 +231,7 @@ pub const GROUPS: &[&str] = &[
     "fem",
     "elastic",
     "compression",
+    "post-peak",
     "calibration",
     "skips",
     "stress",
@@ -345,6 +347,7 @@ pub fn run_with_plots(
             "elastic" => elastic::run(quick, &mut rows),
             "packing" => packing::run(quick, &mut rows),
             "compression" => compression::run(quick, &mut rows),
+            "post-peak" => post_peak_peer::run(quick, &mut rows),
             "calibration" => calibration::run_group(quick, &mut rows),
             "skips" => skips::run(quick, &mut rows),
             "stress" => stress::run(quick, &mut stress_rows),

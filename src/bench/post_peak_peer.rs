@@ -1,0 +1,380 @@
+//! The peers to post-peak: the whole compression test, from the first step
+//! to the stress's fall to half its peak, in bpmcal, YADE 2023.02a (JCFpm)
+//! and LAMMPS BPM on the same packing and bonds, with the parameters
+//! matched as far as the three models allow ([`yade_matched`]). Where the
+//! 2 000-step rows compare the cost of a step with no bond breaking, these
+//! compare the time to a result: breaks, new contacts and the step counts
+//! each code needs are in them.
+//!
+//! YADE stops by bpmcal's rule (a bond has broken, the strain is past the
+//! strain at peak, the top stress is below 0.5 × peak), checked every 100
+//! steps; its platens are bpmcal's platen disks. The peaks agree to a few
+//! per cent; the rows quote them beside the times.
+//!
+//! LAMMPS has no such rule: it would run bpmcal's step count, its peak the
+//! largest σ_top of its 100-step thermo rows. But its contacts have no
+//! reference distance: a broken bond's pair pushes with kn × its overlap at
+//! bonding. bpmcal's and JCFpm's broken pairs push from their bonding
+//! distance. The paper's φ = 0.895 packings overlap by several per cent of
+//! a radius, so in LAMMPS the first broken bond kicks its neighbours with
+//! tens of times a bond's strength and the run diverges. The LAMMPS rows run
+//! only on packings whose bonded pairs do not overlap
+//! ([`MAX_LAMMPS_OVERLAP`]); otherwise they say why not, with the numbers.
+
+use super::compression::{params, peer_failed, PEER_REPEATS};
+use super::lammps_peer::{find_lmp, lammps_model, run_lammps, LammpsRun};
+use super::{skipped, Row};
+use crate::dem::{run_compression, CompressionParams, CompressionSummary};
+use crate::model::{Section, Specimen, Stiffness};
+
+/// Platen speed of the post-peak rows (m/s): the rate of the YADE study
+/// these rows repeat; at 0.05 m/s a one-thread YADE run takes about ten
+/// minutes. The loading is then not quasi-static (the peak comes after
+/// about nine wave transits), the same in all three codes.
+pub const POST_PEAK_VELOCITY: f64 = 0.25;
+
+/// YADE's JCFpm constants of the peer (`yade_peer.py`): E (Pa), ρ (kg/m³),
+/// ks/kn (JCFpm's `poisson`).
+const YADE_E: f64 = 30e9;
+const YADE_DENSITY: f64 = 2500.0;
+const YADE_KS_KN: f64 = 0.3;
+
+/// bpmcal's compression parameters for the model YADE's JCFpm builds on `s`:
+/// - kn: YADE's is 2E r_i r_j/(r_i + r_j) per bond, eq 1's α E π (r_i + r_j)/4;
+///   α makes their means over the bonds equal (the per-bond spread stays);
+///   ks/kn = 0.3 as JCFpm's `poisson`;
+/// - mass: YADE's spheres weigh ρ (4/3) π r³, bpmcal's disks ρ' π r² t with
+///   t = 2 r̄; ρ' makes the total masses equal;
+/// - dt: YADE's 0.5 × PWaveTimeStep = 0.5 r_min / √(E/ρ), given explicitly;
+/// - strengths σ_t = c = 3 MPa on a_c = π r_min² (JCFpm's cross-section),
+///   friction 30°, local damping 0.7, the platen at [`POST_PEAK_VELOCITY`]
+///   from step 0, stop at 0.5 × peak.
+pub fn yade_matched(s: &Specimen) -> CompressionParams {
+    let mut p = params(0.5, 1.0);
+    let mat = &mut p.engine.material;
+    mat.youngs_modulus = YADE_E;
+    mat.stiffness = Stiffness::Eq1;
+    mat.section = Section::Paper;
+    mat.ks_kn = Some(YADE_KS_KN);
+    mat.tensile_strength = 3e6;
+    mat.cohesion = 3e6;
+    mat.friction_angle_deg = 30.0;
+    let (mut kn_yade, mut kn_eq1) = (0.0, 0.0);
+    for &[i, j] in &s.bonds {
+        let (ri, rj) = (s.r[i as usize], s.r[j as usize]);
+        kn_yade += 2.0 * YADE_E * ri * rj / (ri + rj);
+        kn_eq1 += YADE_E * std::f64::consts::PI * (ri + rj) / 4.0; // eq 1, α = 1
+    }
+    mat.alpha = kn_yade / kn_eq1;
+    let t = mat.section.thickness(s.mean_radius());
+    let (r2, r3) =
+        s.r.iter()
+            .fold((0.0, 0.0), |(a, b), &r| (a + r * r, b + r * r * r));
+    mat.density = YADE_DENSITY * (4.0 / 3.0) * r3 / (r2 * t);
+    let r_min = s.r.iter().copied().fold(f64::INFINITY, f64::min);
+    p.engine.time_step.dt = Some(0.5 * r_min / (YADE_E / YADE_DENSITY).sqrt());
+    p.platen_velocity = POST_PEAK_VELOCITY;
+    p.ramp_time = Some(0.0);
+    p.stop_drop = 0.5;
+    p.max_strain = 0.01;
+    p.max_steps = 200_000;
+    p.output_interval = 100;
+    p
+}
+
+/// bpmcal's side of a post-peak row: the first run's summary (every run
+/// gives the same bits) and the median, fastest and slowest loop time of
+/// [`PEER_REPEATS`] runs on `threads` threads.
+struct BpmcalRuns {
+    summary: CompressionSummary,
+    loop_s: f64,
+    range: (f64, f64),
+}
+
+impl BpmcalRuns {
+    fn text(&self) -> String {
+        format!(
+            "{:.2} s (median of {PEER_REPEATS}: {:.2}–{:.2} s) for {} steps",
+            self.loop_s, self.range.0, self.range.1, self.summary.steps
+        )
+    }
+}
+
+fn bpmcal_runs(s: &Specimen, p: &CompressionParams, threads: usize) -> Result<BpmcalRuns, String> {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| e.to_string())?;
+    let mut summaries = Vec::new();
+    for _ in 0..PEER_REPEATS {
+        let r = pool
+            .install(|| run_compression(s, p, &mut |_| {}))
+            .map_err(|e| e.to_string())?;
+        summaries.push(r.summary);
+    }
+    let mut t: Vec<f64> = summaries.iter().map(|m| m.wall_time_s).collect();
+    t.sort_by(f64::total_cmp);
+    Ok(BpmcalRuns {
+        summary: summaries.swap_remove(0),
+        loop_s: super::median(&t),
+        range: (t[0], t[t.len() - 1]),
+    })
+}
+
+/// The group `post-peak` on the compression group's specimen: YADE on one
+/// and two threads, then LAMMPS on one and two ranks, each beside bpmcal on
+/// as many threads, back to back (about ten minutes; two with `quick`).
+pub fn run(quick: bool, rows: &mut Vec<Row>) -> Result<(), String> {
+    let (s, res) = super::compression::bench_specimen(quick)?;
+    let p = yade_matched(&s);
+    yade_rows(&s, &p, &res, rows);
+    lammps_rows(&s, &p, &res, rows);
+    Ok(())
+}
+
+fn yade_case(threads: usize) -> String {
+    format!("peer to post-peak: YADE JCFpm, {POST_PEAK_VELOCITY} m/s, {threads} thread(s)")
+}
+
+/// YADE's run to post-peak in `dir` (made by `yade_dir`).
+fn yade_run(
+    dir: &std::path::Path,
+    s: &Specimen,
+    p: &CompressionParams,
+    threads: usize,
+) -> Result<serde_json::Value, String> {
+    let t = p.engine.material.section.thickness(s.mean_radius());
+    let o = std::process::Command::new("yade")
+        .args([
+            "-n",
+            &format!("-j{threads}"),
+            "-x",
+            "peer.py",
+            "pack.spheres",
+            "platens.txt",
+        ])
+        .arg(p.max_steps.to_string())
+        .arg(p.platen_velocity.to_string())
+        .arg("topeak")
+        .args([s.width, t, s.height].map(|v| format!("{v:.15e}")))
+        .current_dir(dir)
+        .output()
+        .map_err(|e| e.to_string())?;
+    let out = String::from_utf8_lossy(&o.stdout);
+    out.lines()
+        .find_map(|l| l.strip_prefix("RESULT "))
+        .and_then(|j| serde_json::from_str(j).ok())
+        .ok_or_else(|| {
+            format!(
+                "no RESULT line (exit {:?}): {}",
+                o.status.code(),
+                String::from_utf8_lossy(&o.stderr)
+                    .lines()
+                    .last()
+                    .unwrap_or("")
+            )
+        })
+}
+
+/// One YADE run of `p` on `s` to post-peak on `threads` threads in a
+/// fresh directory: its RESULT document; `Err` when yade is missing or
+/// fails.
+pub fn yade_topeak(
+    s: &Specimen,
+    p: &CompressionParams,
+    threads: usize,
+) -> Result<serde_json::Value, String> {
+    let dir = super::compression::yade_dir(s)?.ok_or("yade not installed")?;
+    let r = yade_run(&dir, s, p, threads);
+    let _ = std::fs::remove_dir_all(&dir);
+    r
+}
+
+fn yade_rows(s: &Specimen, p: &CompressionParams, res: &str, rows: &mut Vec<Row>) {
+    let dir = match super::compression::yade_dir(s) {
+        Ok(Some(dir)) => dir,
+        Ok(None) => {
+            return rows.push(skipped(
+                "compression",
+                &yade_case(1),
+                "yade not installed (Debian package `yade`)",
+            ))
+        }
+        Err(e) => return rows.push(skipped("compression", &yade_case(1), &e)),
+    };
+    for threads in [1usize, 2] {
+        let steal = super::StealMeter::start();
+        let ours = bpmcal_runs(s, p, threads);
+        let theirs = yade_run(&dir, s, p, threads);
+        match (ours, theirs) {
+            (Ok(b), Ok(y)) => rows.push(yade_row(&b, &y, threads, res, &steal)),
+            (b, y) => rows.push(peer_failed(&yade_case(threads), b.err(), "yade", y.err())),
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+fn yade_row(
+    b: &BpmcalRuns,
+    y: &serde_json::Value,
+    threads: usize,
+    res: &str,
+    steal: &super::StealMeter,
+) -> Row {
+    let f = |k: &str| y[k].as_f64().unwrap_or(f64::NAN);
+    let m = &b.summary;
+    let (yw, ysteps) = (f("wall_s"), f("steps"));
+    Row {
+        stage: "compression".into(),
+        case: yade_case(threads),
+        resolution: res.to_string(),
+        time_s: yw,
+        error: None,
+        reference: "the same packing, bonds and platen disks in YADE 2023.02a (JCFpm), mean kn, total mass, dt, strengths, friction and damping matched, each to 0.5 × peak; YADE's loop time".into(),
+        note: format!(
+            "bpmcal {}, YADE {yw:.1} s for {ysteps} steps (stop rule met: {}): bpmcal {:.1}× sooner to the result, {:.1}× per step; peak YADE {:.3} MPa at strain {:.2e}, bpmcal {:.3} MPa at {:.2e} (bpmcal/YADE − 1 = {:+.1} %); breaks at the stop YADE {} tensile + {} shear, bpmcal {} ({:?}); dt {:.3e} s both; {threads} thread(s), steal {:.0} %, load {}",
+            b.text(),
+            y["stopped"],
+            yw / b.loop_s,
+            (yw / ysteps) / (b.loop_s / m.steps as f64),
+            f("peak_stress") / 1e6,
+            f("peak_strain"),
+            m.peak_stress / 1e6,
+            m.peak_strain,
+            100.0 * (m.peak_stress / f("peak_stress") - 1.0),
+            y["tensile_breaks"],
+            y["shear_breaks"],
+            m.breaks,
+            m.stop_reason,
+            m.dt,
+            100.0 * steal.share(),
+            super::loadavg()
+        ),
+    }
+}
+
+/// The LAMMPS rows' case; `steps` 0 before bpmcal's run has counted them.
+fn lammps_case(threads: usize, steps: u64) -> String {
+    let steps = match steps {
+        0 => "bpmcal's step count".to_string(),
+        n => format!("bpmcal's {n} steps"),
+    };
+    format!("peer to post-peak: LAMMPS BPM, {POST_PEAK_VELOCITY} m/s, {steps}, {threads} thread(s)")
+}
+
+/// Largest median overlap (r_i + r_j − d)/r̄_ij of the bonded pairs at
+/// which the LAMMPS post-peak rows run (dimensionless).
+pub const MAX_LAMMPS_OVERLAP: f64 = 1e-4;
+
+/// The bonded pairs' overlaps (r_i + r_j − d)/((r_i + r_j)/2), sorted, and
+/// the median of the force kn·(r_i + r_j − d) a LAMMPS contact would push
+/// with once the bond breaks over the bond's tensile strength σ_t·a_c.
+pub fn bonded_overlaps(s: &Specimen, p: &CompressionParams) -> (Vec<f64>, f64) {
+    let mat = &p.engine.material;
+    let g = mat.shear_modulus();
+    let mut overlap = Vec::with_capacity(s.bonds.len());
+    let mut kick = Vec::with_capacity(s.bonds.len());
+    for &[i, j] in &s.bonds {
+        let (i, j) = (i as usize, j as usize);
+        let (ri, rj) = (s.r[i], s.r[j]);
+        let d = (s.x[j] - s.x[i]).hypot(s.y[j] - s.y[i]);
+        let (kn, _) = mat
+            .stiffness
+            .bond(mat.section, mat.youngs_modulus, g, mat.alpha, ri, rj);
+        let strength = mat.tensile_strength * mat.section.contact_area(ri.min(rj));
+        overlap.push((ri + rj - d) / (0.5 * (ri + rj)));
+        kick.push(kn * (ri + rj - d).max(0.0) / strength);
+    }
+    overlap.sort_by(f64::total_cmp);
+    (overlap, super::median(&kick))
+}
+
+fn lammps_rows(s: &Specimen, p: &CompressionParams, res: &str, rows: &mut Vec<Row>) {
+    let (overlap, kick) = bonded_overlaps(s, p);
+    let median = overlap.get(overlap.len() / 2).copied().unwrap_or(0.0);
+    if median > MAX_LAMMPS_OVERLAP {
+        return rows.push(skipped(
+            "compression",
+            &lammps_case(1, 0),
+            &format!(
+                "not the same model on this packing: its bonded pairs overlap by {:.1} % of their mean radius (median; largest {:.1} %), and a LAMMPS contact has no reference distance, so a broken bond's pair pushes with kn × overlap, median {kick:.0}× the bond's tensile strength (bpmcal and JCFpm push from the bonding distance); runs only below a median overlap of {MAX_LAMMPS_OVERLAP:e}",
+                100.0 * median,
+                100.0 * overlap.last().copied().unwrap_or(0.0)
+            ),
+        ));
+    }
+    let Some(lmp) = find_lmp() else {
+        return rows.push(skipped(
+            "compression",
+            &lammps_case(1, 0),
+            "LAMMPS with the BPM package not found ($BPMCAL_LAMMPS, .venv-lammps, PATH); scripts/install-lammps.sh installs it",
+        ));
+    };
+    let dir = std::env::temp_dir().join(format!("bpmcal-lammps-post-peak-{}", super::unique()));
+    for threads in [1usize, 2] {
+        let steal = super::StealMeter::start();
+        let ours = match bpmcal_runs(s, p, threads) {
+            Ok(b) => b,
+            Err(e) => {
+                rows.push(peer_failed(
+                    &lammps_case(threads, 0),
+                    Some(e),
+                    "LAMMPS",
+                    None,
+                ));
+                continue;
+            }
+        };
+        let steps = ours.summary.steps;
+        let mut model = lammps_model(s, p, ours.summary.dt, steps);
+        for (k, v) in &mut model.vars {
+            if *k == "thermo_every" {
+                *v = "100".into();
+            }
+        }
+        let theirs = model
+            .write(&dir)
+            .map_err(|e| format!("{}: {e}", dir.display()))
+            .and_then(|_| run_lammps(&lmp, &dir, threads, &model.vars));
+        match theirs {
+            Ok(l) => rows.push(lammps_row(&ours, &l, threads, res, &steal)),
+            Err(e) => rows.push(peer_failed(
+                &lammps_case(threads, steps),
+                None,
+                "LAMMPS",
+                Some(e),
+            )),
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+fn lammps_row(
+    b: &BpmcalRuns,
+    l: &LammpsRun,
+    threads: usize,
+    res: &str,
+    steal: &super::StealMeter,
+) -> Row {
+    let m = &b.summary;
+    Row {
+        stage: "compression".into(),
+        case: lammps_case(threads, m.steps),
+        resolution: res.to_string(),
+        time_s: l.loop_s,
+        error: None,
+        reference: "the same packing, bonds, kn/ks, masses, dt, strengths and damping in LAMMPS BPM (bpm/rotational, its own breakage rule), bpmcal's step count; LAMMPS's loop time".into(),
+        note: format!(
+            "bpmcal {}, LAMMPS {:.1} s for as many on {threads} MPI rank(s): bpmcal {:.1}× faster; peak LAMMPS {:.3} MPa (100-step rows), bpmcal {:.3} MPa; σ_top at the last step LAMMPS {:.3} MPa; bpmcal {} breaks; {threads} thread(s), steal {:.0} %, load {}",
+            b.text(),
+            l.loop_s,
+            l.loop_s / b.loop_s,
+            l.peak_stress / 1e6,
+            m.peak_stress / 1e6,
+            l.last_stress / 1e6,
+            m.breaks,
+            100.0 * steal.share(),
+            super::loadavg()
+        ),
+    }
+}
