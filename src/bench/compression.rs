@@ -126,7 +126,12 @@ pub fn run(quick: bool, rows: &mut Vec<Row>) -> Result<(), String> {
         ),
     });
     yade_peer(&s, &res, rows);
-    two_core_ceiling(&s, &res, rows)?;
+    let mut p = params(0.5, 1.0);
+    p.max_steps = PEER_STEPS;
+    p.ramp_time = Some(0.0);
+    let case =
+        format!("two cores: {PEER_STEPS} steps, 2 threads against 1, and the machine's ceiling");
+    rows.push(two_core_ceiling(&s, &p, &case, &res)?);
     // LAMMPS BPM: bpmcal's own stiffness ratio, a fixed step count, the
     // platen's speed from step 0 (the peer has no ramp)
     let mut p = params(0.5, 1.0);
@@ -168,36 +173,13 @@ fn yade_peer(s: &Specimen, res: &str, rows: &mut Vec<Row>) {
     for threads in [1usize, 2] {
         let steal = super::StealMeter::start();
         let bpm = peer_run(s, &p, threads);
-        let yade = std::process::Command::new("yade")
-            .args([
-                "-n",
-                &format!("-j{threads}"),
-                "-x",
-                "peer.py",
-                "pack.spheres",
-                "platens.txt",
-            ])
+        let yade = yade_command(threads)
             .arg(PEER_STEPS.to_string())
             .arg(p.platen_velocity.to_string())
             .current_dir(&dir)
             .output()
             .map_err(|e| e.to_string())
-            .and_then(|o| {
-                let out = String::from_utf8_lossy(&o.stdout).into_owned();
-                out.lines()
-                    .find_map(|l| l.strip_prefix("RESULT "))
-                    .and_then(|j| serde_json::from_str::<serde_json::Value>(j).ok())
-                    .ok_or_else(|| {
-                        format!(
-                            "no RESULT line (exit {:?}): {}",
-                            o.status.code(),
-                            String::from_utf8_lossy(&o.stderr)
-                                .lines()
-                                .last()
-                                .unwrap_or("")
-                        )
-                    })
-            });
+            .and_then(yade_result);
         match (bpm, yade) {
             (
                 Ok(
@@ -261,6 +243,35 @@ pub(super) fn yade_dir(s: &Specimen) -> Result<Option<std::path::PathBuf>, Strin
     Ok(Some(dir))
 }
 
+/// `yade` on `threads` threads running the peer's script on the files of
+/// [`yade_dir`]; the caller adds the step count, the platen speed and the
+/// mode, and the directory.
+pub(super) fn yade_command(threads: usize) -> std::process::Command {
+    let mut c = std::process::Command::new("yade");
+    c.args(["-n", &format!("-j{threads}"), "-x", "peer.py"])
+        .args(["pack.spheres", "platens.txt"]);
+    c
+}
+
+/// The `RESULT {json}` line of a YADE peer run's output, or why there is
+/// none (its exit status and last line on stderr).
+pub(super) fn yade_result(o: std::process::Output) -> Result<serde_json::Value, String> {
+    String::from_utf8_lossy(&o.stdout)
+        .lines()
+        .find_map(|l| l.strip_prefix("RESULT "))
+        .and_then(|j| serde_json::from_str(j).ok())
+        .ok_or_else(|| {
+            format!(
+                "no RESULT line (exit {:?}): {}",
+                o.status.code(),
+                String::from_utf8_lossy(&o.stderr)
+                    .lines()
+                    .last()
+                    .unwrap_or("")
+            )
+        })
+}
+
 /// The platen disks of `s` for the YADE peer: a line of the top edge's
 /// indices, a line of the bottom edge's.
 fn platen_ids(s: &Specimen) -> String {
@@ -274,48 +285,54 @@ fn platen_ids(s: &Specimen) -> String {
     format!("{}\n{}\n", line(&s.top), line(&s.bottom))
 }
 
-/// What two cores can give here: the peer comparison's 2 000 steps on one
-/// thread alone, then two such runs at once (one thread each, sharing
-/// nothing but the machine), then one run on two threads. Two independent
-/// runs are the best any parallel code can do, so 2 × (alone / at once) is
-/// the machine's own ceiling for the two-thread speed-up; the row quotes
-/// it beside bpmcal's, with the share of CPU time the hypervisor took
-/// (steal) over the three measurements.
-fn two_core_ceiling(s: &Specimen, res: &str, rows: &mut Vec<Row>) -> Result<(), String> {
-    let mut p = params(0.5, 1.0);
-    p.max_steps = PEER_STEPS;
-    p.ramp_time = Some(0.0);
+/// What two cores can give here: run `p` on one thread alone, then two such
+/// runs at once (one thread each, sharing nothing but the machine), then
+/// one run on two threads, [`PEER_REPEATS`] times in turn, so that a slow
+/// phase of the virtual machine falls on all three kinds of run alike. Two
+/// independent runs are the best any parallel code can do, so 2 × (alone /
+/// at once) is the machine's own ceiling for the two-thread speed-up; the
+/// row quotes the medians, bpmcal's speed-up beside the ceiling, and the
+/// share of CPU time the hypervisor took (steal) over the measurements.
+pub(super) fn two_core_ceiling(
+    s: &Specimen,
+    p: &CompressionParams,
+    case: &str,
+    res: &str,
+) -> Result<Row, String> {
     let steal = super::StealMeter::start();
-    let alone = peer_run(s, &p, 1)?.loop_s;
-    let mut pairs = Vec::new();
+    let (mut alone, mut pairs, mut two) = (Vec::new(), Vec::new(), Vec::new());
     for _ in 0..PEER_REPEATS {
+        alone.push(peer_run_once(s, p, 1)?.loop_s);
         let (a, b) = std::thread::scope(|sc| {
-            let a = sc.spawn(|| peer_run_once(s, &p, 1));
-            let b = peer_run_once(s, &p, 1);
+            let a = sc.spawn(|| peer_run_once(s, p, 1));
+            let b = peer_run_once(s, p, 1);
             (a.join().unwrap_or_else(|_| Err("panicked".into())), b)
         });
         // the pair's time is its slower run's
         pairs.push(a?.loop_s.max(b?.loop_s));
+        two.push(peer_run_once(s, p, 2)?.loop_s);
     }
-    let at_once = super::median(&pairs);
-    let two = peer_run(s, &p, 2)?.loop_s;
+    let (alone, at_once, two) = (
+        super::median(&alone),
+        super::median(&pairs),
+        super::median(&two),
+    );
     let ceiling = 2.0 * alone / at_once;
-    rows.push(Row {
+    Ok(Row {
         stage: "compression".into(),
-        case: format!("two cores: {PEER_STEPS} steps, 2 threads against 1, and the machine's ceiling"),
+        case: case.to_string(),
         resolution: res.to_string(),
         time_s: two,
         error: None,
         reference: "two independent one-thread runs at once (the best two cores give on this machine)".into(),
         note: format!(
-            "1 thread {alone:.3} s, 2 threads {two:.3} s: {:.2}×; two 1-thread runs at once {at_once:.3} s each, so the machine's ceiling is {ceiling:.2}× (bpmcal reaches {:.0} % of it); medians of {PEER_REPEATS} each; steal {:.0} %, load {}",
+            "1 thread {alone:.3} s, 2 threads {two:.3} s: {:.2}×; two 1-thread runs at once {at_once:.3} s each, so the machine's ceiling is {ceiling:.2}× (bpmcal reaches {:.0} % of it); medians of {PEER_REPEATS} each, the three kinds in turn; steal {:.0} %, load {}",
             alone / two,
             100.0 * (alone / two) / ceiling,
             100.0 * steal.share(),
             super::loadavg()
         ),
-    });
-    Ok(())
+    })
 }
 
 /// bpmcal's side of a peer comparison (one `run_compression`).

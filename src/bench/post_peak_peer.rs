@@ -121,12 +121,17 @@ fn bpmcal_runs(s: &Specimen, p: &CompressionParams, threads: usize) -> Result<Bp
     })
 }
 
-/// The group `post-peak` on the compression group's specimen: YADE on one
-/// and two threads, then LAMMPS on one and two ranks, each beside bpmcal on
-/// as many threads, back to back (about ten minutes; two with `quick`).
+/// The group `post-peak` on the compression group's specimen: bpmcal's two
+/// threads against one beside the machine's ceiling, then YADE on one and
+/// two threads and LAMMPS on one and two ranks, each beside bpmcal on as
+/// many threads, back to back (7–12 minutes as fast as YADE runs; one with `quick`).
 pub fn run(quick: bool, rows: &mut Vec<Row>) -> Result<(), String> {
     let (s, res) = super::compression::bench_specimen(quick)?;
     let p = yade_matched(&s);
+    let case = format!(
+        "two cores to post-peak ({POST_PEAK_VELOCITY} m/s, the peers' model): 2 threads against 1, and the machine's ceiling"
+    );
+    rows.push(super::compression::two_core_ceiling(&s, &p, &case, &res)?);
     yade_rows(&s, &p, &res, rows);
     lammps_rows(&s, &p, &res, rows);
     Ok(())
@@ -144,15 +149,7 @@ fn yade_run(
     threads: usize,
 ) -> Result<serde_json::Value, String> {
     let t = p.engine.material.section.thickness(s.mean_radius());
-    let o = std::process::Command::new("yade")
-        .args([
-            "-n",
-            &format!("-j{threads}"),
-            "-x",
-            "peer.py",
-            "pack.spheres",
-            "platens.txt",
-        ])
+    let o = super::compression::yade_command(threads)
         .arg(p.max_steps.to_string())
         .arg(p.platen_velocity.to_string())
         .arg("topeak")
@@ -160,20 +157,7 @@ fn yade_run(
         .current_dir(dir)
         .output()
         .map_err(|e| e.to_string())?;
-    let out = String::from_utf8_lossy(&o.stdout);
-    out.lines()
-        .find_map(|l| l.strip_prefix("RESULT "))
-        .and_then(|j| serde_json::from_str(j).ok())
-        .ok_or_else(|| {
-            format!(
-                "no RESULT line (exit {:?}): {}",
-                o.status.code(),
-                String::from_utf8_lossy(&o.stderr)
-                    .lines()
-                    .last()
-                    .unwrap_or("")
-            )
-        })
+    super::compression::yade_result(o)
 }
 
 /// One YADE run of `p` on `s` to post-peak on `threads` threads in a
