@@ -19,7 +19,7 @@ pub struct JobQueue {
     /// Instances that read each instance (each listed once).
     dependents: Vec<Vec<u32>>,
     settled: Vec<bool>,
-    ready: BinaryHeap<Reverse<u32>>,
+    ready: Ready,
     running: usize,
     unsettled: usize,
 }
@@ -46,10 +46,13 @@ impl JobQueue {
                 dependents[u].push(i as u32);
             }
         }
-        let ready = (0..n)
-            .filter(|&i| waiting_on[i] == 0)
-            .map(|i| Reverse(i as u32))
-            .collect();
+        let ready = Ready {
+            initial: (0..n as u32)
+                .filter(|&i| waiting_on[i as usize] == 0)
+                .collect(),
+            taken: 0,
+            later: BinaryHeap::new(),
+        };
         JobQueue {
             waiting_on,
             dependents,
@@ -71,7 +74,7 @@ impl JobQueue {
 
     /// The ready instance with the lowest index, now counted as running.
     pub fn pop(&mut self) -> Option<usize> {
-        let Reverse(i) = self.ready.pop()?;
+        let i = self.ready.pop()?;
         self.running += 1;
         Some(i as usize)
     }
@@ -90,7 +93,7 @@ impl JobQueue {
             let w = &mut self.waiting_on[d as usize];
             *w -= 1;
             if *w == 0 {
-                self.ready.push(Reverse(d));
+                self.ready.later.push(Reverse(d));
             }
         }
     }
@@ -108,6 +111,34 @@ impl JobQueue {
     /// How many instances read instance `i`.
     pub fn dependent_count(&self, i: usize) -> usize {
         self.dependents[i].len()
+    }
+}
+
+/// The ready instances, served lowest index first: those ready from the
+/// start in a list already in ascending order (read with a cursor: a sweep
+/// of 10⁶ independent instances is 10⁶ of them, and a heap of that size
+/// costs a cache miss per level on every pop), and those a settle made
+/// ready in a heap. The two never hold the same instance (an instance
+/// becomes ready once), so the smaller of the two fronts is the lowest
+/// ready index: the order a single heap of both gives.
+#[derive(Debug, Clone)]
+struct Ready {
+    initial: Vec<u32>,
+    taken: usize,
+    later: BinaryHeap<Reverse<u32>>,
+}
+
+impl Ready {
+    fn pop(&mut self) -> Option<u32> {
+        let first = self.initial.get(self.taken).copied();
+        match (first, self.later.peek()) {
+            (Some(a), Some(&Reverse(b))) if b < a => self.later.pop().map(|Reverse(b)| b),
+            (Some(a), _) => {
+                self.taken += 1;
+                Some(a)
+            }
+            (None, _) => self.later.pop().map(|Reverse(b)| b),
+        }
     }
 }
 
@@ -253,6 +284,83 @@ mod tests {
         assert!(finished
             .recv_timeout(std::time::Duration::from_secs(10))
             .is_err());
+    }
+
+    #[test]
+    fn an_instance_a_settle_readies_comes_before_higher_sources_ready_from_the_start() {
+        // 1 reads 0; 2, 3, 4 are sources: once 0 settles, 1 is the lowest
+        // ready index, ahead of the sources still in the initial list
+        let mut q = queue(&[&[], &[0], &[], &[], &[]]);
+        assert_eq!((q.pop(), q.pop()), (Some(0), Some(2)));
+        q.settle(0);
+        assert_eq!(
+            (q.pop(), q.pop(), q.pop(), q.pop()),
+            (Some(1), Some(3), Some(4), None)
+        );
+    }
+
+    #[test]
+    fn the_split_ready_queue_serves_the_order_of_one_heap_on_random_plans() {
+        // random DAGs (edges only to lower indices), settling in a
+        // pseudo-random order of the running ones: the order instances are
+        // taken equals that of one binary heap over every ready instance
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let mut rnd = |m: usize| {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 33) as usize % m
+        };
+        for n in [1usize, 2, 7, 40, 300] {
+            let ups: Vec<Vec<usize>> = (0..n)
+                .map(|i| {
+                    (0..rnd(3))
+                        .filter(|_| i > 0)
+                        .map(|_| rnd(i.max(1)))
+                        .collect()
+                })
+                .collect();
+            let mut q = JobQueue::new(ups.iter().map(|l| l.iter().copied()));
+            // the reference: one heap, dependency counts by hand
+            let mut waiting: Vec<usize> = ups
+                .iter()
+                .map(|l| {
+                    let mut l = l.clone();
+                    l.sort_unstable();
+                    l.dedup();
+                    l.len()
+                })
+                .collect();
+            let mut heap: BinaryHeap<Reverse<usize>> =
+                (0..n).filter(|&i| waiting[i] == 0).map(Reverse).collect();
+            let mut running = Vec::new();
+            let mut settled = 0;
+            while settled < n {
+                for _ in 0..=rnd(3) {
+                    let want = heap.pop().map(|Reverse(i)| i);
+                    assert_eq!(q.pop(), want, "n {n}");
+                    running.extend(want);
+                }
+                if running.is_empty() {
+                    continue;
+                }
+                let i = running.swap_remove(rnd(running.len()));
+                q.settle(i);
+                settled += 1;
+                for (d, l) in ups.iter().enumerate() {
+                    let mut l = l.clone();
+                    l.sort_unstable();
+                    l.dedup();
+                    if l.contains(&i) {
+                        waiting[d] -= 1;
+                        if waiting[d] == 0 {
+                            heap.push(Reverse(d));
+                        }
+                    }
+                }
+            }
+            assert!(q.finished() && q.pop().is_none());
+        }
     }
 
     #[test]
