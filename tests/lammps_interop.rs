@@ -31,9 +31,7 @@ fn lammps_bpm_reaches_bpmcals_platen_stress_on_the_exported_model() {
         let dt = Engine::new(&s, &p.engine).unwrap().dt;
         let model = lammps_model(&s, &p, dt, steps);
         model.write(dir.path()).unwrap();
-        let sig = run_lammps(&lmp, dir.path(), 1, &model.vars)
-            .unwrap()
-            .last_stress;
+        let (_, sig) = run_lammps(&lmp, dir.path(), 1, &model.vars).unwrap();
         let rel = sig / last.axial_stress - 1.0;
         eprintln!(
             "{} disks, {} bonds, {steps} steps: σ_top LAMMPS {:.4} MPa, bpmcal {:.4} MPa ({rel:+.2e})",

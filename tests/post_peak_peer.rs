@@ -3,12 +3,11 @@
 //! written out here from JCFpm's definitions (Ip2_JCFpmMat_JCFpmMat_JCFpmPhys:
 //! kn = 2E r_i r_j/(r_i + r_j), ks = 0.3 kn, F_n,max = σ_t π r_min²; sphere
 //! mass ρ (4/3) π r³; dt = 0.5 · PWaveTimeStep = 0.5 r_min/√(E/ρ)), and the
-//! gate that keeps LAMMPS out where its contacts would not be bpmcal's.
+//! numbers that say why LAMMPS is not run to post-peak on these packings.
 //! With YADE installed (Debian package `yade`) a small specimen runs to
 //! post-peak in both codes.
 
 use bpmcal::bench::compression::specimen;
-use bpmcal::bench::lammps_peer::thermo_stress;
 use bpmcal::bench::post_peak_peer::{bonded_overlaps, yade_matched};
 use bpmcal::dem::{run_compression, Engine};
 use bpmcal::model::Specimen;
@@ -77,25 +76,6 @@ fn a_bonded_pair_overlapping_by_a_tenth_of_its_radius_is_reported_with_its_conta
     // eq 1 at α = mean YADE kn / eq-1 kn: kn = 2E·1·1/2 = E; kick E·0.1/(σ_t π)
     let want = E * 0.1 / (3e6 * std::f64::consts::PI);
     assert!(rel(kick, want) < 1e-12, "kick {kick} against {want}");
-}
-
-#[test]
-fn the_thermo_table_of_a_lammps_log_gives_its_stress_column() {
-    let log = "\
-Per MPI rank memory allocation (min/avg/max) = 9.9 | 9.9 | 9.9 Mbytes
-   Step        v_sig_top   
-         0  -1.0899254     
-       100   2755778.9     
-       200   1.7127378e+08 
-WARNING: a line LAMMPS prints between rows
-       250   31743897      
-Loop time of 2.30179 on 1 procs for 250 steps with 2096 atoms
-       300   9.9e9
-";
-    assert_eq!(
-        thermo_stress(log),
-        vec![-1.0899254, 2755778.9, 1.7127378e8, 31743897.0]
-    );
 }
 
 #[test]

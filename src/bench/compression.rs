@@ -3,7 +3,7 @@
 //! bond-steps/s.
 
 use super::{note, skipped, timed, Row};
-use crate::dem::{run_compression, CompressionParams, EngineParams, TimeStep};
+use crate::dem::{run_compression, CompressionParams, CompressionSummary, EngineParams, TimeStep};
 use crate::model::Specimen;
 use crate::packing::{random, RadiusDistribution, RandomParams, RelaxParams, Size};
 
@@ -345,6 +345,8 @@ pub(super) struct PeerRun {
     pub last_stress: f64,
     /// The fastest and slowest loop of the runs `loop_s` is the median of.
     pub range: (f64, f64),
+    /// The (first) run's summary: every run gives the same bits.
+    pub summary: CompressionSummary,
 }
 
 impl PeerRun {
@@ -375,11 +377,11 @@ pub(super) fn peer_run(
         .collect::<Result<Vec<_>, _>>()?;
     let mut t: Vec<f64> = runs.iter().map(|r| r.loop_s).collect();
     t.sort_by(f64::total_cmp);
-    let first = &runs[0];
+    let mut runs = runs;
     Ok(PeerRun {
         loop_s: super::median(&t),
         range: (t[0], t[t.len() - 1]),
-        ..*first
+        ..runs.swap_remove(0)
     })
 }
 
@@ -398,6 +400,7 @@ fn peer_run_once(s: &Specimen, p: &CompressionParams, threads: usize) -> Result<
         steps: r.summary.steps,
         last_stress: r.series.last().map_or(f64::NAN, |row| row.axial_stress),
         range: (loop_s, loop_s),
+        summary: r.summary,
     })
 }
 

@@ -25,14 +25,12 @@ use crate::dem::{CompressionParams, Engine};
 use crate::model::Specimen;
 
 /// The LAMMPS input: reads `pack.data`, `bondcoeffs.lmp`, `groups.lmp`;
-/// prints σ_top every `thermo_every` steps (the post-peak run's series) and
-/// `RESULT <sig_top>` after the run; LAMMPS's own "Loop time" line is the
-/// timed part. Bonds break by `bpm/rotational`'s own rule (the strengths are
-/// bpmcal's); a broken pair then interacts as a frictional contact.
+/// prints `RESULT <sig_top>` after the run; LAMMPS's own "Loop time" line
+/// is the timed part.
 pub const INPUT: &str = r#"# bpmcal bench: the LAMMPS BPM peer (see src/bench/lammps_peer.rs)
 units           si
 dimension       2
-boundary        m m p
+boundary        f f p
 atom_style      bpm/sphere
 atom_modify     map array
 newton          on off
@@ -60,7 +58,7 @@ velocity        top set NULL -${vel} NULL units box
 velocity        bot set NULL 0.0 NULL units box
 variable        sig_top equal f_ftop[2]/(v_W*v_thick)
 thermo_style    custom step v_sig_top
-thermo          ${thermo_every}
+thermo          ${nsteps}
 run             ${nsteps}
 print           "RESULT ${sig_top}"
 "#;
@@ -152,7 +150,6 @@ pub fn lammps_model(s: &Specimen, p: &CompressionParams, dt: f64, steps: u64) ->
     let kn_mean = kn_sum / nb.max(1) as f64;
     let vars = vec![
         ("nsteps", steps.to_string()),
-        ("thermo_every", steps.to_string()),
         ("vel", format!("{:.15e}", p.platen_velocity)),
         ("dt", format!("{dt:.15e}")),
         ("damping", format!("{}", p.engine.damping.local)),
@@ -207,39 +204,13 @@ pub fn find_lmp() -> Option<PathBuf> {
     })
 }
 
-/// What one LAMMPS run reports.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct LammpsRun {
-    /// LAMMPS's "Loop time" (s).
-    pub loop_s: f64,
-    /// σ_top after the last step (Pa).
-    pub last_stress: f64,
-    /// The largest σ_top of the thermo rows (every `thermo_every` steps, Pa).
-    pub peak_stress: f64,
-}
-
-/// The σ_top column of the thermo table in a LAMMPS log: the rows between
-/// the `Step v_sig_top` header and the "Loop time" line.
-pub fn thermo_stress(log: &str) -> Vec<f64> {
-    log.lines()
-        .skip_while(|l| l.split_whitespace().next() != Some("Step"))
-        .skip(1)
-        .take_while(|l| !l.starts_with("Loop time"))
-        .filter_map(|l| {
-            let mut f = l.split_whitespace();
-            let _step = f.next()?.parse::<u64>().ok()?;
-            f.next()?.parse::<f64>().ok()
-        })
-        .collect()
-}
-
-/// One LAMMPS run in `dir` on `ranks` MPI ranks.
+/// One LAMMPS run in `dir` on `ranks` MPI ranks: (loop wall s, σ_top Pa).
 pub fn run_lammps(
     lmp: &Path,
     dir: &Path,
     ranks: usize,
     vars: &[(&str, String)],
-) -> Result<LammpsRun, String> {
+) -> Result<(f64, f64), String> {
     let mut cmd = if ranks > 1 {
         let mpirun = lmp.with_file_name("mpirun");
         let mut c = std::process::Command::new(if mpirun.exists() {
@@ -272,13 +243,8 @@ pub fn run_lammps(
     let sig = log
         .lines()
         .find_map(|l| l.strip_prefix("RESULT ")?.trim().parse::<f64>().ok());
-    let peak = thermo_stress(&log).into_iter().fold(f64::NAN, f64::max);
     match (loop_s, sig) {
-        (Some(loop_s), Some(last_stress)) => Ok(LammpsRun {
-            loop_s,
-            last_stress,
-            peak_stress: peak.max(last_stress),
-        }),
+        (Some(t), Some(s)) => Ok((t, s)),
         _ => Err(format!(
             "no loop time in the LAMMPS log (exit {:?}): {}",
             o.status.code(),
@@ -336,11 +302,7 @@ pub fn lammps_peer(s: &Specimen, p: &CompressionParams, res: &str, rows: &mut Ve
                         ..
                     },
                 ),
-                Ok(LammpsRun {
-                    loop_s: lw,
-                    last_stress: lsig,
-                    ..
-                }),
+                Ok((lw, lsig)),
             ) => rows.push(Row {
                 stage: "compression".into(),
                 case: case(threads),

@@ -11,20 +11,18 @@
 //! steps; its platens are bpmcal's platen disks. The peaks agree to a few
 //! per cent; the rows quote them beside the times.
 //!
-//! LAMMPS has no such rule: it would run bpmcal's step count, its peak the
-//! largest σ_top of its 100-step thermo rows. But its contacts have no
-//! reference distance: a broken bond's pair pushes with kn × its overlap at
-//! bonding. bpmcal's and JCFpm's broken pairs push from their bonding
-//! distance. The paper's φ = 0.895 packings overlap by several per cent of
-//! a radius, so in LAMMPS the first broken bond kicks its neighbours with
-//! tens of times a bond's strength and the run diverges. The LAMMPS rows run
-//! only on packings whose bonded pairs do not overlap
-//! ([`MAX_LAMMPS_OVERLAP`]); otherwise they say why not, with the numbers.
+//! LAMMPS is not run to post-peak: its contacts have no reference distance,
+//! so a broken bond's pair pushes with kn × its overlap at bonding, while
+//! bpmcal's and JCFpm's broken pairs push from their bonding distance. The
+//! paper's φ = 0.895 packings overlap by several per cent of a radius, so in
+//! LAMMPS the first broken bond kicks its neighbours with tens of times a
+//! bond's strength and the run diverges (tried: σ_top 171 MPa by step 400
+//! where bpmcal has 2.5 MPa). The LAMMPS row says so with the packing's
+//! numbers ([`bonded_overlaps`]).
 
-use super::compression::{params, peer_failed, PEER_REPEATS};
-use super::lammps_peer::{find_lmp, lammps_model, run_lammps, LammpsRun};
+use super::compression::{params, peer_failed, peer_run, PeerRun};
 use super::{skipped, Row};
-use crate::dem::{run_compression, CompressionParams, CompressionSummary};
+use crate::dem::CompressionParams;
 use crate::model::{Section, Specimen, Stiffness};
 
 /// Platen speed of the post-peak rows (m/s): the rate of the YADE study
@@ -82,49 +80,10 @@ pub fn yade_matched(s: &Specimen) -> CompressionParams {
     p
 }
 
-/// bpmcal's side of a post-peak row: the first run's summary (every run
-/// gives the same bits) and the median, fastest and slowest loop time of
-/// [`PEER_REPEATS`] runs on `threads` threads.
-struct BpmcalRuns {
-    summary: CompressionSummary,
-    loop_s: f64,
-    range: (f64, f64),
-}
-
-impl BpmcalRuns {
-    fn text(&self) -> String {
-        format!(
-            "{:.2} s (median of {PEER_REPEATS}: {:.2}–{:.2} s) for {} steps",
-            self.loop_s, self.range.0, self.range.1, self.summary.steps
-        )
-    }
-}
-
-fn bpmcal_runs(s: &Specimen, p: &CompressionParams, threads: usize) -> Result<BpmcalRuns, String> {
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .map_err(|e| e.to_string())?;
-    let mut summaries = Vec::new();
-    for _ in 0..PEER_REPEATS {
-        let r = pool
-            .install(|| run_compression(s, p, &mut |_| {}))
-            .map_err(|e| e.to_string())?;
-        summaries.push(r.summary);
-    }
-    let mut t: Vec<f64> = summaries.iter().map(|m| m.wall_time_s).collect();
-    t.sort_by(f64::total_cmp);
-    Ok(BpmcalRuns {
-        summary: summaries.swap_remove(0),
-        loop_s: super::median(&t),
-        range: (t[0], t[t.len() - 1]),
-    })
-}
-
 /// The group `post-peak` on the compression group's specimen: bpmcal's two
 /// threads against one beside the machine's ceiling, then YADE on one and
-/// two threads and LAMMPS on one and two ranks, each beside bpmcal on as
-/// many threads, back to back (7–12 minutes as fast as YADE runs; one with `quick`).
+/// two threads, each beside bpmcal on as many threads, back to back (7–12
+/// minutes as fast as YADE runs; one with `quick`), and why LAMMPS is not.
 pub fn run(quick: bool, rows: &mut Vec<Row>) -> Result<(), String> {
     let (s, res) = super::compression::bench_specimen(quick)?;
     let p = yade_matched(&s);
@@ -133,7 +92,7 @@ pub fn run(quick: bool, rows: &mut Vec<Row>) -> Result<(), String> {
     );
     rows.push(super::compression::two_core_ceiling(&s, &p, &case, &res)?);
     yade_rows(&s, &p, &res, rows);
-    lammps_rows(&s, &p, &res, rows);
+    rows.push(lammps_row(&s, &p));
     Ok(())
 }
 
@@ -188,7 +147,7 @@ fn yade_rows(s: &Specimen, p: &CompressionParams, res: &str, rows: &mut Vec<Row>
     };
     for threads in [1usize, 2] {
         let steal = super::StealMeter::start();
-        let ours = bpmcal_runs(s, p, threads);
+        let ours = peer_run(s, p, threads);
         let theirs = yade_run(&dir, s, p, threads);
         match (ours, theirs) {
             (Ok(b), Ok(y)) => rows.push(yade_row(&b, &y, threads, res, &steal)),
@@ -199,7 +158,7 @@ fn yade_rows(s: &Specimen, p: &CompressionParams, res: &str, rows: &mut Vec<Row>
 }
 
 fn yade_row(
-    b: &BpmcalRuns,
+    b: &PeerRun,
     y: &serde_json::Value,
     threads: usize,
     res: &str,
@@ -216,8 +175,9 @@ fn yade_row(
         error: None,
         reference: "the same packing, bonds and platen disks in YADE 2023.02a (JCFpm), mean kn, total mass, dt, strengths, friction and damping matched, each to 0.5 × peak; YADE's loop time".into(),
         note: format!(
-            "bpmcal {}, YADE {yw:.1} s for {ysteps} steps (stop rule met: {}): bpmcal {:.1}× sooner to the result, {:.1}× per step; peak YADE {:.3} MPa at strain {:.2e}, bpmcal {:.3} MPa at {:.2e} (bpmcal/YADE − 1 = {:+.1} %); breaks at the stop YADE {} tensile + {} shear, bpmcal {} ({:?}); dt {:.3e} s both; {threads} thread(s), steal {:.0} %, load {}",
-            b.text(),
+            "bpmcal {} for {} steps, YADE {yw:.1} s for {ysteps} steps (stop rule met: {}): bpmcal {:.1}× sooner to the result, {:.1}× per step; peak YADE {:.3} MPa at strain {:.2e}, bpmcal {:.3} MPa at {:.2e} (bpmcal/YADE − 1 = {:+.1} %); breaks at the stop YADE {} tensile + {} shear, bpmcal {} ({:?}); dt {:.3e} s both; {threads} thread(s), steal {:.0} %, load {}",
+            b.loop_text(),
+            m.steps,
             y["stopped"],
             yw / b.loop_s,
             (yw / ysteps) / (b.loop_s / m.steps as f64),
@@ -238,17 +198,21 @@ fn yade_row(
 }
 
 /// The LAMMPS rows' case; `steps` 0 before bpmcal's run has counted them.
-fn lammps_case(threads: usize, steps: u64) -> String {
-    let steps = match steps {
-        0 => "bpmcal's step count".to_string(),
-        n => format!("bpmcal's {n} steps"),
-    };
-    format!("peer to post-peak: LAMMPS BPM, {POST_PEAK_VELOCITY} m/s, {steps}, {threads} thread(s)")
+/// The LAMMPS row: not run, and why, with this packing's numbers (see the
+/// module's header).
+fn lammps_row(s: &Specimen, p: &CompressionParams) -> Row {
+    let (overlap, kick) = bonded_overlaps(s, p);
+    let median = overlap.get(overlap.len() / 2).copied().unwrap_or(0.0);
+    skipped(
+        "compression",
+        &format!("peer to post-peak: LAMMPS BPM, {POST_PEAK_VELOCITY} m/s"),
+        &format!(
+            "not the same model on this packing: its bonded pairs overlap by {:.1} % of their mean radius (median; largest {:.1} %), and a LAMMPS contact has no reference distance, so a broken bond's pair pushes with kn × overlap, median {kick:.0}× the bond's tensile strength (bpmcal and JCFpm push from the bonding distance)",
+            100.0 * median,
+            100.0 * overlap.last().copied().unwrap_or(0.0)
+        ),
+    )
 }
-
-/// Largest median overlap (r_i + r_j − d)/r̄_ij of the bonded pairs at
-/// which the LAMMPS post-peak rows run (dimensionless).
-pub const MAX_LAMMPS_OVERLAP: f64 = 1e-4;
 
 /// The bonded pairs' overlaps (r_i + r_j − d)/((r_i + r_j)/2), sorted, and
 /// the median of the force kn·(r_i + r_j − d) a LAMMPS contact would push
@@ -271,94 +235,4 @@ pub fn bonded_overlaps(s: &Specimen, p: &CompressionParams) -> (Vec<f64>, f64) {
     }
     overlap.sort_by(f64::total_cmp);
     (overlap, super::median(&kick))
-}
-
-fn lammps_rows(s: &Specimen, p: &CompressionParams, res: &str, rows: &mut Vec<Row>) {
-    let (overlap, kick) = bonded_overlaps(s, p);
-    let median = overlap.get(overlap.len() / 2).copied().unwrap_or(0.0);
-    if median > MAX_LAMMPS_OVERLAP {
-        return rows.push(skipped(
-            "compression",
-            &lammps_case(1, 0),
-            &format!(
-                "not the same model on this packing: its bonded pairs overlap by {:.1} % of their mean radius (median; largest {:.1} %), and a LAMMPS contact has no reference distance, so a broken bond's pair pushes with kn × overlap, median {kick:.0}× the bond's tensile strength (bpmcal and JCFpm push from the bonding distance); runs only below a median overlap of {MAX_LAMMPS_OVERLAP:e}",
-                100.0 * median,
-                100.0 * overlap.last().copied().unwrap_or(0.0)
-            ),
-        ));
-    }
-    let Some(lmp) = find_lmp() else {
-        return rows.push(skipped(
-            "compression",
-            &lammps_case(1, 0),
-            "LAMMPS with the BPM package not found ($BPMCAL_LAMMPS, .venv-lammps, PATH); scripts/install-lammps.sh installs it",
-        ));
-    };
-    let dir = std::env::temp_dir().join(format!("bpmcal-lammps-post-peak-{}", super::unique()));
-    for threads in [1usize, 2] {
-        let steal = super::StealMeter::start();
-        let ours = match bpmcal_runs(s, p, threads) {
-            Ok(b) => b,
-            Err(e) => {
-                rows.push(peer_failed(
-                    &lammps_case(threads, 0),
-                    Some(e),
-                    "LAMMPS",
-                    None,
-                ));
-                continue;
-            }
-        };
-        let steps = ours.summary.steps;
-        let mut model = lammps_model(s, p, ours.summary.dt, steps);
-        for (k, v) in &mut model.vars {
-            if *k == "thermo_every" {
-                *v = "100".into();
-            }
-        }
-        let theirs = model
-            .write(&dir)
-            .map_err(|e| format!("{}: {e}", dir.display()))
-            .and_then(|_| run_lammps(&lmp, &dir, threads, &model.vars));
-        match theirs {
-            Ok(l) => rows.push(lammps_row(&ours, &l, threads, res, &steal)),
-            Err(e) => rows.push(peer_failed(
-                &lammps_case(threads, steps),
-                None,
-                "LAMMPS",
-                Some(e),
-            )),
-        }
-    }
-    let _ = std::fs::remove_dir_all(&dir);
-}
-
-fn lammps_row(
-    b: &BpmcalRuns,
-    l: &LammpsRun,
-    threads: usize,
-    res: &str,
-    steal: &super::StealMeter,
-) -> Row {
-    let m = &b.summary;
-    Row {
-        stage: "compression".into(),
-        case: lammps_case(threads, m.steps),
-        resolution: res.to_string(),
-        time_s: l.loop_s,
-        error: None,
-        reference: "the same packing, bonds, kn/ks, masses, dt, strengths and damping in LAMMPS BPM (bpm/rotational, its own breakage rule), bpmcal's step count; LAMMPS's loop time".into(),
-        note: format!(
-            "bpmcal {}, LAMMPS {:.1} s for as many on {threads} MPI rank(s): bpmcal {:.1}× faster; peak LAMMPS {:.3} MPa (100-step rows), bpmcal {:.3} MPa; σ_top at the last step LAMMPS {:.3} MPa; bpmcal {} breaks; {threads} thread(s), steal {:.0} %, load {}",
-            b.text(),
-            l.loop_s,
-            l.loop_s / b.loop_s,
-            l.peak_stress / 1e6,
-            m.peak_stress / 1e6,
-            l.last_stress / 1e6,
-            m.breaks,
-            100.0 * steal.share(),
-            super::loadavg()
-        ),
-    }
 }
