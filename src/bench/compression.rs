@@ -154,14 +154,7 @@ const PEER_STEPS: u64 = 2000;
 fn yade_peer(s: &Specimen, res: &str, rows: &mut Vec<Row>) {
     let case = |t: usize| format!("peer: YADE JCFpm, {PEER_STEPS} steps, {t} thread(s)");
     let dir = match yade_dir(s) {
-        Ok(Some(dir)) => dir,
-        Ok(None) => {
-            return rows.push(skipped(
-                "compression",
-                &case(1),
-                "yade not installed (Debian package `yade`)",
-            ))
-        }
+        Ok(dir) => dir,
         Err(e) => return rows.push(skipped("compression", &case(1), &e)),
     };
     // bpmcal with YADE's shear-to-normal ratio (JCFpm's `poisson`) and a
@@ -218,16 +211,16 @@ fn yade_peer(s: &Specimen, res: &str, rows: &mut Vec<Row>) {
 
 /// A fresh directory holding the YADE peer's script (`peer.py`), `s` as
 /// YADE spheres (`pack.spheres`) and its platen disks (`platens.txt`: the
-/// top edge's indices, then the bottom edge's); `None` when `yade` does not
-/// run here.
-pub(super) fn yade_dir(s: &Specimen) -> Result<Option<std::path::PathBuf>, String> {
+/// top edge's indices, then the bottom edge's); `Err` saying why when `yade`
+/// does not run here or the files cannot be written.
+pub(super) fn yade_dir(s: &Specimen) -> Result<std::path::PathBuf, String> {
     let found = std::process::Command::new("yade")
         .arg("--version")
         .output()
         .map(|o| o.status.success())
         .unwrap_or(false);
     if !found {
-        return Ok(None);
+        return Err("yade not installed (Debian package `yade`)".into());
     }
     let dir = std::env::temp_dir().join(format!("bpmcal-yade-peer-{}", super::unique()));
     std::fs::create_dir_all(&dir)
@@ -240,7 +233,7 @@ pub(super) fn yade_dir(s: &Specimen) -> Result<Option<std::path::PathBuf>, Strin
         })
         .and_then(|_| std::fs::write(dir.join("platens.txt"), platen_ids(s)))
         .map_err(|e| format!("{}: {e}", dir.display()))?;
-    Ok(Some(dir))
+    Ok(dir)
 }
 
 /// `yade` on `threads` threads running the peer's script on the files of

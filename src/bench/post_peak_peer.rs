@@ -127,7 +127,7 @@ pub fn yade_topeak(
     p: &CompressionParams,
     threads: usize,
 ) -> Result<serde_json::Value, String> {
-    let dir = super::compression::yade_dir(s)?.ok_or("yade not installed")?;
+    let dir = super::compression::yade_dir(s)?;
     let r = yade_run(&dir, s, p, threads);
     let _ = std::fs::remove_dir_all(&dir);
     r
@@ -135,14 +135,7 @@ pub fn yade_topeak(
 
 fn yade_rows(s: &Specimen, p: &CompressionParams, res: &str, rows: &mut Vec<Row>) {
     let dir = match super::compression::yade_dir(s) {
-        Ok(Some(dir)) => dir,
-        Ok(None) => {
-            return rows.push(skipped(
-                "compression",
-                &yade_case(1),
-                "yade not installed (Debian package `yade`)",
-            ))
-        }
+        Ok(dir) => dir,
         Err(e) => return rows.push(skipped("compression", &yade_case(1), &e)),
     };
     for threads in [1usize, 2] {
