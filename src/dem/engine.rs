@@ -451,7 +451,10 @@ pub struct Engine {
     bf: Vec<[f64; 3]>,
     acc: Vec<[f64; 3]>,
     fdamp: Vec<[f64; 3]>,
-    ext: Vec<[f64; 3]>,
+    /// The contact forces per particle; [`ExtForces`] knows whether they
+    /// are all +0, so that a step whose listed contacts are all apart
+    /// neither clears nor reads them.
+    ext: ExtForces,
     disp_bound: f64,
     skin: f64,
     /// max(0, d0 − ri − rj) over the bonds: grid reach beyond the skin.
@@ -747,7 +750,7 @@ impl Engine {
             rows,
             acc: vec![[0.0; 3]; n],
             fdamp: vec![[0.0; 3]; n],
-            ext: vec![[0.0; 3]; n],
+            ext: ExtForces::new(n),
             disp_bound: f64::INFINITY,
             skin: params.contact.skin_factor * rbar,
             max_excess,
@@ -1102,10 +1105,12 @@ impl Engine {
         };
         let (sums, ()) = rayon::join(
             || {
-                if n_old > 0 {
-                    ext.iter_mut().for_each(|e| *e = [0.0; 3]);
+                if n_old == 0 {
+                    return ContactSums::default();
                 }
-                old.run(contacts, ext, ContactSums::default())
+                let sums = old.run(contacts, ext.cleared(), ContactSums::default());
+                ext.wrote(sums.active);
+                sums
             },
             || bonds.run(measure),
         );
@@ -1140,17 +1145,74 @@ impl Engine {
     /// whether there are any contacts, and their elastic energy.
     fn new_contact_pass(&mut self, old: OldContacts) -> (bool, f64) {
         let OldContacts { n: n_old, sums } = old;
-        let has_ext = !self.contacts.is_empty();
-        if !has_ext {
+        if self.contacts.is_empty() {
             return (false, 0.0);
         }
-        if n_old == 0 {
-            self.ext.iter_mut().for_each(|e| *e = [0.0; 3]);
-        }
-        let pass = contact_pass!(self);
-        let s = pass.run(&mut self.contacts[n_old..], &mut self.ext, sums);
+        let s = if self.contacts.len() > n_old {
+            let ext = if n_old == 0 {
+                self.ext.cleared()
+            } else {
+                self.ext.forces_mut()
+            };
+            let pass = contact_pass!(self);
+            let s = pass.run(&mut self.contacts[n_old..], ext, sums);
+            self.ext.wrote(s.active - sums.active);
+            s
+        } else {
+            sums
+        };
         self.friction += s.friction;
-        (true, s.energy)
+        (!self.ext.is_clear(), s.energy)
+    }
+}
+
+/// The contact forces on the particles, [Fx, Fy, Mz] per particle, and
+/// whether every one is +0: a pass whose contacts are all apart (nearly
+/// every step before the peak) writes nothing, so the next step need not
+/// clear them and the particle pass need not add them. Adding +0 to a
+/// resultant changes no bit of it (a sum that starts at +0 is never −0), so
+/// the step is the same either way.
+#[derive(Debug, Clone)]
+struct ExtForces {
+    forces: Vec<[f64; 3]>,
+    clear: bool,
+}
+
+impl ExtForces {
+    /// n particles' forces, all +0.
+    fn new(n: usize) -> ExtForces {
+        ExtForces {
+            forces: vec![[0.0; 3]; n],
+            clear: true,
+        }
+    }
+
+    /// The forces set to +0, for a pass to add into.
+    fn cleared(&mut self) -> &mut [[f64; 3]] {
+        if !self.clear {
+            self.forces.iter_mut().for_each(|e| *e = [0.0; 3]);
+            self.clear = true;
+        }
+        &mut self.forces
+    }
+
+    /// The forces as they are, for a pass to continue adding into.
+    fn forces_mut(&mut self) -> &mut [[f64; 3]] {
+        &mut self.forces
+    }
+
+    /// A pass added `active` compressed contacts' forces (an apart one adds
+    /// nothing).
+    fn wrote(&mut self, active: usize) {
+        self.clear &= active == 0;
+    }
+
+    fn is_clear(&self) -> bool {
+        self.clear
+    }
+
+    fn forces(&self) -> &[[f64; 3]] {
+        &self.forces
     }
 }
 
@@ -1274,7 +1336,12 @@ impl Engine {
         let (bf, rows) = (&self.bf, &self.rows);
         let pstat = &self.pstat;
         let hist = self.keep_history;
-        let (fixed, pres, group, ext) = (&self.fixed, &self.prescribed, &self.group, &self.ext);
+        let (fixed, pres, group, ext) = (
+            &self.fixed,
+            &self.prescribed,
+            &self.group,
+            self.ext.forces(),
+        );
         let ctx = PCtx {
             alpha,
             beta,

@@ -1335,3 +1335,60 @@ fn no_snapshots(mut p: CompressionParams) -> CompressionParams {
     p.snapshot_strains.clear();
     p
 }
+
+/// A contact that comes apart leaves no force behind. The engine clears the
+/// contact forces only after a step in which some contact pressed (a step
+/// whose contacts are all apart neither clears nor adds them), so a pair
+/// pushed apart by its contact must move on at exactly the speed it had
+/// when it lost touch, and, undamped, with the contact's energy ½ kn δ² as
+/// kinetic energy (leapfrog: to a fraction of a per cent).
+#[test]
+fn a_contact_that_separates_leaves_no_force_behind() {
+    let r = 1e-3;
+    let delta = 1e-6;
+    // 0 and 1 unbonded, overlapping by δ; 2 and 3 a bonded pair far away,
+    // which gives the engine a bond to take its time step from
+    let spec = Specimen {
+        width: 1.0,
+        height: 1.0,
+        x: vec![0.0, 2.0 * r - delta, 0.5, 0.5 + 2.0 * r],
+        y: vec![0.0; 4],
+        r: vec![r; 4],
+        bonds: vec![[2, 3]],
+        bottom: vec![false; 4],
+        top: vec![false; 4],
+    };
+    let mut params = undamped(unbreakable(), 0.2);
+    params.contact.search = ContactSearch::Always;
+    let mut e = Engine::new(&spec, &params).unwrap();
+    e.prescribe(0, FIX_X | FIX_Y | FIX_T, [0.0; 3]);
+    let mut apart_at = None;
+    for _ in 0..20_000 {
+        e.step(false).unwrap();
+        let d = e.position(1)[0] - e.position(0)[0];
+        if apart_at.is_none() && d > 2.0 * r {
+            let contact = e.contacts.iter().find(|c| (c.i, c.j) == (0, 1));
+            apart_at = Some((e.step, e.v[1][0], contact.expect("listed").kn));
+        }
+        if e.step > 2_000 + apart_at.map_or(u64::MAX - 2_000, |a| a.0) {
+            break;
+        }
+    }
+    let (step, v_apart, kn) = apart_at.expect("the contact pushes the pair apart");
+    assert!(e.step > step + 1_000, "ran on after the separation");
+    assert_eq!(
+        e.v[1][0].to_bits(),
+        v_apart.to_bits(),
+        "no force after the separation: {} against {v_apart}",
+        e.v[1][0]
+    );
+    assert_eq!((e.v[1][1], e.v[1][2]), (0.0, 0.0));
+    let (kinetic, stored) = (
+        0.5 * e.mass[1] * v_apart * v_apart,
+        0.5 * kn * delta * delta,
+    );
+    assert!(
+        (kinetic / stored - 1.0).abs() < 5e-3,
+        "kinetic {kinetic:e} J against the contact's ½ kn δ² = {stored:e} J"
+    );
+}
