@@ -131,13 +131,17 @@ pub fn contact_forces(
         let (i, j) = (c.i as usize, c.j as usize);
         let (pi, pj) = (pos(i), pos(j));
         let (dx, dy) = (pj[0] - pi[0], pj[1] - pi[1]);
-        let d = (dx * dx + dy * dy).sqrt();
+        let d2 = dx * dx + dy * dy;
+        // Nearly every listed pair is apart; d² ≥ d_ref² (1 + 2⁻⁴⁰) proves
+        // √(d²) ≥ d_ref after rounding (see `SEPARATED`), so the square root
+        // is taken only where the test below could go either way.
+        if d2 >= c.d_ref * c.d_ref * SEPARATED {
+            separate(c, &mut sums);
+            continue;
+        }
+        let d = d2.sqrt();
         if d >= c.d_ref || d <= 0.0 {
-            // separation: the shear spring's energy is lost (booked as friction)
-            if c.fs != 0.0 && c.ks > 0.0 {
-                sums.friction += c.fs * c.fs / (2.0 * c.ks);
-            }
-            c.fs = 0.0;
+            separate(c, &mut sums);
             continue;
         }
         sums.active += 1;
@@ -178,6 +182,20 @@ pub fn contact_forces(
         ext[j][2] += fs * r[j];
     }
     sums
+}
+
+/// 1 + 2⁻⁴⁰: with s ≥ fl(fl(d_ref²) · SEPARATED), s ≥ d_ref² (1 + 2⁻⁴¹),
+/// so √s ≥ d_ref (1 + 2⁻⁴²) and its correctly rounded value (relative error
+/// below 2⁻⁵³) is still ≥ d_ref: the contact is apart, as `d ≥ d_ref` says.
+const SEPARATED: f64 = 1.0 + 1.0 / (1u64 << 40) as f64;
+
+/// A pair apart: the shear spring's energy is lost (booked as friction).
+#[inline(always)]
+fn separate(c: &mut Contact, sums: &mut ContactSums) {
+    if c.fs != 0.0 && c.ks > 0.0 {
+        sums.friction += c.fs * c.fs / (2.0 * c.ks);
+    }
+    c.fs = 0.0;
 }
 
 /// Energy of a contact at a configuration without changing its state (J).
@@ -222,5 +240,39 @@ mod grid_tests {
         // A sane state still finds its touching pair.
         let pairs = grid_pairs(&[0.0, 2e-3], &[0.0, 0.0], &[1e-3, 1e-3], 1e-4);
         assert_eq!(pairs, vec![(0, 1)]);
+    }
+}
+
+#[cfg(test)]
+mod separation_tests {
+    use super::SEPARATED;
+    use rand::rngs::ChaCha8Rng;
+    use rand::{RngExt, SeedableRng};
+
+    /// How often `d² ≥ fl(d_ref² · factor)` holds where `√(d²) < d_ref`,
+    /// over random reference distances and the 64 representable d² on
+    /// either side of the threshold.
+    fn misjudged(factor: f64) -> usize {
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let step = |x: f64, k: i64| f64::from_bits((x.to_bits() as i64 + k) as u64);
+        let mut wrong = 0;
+        for _ in 0..20_000 {
+            let d_ref = 1e-4 * (0.5 + rng.random::<f64>());
+            let t = d_ref * d_ref * factor;
+            for k in -64..=64 {
+                let d2 = step(t, k);
+                wrong += (d2 >= t && d2.sqrt() < d_ref) as usize;
+            }
+        }
+        wrong
+    }
+
+    /// The square-root-free test never calls a pair apart that `√(d²) ≥
+    /// d_ref` calls pressed; a factor just below one (1 − 2⁻⁴⁰) would, for
+    /// many pairs, so the sample can tell.
+    #[test]
+    fn the_squared_distance_test_agrees_with_the_square_root() {
+        assert_eq!(misjudged(SEPARATED), 0);
+        assert!(misjudged(1.0 - 1.0 / (1u64 << 40) as f64) > 10_000);
     }
 }
