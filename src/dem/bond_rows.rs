@@ -8,6 +8,12 @@
 //! entry of an *absent bond*: the force slot [`BondRows::absent`], one past
 //! the last bond, which the engine keeps at −0.
 //!
+//! A padded entry is kept ready for the load it feeds: [`padded_entry`]
+//! holds the bond's f64 offset in the force array (3 × bond) and its side
+//! as the byte offset (0 or 32) of the side's sign vector, so the gather
+//! shifts once and masks once per entry (the CSR entry would take a shift,
+//! a multiply by three, a mask and another shift).
+//!
 //! Why pad: a loop over a variable number of bonds per particle (3 to 7 in a
 //! random packing) ends with a branch the CPU cannot predict, about one
 //! misprediction per particle; a row of fixed width is a loop of fixed trip
@@ -20,6 +26,15 @@
 /// the sixth are read from the CSR list.
 pub(super) const ROW_PAD: usize = 6;
 
+/// A padded entry: `3 bond << 6 | side << 5` for CSR entry `bond << 1 | side`.
+pub(super) const fn padded_entry(e: u32) -> u32 {
+    (3 * (e >> 1)) << 6 | (e & 1) << 5
+}
+
+/// The bonds a padded entry can name: 3 × bond << 6 fits in 32 bits (and the
+/// absent bond is one more).
+pub(super) const MAX_BONDS: usize = (u32::MAX as usize >> 6) / 3 - 1;
+
 /// The particle → bond adjacency, built once from the bond list (bonds are
 /// never removed: a broken bond's force slot holds zero).
 #[derive(Debug, Clone)]
@@ -27,7 +42,8 @@ pub(super) struct BondRows {
     /// CSR offsets: particle p's entries are `ent[off[p]..off[p + 1]]`.
     off: Vec<u32>,
     ent: Vec<u32>,
-    /// The first [`ROW_PAD`] entries per particle, the absent bond's after.
+    /// The first [`ROW_PAD`] entries per particle, the absent bond's after,
+    /// each as [`padded_entry`] has it.
     padded: Vec<[u32; ROW_PAD]>,
     /// The absent bond's slot: the bond count.
     absent: u32,
@@ -61,10 +77,14 @@ impl BondRows {
     /// `bond << 1 | side`) over `nb` bonds.
     ///
     /// # Panics
-    /// If an entry names a bond ≥ `nb` or the offsets do not span `ent`:
-    /// the particle pass relies on every padded entry being at most the
-    /// absent bond.
+    /// If an entry names a bond ≥ `nb`, the offsets do not span `ent`, or
+    /// `nb` exceeds [`MAX_BONDS`]: the particle pass relies on every padded
+    /// entry being at most the absent bond.
     pub(super) fn from_csr(off: Vec<u32>, ent: Vec<u32>, nb: usize) -> Self {
+        assert!(
+            nb <= MAX_BONDS,
+            "{nb} bonds: the particle pass addresses at most {MAX_BONDS}"
+        );
         assert!(
             off.first() == Some(&0)
                 && off.last() == Some(&(ent.len() as u32))
@@ -79,10 +99,10 @@ impl BondRows {
         let absent = nb as u32;
         let padded = (0..n)
             .map(|p| {
-                let mut row = [absent << 1; ROW_PAD];
+                let mut row = [padded_entry(absent << 1); ROW_PAD];
                 let own = &ent[off[p] as usize..off[p + 1] as usize];
                 for (slot, &e) in row.iter_mut().zip(own) {
-                    *slot = e;
+                    *slot = padded_entry(e);
                 }
                 row
             })
@@ -106,7 +126,7 @@ impl BondRows {
         (&self.off, &self.ent)
     }
 
-    /// The padded rows, one per particle.
+    /// The padded rows, one per particle, entries as [`padded_entry`] has them.
     pub(super) fn padded(&self) -> &[[u32; ROW_PAD]] {
         &self.padded
     }
@@ -138,13 +158,15 @@ mod tests {
         let bonds: Vec<(u32, u32)> = (1..=8).map(|j| (0, j)).collect();
         let rows = BondRows::new(10, bonds.iter().copied());
         assert_eq!(rows.absent(), 8);
-        let absent = 8u32 << 1;
+        // bond b's forces start at f64 offset 3 b, side 1's sign at byte 32
+        let padded = |b: u32, side: u32| (3 * b) << 6 | side << 5;
+        let absent = padded(8, 0);
         assert_eq!(rows.row(0), &[0, 2, 4, 6, 8, 10, 12, 14]);
-        assert_eq!(rows.padded()[0], [0, 2, 4, 6, 8, 10]);
+        assert_eq!(rows.padded()[0], [0, 1, 2, 3, 4, 5].map(|b| padded(b, 0)));
         assert_eq!(rows.row(3), &[(2 << 1) | 1]);
         assert_eq!(
             rows.padded()[3],
-            [(2 << 1) | 1, absent, absent, absent, absent, absent]
+            [padded(2, 1), absent, absent, absent, absent, absent]
         );
         assert!(rows.row(9).is_empty());
         assert_eq!(rows.padded()[9], [absent; ROW_PAD]);

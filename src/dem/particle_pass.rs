@@ -93,7 +93,8 @@ macro_rules! by_flags {
 /// Σ ±(Fx, Fy) and Σ Fs over particle `l`'s bonds in chunk `c` (`sides`
 /// the factors of side 0 and 1) as an AVX2 vector (x, y, θ, ·): over the
 /// padded row, a loop of fixed trip count, then the rare entries past it;
-/// the CSR row's order, the absent bond's −0 adding nothing. A macro, not a
+/// the CSR row's order, the absent bond's −0 adding nothing; `l` must be
+/// below the chunk's `n` (the offsets are read unchecked). A macro, not a
 /// function: an AVX2 function cannot be forced inline, and the call costs
 /// more than the loop.
 #[cfg(target_arch = "x86_64")]
@@ -105,18 +106,26 @@ macro_rules! bond_resultant_avx2 {
         let add = |f: __m256d, e: u32, q: __m256d| {
             _mm256_add_pd(f, _mm256_mul_pd(sides[(e & 1) as usize], q))
         };
+        let sign = sides.as_ptr() as *const u8;
         let mut f = c.padded[l].iter().fold(_mm256_setzero_pd(), |f, &e| {
+            // e = 3 bond << 6 | side << 5 (`padded_entry`).
             // SAFETY: a padded entry's bond is at most the absent bond, and
             // `Chunk::new` checked that two slots follow that one, so the
-            // four f64 from slot e >> 1 are in `bf`.
-            add(f, e, unsafe {
-                _mm256_loadu_pd(bf.add(3 * (e >> 1) as usize))
-            })
+            // four f64 from f64 offset e >> 6 are in `bf`; e & 32 is the
+            // byte offset of `sides[side]`.
+            let (q, s) = unsafe {
+                (
+                    _mm256_loadu_pd(bf.add((e >> 6) as usize)),
+                    *(sign.add((e & 32) as usize) as *const __m256d),
+                )
+            };
+            _mm256_add_pd(f, _mm256_mul_pd(s, q))
         });
-        let row = c.row(l);
-        if row.len() > ROW_PAD {
+        // SAFETY: `off` holds the chunk's n + 1 offsets and l < n.
+        let (start, end) = unsafe { (*c.off.get_unchecked(l), *c.off.get_unchecked(l + 1)) };
+        if end - start > ROW_PAD as u32 {
             let three = _mm256_setr_epi64x(-1, -1, -1, 0);
-            for &e in &row[ROW_PAD..] {
+            for &e in &c.ent[start as usize + ROW_PAD..end as usize] {
                 let q = &c.bf[(e >> 1) as usize];
                 // SAFETY: `q` is three readable f64; the mask reads no fourth.
                 f = add(f, e, unsafe { _mm256_maskload_pd(q.as_ptr(), three) });
@@ -418,6 +427,9 @@ struct Chunk<'a> {
 }
 
 impl<'a> Chunk<'a> {
+    /// Inlined, so that the loops see every range as `n` long and index
+    /// them without bound checks.
+    #[inline(always)]
     fn new(ctx: &PCtx<'a>, base: usize, state: ChunkState<'a>, ext: bool, hist: bool) -> Self {
         let ChunkState { u, v, acc, fdamp } = state;
         let n = u.len().min(v.len());
