@@ -31,6 +31,11 @@ pub(super) const fn padded_entry(e: u32) -> u32 {
     (3 * (e >> 1)) << 6 | (e & 1) << 5
 }
 
+/// Set in the last entry of a padded row whose particle has more than
+/// [`ROW_PAD`] bonds (the bit the gather's shift and mask ignore), so that
+/// the loop reads the CSR offsets only for those few particles.
+pub(super) const MORE: u32 = 1;
+
 /// The bonds a padded entry can name: 3 × bond << 6 fits in 32 bits (and the
 /// absent bond is one more).
 pub(super) const MAX_BONDS: usize = (u32::MAX as usize >> 6) / 3 - 1;
@@ -104,6 +109,9 @@ impl BondRows {
                 for (slot, &e) in row.iter_mut().zip(own) {
                     *slot = padded_entry(e);
                 }
+                if own.len() > ROW_PAD {
+                    row[ROW_PAD - 1] |= MORE;
+                }
                 row
             })
             .collect();
@@ -162,7 +170,13 @@ mod tests {
         let padded = |b: u32, side: u32| (3 * b) << 6 | side << 5;
         let absent = padded(8, 0);
         assert_eq!(rows.row(0), &[0, 2, 4, 6, 8, 10, 12, 14]);
-        assert_eq!(rows.padded()[0], [0, 1, 2, 3, 4, 5].map(|b| padded(b, 0)));
+        // particle 0's last padded entry says that more follow
+        let more = [0, 0, 0, 0, 0, MORE];
+        let first_six = [0, 1, 2, 3, 4, 5].map(|b| padded(b, 0));
+        assert_eq!(
+            rows.padded()[0],
+            std::array::from_fn(|k| first_six[k] | more[k])
+        );
         assert_eq!(rows.row(3), &[(2 << 1) | 1]);
         assert_eq!(
             rows.padded()[3],

@@ -17,7 +17,7 @@
 //! forces over its padded row ([`super::bond_rows`]): a loop of fixed trip
 //! count, the absent bond's −0 adding nothing, so the sum is the CSR row's.
 
-use super::bond_rows::{BondRows, ROW_PAD};
+use super::bond_rows::{BondRows, MORE, ROW_PAD};
 
 #[derive(Debug, Clone, Copy, Default)]
 pub(super) struct Sums {
@@ -92,7 +92,8 @@ macro_rules! by_flags {
 
 /// Σ ±(Fx, Fy) and Σ Fs over particle `l`'s bonds in chunk `c` (`sides`
 /// the factors of side 0 and 1) as an AVX2 vector (x, y, θ, ·): over the
-/// padded row, a loop of fixed trip count, then the rare entries past it;
+/// padded row, a loop of fixed trip count, then the rare entries past it
+/// (where the row's last entry has [`MORE`]);
 /// the CSR row's order, the absent bond's −0 adding nothing; `l` must be
 /// below the chunk's `n` (the offsets are read unchecked). A macro, not a
 /// function: an AVX2 function cannot be forced inline, and the call costs
@@ -121,9 +122,9 @@ macro_rules! bond_resultant_avx2 {
             };
             _mm256_add_pd(f, _mm256_mul_pd(s, q))
         });
-        // SAFETY: `off` holds the chunk's n + 1 offsets and l < n.
-        let (start, end) = unsafe { (*c.off.get_unchecked(l), *c.off.get_unchecked(l + 1)) };
-        if end - start > ROW_PAD as u32 {
+        if c.padded[l][ROW_PAD - 1] & MORE != 0 {
+            // SAFETY: `off` holds the chunk's n + 1 offsets and l < n.
+            let (start, end) = unsafe { (*c.off.get_unchecked(l), *c.off.get_unchecked(l + 1)) };
             let three = _mm256_setr_epi64x(-1, -1, -1, 0);
             for &e in &c.ent[start as usize + ROW_PAD..end as usize] {
                 let q = &c.bf[(e >> 1) as usize];
@@ -281,7 +282,7 @@ impl PCtx<'_> {
             let w = _mm256_castpd256_pd128(_mm256_mul_pd(vn, vn));
             vmax2 = _mm_max_sd(_mm_add_sd(w, _mm_unpackhi_pd(w, w)), vmax2);
             let fy_all = _mm256_permute4x64_pd::<0x55>(f);
-            let lane = group_lane[(c.group[l] % 3) as usize];
+            let lane = group_lane[GROUP_LANE[c.group[l] as usize] as usize];
             fy = _mm256_add_pd(fy, _mm256_and_pd(fy_all, lane));
             let checked = _mm256_and_pd(_mm256_add_pd(_mm256_add_pd(vn, un), f), first_three);
             nan = _mm256_add_pd(nan, _mm256_mul_pd(checked, zero));
@@ -588,6 +589,17 @@ fn gather_bond_forces(row: &[u32], bf: &[[f64; 3]]) -> [f64; 3] {
     }
     f
 }
+
+/// `group % 3` for every u8 group: one load instead of a division by three.
+const GROUP_LANE: [u8; 256] = {
+    let mut t = [0u8; 256];
+    let mut g = 0;
+    while g < 256 {
+        t[g] = (g % 3) as u8;
+        g += 1;
+    }
+    t
+};
 
 /// The masks of lanes 0, 1 and 2, by which a particle adds its Fy to its
 /// group's lane of a running (fy_0, fy_1, fy_2, 0) and +0 to the others. A
