@@ -117,7 +117,9 @@ pub struct ContactSums {
 /// `ext[p] = [fx, fy, mz]` (zeroed by the caller). `pos[p] = x0 + u`, `v` the
 /// half-step velocities (their product with dt is the last displacement
 /// increment), `(dt, mu)` the time step and friction coefficient. The sums
-/// continue `sums`, so that a list done in two parts sums as one.
+/// continue `sums`, so that a list done in two parts sums as one. Inlined,
+/// so that the caller's `pos` is seen with its arrays' lengths.
+#[inline]
 pub fn contact_forces(
     contacts: &mut [Contact],
     pos: impl Fn(usize) -> [f64; 2],
@@ -190,12 +192,17 @@ pub fn contact_forces(
 const SEPARATED: f64 = 1.0 + 1.0 / (1u64 << 40) as f64;
 
 /// A pair apart: the shear spring's energy is lost (booked as friction).
+/// A spring already at +0 is left as it is, not written again: most listed
+/// pairs stay apart step after step, and rewriting their +0 would dirty the
+/// whole list's cache lines every step.
 #[inline(always)]
 fn separate(c: &mut Contact, sums: &mut ContactSums) {
-    if c.fs != 0.0 && c.ks > 0.0 {
-        sums.friction += c.fs * c.fs / (2.0 * c.ks);
+    if c.fs.to_bits() != 0 {
+        if c.fs != 0.0 && c.ks > 0.0 {
+            sums.friction += c.fs * c.fs / (2.0 * c.ks);
+        }
+        c.fs = 0.0;
     }
-    c.fs = 0.0;
 }
 
 /// Energy of a contact at a configuration without changing its state (J).

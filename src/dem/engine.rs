@@ -1313,7 +1313,9 @@ impl ContactPass<'_> {
         ext: &mut [[f64; 3]],
         sums: ContactSums,
     ) -> ContactSums {
-        let (x0, y0, u) = (self.x0, self.y0, self.u);
+        // cut to the particle count, so one check of an index covers all three
+        let n = self.r.len();
+        let (x0, y0, u) = (&self.x0[..n], &self.y0[..n], &self.u[..n]);
         contact_forces(
             contacts,
             |p| [x0[p] + u[p][0], y0[p] + u[p][1]],
