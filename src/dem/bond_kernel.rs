@@ -11,19 +11,18 @@
 //!
 //! and with the energy wanted, E = ½ (Fn un + Fs us) per intact bond.
 //!
-//! The loop is written once as branch-free scalar Rust over the bonds held
-//! as separate arrays ([`BondArrays`]) and compiled twice, for the baseline
-//! target and, where the CPU has it, with AVX2, where LLVM vectorises it
-//! four bonds at a time. Both builds do the same IEEE operations per bond
+//! The loop is written as branch-free scalar Rust over the bonds held as
+//! separate arrays ([`BondArrays`]), and, where the CPU has AVX2, as the same
+//! operations on four bonds at a time in AVX2 registers (the scalar loop
+//! takes the last len % 4). Both builds do the same IEEE operations per bond
 //! (AVX2 alone adds no fused multiply-add and Rust never contracts), so they
 //! agree bit for bit, as the packing's pair kernel does; a unit test checks
 //! it against the per-bond reference. The loop writes a broken bond's force
 //! as zero and flags it; the caller lists the flagged bonds in bond order
 //! and sums the energies of the others in bond order. The endpoints' radii
 //! r_i, r_j are stored per bond beside its other constants: read in bond
-//! order with them, not through the endpoints' indices (the vectorised loop
-//! assembles every indexed value from scalar loads, so two fewer per bond;
-//! about 5 % of the pass in interleaved runs).
+//! order with them, not through the endpoints' indices (two gathered values
+//! fewer per bond; about 5 % of the pass in interleaved runs).
 
 use super::engine::BondRt;
 
@@ -168,6 +167,15 @@ pub(super) fn bond_forces<const E: bool>(
     unsafe { bond_forces_body::<E>(bonds, u, tan_phi, out) }
 }
 
+/// Four bonds at a time in AVX2 registers, the scalar body for the rest:
+/// per bond the same IEEE operations in the same order as
+/// [`bond_forces_body`] (AVX2 has no fused multiply-add), so the same bits.
+/// Written out rather than left to LLVM's vectoriser, which assembled each
+/// endpoint's (ux, uy, θ) from three scalar loads and the [f64; 3] forces
+/// from lane extracts (28 instructions per bond on the bench specimen, 25
+/// here): an endpoint is one masked load and four endpoints one transpose,
+/// the forces of four bonds three stores.
+///
 /// # Safety
 /// The CPU supports AVX2; the lengths and endpoints are as
 /// [`bond_forces`] checks them.
@@ -179,8 +187,114 @@ unsafe fn bond_forces_avx2<const E: bool>(
     tan_phi: f64,
     out: BondOut<'_>,
 ) -> bool {
-    // SAFETY: forwarded from the caller.
-    unsafe { bond_forces_body::<E>(bonds, u, tan_phi, out) }
+    use std::arch::x86_64::*;
+    let m = bonds.len();
+    let quads = m / 4;
+    let three = _mm256_setr_epi64x(-1, -1, -1, 0);
+    let sign = _mm256_set1_pd(-0.0);
+    let (tan_phi_v, half) = (_mm256_set1_pd(tan_phi), _mm256_set1_pd(0.5));
+    let up = u.as_ptr() as *const f64;
+    // (ux, uy, θ) of four particles as the vectors (ux_0..3), (uy_0..3), (θ_0..3)
+    let endpoints = |idx: &[u32]| {
+        // SAFETY: every endpoint is below u.len() (the caller's contract);
+        // the mask reads three f64 of each.
+        let p = |k: usize| unsafe {
+            _mm256_maskload_pd(up.add(3 * *idx.get_unchecked(k) as usize), three)
+        };
+        let (p0, p1, p2, p3) = (p(0), p(1), p(2), p(3));
+        let (t0, t1) = (_mm256_unpacklo_pd(p0, p1), _mm256_unpackhi_pd(p0, p1));
+        let (t2, t3) = (_mm256_unpacklo_pd(p2, p3), _mm256_unpackhi_pd(p2, p3));
+        (
+            _mm256_permute2f128_pd::<0x20>(t0, t2),
+            _mm256_permute2f128_pd::<0x20>(t1, t3),
+            _mm256_permute2f128_pd::<0x31>(t0, t2),
+        )
+    };
+    let mut any = _mm256_setzero_pd();
+    for q in 0..quads {
+        let k = 4 * q;
+        // SAFETY: k + 4 <= m, the length of every array of `bonds` and `out`.
+        unsafe {
+            let ld = |a: &[f64]| _mm256_loadu_pd(a.as_ptr().add(k));
+            let (xi, yi, ti) = endpoints(bonds.i.get_unchecked(k..k + 4));
+            let (xj, yj, tj) = endpoints(bonds.j.get_unchecked(k..k + 4));
+            let (nx, ny) = (ld(bonds.nx), ld(bonds.ny));
+            let (dx, dy) = (_mm256_sub_pd(xj, xi), _mm256_sub_pd(yj, yi));
+            // un = nx dx + ny dy; us = (−ny) dx + nx dy − ri θi − rj θj
+            let un = _mm256_add_pd(_mm256_mul_pd(nx, dx), _mm256_mul_pd(ny, dy));
+            let us = _mm256_sub_pd(
+                _mm256_sub_pd(
+                    _mm256_add_pd(
+                        _mm256_mul_pd(_mm256_xor_pd(ny, sign), dx),
+                        _mm256_mul_pd(nx, dy),
+                    ),
+                    _mm256_mul_pd(ld(bonds.ri), ti),
+                ),
+                _mm256_mul_pd(ld(bonds.rj), tj),
+            );
+            let f_n = _mm256_mul_pd(ld(bonds.kn), un);
+            let f_s = _mm256_mul_pd(ld(bonds.ks), us);
+            let broke = _mm256_or_pd(
+                _mm256_cmp_pd::<_CMP_GT_OQ>(f_n, ld(bonds.fn_max)),
+                _mm256_cmp_pd::<_CMP_GT_OQ>(
+                    _mm256_andnot_pd(sign, f_s),
+                    _mm256_sub_pd(ld(bonds.coh), _mm256_mul_pd(f_n, tan_phi_v)),
+                ),
+            );
+            any = _mm256_or_pd(any, broke);
+            // [f_n nx − f_s ny, f_n ny + f_s nx, f_s], +0 where broken
+            let fx = _mm256_andnot_pd(
+                broke,
+                _mm256_sub_pd(_mm256_mul_pd(f_n, nx), _mm256_mul_pd(f_s, ny)),
+            );
+            let fy = _mm256_andnot_pd(
+                broke,
+                _mm256_add_pd(_mm256_mul_pd(f_n, ny), _mm256_mul_pd(f_s, nx)),
+            );
+            let fs = _mm256_andnot_pd(broke, f_s);
+            // four [fx, fy, fs] as three vectors: (x0 y0 s0 x1) (y1 s1 x2 y2) (s2 x3 y3 s3)
+            let a = _mm256_unpacklo_pd(fx, fy);
+            let d = _mm256_shuffle_pd::<0b1010>(fs, fx);
+            let e = _mm256_unpackhi_pd(fy, fs);
+            let dst = out.force.as_mut_ptr().add(k) as *mut f64;
+            _mm256_storeu_pd(dst, _mm256_permute2f128_pd::<0x20>(a, d));
+            _mm256_storeu_pd(dst.add(4), _mm256_permute2f128_pd::<0x30>(e, a));
+            _mm256_storeu_pd(dst.add(8), _mm256_permute2f128_pd::<0x31>(d, e));
+            if E {
+                let energy = _mm256_mul_pd(
+                    half,
+                    _mm256_add_pd(_mm256_mul_pd(f_n, un), _mm256_mul_pd(f_s, us)),
+                );
+                _mm256_storeu_pd(out.energy.as_mut_ptr().add(k), energy);
+            }
+            // the four flags as bytes 0 or 1
+            let bits = _mm256_movemask_pd(broke) as u32;
+            let bytes = (bits & 1) | (bits & 2) << 7 | (bits & 4) << 14 | (bits & 8) << 21;
+            std::ptr::write_unaligned(out.broke.as_mut_ptr().add(k) as *mut u32, bytes);
+        }
+    }
+    let k = 4 * quads;
+    let rest = BondChunk {
+        n: bonds.n,
+        i: &bonds.i[k..],
+        j: &bonds.j[k..],
+        nx: &bonds.nx[k..],
+        ny: &bonds.ny[k..],
+        ri: &bonds.ri[k..],
+        rj: &bonds.rj[k..],
+        kn: &bonds.kn[k..],
+        ks: &bonds.ks[k..],
+        fn_max: &bonds.fn_max[k..],
+        coh: &bonds.coh[k..],
+    };
+    let out = BondOut {
+        force: &mut out.force[k..],
+        energy: if E { &mut out.energy[k..] } else { out.energy },
+        broke: &mut out.broke[k..],
+    };
+    // SAFETY: forwarded from the caller, for the last m − k bonds.
+    let tail = unsafe { bond_forces_body::<E>(rest, u, tan_phi, out) };
+    tail | (_mm256_movemask_pd(any) != 0)
 }
 
 /// # Safety
