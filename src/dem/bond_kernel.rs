@@ -84,27 +84,22 @@ impl BondArrays {
         self.coh[b] = bond.coh;
     }
 
-    /// The number of bonds.
-    pub(super) fn len(&self) -> usize {
-        self.i.len()
-    }
-
     /// Bonds `start..start + len` (clipped to the end).
     pub(super) fn chunk(&self, start: usize, len: usize) -> BondChunk<'_> {
-        let end = (start + len).min(self.len());
         BondChunk {
             n: self.n,
-            i: &self.i[start..end],
-            j: &self.j[start..end],
-            nx: &self.nx[start..end],
-            ny: &self.ny[start..end],
-            ri: &self.ri[start..end],
-            rj: &self.rj[start..end],
-            kn: &self.kn[start..end],
-            ks: &self.ks[start..end],
-            fn_max: &self.fn_max[start..end],
-            coh: &self.coh[start..end],
+            i: &self.i,
+            j: &self.j,
+            nx: &self.nx,
+            ny: &self.ny,
+            ri: &self.ri,
+            rj: &self.rj,
+            kn: &self.kn,
+            ks: &self.ks,
+            fn_max: &self.fn_max,
+            coh: &self.coh,
         }
+        .sub(start, len)
     }
 }
 
@@ -124,10 +119,28 @@ pub(super) struct BondChunk<'a> {
     coh: &'a [f64],
 }
 
-impl BondChunk<'_> {
+impl<'a> BondChunk<'a> {
     /// The number of bonds.
     pub(super) fn len(&self) -> usize {
         self.i.len()
+    }
+
+    /// Its bonds `start..start + len` (clipped to the end).
+    fn sub(self, start: usize, len: usize) -> BondChunk<'a> {
+        let r = start..(start + len).min(self.len());
+        BondChunk {
+            n: self.n,
+            i: &self.i[r.clone()],
+            j: &self.j[r.clone()],
+            nx: &self.nx[r.clone()],
+            ny: &self.ny[r.clone()],
+            ri: &self.ri[r.clone()],
+            rj: &self.rj[r.clone()],
+            kn: &self.kn[r.clone()],
+            ks: &self.ks[r.clone()],
+            fn_max: &self.fn_max[r.clone()],
+            coh: &self.coh[r],
+        }
     }
 }
 
@@ -274,19 +287,7 @@ unsafe fn bond_forces_avx2<const E: bool>(
         }
     }
     let k = 4 * quads;
-    let rest = BondChunk {
-        n: bonds.n,
-        i: &bonds.i[k..],
-        j: &bonds.j[k..],
-        nx: &bonds.nx[k..],
-        ny: &bonds.ny[k..],
-        ri: &bonds.ri[k..],
-        rj: &bonds.rj[k..],
-        kn: &bonds.kn[k..],
-        ks: &bonds.ks[k..],
-        fn_max: &bonds.fn_max[k..],
-        coh: &bonds.coh[k..],
-    };
+    let rest = bonds.sub(k, m - k);
     let out = BondOut {
         force: &mut out.force[k..],
         energy: if E { &mut out.energy[k..] } else { out.energy },
