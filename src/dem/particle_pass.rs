@@ -94,8 +94,7 @@ macro_rules! by_flags {
 /// the factors of side 0 and 1) as an AVX2 vector (x, y, θ, ·): over the
 /// padded row, a loop of fixed trip count, then the rare entries past it
 /// (where the row's last entry has [`MORE`]);
-/// the CSR row's order, the absent bond's −0 adding nothing; `l` must be
-/// below the chunk's `n` (the offsets are read unchecked). A macro, not a
+/// the CSR row's order, the absent bond's −0 adding nothing. A macro, not a
 /// function: an AVX2 function cannot be forced inline, and the call costs
 /// more than the loop.
 #[cfg(target_arch = "x86_64")]
@@ -123,10 +122,8 @@ macro_rules! bond_resultant_avx2 {
             _mm256_add_pd(f, _mm256_mul_pd(s, q))
         });
         if c.padded[l][ROW_PAD - 1] & MORE != 0 {
-            // SAFETY: `off` holds the chunk's n + 1 offsets and l < n.
-            let (start, end) = unsafe { (*c.off.get_unchecked(l), *c.off.get_unchecked(l + 1)) };
             let three = _mm256_setr_epi64x(-1, -1, -1, 0);
-            for &e in &c.ent[start as usize + ROW_PAD..end as usize] {
+            for &e in &c.row(l)[ROW_PAD..] {
                 let q = &c.bf[(e >> 1) as usize];
                 // SAFETY: `q` is three readable f64; the mask reads no fourth.
                 f = add(f, e, unsafe { _mm256_maskload_pd(q.as_ptr(), three) });
