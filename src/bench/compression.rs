@@ -131,7 +131,7 @@ pub fn run(quick: bool, rows: &mut Vec<Row>) -> Result<(), String> {
     p.ramp_time = Some(0.0);
     let case =
         format!("two cores: {PEER_STEPS} steps, 2 threads against 1, and the machine's ceiling");
-    rows.push(two_core_ceiling(&s, &p, &case, &res)?);
+    rows.push(two_core_ceiling(&s, &p, &case, &res, CEILING_ROUNDS)?);
     // LAMMPS BPM: bpmcal's own stiffness ratio, a fixed step count, the
     // platen's speed from step 0 (the peer has no ramp)
     let mut p = params(0.5, 1.0);
@@ -280,21 +280,28 @@ fn platen_ids(s: &Specimen) -> String {
 
 /// What two cores can give here: run `p` on one thread alone, then two such
 /// runs at once (one thread each, sharing nothing but the machine), then
-/// one run on two threads, [`PEER_REPEATS`] times in turn, so that a slow
-/// phase of the virtual machine falls on all three kinds of run alike. Two
+/// one run on two threads, `rounds` times in turn, so that a slow phase of
+/// the virtual machine falls on all three kinds of run alike. Two
 /// independent runs are the best any parallel code can do, so 2 × (alone /
-/// at once) is the machine's own ceiling for the two-thread speed-up; the
-/// row quotes the medians, bpmcal's speed-up beside the ceiling, and the
-/// share of CPU time the hypervisor took (steal) over the measurements.
+/// at once) is the machine's own ceiling for the two-thread speed-up.
+///
+/// The row quotes two estimates of each time, side by side: the median of
+/// the rounds (the typical run on this machine as it is), and the fastest
+/// (the run the hypervisor disturbed least; this machine alternates between
+/// phases in which the same one-thread run takes 0.45 s and 0.72 s, and a
+/// two-thread run 0.25 s and 0.40 s, for seconds at a time), bpmcal's
+/// speed-up beside the ceiling for each, and the share of CPU time the
+/// hypervisor took (steal) over the measurements.
 pub(super) fn two_core_ceiling(
     s: &Specimen,
     p: &CompressionParams,
     case: &str,
     res: &str,
+    rounds: usize,
 ) -> Result<Row, String> {
     let steal = super::StealMeter::start();
     let (mut alone, mut pairs, mut two) = (Vec::new(), Vec::new(), Vec::new());
-    for _ in 0..PEER_REPEATS {
+    for _ in 0..rounds {
         alone.push(peer_run_once(s, p, 1)?.loop_s);
         let (a, b) = std::thread::scope(|sc| {
             let a = sc.spawn(|| peer_run_once(s, p, 1));
@@ -305,28 +312,36 @@ pub(super) fn two_core_ceiling(
         pairs.push(a?.loop_s.max(b?.loop_s));
         two.push(peer_run_once(s, p, 2)?.loop_s);
     }
-    let (alone, at_once, two) = (
-        super::median(&alone),
-        super::median(&pairs),
-        super::median(&two),
-    );
-    let ceiling = 2.0 * alone / at_once;
+    let fastest = |v: &[f64]| v.iter().copied().fold(f64::INFINITY, f64::min);
+    let median = [&alone, &pairs, &two].map(|v| super::median(v));
+    let best = [&alone, &pairs, &two].map(|v| fastest(v));
+    let describe = |[alone, at_once, two]: [f64; 3]| {
+        let ceiling = 2.0 * alone / at_once;
+        format!(
+            "1 thread {alone:.3} s, 2 threads {two:.3} s: {:.2}×; two 1-thread runs at once {at_once:.3} s each, so the machine's ceiling is {ceiling:.2}× (bpmcal reaches {:.0} % of it)",
+            alone / two,
+            100.0 * (alone / two) / ceiling,
+        )
+    };
     Ok(Row {
         stage: "compression".into(),
         case: case.to_string(),
         resolution: res.to_string(),
-        time_s: two,
+        time_s: median[2],
         error: None,
         reference: "two independent one-thread runs at once (the best two cores give on this machine)".into(),
         note: format!(
-            "1 thread {alone:.3} s, 2 threads {two:.3} s: {:.2}×; two 1-thread runs at once {at_once:.3} s each, so the machine's ceiling is {ceiling:.2}× (bpmcal reaches {:.0} % of it); medians of {PEER_REPEATS} each, the three kinds in turn; steal {:.0} %, load {}",
-            alone / two,
-            100.0 * (alone / two) / ceiling,
+            "medians of {rounds}: {}; fastest of {rounds}: {}; the three kinds in turn; steal {:.0} %, load {}",
+            describe(median),
+            describe(best),
             100.0 * steal.share(),
             super::loadavg()
         ),
     })
 }
+
+/// Rounds of the two-core row of 2 000 steps (about 1.5 s a round).
+pub(super) const CEILING_ROUNDS: usize = 9;
 
 /// bpmcal's side of a peer comparison (one `run_compression`).
 pub(super) struct PeerRun {

@@ -90,7 +90,13 @@ pub fn run(quick: bool, rows: &mut Vec<Row>) -> Result<(), String> {
     let case = format!(
         "two cores to post-peak ({POST_PEAK_VELOCITY} m/s, the peers' model): 2 threads against 1, and the machine's ceiling"
     );
-    rows.push(super::compression::two_core_ceiling(&s, &p, &case, &res)?);
+    rows.push(super::compression::two_core_ceiling(
+        &s,
+        &p,
+        &case,
+        &res,
+        super::compression::PEER_REPEATS,
+    )?);
     yade_rows(&s, &p, &res, rows);
     rows.push(lammps_row(&s, &p));
     Ok(())
