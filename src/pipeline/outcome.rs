@@ -3,7 +3,6 @@
 //! result could not be used ([`Unusable`]), and the reports the CLI prints
 //! (whose `status` and `reason` text are the stable, external form).
 
-use std::collections::BTreeMap;
 use std::fmt;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -39,7 +38,8 @@ pub struct InstanceReport {
     pub status: Status,
     pub wall_s: f64,
     pub summary: serde_json::Map<String, Json>,
-    pub outputs: BTreeMap<String, String>,
+    /// Each output's object path, by output name.
+    pub outputs: OutputPaths,
     /// Why the instance ran, would run, was skipped or failed.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub reason: Option<String>,
@@ -55,6 +55,76 @@ pub struct InstanceReport {
     /// The sbatch script a SLURM run would submit (dry run only).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub script: Option<String>,
+}
+
+/// An instance's output paths by output name, sorted by name: the map a
+/// report carries for every instance of a run. Two or three entries in a
+/// vector, where a `BTreeMap` allocated a node of eleven slots (about
+/// 550 bytes) for each instance of a 10⁶-instance run. Serialises as a map.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct OutputPaths(Vec<(String, String)>);
+
+/// The iterator over an [`OutputPaths`]' (name, path) pairs.
+pub type OutputPathsIter<'a> = std::iter::Map<
+    std::slice::Iter<'a, (String, String)>,
+    fn(&'a (String, String)) -> (&'a String, &'a String),
+>;
+
+impl OutputPaths {
+    /// The path of output `name`.
+    pub fn get(&self, name: &str) -> Option<&String> {
+        let k = self
+            .0
+            .binary_search_by(|(n, _)| n.as_str().cmp(name))
+            .ok()?;
+        Some(&self.0[k].1)
+    }
+
+    /// (name, path) pairs in name order.
+    pub fn iter(&self) -> OutputPathsIter<'_> {
+        self.0.iter().map(|(n, p)| (n, p))
+    }
+
+    pub fn keys(&self) -> impl Iterator<Item = &String> {
+        self.0.iter().map(|(n, _)| n)
+    }
+
+    pub fn values(&self) -> impl Iterator<Item = &String> {
+        self.0.iter().map(|(_, p)| p)
+    }
+
+    pub fn len(&self) -> usize {
+        self.0.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.0.is_empty()
+    }
+}
+
+impl FromIterator<(String, String)> for OutputPaths {
+    /// Sorted by name; of two pairs with one name the first is kept.
+    fn from_iter<I: IntoIterator<Item = (String, String)>>(iter: I) -> Self {
+        let mut v: Vec<(String, String)> = iter.into_iter().collect();
+        v.sort_by(|a, b| a.0.cmp(&b.0));
+        v.dedup_by(|later, first| later.0 == first.0);
+        v.shrink_to_fit();
+        OutputPaths(v)
+    }
+}
+
+impl<'a> IntoIterator for &'a OutputPaths {
+    type Item = (&'a String, &'a String);
+    type IntoIter = OutputPathsIter<'a>;
+    fn into_iter(self) -> Self::IntoIter {
+        self.iter()
+    }
+}
+
+impl Serialize for OutputPaths {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_map(self.iter())
+    }
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -393,7 +463,7 @@ mod tests {
                 status: o.status(),
                 wall_s: 0.0,
                 summary: serde_json::Map::new(),
-                outputs: BTreeMap::new(),
+                outputs: OutputPaths::default(),
                 reason: o.reason(),
                 failure: o.failure_kind(),
                 dynamic: Vec::new(),
@@ -445,5 +515,35 @@ mod tests {
             report_of(vec![panicked]).first_failure().unwrap().failure,
             Some(FailureKind::Failed)
         );
+    }
+
+    #[test]
+    fn output_paths_read_and_serialise_as_the_map_they_replace() {
+        let pairs = [
+            ("particles", "o/p.parquet"),
+            ("bonds", "o/b.parquet"),
+            ("particles", "o/x.parquet"),
+        ];
+        let owned = || pairs.iter().map(|(n, p)| (n.to_string(), p.to_string()));
+        let paths: OutputPaths = owned().collect();
+        // a BTreeMap keeps the last of two equal names; the reports never
+        // hold two, and the first is kept here
+        let map: std::collections::BTreeMap<String, String> = owned().take(2).collect();
+        assert_eq!(
+            serde_json::to_value(&paths).unwrap(),
+            serde_json::to_value(&map).unwrap()
+        );
+        assert_eq!(paths.len(), 2);
+        assert_eq!(paths.get("bonds").map(String::as_str), Some("o/b.parquet"));
+        assert_eq!(
+            paths.get("particles").map(String::as_str),
+            Some("o/p.parquet")
+        );
+        assert_eq!(paths.get("contacts"), None);
+        let names: Vec<&String> = paths.keys().collect();
+        assert_eq!(names, ["bonds", "particles"]);
+        let both: Vec<(&String, &String)> = (&paths).into_iter().collect();
+        assert_eq!(both, map.iter().collect::<Vec<_>>());
+        assert!(OutputPaths::default().is_empty());
     }
 }

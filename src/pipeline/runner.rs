@@ -32,7 +32,7 @@ use super::stage::{InputRef, StageError};
 use super::store::{Manifest, Store, StoreError};
 
 pub use super::execute::{panic_message, JobSpec, INJECT_PANIC_ENV};
-pub use super::outcome::{InstanceReport, RunReport, Status};
+pub use super::outcome::{InstanceReport, OutputPaths, RunReport, Status};
 
 #[derive(Debug, thiserror::Error)]
 pub enum RunError {
@@ -438,7 +438,7 @@ impl<'a> Runner<'a> {
             status: outcome.status(),
             wall_s: 0.0,
             summary: serde_json::Map::new(),
-            outputs: BTreeMap::new(),
+            outputs: OutputPaths::default(),
             reason: outcome.reason(),
             failure: outcome.failure_kind(),
             dynamic: Vec::new(),
@@ -696,16 +696,19 @@ impl<'a> Runner<'a> {
         Ok(out)
     }
 
-    /// Output name -> object path, for the report.
-    fn output_paths(
-        &self,
-        outputs: &BTreeMap<String, super::store::OutputRecord>,
-    ) -> BTreeMap<String, String> {
+    /// Output name -> object path, for the report. The path's own buffer
+    /// becomes the string (what `display()` gives, without formatting it
+    /// into a growing one: a report is built for every instance of a run).
+    fn output_paths(&self, outputs: &BTreeMap<String, super::store::OutputRecord>) -> OutputPaths {
         outputs
             .iter()
             .map(|(k, o)| {
                 let path = self.store.object_path(&o.hash, &o.format);
-                (k.clone(), path.display().to_string())
+                let path = path
+                    .into_os_string()
+                    .into_string()
+                    .unwrap_or_else(|p| p.to_string_lossy().into_owned());
+                (k.clone(), path)
             })
             .collect()
     }
