@@ -118,7 +118,10 @@ struct RunState<'r> {
     /// How many instances read each instance.
     readers: Vec<u32>,
     slots: Vec<Mutex<Slot>>,
-    reports: Vec<Mutex<Option<InstanceReport>>>,
+    /// Each instance's report, by plan index: one vector under one lock
+    /// (a settle holds it to move one report in), so that the run's
+    /// reports are this vector itself, collected in place, not a copy.
+    reports: Mutex<Vec<Option<InstanceReport>>>,
     /// The first instance that failed (`--keep-going=false` starts nothing
     /// after it).
     first_failure: Mutex<Option<String>>,
@@ -146,7 +149,7 @@ impl<'r> RunState<'r> {
             queue: SharedQueue::new(queue),
             readers,
             slots: (0..n).map(|_| Mutex::new(Slot::Pending)).collect(),
-            reports: (0..n).map(|_| Mutex::new(None)).collect(),
+            reports: Mutex::new((0..n).map(|_| None).collect()),
             first_failure: Mutex::new(None),
             last,
         }
@@ -176,13 +179,16 @@ impl<'r> RunState<'r> {
             ..
         } = self;
         drop_in_background((queue, readers, slots, last, needed, forced));
+        let reports = reports
+            .into_inner()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        // in place: `Option<InstanceReport>` is as large as the report
+        const _: () = assert!(
+            std::mem::size_of::<Option<InstanceReport>>() == std::mem::size_of::<InstanceReport>()
+        );
         reports
             .into_iter()
-            .map(|r| {
-                r.into_inner()
-                    .unwrap_or_else(std::sync::PoisonError::into_inner)
-                    .expect("every instance reported")
-            })
+            .map(|r| r.expect("every instance reported"))
             .collect()
     }
 }
@@ -417,7 +423,7 @@ impl<'a> Runner<'a> {
             self.ui.settled(&report, key_value);
         }
         *relock(&run.slots[i]) = slot;
-        *relock(&run.reports[i]) = Some(report);
+        relock(&run.reports)[i] = Some(report);
         run.queue.settle(i);
     }
 
