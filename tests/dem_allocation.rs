@@ -5,11 +5,17 @@
 //! test, so no other test allocates meanwhile) counts every allocation on
 //! the threads of the pool that steps the engine (the rayon workers, which
 //! run the passes and the sequential parts alike) while a 2 400-disk lattice
-//! is compressed, on one thread and on two. Threads outside the pool are not
-//! counted: on one loaded CI run, 2 allocations fell in the measured window
-//! on two threads and never again in local reruns; the engine does nothing
-//! there that depends on timing, so they most likely came from outside the
-//! pool (the test harness's thread, which waits on the test with a timeout).
+//! is compressed, on one thread and on two.
+//!
+//! Only the threads of the pool being measured count. On loaded CI runs
+//! 1–2 allocations fell in the two-thread window now and then (7 runs in
+//! 60 with two busy processes beside the test); a backtrace from the
+//! allocator put them in `crossbeam_epoch::internal::Local::finalize`, a
+//! thread-local destructor of the one-thread pool's worker, which exits on
+//! its own time after that pool is dropped, while the two-thread pool is
+//! already being measured. Each pool's threads now carry its own id, and
+//! every worker of the measured pool has run once before the window opens
+//! (a worker that first runs inside it registers with crossbeam-epoch).
 
 use bpmcal::dem::{Engine, EngineParams, FIX_T, FIX_X, FIX_Y};
 use bpmcal::model::Specimen;
@@ -21,14 +27,19 @@ struct Counting;
 
 static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
 
+/// The id of the pool whose threads are being counted (0: none).
+static MEASURED_POOL: AtomicUsize = AtomicUsize::new(0);
+
 thread_local! {
-    /// Set on the stepping pool's threads (a `const` cell: no allocation,
-    /// no destructor, so the allocator may read it).
-    static IN_POOL: Cell<bool> = const { Cell::new(false) };
+    /// The id of the stepping pool a thread belongs to, 0 outside one (a
+    /// `const` cell: no allocation, no destructor, so the allocator may
+    /// read it, even from another thread-local's destructor).
+    static POOL: Cell<usize> = const { Cell::new(0) };
 }
 
 fn count() {
-    if IN_POOL.with(Cell::get) {
+    let pool = POOL.with(Cell::get);
+    if pool != 0 && pool == MEASURED_POOL.load(Ordering::SeqCst) {
         ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
     }
 }
@@ -87,11 +98,16 @@ fn lattice(nx: usize, ny: usize, r: f64) -> Specimen {
 
 /// Allocations during `steps` steps after `warm` warm-up steps.
 fn allocations_while_stepping(threads: usize, warm: usize, steps: usize) -> usize {
+    let id = threads; // one pool per thread count
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
-        .start_handler(|_| IN_POOL.with(|c| c.set(true)))
+        .start_handler(move |_| POOL.with(|c| c.set(id)))
         .build()
         .unwrap();
+    // Every worker up and through its first look for work (which registers
+    // it with crossbeam-epoch: an allocation) before anything is measured:
+    // under load a worker can first run inside the measured window.
+    pool.broadcast(|_| ());
     pool.install(|| {
         let spec = lattice(60, 40, 0.5e-3);
         let mut e = Engine::new(&spec, &EngineParams::default()).unwrap();
@@ -105,12 +121,14 @@ fn allocations_while_stepping(threads: usize, warm: usize, steps: usize) -> usiz
         for k in 0..warm {
             e.step(k % 10 == 0).unwrap();
         }
+        MEASURED_POOL.store(id, Ordering::SeqCst);
         let before = ALLOCATIONS.load(Ordering::SeqCst);
         for k in 0..steps {
             e.step(k % 10 == 0).unwrap();
         }
         let after = ALLOCATIONS.load(Ordering::SeqCst);
-        assert!(IN_POOL.with(Cell::get), "the engine stepped on the pool");
+        MEASURED_POOL.store(0, Ordering::SeqCst);
+        assert_eq!(POOL.with(Cell::get), id, "the engine stepped on the pool");
         // the specimen is loaded: every bond carries force
         assert!(e.ledger().elastic_bonds > 0.0);
         after - before
