@@ -2,6 +2,8 @@
 //! friction (incremental shear spring capped at μ|Fn|, docs/method.md, section 4), and
 //! the cell-grid Verlet list that finds them.
 
+use rayon::prelude::*;
+
 /// A candidate contact pair (i < j) from the Verlet list or a broken bond.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Contact {
@@ -19,7 +21,8 @@ pub struct Contact {
 }
 
 /// Candidate pairs (i < j, sorted) whose surface gap `d − (ri + rj)` is below
-/// `reach`, found on a uniform cell grid of cell size `2 r_max + reach`.
+/// `reach`, found on a uniform cell grid of cell size `2 r_max + reach`
+/// (the grid built in turn, the neighbours searched in parallel blocks).
 pub fn grid_pairs(x: &[f64], y: &[f64], r: &[f64], reach: f64) -> Vec<(u32, u32)> {
     let n = x.len();
     if n == 0 {
@@ -75,32 +78,45 @@ pub fn grid_pairs(x: &[f64], y: &[f64], r: &[f64], reach: f64) -> Vec<(u32, u32)
         items[fill[c] as usize] = k as u32;
         fill[c] += 1;
     }
-    let mut pairs = Vec::new();
-    let mut row: Vec<u32> = Vec::new();
-    for i in 0..n {
-        let (cx, cy) = cell_of(i);
-        row.clear();
-        for gy in cy.saturating_sub(1)..=(cy + 1).min(ny - 1) {
-            for gx in cx.saturating_sub(1)..=(cx + 1).min(nx - 1) {
-                let c = gy * nx + gx;
-                for &j in &items[start[c] as usize..start[c + 1] as usize] {
-                    let ju = j as usize;
-                    if ju <= i {
-                        continue;
-                    }
-                    let (dx, dy) = (x[ju] - x[i], y[ju] - y[i]);
-                    let d = (dx * dx + dy * dy).sqrt();
-                    if d - r[i] - r[ju] < reach {
-                        row.push(j);
+    // The pairs of particles `block`, in particle order: the blocks are
+    // fixed (never per thread) and joined in order, so the list is the
+    // sequential one whatever the thread count.
+    let search = |block: std::ops::Range<usize>| -> Vec<(u32, u32)> {
+        let mut pairs = Vec::new();
+        let mut row: Vec<u32> = Vec::new();
+        for i in block {
+            let (cx, cy) = cell_of(i);
+            row.clear();
+            for gy in cy.saturating_sub(1)..=(cy + 1).min(ny - 1) {
+                for gx in cx.saturating_sub(1)..=(cx + 1).min(nx - 1) {
+                    let c = gy * nx + gx;
+                    for &j in &items[start[c] as usize..start[c + 1] as usize] {
+                        let ju = j as usize;
+                        if ju <= i {
+                            continue;
+                        }
+                        let (dx, dy) = (x[ju] - x[i], y[ju] - y[i]);
+                        let d = (dx * dx + dy * dy).sqrt();
+                        if d - r[i] - r[ju] < reach {
+                            row.push(j);
+                        }
                     }
                 }
             }
+            row.sort_unstable();
+            pairs.extend(row.iter().map(|&j| (i as u32, j)));
         }
-        row.sort_unstable();
-        pairs.extend(row.iter().map(|&j| (i as u32, j)));
-    }
-    pairs
+        pairs
+    };
+    let blocks: Vec<Vec<(u32, u32)>> = (0..n.div_ceil(SEARCH_BLOCK))
+        .into_par_iter()
+        .map(|b| search(b * SEARCH_BLOCK..((b + 1) * SEARCH_BLOCK).min(n)))
+        .collect();
+    blocks.concat()
 }
+
+/// Particles per block of the parallel pair search.
+const SEARCH_BLOCK: usize = 2048;
 
 /// Per-step contact force result (sums over all contacts).
 #[derive(Debug, Clone, Copy, Default)]
@@ -247,6 +263,39 @@ mod grid_tests {
         // A sane state still finds its touching pair.
         let pairs = grid_pairs(&[0.0, 2e-3], &[0.0, 0.0], &[1e-3, 1e-3], 1e-4);
         assert_eq!(pairs, vec![(0, 1)]);
+    }
+
+    /// The parallel search over fixed blocks of particles lists exactly the
+    /// pairs a check of every pair finds, in the same sorted order, on one
+    /// thread and on two.
+    #[test]
+    fn the_blocked_search_finds_every_pair_a_brute_force_check_finds() {
+        use rand::rngs::ChaCha8Rng;
+        use rand::{RngExt, SeedableRng};
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let n = 5000; // more than two search blocks
+        let r: Vec<f64> = (0..n).map(|_| rng.random_range(0.5e-3..1.5e-3)).collect();
+        let x: Vec<f64> = (0..n).map(|_| rng.random_range(0.0..0.1)).collect();
+        let y: Vec<f64> = (0..n).map(|_| rng.random_range(0.0..0.1)).collect();
+        let reach = 2e-4;
+        let mut brute = Vec::new();
+        for i in 0..n {
+            for j in i + 1..n {
+                let d = ((x[j] - x[i]).powi(2) + (y[j] - y[i]).powi(2)).sqrt();
+                if d - r[i] - r[j] < reach {
+                    brute.push((i as u32, j as u32));
+                }
+            }
+        }
+        assert!(brute.len() > 1000, "{} pairs: too few to test", brute.len());
+        for threads in [1, 2] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            let pairs = pool.install(|| grid_pairs(&x, &y, &r, reach));
+            assert_eq!(pairs, brute, "{threads} thread(s)");
+        }
     }
 }
 

@@ -24,6 +24,8 @@ pub const FIX_T: u8 = 4;
 
 const BOND_CHUNK: usize = 1024;
 const PART_CHUNK: usize = 512;
+/// Candidate pairs per block of the parallel contact-list rebuild.
+const CONTACT_BLOCK: usize = 4096;
 
 /// The [`ContactPass`] view of an engine, as a macro so that it borrows
 /// only the fields it names (the contact list and `ext` stay free to borrow
@@ -897,11 +899,37 @@ impl Engine {
         let pairs = grid_pairs(&xs, &ys, &self.r, self.skin + self.max_excess);
         let mut old = std::mem::take(&mut self.contacts);
         old.sort_by_key(|c| (c.i, c.j));
-        let mut oi = 0;
+        // fixed blocks of the sorted pairs, joined in order: the list is the
+        // sequential one whatever the thread count
+        let blocks: Vec<Vec<Contact>> = pairs
+            .par_chunks(CONTACT_BLOCK)
+            .map(|block| self.contacts_of(block, &xs, &ys, &old))
+            .collect();
+        // room for the contacts breaks add before the next rebuild, as before
+        let listed = blocks.iter().map(Vec::len).sum::<usize>();
+        let mut new = Vec::with_capacity(listed.max(pairs.len() / 2));
+        for b in &blocks {
+            new.extend_from_slice(b);
+        }
+        self.contacts = new;
+        self.rebuilds += 1;
+        self.disp_bound = 0.0;
+    }
+
+    /// The contacts of candidate pairs `pairs` (sorted): each unbonded pair or
+    /// broken bond within the skin of its reference distance, its shear
+    /// spring carried over from `old` (sorted by pair) when it was listed.
+    fn contacts_of(
+        &self,
+        pairs: &[(u32, u32)],
+        xs: &[f64],
+        ys: &[f64],
+        old: &[Contact],
+    ) -> Vec<Contact> {
         let mat = self.params.material;
         let g = mat.shear_modulus();
         let mut new = Vec::with_capacity(pairs.len() / 2);
-        for (i, j) in pairs {
+        for &(i, j) in pairs {
             let (iu, ju) = (i as usize, j as usize);
             // bonded?
             let mut bonded = None;
@@ -932,13 +960,11 @@ impl Engine {
             if (dx * dx + dy * dy).sqrt() - d_ref >= self.skin {
                 continue;
             }
-            while oi < old.len() && (old[oi].i, old[oi].j) < (i, j) {
-                oi += 1;
-            }
-            let fs = if oi < old.len() && (old[oi].i, old[oi].j) == (i, j) {
-                old[oi].fs
-            } else {
-                0.0
+            // the first listed contact of this pair, as a merge would find it
+            let k = old.partition_point(|c| (c.i, c.j) < (i, j));
+            let fs = match old.get(k) {
+                Some(c) if (c.i, c.j) == (i, j) => c.fs,
+                _ => 0.0,
             };
             new.push(Contact {
                 i,
@@ -949,9 +975,7 @@ impl Engine {
                 fs,
             });
         }
-        self.contacts = new;
-        self.rebuilds += 1;
-        self.disp_bound = 0.0;
+        new
     }
 
     /// Particles of the correction group of a broken pair: i, j and their
